@@ -1,0 +1,150 @@
+"""Rigid transforms, quaternions (w, x, y, z), the seed's spawn poses and the look-at.
+
+Poses are 4x4 homogeneous matrices named by their frames: ``T_world_cam`` maps camera-frame points
+to the world frame. Quaternions at every public boundary are (w, x, y, z); SciPy is called with
+``scalar_first=True`` so its (x, y, z, w) default never leaks out.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Final
+
+import numpy as np
+import numpy.typing as npt
+from scipy.spatial.transform import Rotation
+
+from ._errors import ConfigError
+
+FloatArray = npt.NDArray[np.float64]
+
+_S: Final = math.sqrt(0.5)
+
+#: The seed report's ten spawn quaternions (Fig. 5), (w, x, y, z).
+SPAWN_QUATS_WXYZ: Final[tuple[tuple[float, float, float, float], ...]] = (
+    (1.0, 0.0, 0.0, 0.0),  # 0 identity
+    (0.0, 1.0, 0.0, 0.0),  # 1 180 deg about X
+    (0.0, 0.0, 1.0, 0.0),  # 2 180 deg about Y
+    (0.0, 0.0, 0.0, 1.0),  # 3 180 deg about Z
+    (_S, _S, 0.0, 0.0),  # 4 90 deg about X
+    (_S, 0.0, _S, 0.0),  # 5 90 deg about Y
+    (_S, 0.0, 0.0, _S),  # 6 90 deg about Z
+    (_S, -_S, 0.0, 0.0),  # 7 -90 deg about X
+    (_S, 0.0, -_S, 0.0),  # 8 -90 deg about Y
+    (_S, 0.0, 0.0, -_S),  # 9 -90 deg about Z
+)
+
+SPAWN_POSE_DESCRIPTIONS: Final[tuple[str, ...]] = (
+    "identity",
+    "180 deg about X",
+    "180 deg about Y",
+    "180 deg about Z",
+    "90 deg about X",
+    "90 deg about Y",
+    "90 deg about Z",
+    "-90 deg about X",
+    "-90 deg about Y",
+    "-90 deg about Z",
+)
+
+#: The reference axis of the seed's look-at (IV-B, Eq. 6).
+LOOK_AT_REFERENCE: Final = np.array([0.0, 1.0, 0.0])
+#: Used instead when the viewing direction is (anti)parallel to the reference axis.
+LOOK_AT_FALLBACK_REFERENCE: Final = np.array([1.0, 0.0, 0.0])
+
+
+def spawn_quat_wxyz(pose_index: int) -> tuple[float, float, float, float]:
+    """The seed's spawn quaternion number ``pose_index`` (0-9), (w, x, y, z)."""
+    if isinstance(pose_index, bool) or not isinstance(pose_index, int | np.integer):
+        raise ConfigError(f"pose index must be an integer 0-9, got {pose_index!r}")
+    if not 0 <= pose_index < len(SPAWN_QUATS_WXYZ):
+        raise ConfigError(f"pose index {pose_index} is out of range; valid: 0-9")
+    return SPAWN_QUATS_WXYZ[int(pose_index)]
+
+
+def quat_wxyz_to_matrix(quat_wxyz: npt.ArrayLike) -> FloatArray:
+    """(3, 3) rotation matrix of a (w, x, y, z) quaternion (normalised first)."""
+    q = np.asarray(quat_wxyz, dtype=np.float64)
+    if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) < 1e-12:
+        raise ConfigError(f"a quaternion needs 4 finite values (w, x, y, z), not all 0; got {q}")
+    return Rotation.from_quat(q / np.linalg.norm(q), scalar_first=True).as_matrix()
+
+
+def matrix_to_quat_wxyz(R: npt.ArrayLike) -> tuple[float, float, float, float]:
+    """(w, x, y, z) quaternion of a (3, 3) rotation matrix, with w >= 0."""
+    q = Rotation.from_matrix(np.asarray(R, dtype=np.float64)).as_quat(scalar_first=True)
+    if q[0] < 0:
+        q = -q
+    return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
+
+
+def make_pose(R: npt.ArrayLike, t: npt.ArrayLike) -> FloatArray:
+    """(4, 4) homogeneous transform from a (3, 3) rotation and a (3,) translation."""
+    T = np.eye(4)
+    T[:3, :3] = np.asarray(R, dtype=np.float64)
+    T[:3, 3] = np.asarray(t, dtype=np.float64)
+    return T
+
+
+def invert_pose(T_a_b: npt.ArrayLike) -> FloatArray:
+    """``T_b_a`` from ``T_a_b`` (rigid inverse, no general matrix inverse)."""
+    T = np.asarray(T_a_b, dtype=np.float64)
+    R = T[:3, :3]
+    return make_pose(R.T, -R.T @ T[:3, 3])
+
+
+def transform_points(T_a_b: npt.ArrayLike, points_b: npt.ArrayLike) -> FloatArray:
+    """(N, 3) points in frame a from (N, 3) points in frame b."""
+    T = np.asarray(T_a_b, dtype=np.float64)
+    p = np.asarray(points_b, dtype=np.float64).reshape(-1, 3)
+    return p @ T[:3, :3].T + T[:3, 3]
+
+
+def unit(v: npt.ArrayLike, *, eps: float = 1e-12) -> FloatArray:
+    """``v / |v|``; raises ``ValueError`` for a (near) zero vector."""
+    a = np.asarray(v, dtype=np.float64)
+    n = float(np.linalg.norm(a))
+    if not n > eps:
+        raise ValueError(f"cannot normalise a zero vector {a}")
+    return a / n
+
+
+def look_at(eye_world: npt.ArrayLike, target_world: npt.ArrayLike) -> FloatArray:
+    """``T_world_cam`` of a camera at ``eye_world`` looking at ``target_world``.
+
+    Optical convention (x right, y down, z forward), built as in the seed (IV-B):
+    z = unit(O - E), x = unit(z x (0, 1, 0)), y = z x x. Where z is within 1e-6 rad of
+    +-(0, 1, 0) the reference (1, 0, 0) is used instead, so the look-at is defined everywhere.
+
+    Args:
+        eye_world: (3,) camera position E in [m], world frame.
+        target_world: (3,) point O the optical axis passes through, [m], world frame.
+    """
+    eye = np.asarray(eye_world, dtype=np.float64)
+    try:
+        z = unit(np.asarray(target_world, dtype=np.float64) - eye)
+    except ValueError:
+        raise ConfigError("look-at needs the camera and its target at different points") from None
+    x = np.cross(z, LOOK_AT_REFERENCE)
+    if np.linalg.norm(x) < 1e-6:
+        x = np.cross(z, LOOK_AT_FALLBACK_REFERENCE)
+    x = unit(x)
+    y = np.cross(z, x)
+    return make_pose(np.column_stack([x, y, z]), eye)
+
+
+def rotate_about_axis(
+    point: npt.ArrayLike, *, axis: npt.ArrayLike, angle_rad: float, center: npt.ArrayLike
+) -> FloatArray:
+    """Rotate ``point`` by ``angle_rad`` (right hand) about the line through ``center``
+    along ``axis``."""
+    k = unit(axis)
+    c = np.asarray(center, dtype=np.float64)
+    R = Rotation.from_rotvec(k * angle_rad).as_matrix()
+    return c + R @ (np.asarray(point, dtype=np.float64) - c)
+
+
+def angle_between_deg(a: npt.ArrayLike, b: npt.ArrayLike) -> float:
+    """Angle between two non-zero vectors in [deg], in [0, 180]."""
+    cos = float(np.dot(unit(a), unit(b)))
+    return math.degrees(math.acos(max(-1.0, min(1.0, cos))))

@@ -1,0 +1,268 @@
+"""Segmentation of the object from one depth image (seed IV-C, IV-D).
+
+Steps, all in the world frame: back-project the valid pixels; pass-through filter to the workspace
+box; RANSAC fit of the table plane and removal of everything within the sensor's noise band of it;
+voxel grid; Euclidean clustering, keeping the largest cluster as the object.
+
+The seed voxelises before the plane fit. Voxelising the whole image is the costly step (most of
+the image is table), so the plane is fitted by RANSAC on a fixed-size random sample of the
+workspace points, refined by least squares on its inliers, and removed from all of them at once;
+only the few points left above the table are voxelised and clustered. The filters are the seed's.
+
+Leaf size: the seed's 0.02 m grid leaves a 2 cm knife one voxel wide and it is lost (its
+"Challenges"); 0.004 m keeps five voxels across the knife's blade.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+from scipy import ndimage
+
+from ._errors import ConfigError
+from ._o3d import o3d
+from .camera import DepthFrame, DepthNoise, _ray_dirs_cam
+from .fusion import voxel_keys
+from .geometry import transform_points
+from .objects import OBJECT_XY_WORLD
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SegmentationConfig:
+    """Parameters of the segmentation (defaults for a table-top object at 0.3-1 m).
+
+    Attributes:
+        workspace_min_world, workspace_max_world: pass-through box corners, world frame, [m].
+        voxel_leaf_m: voxel grid edge, [m].
+        plane_sample_size: points drawn for the RANSAC plane fit.
+        plane_ransac_threshold_m: RANSAC inlier distance, [m].
+        plane_ransac_iterations: RANSAC iterations.
+        plane_band_sigmas: points within this many depth-noise sigmas of the table plane (plus
+            ``plane_band_min_m``) are table; points below the plane are dropped too.
+        plane_band_min_m: the smallest half-width of the table band, [m].
+        max_plane_tilt_deg: a fitted plane tilted more than this from horizontal is not the table.
+        cluster_eps_m: Euclidean clustering neighbour distance, [m].
+        min_cluster_points: clusters with fewer voxels are noise.
+    """
+
+    workspace_min_world: tuple[float, float, float] = (
+        OBJECT_XY_WORLD[0] - 0.35,
+        OBJECT_XY_WORLD[1] - 0.35,
+        -0.05,
+    )
+    workspace_max_world: tuple[float, float, float] = (
+        OBJECT_XY_WORLD[0] + 0.35,
+        OBJECT_XY_WORLD[1] + 0.35,
+        0.60,
+    )
+    voxel_leaf_m: float = 0.004
+    plane_sample_size: int = 4000
+    plane_ransac_threshold_m: float = 0.006
+    plane_ransac_iterations: int = 200
+    plane_band_sigmas: float = 3.0
+    plane_band_min_m: float = 0.002
+    max_plane_tilt_deg: float = 20.0
+    cluster_eps_m: float = 0.012
+    min_cluster_points: int = 10
+
+    def __post_init__(self) -> None:
+        lo, hi = np.asarray(self.workspace_min_world), np.asarray(self.workspace_max_world)
+        if lo.shape != (3,) or hi.shape != (3,) or not np.all(lo < hi):
+            raise ConfigError(f"workspace box needs min < max in x, y, z; got {lo} and {hi}")
+        for name in ("voxel_leaf_m", "plane_ransac_threshold_m", "cluster_eps_m"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.plane_sample_size < 3 or self.plane_ransac_iterations < 1:
+            raise ConfigError("plane fit needs plane_sample_size >= 3 and iterations >= 1")
+        if self.min_cluster_points < 1:
+            raise ConfigError(f"min_cluster_points must be >= 1, got {self.min_cluster_points}")
+
+
+@dataclass(frozen=True)
+class SegmentationResult:
+    """The object points of one view and what each filter kept.
+
+    Attributes:
+        points_world: (M, 3) object points after the voxel grid, world frame, [m].
+        num_pixels_valid: pixels with a finite positive depth.
+        num_pixels_nonfinite: pixels holding NaN or inf.
+        num_in_workspace: points above the table band inside the pass-through box.
+        num_table: valid pixels removed as table.
+        num_clusters: clusters found above the table.
+        plane_world: (a, b, c, d) of the fitted table plane a x + b y + c z + d = 0, or None.
+        status: ``"ok"`` or why nothing is left (``"no_depth"``, ``"empty_workspace"``,
+            ``"no_object"``).
+    """
+
+    points_world: FloatArray
+    num_pixels_valid: int
+    num_pixels_nonfinite: int
+    num_in_workspace: int
+    num_table: int
+    num_clusters: int
+    plane_world: tuple[float, float, float, float] | None
+    status: str = "ok"
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+def voxel_downsample(points: FloatArray, leaf_m: float) -> FloatArray:
+    """(K, 3) centroid of the points in each occupied voxel of edge ``leaf_m``."""
+    if len(points) == 0:
+        return np.zeros((0, 3))
+    _, inverse, counts = np.unique(
+        voxel_keys(points, leaf_m), return_inverse=True, return_counts=True
+    )
+    sums = np.zeros((len(counts), 3))
+    for axis in range(3):
+        sums[:, axis] = np.bincount(inverse, weights=points[:, axis], minlength=len(counts))
+    return sums / counts[:, None]
+
+
+def fit_table_plane(
+    points_world: FloatArray, config: SegmentationConfig, rng: np.random.Generator
+) -> tuple[float, float, float, float] | None:
+    """RANSAC plane on a random sample, refined by least squares; None if no horizontal plane."""
+    if len(points_world) < 3:
+        return None
+    n = min(config.plane_sample_size, len(points_world))
+    sample = points_world[rng.choice(len(points_world), size=n, replace=False)]
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sample))
+    o3d.utility.random.seed(int(rng.integers(0, 2**31 - 1)))
+    model, inliers = pcd.segment_plane(
+        distance_threshold=config.plane_ransac_threshold_m,
+        ransac_n=3,
+        num_iterations=config.plane_ransac_iterations,
+    )
+    normal = np.asarray(model[:3], dtype=np.float64)
+    if len(inliers) < 3 or not np.linalg.norm(normal) > 0:
+        return None
+    inl = sample[np.asarray(inliers)]
+    center = inl.mean(axis=0)
+    normal = np.linalg.svd(inl - center, full_matrices=False)[2][2]
+    if normal[2] < 0:
+        normal = -normal
+    if np.degrees(np.arccos(min(1.0, abs(normal[2])))) > config.max_plane_tilt_deg:
+        return None
+    a, b, c = (float(x) for x in normal)
+    return (a, b, c, float(-normal @ center))
+
+
+def largest_cluster(points: FloatArray, eps_m: float, min_points: int) -> tuple[FloatArray, int]:
+    """The largest Euclidean cluster of (K, 3) points, and the number of clusters.
+
+    Points are binned on a grid of edge ``eps_m`` and occupied cells joined with their 26
+    neighbours (``scipy.ndimage.label``): points closer than ``eps_m`` always share a cluster,
+    points farther than ``2 sqrt(3) eps_m`` never do. Measured on a 4k-point pitcher view, this
+    takes ~1 ms where Open3D's DBSCAN at the same radius took ~13 ms.
+    """
+    if len(points) < min_points:
+        return np.zeros((0, 3)), 0
+    cells = np.floor(points / eps_m).astype(np.int64)
+    cells -= cells.min(axis=0)
+    grid = np.zeros(tuple(cells.max(axis=0) + 1), dtype=np.int32)
+    grid[cells[:, 0], cells[:, 1], cells[:, 2]] = 1
+    labels_grid, _ = ndimage.label(grid, structure=np.ones((3, 3, 3), dtype=np.int32))
+    labels = labels_grid[cells[:, 0], cells[:, 1], cells[:, 2]]
+    counts = np.bincount(labels)
+    counts[0] = 0
+    clusters = int(np.sum(counts >= min_points))
+    if clusters == 0:
+        return np.zeros((0, 3)), 0
+    return points[labels == int(np.argmax(counts))], clusters
+
+
+def segment(
+    frame: DepthFrame,
+    *,
+    config: SegmentationConfig | None = None,
+    noise: DepthNoise | None = None,
+    rng: np.random.Generator,
+) -> SegmentationResult:
+    """The object's points in one depth frame (never raises on empty or non-finite images).
+
+    The table plane is fitted on a random sample of the valid pixels that pass the pass-through
+    filter; the height of every pixel above that plane is then computed in the camera frame in
+    one pass (``z * (ray . n_cam) + offset``), and only the pixels above the table band are
+    back-projected, pass-through filtered, voxelised and clustered. The result equals that of
+    filtering every point, without transforming the whole image.
+
+    Args:
+        frame: the depth image and its camera pose.
+        config: segmentation parameters (defaults when None).
+        noise: the sensor's depth-noise model, which sets the width of the table band.
+        rng: generator for the RANSAC sample.
+    """
+    cfg = config or SegmentationConfig()
+    noise = noise or DepthNoise()
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    depth = frame.depth_m.reshape(-1)
+    nonfinite = int(np.count_nonzero(~np.isfinite(depth)))
+    valid_idx = np.flatnonzero(frame.valid_mask().reshape(-1))
+    counts: dict[str, object] = {"num_in_workspace": 0, "num_table": 0, "num_clusters": 0}
+    plane: tuple[float, float, float, float] | None = None
+
+    def result(points: FloatArray, status: str) -> SegmentationResult:
+        timings["total"] = (time.perf_counter() - t0) * 1e3
+        return SegmentationResult(
+            points_world=points,
+            num_pixels_valid=len(valid_idx),
+            num_pixels_nonfinite=nonfinite,
+            num_in_workspace=int(counts["num_in_workspace"]),  # type: ignore[call-overload]
+            num_table=int(counts["num_table"]),  # type: ignore[call-overload]
+            num_clusters=int(counts["num_clusters"]),  # type: ignore[call-overload]
+            plane_world=plane,
+            status=status,
+            timings_ms=timings,
+        )
+
+    empty = np.zeros((0, 3))
+    if len(valid_idx) == 0:
+        return result(empty, "no_depth")
+    intr, T = frame.intrinsics, frame.T_world_cam
+    dirs_cam = _ray_dirs_cam(intr)
+    lo, hi = np.asarray(cfg.workspace_min_world), np.asarray(cfg.workspace_max_world)
+
+    def to_world(idx: npt.NDArray[np.intp]) -> FloatArray:
+        return transform_points(T, dirs_cam[idx] * depth[idx, None].astype(np.float64))
+
+    # Plane fit on a sample of the workspace points (3x oversampled: some fall outside the box).
+    n_draw = min(3 * cfg.plane_sample_size, len(valid_idx))
+    drawn = np.sort(rng.choice(valid_idx, size=n_draw, replace=False))
+    sample = to_world(drawn)
+    sample = sample[np.all((sample >= lo) & (sample <= hi), axis=1)]
+    if len(sample) == 0:
+        return result(empty, "empty_workspace")
+    plane = fit_table_plane(sample, cfg, rng)
+    timings["plane"] = (time.perf_counter() - t0) * 1e3
+    t1 = time.perf_counter()
+    z = depth[valid_idx].astype(np.float64)
+    if plane is not None:
+        n_world = np.asarray(plane[:3])
+        n_cam = T[:3, :3].T @ n_world
+        height = z * (dirs_cam[valid_idx] @ n_cam) + (n_world @ T[:3, 3] + plane[3])
+        band = cfg.plane_band_sigmas * noise.sigma_m(z, intr.fx_px) + cfg.plane_band_min_m
+        above = height > band
+        counts["num_table"] = int(len(valid_idx) - np.count_nonzero(above))
+        keep_idx = valid_idx[above]
+    else:
+        keep_idx = valid_idx
+    points = to_world(keep_idx)
+    points = points[np.all((points >= lo) & (points <= hi), axis=1)]
+    counts["num_in_workspace"] = len(points)
+    timings["passthrough"] = (time.perf_counter() - t1) * 1e3
+    if len(points) == 0:
+        return result(empty, "no_object")
+    t2 = time.perf_counter()
+    voxels = voxel_downsample(points, cfg.voxel_leaf_m)
+    timings["voxel"] = (time.perf_counter() - t2) * 1e3
+    t3 = time.perf_counter()
+    obj, clusters = largest_cluster(voxels, cfg.cluster_eps_m, cfg.min_cluster_points)
+    counts["num_clusters"] = clusters
+    timings["cluster"] = (time.perf_counter() - t3) * 1e3
+    return result(obj, "ok" if len(obj) else "no_object")

@@ -1,0 +1,111 @@
+"""What every planner sees and returns, and the Protocol a planner implements."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from .._errors import ConfigError
+from ..fusion import FusedCloud
+from ..geometry import unit
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ViewSphere:
+    """Where cameras may go: a sphere about the object estimate, kept above the table.
+
+    Attributes:
+        radius_m: view-sphere radius (seed: 0.5 m).
+        step_deg: angular step per move (seed: 10 deg).
+        min_height_m: lowest camera height above the table z = 0, [m]; the seed is silent, and a
+            camera lower than this sees the object edge-on across the table.
+    """
+
+    radius_m: float = 0.5
+    step_deg: float = 10.0
+    min_height_m: float = 0.10
+
+    def __post_init__(self) -> None:
+        if not self.radius_m > 0:
+            raise ConfigError(f"view-sphere radius must be > 0 m, got {self.radius_m}")
+        if not 0 < self.step_deg < 180:
+            raise ConfigError(f"step must be in (0, 180) deg, got {self.step_deg}")
+        if not self.min_height_m >= 0:
+            raise ConfigError(f"min_height_m must be >= 0 m, got {self.min_height_m}")
+
+    def project(self, point_world: npt.ArrayLike, center_world: npt.ArrayLike) -> FloatArray:
+        """The point of the sphere about ``center_world`` in the direction of ``point_world``."""
+        c = np.asarray(center_world, dtype=np.float64)
+        return c + self.radius_m * unit(np.asarray(point_world, dtype=np.float64) - c)
+
+    def clamp_height(self, point_world: FloatArray, center_world: FloatArray) -> FloatArray:
+        """``point_world`` (on the sphere) moved up along its meridian to ``min_height_m``.
+
+        Keeps the azimuth about the vertical through the centre; unchanged when high enough.
+        """
+        if point_world[2] >= self.min_height_m:
+            return point_world
+        dz = self.min_height_m - center_world[2]
+        if dz >= self.radius_m:  # the whole sphere is below: go straight up
+            return center_world + np.array([0.0, 0.0, self.radius_m])
+        horizontal = point_world[:2] - center_world[:2]
+        norm = float(np.linalg.norm(horizontal))
+        direction = horizontal / norm if norm > 1e-9 else np.array([1.0, 0.0])
+        rho = float(np.sqrt(self.radius_m**2 - dz**2))
+        return np.array([*(center_world[:2] + rho * direction), self.min_height_m])
+
+
+@dataclass(frozen=True)
+class ExplorationState:
+    """What a planner may use: only what the camera has seen (never the true object).
+
+    Attributes:
+        fused: the fused object cloud so far.
+        T_world_cam: (4, 4) current camera pose.
+        visited_world: (K, 3) camera positions of all views so far, oldest first, [m].
+        view_index: number of views taken so far (1 after the home view).
+    """
+
+    fused: FusedCloud
+    T_world_cam: FloatArray
+    visited_world: FloatArray
+    view_index: int
+
+
+@dataclass(frozen=True)
+class PlannerDecision:
+    """A planner's answer: the next camera pose, or None with the reason it gives up.
+
+    Attributes:
+        T_world_cam: (4, 4) next camera pose (optical frame), or None.
+        reason: why there is no next pose (``""`` when there is one).
+        stages_ms: planner-specific sub-stages and their durations, recorded as states
+            (for example ``{"COMPUTE_PCA": 0.4}``).
+        info: planner-specific numbers for the episode record (JSON-ready).
+    """
+
+    T_world_cam: FloatArray | None
+    reason: str = ""
+    stages_ms: dict[str, float] = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+class Planner(Protocol):
+    """A next-best-view strategy; one instance serves one episode (it may keep state)."""
+
+    name: str
+
+    def next_view(self, state: ExplorationState) -> PlannerDecision:
+        """The next camera pose, looking at the object estimate."""
+        ...
+
+
+def angular_distance_deg(a_world: FloatArray, b_world: FloatArray, center: FloatArray) -> float:
+    """Angle at ``center`` between the directions to two camera positions, [deg]."""
+    u, v = unit(a_world - center), unit(b_world - center)
+    return float(np.degrees(np.arccos(np.clip(u @ v, -1.0, 1.0))))

@@ -1,0 +1,154 @@
+"""The seed's PCA planner (III-B, IV-G, IV-H).
+
+m is the minor principal axis of the fused cloud, v = unit(E - O) points from the centroid O to
+the camera E. E is rotated by ``step_deg`` about the axis v x m through O (which turns v toward m),
+put back on the view sphere about O, and the camera looks at O (IV-B).
+
+Where the seed is silent (each case is recorded in the decision's ``info["fallback"]``):
+
+- **Sign of m.** An eigenvector's sign is arbitrary, and a flip reverses the move. The first m is
+  oriented upward (m_z >= 0; for a horizontal m, its largest component positive); every later m
+  is oriented to agree with the previous one (m . m_prev >= 0), so the camera keeps its course.
+- **v parallel to m** (|v x m| < sin 1 deg): the axis is undefined; the middle principal axis is
+  used instead, with the same sign rule.
+- **Degenerate cloud** (fewer than ``min_points`` points, or collinear: middle eigenvalue below
+  1e-10 m^2): no plane of least variance exists; the camera steps along the horizontal circle
+  about O instead (m := z x v), i.e. it walks around the object.
+- **Next point too low** (below ``ViewSphere.min_height_m``, or under the table): it is lifted
+  along its meridian to that height. If the lifted point is within ``revisit_deg`` of the current
+  camera (the move is blocked), the camera steps horizontally about O instead.
+- **Revisits**: when the target is within ``revisit_deg`` of a camera position already used, the
+  horizontal step is tried; if that too was visited, the planner gives up.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from .._errors import ConfigError
+from ..geometry import look_at, rotate_about_axis, unit
+from .base import ExplorationState, PlannerDecision, ViewSphere, angular_distance_deg
+
+FloatArray = npt.NDArray[np.float64]
+_PARALLEL_SIN = float(np.sin(np.radians(1.0)))
+_Z = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class PrincipalAxes:
+    """PCA of a cloud: centroid, axes as columns sorted by increasing variance, variances."""
+
+    centroid_world: FloatArray
+    axes_world: FloatArray
+    variances_m2: FloatArray
+
+    @property
+    def minor_world(self) -> FloatArray:
+        """(3,) unit axis of least variance."""
+        return self.axes_world[:, 0]
+
+
+def principal_axes(points_world: npt.ArrayLike) -> PrincipalAxes:
+    """Eigen-decomposition of the covariance of (N, 3) points (N >= 1); axes sorted ascending."""
+    p = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
+    if len(p) == 0:
+        raise ValueError("PCA needs at least one point")
+    c = p.mean(axis=0)
+    cov = (p - c).T @ (p - c) / max(len(p), 1)
+    w, V = np.linalg.eigh(cov)
+    return PrincipalAxes(c, V, w)
+
+
+def _canonical_sign(axis: FloatArray) -> FloatArray:
+    if abs(axis[2]) > 1e-6:
+        return axis if axis[2] > 0 else -axis
+    k = int(np.argmax(np.abs(axis)))
+    return axis if axis[k] > 0 else -axis
+
+
+@dataclass
+class PcaPlanner:
+    """Rotate the camera toward the minor principal axis of the fused cloud.
+
+    Args:
+        sphere: view sphere (radius, step, lowest height).
+        min_points: fewer fused points than this count as a degenerate cloud.
+        revisit_deg: a target this close to a used camera position is a revisit.
+    """
+
+    sphere: ViewSphere = field(default_factory=ViewSphere)
+    min_points: int = 10
+    revisit_deg: float = 2.0
+    name: str = "pca"
+    _previous_axis: FloatArray | None = None
+
+    def __post_init__(self) -> None:
+        if self.min_points < 3:
+            raise ConfigError(f"min_points must be >= 3, got {self.min_points}")
+        if not 0 <= self.revisit_deg < self.sphere.step_deg:
+            raise ConfigError(f"revisit_deg must be in [0, step_deg), got {self.revisit_deg}")
+
+    def _orient(self, axis: FloatArray) -> FloatArray:
+        if self._previous_axis is None:
+            return _canonical_sign(axis)
+        return axis if axis @ self._previous_axis >= 0 else -axis
+
+    def next_view(self, state: ExplorationState) -> PlannerDecision:
+        t0 = time.perf_counter()
+        points = state.fused.points_world
+        if len(points) == 0:
+            return PlannerDecision(None, "no points to plan from")
+        pca = principal_axes(points)
+        O = pca.centroid_world
+        E = state.T_world_cam[:3, 3]
+        v = unit(E - O)
+        info: dict[str, Any] = {
+            "centroid_world": O.tolist(),
+            "variances_m2": pca.variances_m2.tolist(),
+            "fallback": [],
+        }
+        degenerate = len(points) < self.min_points or pca.variances_m2[1] < 1e-10
+        if degenerate:
+            info["fallback"].append("degenerate_cloud")
+            m = self._horizontal_tangent(v)
+        else:
+            m = self._orient(pca.minor_world)
+            if np.linalg.norm(np.cross(v, m)) < _PARALLEL_SIN:
+                info["fallback"].append("v_parallel_m")
+                m = self._orient(pca.axes_world[:, 1])
+            self._previous_axis = m
+        info["minor_axis_world"] = m.tolist()
+        t1 = time.perf_counter()
+        target = self._step(E, O, m)
+        if target[2] < self.sphere.min_height_m:
+            info["fallback"].append("lifted_above_min_height")
+            target = self.sphere.clamp_height(target, O)
+        visited = [*state.visited_world, E]
+        if any(angular_distance_deg(target, q, O) < self.revisit_deg for q in visited):
+            info["fallback"].append("horizontal_step")
+            target = self.sphere.clamp_height(self._step(E, O, self._horizontal_tangent(v)), O)
+            if any(angular_distance_deg(target, q, O) < self.revisit_deg for q in visited):
+                stages = {"COMPUTE_PCA": (t1 - t0) * 1e3}
+                return PlannerDecision(None, "every next view was already visited", stages, info)
+        info["target_world"] = target.tolist()
+        stages = {"COMPUTE_PCA": (t1 - t0) * 1e3}
+        return PlannerDecision(look_at(target, O), "", stages, info)
+
+    def _step(self, E: FloatArray, O: FloatArray, m: FloatArray) -> FloatArray:
+        """E rotated by one step about v x m through O, on the sphere about O."""
+        axis = np.cross(unit(E - O), m)
+        rotated = rotate_about_axis(
+            E, axis=axis, angle_rad=np.radians(self.sphere.step_deg), center=O
+        )
+        return self.sphere.project(rotated, O)
+
+    @staticmethod
+    def _horizontal_tangent(v: FloatArray) -> FloatArray:
+        """Unit horizontal direction perpendicular to v (walking around the vertical through O)."""
+        t = np.cross(_Z, v)
+        return unit(t) if np.linalg.norm(t) > 1e-9 else np.array([1.0, 0.0, 0.0])
