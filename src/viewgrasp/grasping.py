@@ -23,7 +23,6 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import numpy.typing as npt
-from scipy.spatial import cKDTree
 
 from ._errors import ConfigError, PerceptionError
 from ._o3d import o3d
@@ -31,21 +30,45 @@ from .fusion import FusedCloud, voxel_keys
 from .geometry import make_pose, matrix_to_quat_wxyz
 
 FloatArray = npt.NDArray[np.float64]
+IndexArray = npt.NDArray[np.intp]
 
 #: Fewer valid points than this and a detector returns no grasp (no normals can be trusted).
 MIN_POINTS = 10
-_WORLD_UP = np.array([0.0, 0.0, 1.0])
+_DOWN = np.array([0.0, 0.0, -1.0])
+_CORNER_SIGNS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
 
 
-def _check_positive(owner: str, **values: float) -> None:
-    for name, value in values.items():
-        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-            raise ConfigError(f"{owner}.{name} must be a finite number > 0, got {value!r}")
+def _is_number(v: object) -> bool:
+    return isinstance(v, int | float | np.floating) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _require(
+    obj: object,
+    *,
+    positive: tuple[str, ...] = (),
+    nonnegative: tuple[str, ...] = (),
+    finite: tuple[str, ...] = (),
+    integers: tuple[tuple[str, int], ...] = (),
+) -> None:
+    """Raise ``ConfigError`` naming the first field of ``obj`` out of its range."""
+    owner = type(obj).__name__
+    for names, rule, ok in (
+        (positive, "a number > 0", lambda v: _is_number(v) and v > 0),
+        (nonnegative, "a number >= 0", lambda v: _is_number(v) and v >= 0),
+        (finite, "a finite number", _is_number),
+    ):
+        for name in names:
+            if not ok(getattr(obj, name)):
+                raise ConfigError(f"{owner}.{name} must be {rule}, got {getattr(obj, name)!r}")
+    for name, least in integers:
+        v = getattr(obj, name)
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < least:
+            raise ConfigError(f"{owner}.{name} must be an integer >= {least}, got {v!r}")
 
 
 @dataclass(frozen=True)
 class GripperSpec:
-    """Sizes of a parallel-jaw gripper as boxes in its hand frame, [m].
+    """Sizes of a parallel-jaw gripper as boxes in its hand frame, [m]. Defaults: Panda.
 
     Attributes:
         max_opening_m: largest distance between the finger pads.
@@ -69,26 +92,18 @@ class GripperSpec:
     grasp_target_z_m: float = 0.105
 
     def __post_init__(self) -> None:
-        _check_positive(
-            "GripperSpec",
-            max_opening_m=self.max_opening_m,
-            finger_width_m=self.finger_width_m,
-            finger_thickness_m=self.finger_thickness_m,
-            finger_length_m=self.finger_length_m,
-            finger_base_z_m=self.finger_base_z_m,
-            grasp_target_z_m=self.grasp_target_z_m,
+        _require(
+            self,
+            positive=(
+                *("max_opening_m", "finger_width_m", "finger_thickness_m", "finger_length_m"),
+                *("finger_base_z_m", "grasp_target_z_m"),
+            ),
+            finite=("palm_center_z_m",),
         )
         half = tuple(self.palm_half_extents_m)
-        if len(half) != 3:
-            raise ConfigError(f"GripperSpec.palm_half_extents_m needs 3 values, got {half!r}")
-        _check_positive(
-            "GripperSpec", **{f"palm_half_extents_m[{i}]": v for i, v in enumerate(half)}
-        )
+        if len(half) != 3 or not all(_is_number(v) and v > 0 for v in half):
+            raise ConfigError(f"GripperSpec.palm_half_extents_m needs 3 numbers > 0, got {half!r}")
         object.__setattr__(self, "palm_half_extents_m", tuple(float(v) for v in half))
-        if not math.isfinite(self.palm_center_z_m):
-            raise ConfigError(
-                f"GripperSpec.palm_center_z_m must be finite, got {self.palm_center_z_m}"
-            )
         tip = self.finger_base_z_m + self.finger_length_m
         if not self.finger_base_z_m < self.grasp_target_z_m <= tip:
             raise ConfigError(
@@ -99,11 +114,11 @@ class GripperSpec:
     @classmethod
     @functools.cache
     def panda(cls) -> GripperSpec:
-        """The Franka Panda hand, measured from pybullet_data's ``franka_panda`` collision meshes.
+        """The Franka Panda hand, measured from pybullet_data's ``franka_panda`` files.
 
-        Finger boxes are the bounds of ``meshes/collision/finger.obj``; the finger joint origin and
-        the 0-0.04 m joint limit (per finger) come from ``panda.urdf``; the palm box is the
-        bounds of ``hand.obj`` made symmetric about the hand z axis (it covers the mesh).
+        Finger boxes are the bounds of ``meshes/collision/finger.obj``; the finger joint origin,
+        its 0-0.04 m limit (per finger) and the grasp target come from ``panda.urdf``; the palm
+        box is the bounds of ``hand.obj`` made symmetric about the hand z axis (it covers it).
         """
         import pybullet_data
         import trimesh
@@ -111,20 +126,16 @@ class GripperSpec:
         root = Path(pybullet_data.getDataPath()) / "franka_panda"
         urdf = ET.parse(root / "panda.urdf").getroot()
 
-        def joint(name: str) -> ET.Element:
-            found = urdf.find(f"joint[@name='{name}']")
+        def joint(name: str, child: str) -> ET.Element:
+            found = urdf.find(f"joint[@name='{name}']/{child}")
             if found is None:  # pragma: no cover - the file ships with pybullet
-                raise ConfigError(f"joint {name!r} not found in {root / 'panda.urdf'}")
+                raise ConfigError(f"joint {name!r} has no <{child}> in {root / 'panda.urdf'}")
             return found
 
-        def origin_z(j: ET.Element) -> float:
-            origin = j.find("origin")
-            xyz = origin.get("xyz", "0 0 0") if origin is not None else "0 0 0"
-            return float(xyz.split()[2])
+        def origin_z(name: str) -> float:
+            return float(joint(name, "origin").get("xyz", "0 0 0").split()[2])
 
-        finger_joint = joint("panda_finger_joint1")
-        limit = finger_joint.find("limit")
-        upper = float(limit.get("upper", "0.04")) if limit is not None else 0.04
+        upper = float(joint("panda_finger_joint1", "limit").get("upper", "0.04"))
         lo_f, hi_f = trimesh.load(root / "meshes/collision/finger.obj", force="mesh").bounds
         lo_h, hi_h = trimesh.load(root / "meshes/collision/hand.obj", force="mesh").bounds
         return cls(
@@ -132,41 +143,37 @@ class GripperSpec:
             finger_width_m=float(hi_f[0] - lo_f[0]),
             finger_thickness_m=float(hi_f[1]),
             finger_length_m=float(hi_f[2]),
-            finger_base_z_m=origin_z(finger_joint),
+            finger_base_z_m=origin_z("panda_finger_joint1"),
             palm_half_extents_m=(
                 float(max(-lo_h[0], hi_h[0])),
                 float(max(-lo_h[1], hi_h[1])),
                 float(hi_h[2] - lo_h[2]) / 2.0,
             ),
             palm_center_z_m=float(hi_h[2] + lo_h[2]) / 2.0,
-            grasp_target_z_m=origin_z(joint("panda_grasptarget_hand")),
+            grasp_target_z_m=origin_z("panda_grasptarget_hand"),
         )
 
-    def boxes_hand(self, opening_m: float) -> tuple[FloatArray, FloatArray]:
-        """Palm, left and right finger boxes at ``opening_m``, hand frame.
+    def boxes_grasp(self, opening_m: float) -> tuple[FloatArray, FloatArray]:
+        """Palm, left and right finger boxes at ``opening_m``, in the grasp frame.
 
         Returns:
             centers (3, 3) and half extents (3, 3), rows palm / left (+y) / right (-y), [m].
         """
         t, half_len = self.finger_thickness_m, self.finger_length_m / 2.0
         fy = opening_m / 2.0 + t / 2.0
-        fz = self.finger_base_z_m + half_len
-        centers = np.array([[0.0, 0.0, self.palm_center_z_m], [0.0, fy, fz], [0.0, -fy, fz]])
+        fz = self.finger_base_z_m + half_len - self.grasp_target_z_m
+        pz = self.palm_center_z_m - self.grasp_target_z_m
+        centers = np.array([[0.0, 0.0, pz], [0.0, fy, fz], [0.0, -fy, fz]])
         finger_half = [self.finger_width_m / 2.0, t / 2.0, half_len]
-        halves = np.array([self.palm_half_extents_m, finger_half, finger_half])
-        return centers, halves
-
-
-def _box_corners(centers: FloatArray, halves: FloatArray) -> FloatArray:
-    """(8 * B, 3) corners of B axis-aligned boxes."""
-    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
-    return (centers[:, None, :] + signs[None, :, :] * halves[:, None, :]).reshape(-1, 3)
+        return centers, np.array([self.palm_half_extents_m, finger_half, finger_half])
 
 
 def _any_point_in_boxes(points: FloatArray, centers: FloatArray, halves: FloatArray) -> bool:
     """Whether any of (N, 3) points lies inside (or on) any of the boxes, same frame."""
-    inside = np.all(np.abs(points[:, None, :] - centers[None, :, :]) <= halves[None], axis=2)
-    return bool(inside.any())
+    return any(
+        bool(np.all(np.abs(points - c) <= h, axis=1).any())
+        for c, h in zip(centers, halves, strict=True)
+    )
 
 
 def gripper_collides(
@@ -190,31 +197,28 @@ def gripper_collides(
 
     Returns:
         ``"table"`` when a corner of the palm or a finger box is below ``table_z_m +
-        table_clearance_m``; ``"cloud"`` when a point lies inside the palm or a finger box;
-        ``None`` otherwise.
+        table_clearance_m``; ``"cloud"`` when a point lies inside (or on) the palm or a finger
+        box; ``None`` otherwise.
     """
     T = np.asarray(T_world_grasp, dtype=np.float64)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise ConfigError(f"T_world_grasp must be a finite (4, 4) matrix, got shape {T.shape}")
     if not 0 < opening_m <= gripper.max_opening_m + 1e-12:
         raise ConfigError(f"opening_m must be in (0, {gripper.max_opening_m}], got {opening_m}")
-    centers, halves = gripper.boxes_hand(opening_m)
-    centers = centers - np.array([0.0, 0.0, gripper.grasp_target_z_m])  # grasp frame
-    corners_world = _box_corners(centers, halves) @ T[:3, :3].T + T[:3, 3]
-    if corners_world[:, 2].min() < table_z_m + table_clearance_m:
+    centers, halves = gripper.boxes_grasp(opening_m)
+    corners = (centers[:, None, :] + _CORNER_SIGNS[None] * halves[:, None, :]).reshape(-1, 3)
+    if (corners @ T[2, :3] + T[2, 3]).min() < table_z_m + table_clearance_m:
         return "table"
     pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
-    if len(pts) and _any_point_in_boxes((pts - T[:3, 3]) @ T[:3, :3], centers, halves):
+    if _any_point_in_boxes((pts - T[:3, 3]) @ T[:3, :3], centers, halves):
         return "cloud"
     return None
 
 
-def _vec3(name: str, value: npt.ArrayLike) -> FloatArray:
-    a = np.array(value, dtype=np.float64)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise ConfigError(f"Grasp.{name} must be 3 finite numbers, got {value!r}")
-    a.setflags(write=False)
-    return a
+_GRASP_FIELDS = (
+    *("contact_a_world", "contact_b_world", "normal_a_world", "normal_b_world"),
+    *("width_m", "quality_deg", "T_world_grasp", "opening_m", "grasp_target_z_m"),
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -247,26 +251,27 @@ class Grasp:
     grasp_target_z_m: float = 0.105
 
     def __post_init__(self) -> None:
-        for name in ("contact_a_world", "contact_b_world", "normal_a_world", "normal_b_world"):
-            object.__setattr__(self, name, _vec3(name, getattr(self, name)))
-        for name in ("normal_a_world", "normal_b_world"):
-            if abs(float(np.linalg.norm(getattr(self, name))) - 1.0) > 1e-6:
-                raise ConfigError(f"Grasp.{name} must be a unit vector, got {getattr(self, name)}")
-        T = np.array(self.T_world_grasp, dtype=np.float64)
-        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-            raise ConfigError(f"Grasp.T_world_grasp must be a finite (4, 4) matrix, got {T.shape}")
+        for name in _GRASP_FIELDS:
+            value = getattr(self, name)
+            if name == "T_world_grasp" or name.endswith("_world"):
+                a = np.array(value, dtype=np.float64)
+                shape = (4, 4) if name == "T_world_grasp" else (3,)
+                if a.shape != shape or not np.all(np.isfinite(a)):
+                    raise ConfigError(f"Grasp.{name} must be {shape} finite numbers, got {value!r}")
+                if name.startswith("normal") and abs(float(np.linalg.norm(a)) - 1.0) > 1e-6:
+                    raise ConfigError(f"Grasp.{name} must be a unit vector, got {value!r}")
+                a.setflags(write=False)
+                object.__setattr__(self, name, a)
+            elif not (_is_number(value) and value >= 0):
+                raise ConfigError(f"Grasp.{name} must be a finite number >= 0, got {value!r}")
+            else:
+                object.__setattr__(self, name, float(value))
+        T = self.T_world_grasp
         R = T[:3, :3]
-        if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
+        if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
             raise ConfigError("Grasp.T_world_grasp must hold a rotation (orthonormal, det +1)")
-        if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0]):
+        if np.abs(T[3] - [0.0, 0.0, 0.0, 1.0]).max() > 1e-9:
             raise ConfigError("Grasp.T_world_grasp's last row must be (0, 0, 0, 1)")
-        T.setflags(write=False)
-        object.__setattr__(self, "T_world_grasp", T)
-        for name in ("width_m", "quality_deg", "opening_m", "grasp_target_z_m"):
-            value = float(getattr(self, name))
-            if not math.isfinite(value) or value < 0:
-                raise ConfigError(f"Grasp.{name} must be finite and >= 0, got {value}")
-            object.__setattr__(self, name, value)
 
     @property
     def T_world_hand(self) -> FloatArray:
@@ -274,51 +279,26 @@ class Grasp:
         return self.T_world_grasp @ make_pose(np.eye(3), [0.0, 0.0, -self.grasp_target_z_m])
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready plain lists and floats; the pose also as position + ``quat_wxyz``."""
-        return {
-            "contact_a_world": self.contact_a_world.tolist(),
-            "contact_b_world": self.contact_b_world.tolist(),
-            "normal_a_world": self.normal_a_world.tolist(),
-            "normal_b_world": self.normal_b_world.tolist(),
-            "width_m": self.width_m,
-            "quality_deg": self.quality_deg,
-            "opening_m": self.opening_m,
-            "grasp_target_z_m": self.grasp_target_z_m,
-            "T_world_grasp": self.T_world_grasp.tolist(),
-            "position_world": self.T_world_grasp[:3, 3].tolist(),
-            "quat_wxyz": list(matrix_to_quat_wxyz(self.T_world_grasp[:3, :3])),
-        }
+        """JSON-ready lists and floats; the pose also as ``position_world`` + ``quat_wxyz``."""
+        out: dict[str, Any] = {}
+        for k in _GRASP_FIELDS:
+            v = getattr(self, k)
+            out[k] = v.tolist() if isinstance(v, np.ndarray) else v
+        out["position_world"] = self.T_world_grasp[:3, 3].tolist()
+        out["quat_wxyz"] = list(matrix_to_quat_wxyz(self.T_world_grasp[:3, :3]))
+        return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Grasp:
         """Inverse of :meth:`to_dict` (the pose is read from ``T_world_grasp``)."""
-        try:
-            return cls(
-                **{
-                    k: data[k]
-                    for k in (
-                        "contact_a_world",
-                        "contact_b_world",
-                        "normal_a_world",
-                        "normal_b_world",
-                        "width_m",
-                        "quality_deg",
-                        "T_world_grasp",
-                        "opening_m",
-                    )
-                },
-                grasp_target_z_m=data.get("grasp_target_z_m", 0.105),
-            )
-        except KeyError as exc:
-            raise ConfigError(f"a grasp record lacks the field {exc.args[0]!r}") from None
+        missing = [k for k in _GRASP_FIELDS if k not in data]
+        if missing:
+            raise ConfigError(f"a grasp record lacks the fields {missing}")
+        return cls(**{k: data[k] for k in _GRASP_FIELDS})
 
 
 def estimate_normals(
-    points_world: npt.ArrayLike,
-    viewpoints_world: npt.ArrayLike,
-    *,
-    radius_m: float,
-    max_nn: int,
+    points_world: npt.ArrayLike, viewpoints_world: npt.ArrayLike, *, radius_m: float, max_nn: int
 ) -> FloatArray:
     """Unit surface normals, each flipped to face the camera that saw its point.
 
@@ -334,9 +314,10 @@ def estimate_normals(
     Returns:
         (N, 3) float64 outward unit normals, world frame.
     """
-    _check_positive("estimate_normals", radius_m=radius_m)
+    if not (_is_number(radius_m) and radius_m > 0):
+        raise ConfigError(f"estimate_normals: radius_m must be a number > 0, got {radius_m!r}")
     if isinstance(max_nn, bool) or not isinstance(max_nn, int | np.integer) or max_nn < 3:
-        raise ConfigError(f"estimate_normals.max_nn must be an integer >= 3, got {max_nn!r}")
+        raise ConfigError(f"estimate_normals: max_nn must be an integer >= 3, got {max_nn!r}")
     pts = np.array(points_world, dtype=np.float64).reshape(-1, 3)
     vps = np.asarray(viewpoints_world, dtype=np.float64)
     if vps.shape != pts.shape:
@@ -346,14 +327,10 @@ def estimate_normals(
     if len(pts) == 0:
         return np.zeros((0, 3))
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
-    pcd.estimate_normals(
-        search_param=o3d.geometry.KDTreeSearchParamHybrid(
-            radius=float(radius_m), max_nn=int(max_nn)
-        )
-    )
+    param = o3d.geometry.KDTreeSearchParamHybrid(radius=float(radius_m), max_nn=int(max_nn))
+    pcd.estimate_normals(search_param=param)
     normals = np.array(pcd.normals, dtype=np.float64)
-    flip = np.einsum("ij,ij->i", normals, vps - pts) < 0
-    normals[flip] *= -1.0
+    normals[np.einsum("ij,ij->i", normals, vps - pts) < 0] *= -1.0
     return normals
 
 
@@ -364,8 +341,7 @@ class GraspDetector(Protocol):
     name: str
 
     def detect(self, cloud: FusedCloud) -> list[Grasp]:
-        """Collision-free grasps, best first; ``[]`` when there is none (never raises for a
-        small or empty cloud)."""
+        """Collision-free grasps, best first; ``[]`` when there is none or too few points."""
         ...
 
 
@@ -375,79 +351,90 @@ class ReportDetectorConfig:
 
     Attributes:
         leaf_m: voxel edge of the grasp cloud. The seed uses 0.01 m; 0.005 m keeps a 2 cm knife
-            handle at 4+ voxels across, so its two sides get distinct points and normals.
-        normal_radius_m: neighbourhood radius of the normals (about 3 leaves).
+            handle at 3-4 voxels across, so its two sides get distinct points and normals.
+        normal_radius_m: neighbourhood radius of the normals: 2 leaves, so the two sides of a
+            1.5 cm handle do not share a neighbourhood (3 leaves made the knife handle flat).
         normal_max_nn: at most this many neighbours per normal.
         quality_threshold_deg: the seed's 300 deg; quality is at most 360.
         min_width_m: contacts closer than this are one surface, not a grasp.
         width_margin_m: contacts must be at most ``max_opening - width_margin_m`` apart.
         finger_clearance_m: free space on each side of the object when closing:
             opening = min(width + 2 * clearance, max opening).
-        max_candidates: best-quality pairs to try for a collision-free pose.
+        candidate_cell_m: only the best pair per cell of this edge (of the contacts' midpoint)
+            and per closing-axis direction bin is tried, so the tried pairs spread out.
+        max_candidates: at most this many pairs are tried for a collision-free pose.
+        max_grasps: stop once this many collision-free grasps are found.
         num_approaches: approach directions tried per pair, evenly about the closing axis.
         table_z_m: table top height, world z.
-        table_clearance_m: gripper boxes must stay this far above the table.
+        table_clearance_m: gripper boxes must stay this far above the table. The Panda fingertips
+            reach 7 mm past the grasp target, so 2 mm still lets it pinch a knife lying flat.
     """
 
     leaf_m: float = 0.005
-    normal_radius_m: float = 0.015
-    normal_max_nn: int = 30
+    normal_radius_m: float = 0.01
+    normal_max_nn: int = 20
     quality_threshold_deg: float = 300.0
     min_width_m: float = 0.005
     width_margin_m: float = 0.002
     finger_clearance_m: float = 0.01
+    candidate_cell_m: float = 0.01
     max_candidates: int = 50
+    max_grasps: int = 5
     num_approaches: int = 16
     table_z_m: float = 0.0
-    table_clearance_m: float = 0.005
+    table_clearance_m: float = 0.002
 
     def __post_init__(self) -> None:
-        _check_positive(
-            "ReportDetectorConfig",
-            leaf_m=self.leaf_m,
-            normal_radius_m=self.normal_radius_m,
-            min_width_m=self.min_width_m,
+        _require(
+            self,
+            positive=("leaf_m", "normal_radius_m", "min_width_m", "candidate_cell_m"),
+            nonnegative=("width_margin_m", "finger_clearance_m", "table_clearance_m"),
+            finite=("table_z_m",),
+            integers=(
+                *(("normal_max_nn", 3), ("max_candidates", 1)),
+                *(("max_grasps", 1), ("num_approaches", 1)),
+            ),
         )
-        for name in ("width_margin_m", "finger_clearance_m", "table_clearance_m"):
-            value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-                raise ConfigError(
-                    f"ReportDetectorConfig.{name} must be finite and >= 0, got {value!r}"
-                )
-        if not math.isfinite(self.table_z_m):
-            raise ConfigError(
-                f"ReportDetectorConfig.table_z_m must be finite, got {self.table_z_m}"
-            )
-        if not 0 < self.quality_threshold_deg <= 360:
+        if not (_is_number(self.quality_threshold_deg) and 0 < self.quality_threshold_deg <= 360):
             raise ConfigError(
                 "ReportDetectorConfig.quality_threshold_deg must be in (0, 360] (the seed uses"
-                f" 300), got {self.quality_threshold_deg}"
+                f" 300), got {self.quality_threshold_deg!r}"
             )
-        for name, low in (("normal_max_nn", 3), ("max_candidates", 1), ("num_approaches", 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ConfigError(
-                    f"ReportDetectorConfig.{name} must be an integer >= {low}, got {value!r}"
-                )
 
 
 def _downsample(
     points: FloatArray, viewpoints: FloatArray, leaf_m: float
-) -> tuple[FloatArray, FloatArray]:
-    """Voxel-grid centroids of points and of their viewpoints, (M, 3) each."""
+) -> tuple[FloatArray, FloatArray, IndexArray]:
+    """Voxel centroids of (N, 3) points and of their viewpoints, (M, 3) each, and the (N,)
+    index of the centroid each point went into."""
     _, inverse, counts = np.unique(
         voxel_keys(points, leaf_m), return_inverse=True, return_counts=True
     )
+    inverse = inverse.reshape(-1)
     out = []
     for arr in (points, viewpoints):
         sums = np.stack([np.bincount(inverse, weights=arr[:, k]) for k in range(3)], axis=1)
         out.append(sums / counts[:, None])
-    return out[0], out[1]
+    return out[0], out[1], inverse
+
+
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Row-wise cross product of (..., 3) arrays (np.cross costs ~40 us a call)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def _fold_deg(cos: FloatArray) -> FloatArray:
     """Angle in [deg] of each cosine, folded to [90, 180] (0 and 180 both count as aligned)."""
     return np.degrees(np.arccos(-np.abs(np.clip(cos, -1.0, 1.0))))
+
+
+@functools.cache
+def _approach_turns(k: int) -> tuple[FloatArray, FloatArray]:
+    """cos and sin of k turns about the closing axis: 0, +s, -s, +2s, ... (s = 360 / k deg)."""
+    steps = np.array([0] + [sign * m for m in range(1, k // 2 + 1) for sign in (1, -1)])[:k]
+    return np.cos(steps * 2.0 * np.pi / k), np.sin(steps * 2.0 * np.pi / k)
 
 
 @dataclass(frozen=True)
@@ -462,12 +449,17 @@ class ReportDetector:
     [90, 180]; the seed uses "one of the normals", we take the worse of the two, so the score
     does not depend on the order of the pair.
 
-    Pairs are not enumerated: from each point p a ray p - t n (t every leaf up to the opening)
-    is sampled and the cloud's nearest point within one leaf of each sample is its partner.
-    Each pair, best quality first (up to ``max_candidates``), is tried with ``num_approaches``
-    approach directions about its closing axis, the one nearest to "from the cameras, towards
-    the object" first; the first pose that passes :func:`gripper_collides` (against the whole
-    fused cloud) is kept.
+    Pairs are not enumerated. The cloud is reduced to one centroid per ``leaf_m`` voxel; from
+    each centroid p a ray p - t n is sampled every leaf up to the largest width, and the centroid
+    of the voxel a sample falls in (if any) is a partner of p. Pairs are scored exactly and only
+    the best per ``candidate_cell_m`` cell is tried.
+
+    Each tried pair, best quality first, gets ``num_approaches`` approach directions about its
+    closing axis, nearest to "from the mean camera position towards the object" first (from
+    above when that is along the closing axis). The first pose whose box corners all clear the
+    table and whose boxes hold no point is kept: approaches are screened on the voxel centroids
+    (a centroid in a box rejects the pose), then confirmed against every fused point exactly as
+    :func:`gripper_collides` does, so every returned pose passes it.
     """
 
     config: ReportDetectorConfig = field(default_factory=ReportDetectorConfig)
@@ -476,111 +468,112 @@ class ReportDetector:
 
     def candidates(
         self, points_world: FloatArray, normals_world: FloatArray
-    ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp], FloatArray]:
-        """Grasp-region pairs on a (down-sampled) cloud with outward unit normals.
+    ) -> tuple[IndexArray, IndexArray, FloatArray]:
+        """All grasp-region pairs on a down-sampled cloud with outward unit normals.
+
+        Args:
+            points_world: (N, 3) points, at most one per ``leaf_m`` voxel, world frame, [m].
+            normals_world: (N, 3) outward unit normals.
 
         Returns:
-            (K,) indices a, (K,) indices b and (K,) quality [deg], sorted by quality descending.
+            (K,) indices a, (K,) indices b and (K,) quality [deg], by quality descending.
         """
         cfg, n = self.config, len(points_world)
         max_width = self.gripper.max_opening_m - cfg.width_margin_m
-        empty = np.zeros(0, dtype=np.intp)
         if n < 2 or max_width < cfg.min_width_m:
-            return empty, empty, np.zeros(0)
-        ts = np.arange(cfg.min_width_m, max_width + cfg.leaf_m, cfg.leaf_m)
+            return np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0)
+        keys = voxel_keys(points_world, cfg.leaf_m)
+        order = np.argsort(keys, kind="stable")
+        sorted_keys = keys[order]
+        ts = np.arange(cfg.min_width_m - cfg.leaf_m, max_width + cfg.leaf_m, cfg.leaf_m)
+        ts = ts[ts > 0]
         samples = points_world[:, None, :] - ts[None, :, None] * normals_world[:, None, :]
-        tree = cKDTree(points_world)
-        dist, idx = tree.query(samples.reshape(-1, 3), k=1, distance_upper_bound=cfg.leaf_m)
-        hit = np.isfinite(dist)
-        i = np.repeat(np.arange(n), len(ts))[hit]
-        j = idx[hit]
+        sample_keys = voxel_keys(samples.reshape(-1, 3), cfg.leaf_m)
+        pos = np.minimum(np.searchsorted(sorted_keys, sample_keys), n - 1)
+        hit = sorted_keys[pos] == sample_keys
+        i, j = np.flatnonzero(hit) // len(ts), order[pos[hit]]
         pair_keys = np.unique(np.minimum(i, j) * n + np.maximum(i, j))
         a, b = pair_keys // n, pair_keys % n
         a, b = a[a != b], b[a != b]
         d = points_world[b] - points_world[a]
         width = np.linalg.norm(d, axis=1)
-        na, nb = normals_world[a], normals_world[b]
-        cos_a = np.einsum("ij,ij->i", na, d) / np.maximum(width, 1e-12)
-        cos_b = np.einsum("ij,ij->i", nb, d) / np.maximum(width, 1e-12)
-        # The facing test is symmetric: swapping a and b negates d and swaps the normals.
+        cos_a = np.einsum("ij,ij->i", normals_world[a], d) / np.maximum(width, 1e-12)
+        cos_b = np.einsum("ij,ij->i", normals_world[b], d) / np.maximum(width, 1e-12)
+        # Orient each pair so n_a . d <= 0; the facing test is then n_a . d < 0 < n_b . d.
         flip = cos_a > 0
         a, b = np.where(flip, b, a), np.where(flip, a, b)
         cos_a, cos_b = np.where(flip, -cos_b, cos_a), np.where(flip, -cos_a, cos_b)
-        cos_ab = np.einsum("ij,ij->i", na, nb)
+        cos_ab = np.einsum("ij,ij->i", normals_world[a], normals_world[b])
         quality = np.degrees(np.arccos(np.clip(cos_ab, -1.0, 1.0))) + np.minimum(
             _fold_deg(cos_a), _fold_deg(cos_b)
         )
-        keep = (
-            (width >= cfg.min_width_m)
-            & (width <= max_width)
-            & (cos_a < 0)
-            & (cos_b > 0)
-            & (quality >= cfg.quality_threshold_deg)
-        )
+        keep = (width >= cfg.min_width_m) & (width <= max_width) & (cos_a < 0) & (cos_b > 0)
+        keep &= quality >= cfg.quality_threshold_deg
         a, b, quality = a[keep], b[keep], quality[keep]
-        order = np.argsort(-quality, kind="stable")
-        return a[order], b[order], quality[order]
+        best = np.argsort(-quality, kind="stable")
+        return a[best], b[best], quality[best]
+
+    def _spread(self, points_world: FloatArray, a: IndexArray, b: IndexArray) -> IndexArray:
+        """Positions (ascending) of the first pair per midpoint cell and closing-axis bin."""
+        axis = points_world[b] - points_world[a]
+        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+        major = axis[np.arange(len(axis)), np.abs(axis).argmax(axis=1)]
+        axis *= np.where(major < 0, -1.0, 1.0)[:, None]  # d and -d are one closing axis
+        cell = voxel_keys((points_world[a] + points_world[b]) / 2.0, self.config.candidate_cell_m)
+        bins = np.round(axis * 2.0).astype(np.int64) + 2  # 5 bins per component
+        _, first = np.unique(cell * 125 + bins @ np.array([25, 5, 1]), return_index=True)
+        return np.sort(first)
 
     def approaches(self, closing_world: FloatArray, preferred_world: FloatArray) -> FloatArray:
         """(num_approaches, 3) unit approach directions perpendicular to ``closing_world``.
 
-        The first is ``preferred_world`` projected perpendicular to the closing axis (straight
-        down when that projection vanishes); the rest turn away from it about the closing axis
-        in steps of 360 / num_approaches deg, alternately each way, nearest first.
+        The first is ``preferred_world`` projected perpendicular to the (unit) closing axis
+        (straight down when that projection vanishes); the rest turn away from it about the
+        closing axis in steps of 360 / num_approaches deg, alternately each way, nearest first.
         """
         y = closing_world
         z0 = preferred_world - np.dot(preferred_world, y) * y
-        if np.linalg.norm(z0) < 1e-6:
-            z0 = -_WORLD_UP - np.dot(-_WORLD_UP, y) * y
-        if np.linalg.norm(z0) < 1e-6:  # closing axis vertical: approach along any horizontal
-            z0 = np.cross(y, [1.0, 0.0, 0.0] if abs(y[0]) < 0.9 else [0.0, 1.0, 0.0])
+        if np.linalg.norm(z0) < 1e-3 * np.linalg.norm(preferred_world):
+            z0 = _DOWN - np.dot(_DOWN, y) * y
+        if np.linalg.norm(z0) < 1e-3:  # closing axis vertical: approach along any horizontal
+            z0 = _cross(y, np.array([1.0, 0.0, 0.0] if abs(y[0]) < 0.9 else [0.0, 1.0, 0.0]))
         z0 = z0 / np.linalg.norm(z0)
-        k = self.config.num_approaches
-        steps = np.array([0] + [s * m for m in range(1, k // 2 + 1) for s in (1, -1)])[:k]
-        phi = steps * (2.0 * np.pi / k)
-        x0 = np.cross(y, z0)
-        return np.cos(phi)[:, None] * z0 + np.sin(phi)[:, None] * x0
+        cos, sin = _approach_turns(self.config.num_approaches)
+        return cos[:, None] * z0 + sin[:, None] * _cross(y, z0)
 
     def detect(self, cloud: FusedCloud) -> list[Grasp]:
-        """Collision-free grasps on the fused cloud, best quality first (see the class doc)."""
+        """Collision-free grasps on the fused cloud, best quality first (see the class doc).
+
+        Non-finite points are dropped; fewer than ``MIN_POINTS`` points give ``[]``.
+        """
         cfg, grip = self.config, self.gripper
         pts = np.asarray(cloud.points_world, dtype=np.float64).reshape(-1, 3)
         vps = np.asarray(cloud.viewpoints_world, dtype=np.float64).reshape(-1, 3)
-        if len(pts) < MIN_POINTS or vps.shape != pts.shape:
+        if vps.shape != pts.shape:
             return []
         ok = np.all(np.isfinite(pts), axis=1) & np.all(np.isfinite(vps), axis=1)
         pts, vps = pts[ok], vps[ok]
         if len(pts) < MIN_POINTS:
             return []
-        down, down_vps = _downsample(pts, vps, cfg.leaf_m)
+        down, down_vps, voxel_of = _downsample(pts, vps, cfg.leaf_m)
         if len(down) < MIN_POINTS:
             return []
         normals = estimate_normals(
             down, down_vps, radius_m=cfg.normal_radius_m, max_nn=cfg.normal_max_nn
         )
         a_idx, b_idx, quality = self.candidates(down, normals)
+        tried = self._spread(down, a_idx, b_idx)[: cfg.max_candidates]
         mean_vp = vps.mean(axis=0)
         grasps: list[Grasp] = []
-        top = slice(0, cfg.max_candidates)
-        for a, b, q in zip(a_idx[top], b_idx[top], quality[top], strict=True):
-            pa, pb = down[a], down[b]
-            width = float(np.linalg.norm(pb - pa))
+        for a, b, q in zip(a_idx[tried], b_idx[tried], quality[tried], strict=True):
+            width = float(np.linalg.norm(down[b] - down[a]))
             opening = min(width + 2.0 * cfg.finger_clearance_m, grip.max_opening_m)
-            T = self._first_clear_pose(pa, pb, opening, mean_vp, pts)
+            T = self._first_clear_pose(down[a], down[b], opening, mean_vp, down, pts, voxel_of)
             if T is not None:
-                grasps.append(
-                    Grasp(
-                        contact_a_world=pa,
-                        contact_b_world=pb,
-                        normal_a_world=normals[a],
-                        normal_b_world=normals[b],
-                        width_m=width,
-                        quality_deg=float(q),
-                        T_world_grasp=T,
-                        opening_m=opening,
-                        grasp_target_z_m=grip.grasp_target_z_m,
-                    )
-                )
+                values = (down[a], down[b], normals[a], normals[b], width, float(q), T, opening)
+                grasps.append(Grasp(*values, grasp_target_z_m=grip.grasp_target_z_m))
+            if len(grasps) >= cfg.max_grasps:
+                break
         return grasps
 
     def _first_clear_pose(
@@ -589,32 +582,51 @@ class ReportDetector:
         pb: FloatArray,
         opening_m: float,
         mean_viewpoint_world: FloatArray,
+        centroids_world: FloatArray,
         points_world: FloatArray,
+        voxel_of: IndexArray,
     ) -> FloatArray | None:
-        """The first ``T_world_grasp`` among the ordered approaches that collides with nothing."""
+        """The first ``T_world_grasp`` among the ordered approaches that collides with nothing.
+
+        Exact against every point of ``points_world`` (N, 3), but fast: a point lies within
+        ``leaf_m * sqrt(3)`` of its voxel's centroid (``centroids_world[voxel_of]``), so only the
+        points of voxels whose centroid is inside a box grown by that much can be inside the box.
+        """
         cfg = self.config
         mid = (pa + pb) / 2.0
         y = (pb - pa) / np.linalg.norm(pb - pa)
         zs = self.approaches(y, mid - mean_viewpoint_world)
-        xs = np.cross(y, zs)
-        centers, halves = self.gripper.boxes_hand(opening_m)
-        centers = centers - np.array([0.0, 0.0, self.gripper.grasp_target_z_m])
-        corners = _box_corners(centers, halves)  # grasp frame
-        # World z of every corner for every approach: R[2] = (x_z, y_z, z_z).
-        corner_z = (
-            mid[2]
-            + xs[:, 2:3] * corners[None, :, 0]
-            + y[2] * corners[None, :, 1]
-            + zs[:, 2:3] * corners[None, :, 2]
-        )
-        above = corner_z.min(axis=1) >= cfg.table_z_m + cfg.table_clearance_m
-        if not above.any():
+        xs = _cross(y, zs)
+        centers, halves = self.gripper.boxes_grasp(opening_m)
+        corners = (centers[:, None, :] + _CORNER_SIGNS[None] * halves[:, None, :]).reshape(-1, 3)
+        # World z of every corner for every approach; row 2 of R is (x_z, y_z, z_z).
+        corner_z = np.outer(xs[:, 2], corners[:, 0]) + np.outer(zs[:, 2], corners[:, 2])
+        corner_z += mid[2] + y[2] * corners[:, 1]
+        above = np.flatnonzero(corner_z.min(axis=1) >= cfg.table_z_m + cfg.table_clearance_m)
+        if not len(above):
             return None
-        reach = float(np.linalg.norm(corners, axis=1).max())
-        rel = points_world - mid
-        rel = rel[np.einsum("ij,ij->i", rel, rel) <= reach * reach]
-        for k in np.flatnonzero(above):
-            R = np.column_stack([xs[k], y, zs[k]])
-            if not len(rel) or not _any_point_in_boxes(rel @ R, centers, halves):
+        # Screen every approach at once on the centroids: y (the closing axis) is shared by all
+        # approaches, only x and z turn. float32 halves the memory traffic (exact to ~1e-8 m).
+        rel = (centroids_world - mid).astype(np.float32)
+        qy = rel @ y.astype(np.float32)
+        qxz = rel @ np.vstack([xs[above], zs[above]]).T.astype(np.float32)  # (M, 2A): x, then z
+        n_above = len(above)
+        c32, h32 = centers.astype(np.float32), halves.astype(np.float32)
+        hit = np.zeros(n_above, dtype=bool)
+        for c, h in zip(c32, h32, strict=True):
+            q = qxz[np.abs(qy - c[1]) <= h[1]]
+            inside = np.abs(q[:, :n_above] - c[0]) <= h[0]
+            hit |= (inside & (np.abs(q[:, n_above:] - c[2]) <= h[2])).any(axis=0)
+        grown = h32 + np.float32(cfg.leaf_m * math.sqrt(3.0) + 1e-6)
+        for col in np.flatnonzero(~hit):
+            R = np.column_stack([xs[above[col]], y, zs[above[col]]])
+            q = np.column_stack([qxz[:, col], qy, qxz[:, n_above + col]])
+            near = np.zeros(len(q), dtype=bool)
+            for c, g in zip(c32, grown, strict=True):
+                near |= np.all(np.abs(q - c) <= g, axis=1)
+            if not near.any():
+                return make_pose(R, mid)
+            close = points_world[near[voxel_of]] - mid
+            if not _any_point_in_boxes(close @ R, centers, halves):
                 return make_pose(R, mid)
         return None

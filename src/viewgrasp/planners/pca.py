@@ -6,9 +6,12 @@ put back on the view sphere about O, and the camera looks at O (IV-B).
 
 Where the seed is silent (each case is recorded in the decision's ``info["fallback"]``):
 
-- **Sign of m.** An eigenvector's sign is arbitrary, and a flip reverses the move. The first m is
-  oriented upward (m_z >= 0; for a horizontal m, its largest component positive); every later m
-  is oriented to agree with the previous one (m . m_prev >= 0), so the camera keeps its course.
+- **Sign of m.** An eigenvector's sign is arbitrary, and a flip reverses the move. Seen from one
+  side, a cloud is a 2.5D shell whose minor axis is close to the line of sight, so turning v
+  toward the m that points at the camera converges on the view already taken. The first m is
+  therefore oriented away from the camera (m . v <= 0), so the first step leaves the current line
+  of sight; every later m is oriented to agree with the previous one (m . m_prev >= 0), so the
+  camera keeps its course instead of swinging back and forth.
 - **v parallel to m** (|v x m| < sin 1 deg): the axis is undefined; the middle principal axis is
   used instead, with the same sign rule.
 - **Degenerate cloud** (fewer than ``min_points`` points, or collinear: middle eigenvalue below
@@ -64,13 +67,6 @@ def principal_axes(points_world: npt.ArrayLike) -> PrincipalAxes:
     return PrincipalAxes(c, V, w)
 
 
-def _canonical_sign(axis: FloatArray) -> FloatArray:
-    if abs(axis[2]) > 1e-6:
-        return axis if axis[2] > 0 else -axis
-    k = int(np.argmax(np.abs(axis)))
-    return axis if axis[k] > 0 else -axis
-
-
 @dataclass
 class PcaPlanner:
     """Rotate the camera toward the minor principal axis of the fused cloud.
@@ -93,10 +89,9 @@ class PcaPlanner:
         if not 0 <= self.revisit_deg < self.sphere.step_deg:
             raise ConfigError(f"revisit_deg must be in [0, step_deg), got {self.revisit_deg}")
 
-    def _orient(self, axis: FloatArray) -> FloatArray:
-        if self._previous_axis is None:
-            return _canonical_sign(axis)
-        return axis if axis @ self._previous_axis >= 0 else -axis
+    def _orient(self, axis: FloatArray, v: FloatArray) -> FloatArray:
+        reference = -v if self._previous_axis is None else self._previous_axis
+        return axis if axis @ reference >= 0 else -axis
 
     def next_view(self, state: ExplorationState) -> PlannerDecision:
         t0 = time.perf_counter()
@@ -117,10 +112,10 @@ class PcaPlanner:
             info["fallback"].append("degenerate_cloud")
             m = self._horizontal_tangent(v)
         else:
-            m = self._orient(pca.minor_world)
+            m = self._orient(pca.minor_world, v)
             if np.linalg.norm(np.cross(v, m)) < _PARALLEL_SIN:
                 info["fallback"].append("v_parallel_m")
-                m = self._orient(pca.axes_world[:, 1])
+                m = self._orient(pca.axes_world[:, 1], v)
             self._previous_axis = m
         info["minor_axis_world"] = m.tolist()
         t1 = time.perf_counter()

@@ -1,0 +1,68 @@
+"""viewgrasp: viewpoint optimization for grasping unknown objects with an eye-in-hand camera."""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+from ._errors import ConfigError as ConfigError
+from ._errors import MeshError as MeshError
+from ._errors import PerceptionError as PerceptionError
+from ._errors import UnknownObjectError as UnknownObjectError
+from ._errors import ViewgraspError as ViewgraspError
+from .camera import CameraIntrinsics as CameraIntrinsics
+from .camera import DepthCamera as DepthCamera
+from .camera import DepthFrame as DepthFrame
+from .camera import DepthNoise as DepthNoise
+from .camera import RenderScene as RenderScene
+from .episode import EpisodeConfig as EpisodeConfig
+from .episode import EpisodeResult as EpisodeResult
+from .episode import ViewRecord as ViewRecord
+from .episode import read_episode as read_episode
+from .fusion import FusedCloud as FusedCloud
+from .geometry import SPAWN_QUATS_WXYZ as SPAWN_QUATS_WXYZ
+from .geometry import look_at as look_at
+from .geometry import quat_wxyz_to_matrix as quat_wxyz_to_matrix
+from .grasping import Grasp as Grasp
+from .grasping import GraspDetector as GraspDetector
+from .grasping import GripperSpec as GripperSpec
+from .grasping import ReportDetector as ReportDetector
+from .objects import ALIASES as ALIASES
+from .objects import REPORT_OBJECTS as REPORT_OBJECTS
+from .objects import catalogue as catalogue
+from .objects import place_object as place_object
+from .objects import resolve_object as resolve_object
+from .perception import SegmentationConfig as SegmentationConfig
+from .perception import segment as segment
+from .planners import PLANNERS as PLANNERS
+from .planners import FixedPlanner as FixedPlanner
+from .planners import PcaPlanner as PcaPlanner
+from .planners import Planner as Planner
+from .planners import ViewSphere as ViewSphere
+from .planners import make_planner as make_planner
+from .robot import CameraMotion as CameraMotion
+from .robot import FreeCamera as FreeCamera
+from .state_machine import run_episode as _run_episode
+
+
+def run_episode(
+    *,
+    object: str,
+    pose: int,
+    planner: str = "pca",
+    max_views: int = 10,
+    seed: int = 0,
+    noise: bool = True,
+    scale: float = 1.0,
+) -> EpisodeResult:
+    """Run one episode: ``viewgrasp.run_episode(object="pitcher", pose=4, planner="pca")``."""
+    return _run_episode(
+        EpisodeConfig(
+            object=object,
+            pose=pose,
+            planner=planner,
+            max_views=max_views,
+            seed=seed,
+            noise=noise,
+            scale=scale,
+        )
+    )

@@ -1,0 +1,164 @@
+"""Command line: ``viewgrasp run``, ``viewgrasp objects``.
+
+Parses flags, builds a config, calls the library, prints.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from ._errors import ViewgraspError
+from .episode import EpisodeConfig, ViewRecord
+from .planners import PLANNERS
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got '{text}'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {value}")
+    return value
+
+
+def _pose_index(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a pose index 0-9, got '{text}'") from None
+    if not 0 <= value <= 9:
+        raise argparse.ArgumentTypeError(f"pose index {value} is out of range; valid: 0-9")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a seed >= 0, got '{text}'") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a seed >= 0, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got '{text}'") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {value}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="viewgrasp",
+        description="Move an eye-in-hand depth camera around an unknown object until the fused"
+        " cloud holds a parallel-jaw grasp.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = sub.add_parser("run", help="run one episode and write its JSON record")
+    run.add_argument("--object", required=True, help="catalogue name, alias or mesh file path")
+    run.add_argument("--pose", type=_pose_index, default=0, help="spawn pose 0-9 (default 0)")
+    run.add_argument(
+        "--planner", choices=sorted(PLANNERS), default="pca", help="next-view planner (pca)"
+    )
+    run.add_argument("--max-views", type=_positive_int, default=10, help="view limit (10)")
+    run.add_argument("--seed", type=_seed, default=0, help="seed for noise and RANSAC (0)")
+    run.add_argument("--scale", type=_positive_float, default=1.0, help="mesh scale to metres")
+    run.add_argument("--no-noise", action="store_true", help="switch the depth noise off")
+    run.add_argument("--out", default="runs", help="folder for the episode JSON (runs)")
+
+    objects = sub.add_parser("objects", help="list the object catalogue with sizes")
+    objects.add_argument(
+        "--source",
+        choices=["ycb", "pybullet", "all"],
+        default="all",
+        help="which source to list (all)",
+    )
+    objects.add_argument(
+        "--no-random",
+        action="store_true",
+        help="leave out pybullet_data's 1,000 random_urdfs (listed by default)",
+    )
+    return parser
+
+
+def _print_view(record: ViewRecord) -> None:
+    x, y, z = record.camera_position_world
+    q = "-" if record.best_quality_deg is None else f"{record.best_quality_deg:6.1f}"
+    print(
+        f"{record.view:>4}  ({x:+.3f}, {y:+.3f}, {z:+.3f})  {record.points_seen:>6}"
+        f"  {record.fused_points:>6}  {q:>7}  {record.timings_ms.get('total', 0.0):8.1f}",
+        flush=True,
+    )
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .state_machine import run_episode
+
+    config = EpisodeConfig(
+        object=args.object,
+        pose=args.pose,
+        planner=args.planner,
+        max_views=args.max_views,
+        seed=args.seed,
+        noise=not args.no_noise,
+        scale=args.scale,
+    )
+    print(f"object {args.object}  pose {args.pose}  planner {args.planner}  seed {args.seed}")
+    print("view  camera position (m)         points   fused  quality  time(ms)")
+    result = run_episode(config, on_view=_print_view)
+    path = result.write_json(args.out)
+    grasp = result.grasp
+    if result.success and grasp is not None:
+        print(
+            f"outcome DONE after {result.views} view(s): grasp width"
+            f" {grasp['width_m'] * 100:.1f} cm, quality {grasp['quality_deg']:.1f} deg"
+        )
+    else:
+        print(f"outcome {result.outcome} after {result.views} view(s): {result.stop_detail}")
+    print(f"episode written to {path}")
+    return 0 if result.stop_reason != "error" else 1
+
+
+def _cmd_objects(args: argparse.Namespace) -> int:
+    from .objects import ALIASES, catalogue, object_size_m
+
+    inverse = {v: k for k, v in ALIASES.items()}
+    print(f"{'name':<22} {'alias':<10} {'source':<9} size x, y, z (cm)")
+    for name, spec in catalogue().items():
+        if args.source != "all" and spec.source != args.source:
+            continue
+        if args.no_random and name.startswith("random_"):
+            continue
+        try:
+            x, y, z = object_size_m(spec)
+            size = f"{x * 100:5.1f} {y * 100:5.1f} {z * 100:5.1f}"
+        except ViewgraspError as exc:
+            size = f"unreadable: {exc}"
+        print(f"{name:<22} {inverse.get(name, ''):<10} {spec.source:<9} {size}", flush=True)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "run":
+            return _cmd_run(args)
+        return _cmd_objects(args)
+    except ViewgraspError as exc:
+        print(f"viewgrasp: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("viewgrasp: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,220 @@
+"""Episode configuration, per-view records and results, and their JSON files (schema 1)."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Final, Literal
+
+from ._errors import ConfigError, ViewgraspError
+
+SCHEMA_VERSION: Final = 1
+StopReason = Literal[
+    "grasp_found", "view_limit", "object_lost", "planner_gave_up", "unreachable", "error"
+]
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """Everything that decides an episode's outcome.
+
+    Attributes:
+        object: catalogue name, alias (``pitcher``) or mesh file path.
+        pose: the seed's spawn pose index, 0-9.
+        planner: planner name (``pca``, ``fixed``).
+        max_views: depth images allowed before FAILED(view_limit) (seed: 10).
+        seed: seeds the depth noise and RANSAC; seed 0 is a seed.
+        noise: add the D400 depth noise.
+        scale: mesh scale factor to metres (0.001 for a mesh in millimetres).
+        detector: grasp detector name.
+        robot: camera motion (``free``).
+        radius_m, step_deg: view sphere radius [m] and planner step [deg].
+    """
+
+    object: str
+    pose: int
+    planner: str = "pca"
+    max_views: int = 10
+    seed: int = 0
+    noise: bool = True
+    scale: float = 1.0
+    detector: str = "report"
+    robot: str = "free"
+    radius_m: float = 0.5
+    step_deg: float = 10.0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.max_views, bool) or not isinstance(self.max_views, int):
+            raise ConfigError(f"max_views must be an integer >= 1, got {self.max_views!r}")
+        if self.max_views < 1:
+            raise ConfigError(f"max_views must be >= 1, got {self.max_views}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if self.robot != "free":
+            raise ConfigError(f"unknown robot '{self.robot}'; valid: free")
+
+
+@dataclass(frozen=True)
+class Transition:
+    """One state of the state machine: its name, when it began and how long it took, [ms]."""
+
+    state: str
+    view: int
+    start_ms: float
+    duration_ms: float
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class ViewRecord:
+    """One depth image and what came of it.
+
+    Attributes:
+        view: 1-based view number.
+        T_world_cam: camera pose (4x4 as nested lists), optical frame.
+        camera_position_world: (x, y, z) [m].
+        points_seen: object points segmented in this view (after the voxel grid).
+        fused_points: points in the fused cloud after this view.
+        segmentation_status: ``ok`` or why nothing was segmented.
+        pixels_nonfinite: NaN/inf pixels of the depth image.
+        num_grasps: grasps that passed the detector and the collision check.
+        best_quality_deg: quality of the best such grasp, or None.
+        timings_ms: stage durations (render, segment, fuse, grasp, next_view, total).
+        planner: the planner's info for the move that followed this view.
+    """
+
+    view: int
+    T_world_cam: list[list[float]]
+    camera_position_world: tuple[float, float, float]
+    points_seen: int
+    fused_points: int
+    segmentation_status: str
+    pixels_nonfinite: int
+    num_grasps: int
+    best_quality_deg: float | None
+    timings_ms: dict[str, float]
+    planner: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """The record of one episode, as written to JSON.
+
+    ``views`` counts the depth images taken up to and including the one that gave the grasp.
+    """
+
+    config: EpisodeConfig
+    object_name: str
+    object_source: str
+    object_path: str
+    object_extents_m: tuple[float, float, float]
+    spawn_quat_wxyz: tuple[float, float, float, float]
+    rest_quat_wxyz: tuple[float, float, float, float]
+    rest_position_world: tuple[float, float, float]
+    success: bool
+    views: int
+    stop_reason: StopReason
+    stop_detail: str
+    grasp: dict[str, Any] | None
+    view_records: tuple[ViewRecord, ...]
+    transitions: tuple[Transition, ...]
+    wall_time_s: float
+    versions: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def outcome(self) -> str:
+        """``DONE`` or ``FAILED(reason)``."""
+        return "DONE" if self.success else f"FAILED({self.stop_reason})"
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict with the schema version and the field names of DESIGN.md."""
+        cfg = asdict(self.config)
+        return {
+            "schema": SCHEMA_VERSION,
+            "object": self.object_name,
+            "object_source": self.object_source,
+            "object_path": self.object_path,
+            "object_extents_m": list(self.object_extents_m),
+            "pose_index": self.config.pose,
+            "spawn_pose": {"quat_wxyz": list(self.spawn_quat_wxyz)},
+            "rest_pose": {
+                "quat_wxyz": list(self.rest_quat_wxyz),
+                "position_world": list(self.rest_position_world),
+            },
+            "planner": self.config.planner,
+            "robot": self.config.robot,
+            "detector": self.config.detector,
+            "seed": self.config.seed,
+            "success": self.success,
+            "views": self.views,
+            "stop_reason": self.stop_reason,
+            "stop_detail": self.stop_detail,
+            "grasp": self.grasp,
+            "view_records": [asdict(v) for v in self.view_records],
+            "transitions": [asdict(t) for t in self.transitions],
+            "wall_time_s": self.wall_time_s,
+            "config": cfg,
+            "versions": self.versions,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> EpisodeResult:
+        """Read back what ``to_dict`` wrote (schema 1)."""
+        if data.get("schema") != SCHEMA_VERSION:
+            raise ViewgraspError(
+                f"episode schema {data.get('schema')!r} is not supported; this version reads"
+                f" schema {SCHEMA_VERSION}"
+            )
+        return cls(
+            config=EpisodeConfig(**data["config"]),
+            object_name=data["object"],
+            object_source=data["object_source"],
+            object_path=data["object_path"],
+            object_extents_m=tuple(data["object_extents_m"]),  # type: ignore[arg-type]
+            spawn_quat_wxyz=tuple(data["spawn_pose"]["quat_wxyz"]),  # type: ignore[arg-type]
+            rest_quat_wxyz=tuple(data["rest_pose"]["quat_wxyz"]),  # type: ignore[arg-type]
+            rest_position_world=tuple(data["rest_pose"]["position_world"]),  # type: ignore[arg-type]
+            success=data["success"],
+            views=data["views"],
+            stop_reason=data["stop_reason"],
+            stop_detail=data["stop_detail"],
+            grasp=data["grasp"],
+            view_records=tuple(ViewRecord(**v) for v in data["view_records"]),
+            transitions=tuple(Transition(**t) for t in data["transitions"]),
+            wall_time_s=data["wall_time_s"],
+            versions=data.get("versions", {}),
+        )
+
+    def file_name(self) -> str:
+        """``<object>_pose<k>_<planner>_seed<s>.json`` (object names made file-safe)."""
+        safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in Path(self.object_name).stem)
+        c = self.config
+        return f"{safe}_pose{c.pose}_{c.planner}_seed{c.seed}.json"
+
+    def write_json(self, out_dir: str | os.PathLike[str]) -> Path:
+        """Write atomically (temporary file, then rename) into ``out_dir``; returns the path."""
+        folder = Path(out_dir)
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            path = folder / self.file_name()
+            fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".json")
+            with os.fdopen(fd, "w") as fh:
+                json.dump(self.to_dict(), fh, indent=1)
+            os.replace(tmp, path)
+        except OSError as exc:
+            raise ViewgraspError(
+                f"cannot write the episode to '{folder}': {exc.strerror}"
+            ) from None
+        return path
+
+
+def read_episode(path: str | os.PathLike[str]) -> EpisodeResult:
+    """An episode JSON file written by ``EpisodeResult.write_json``."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ViewgraspError(f"cannot read episode file '{path}': {exc}") from None
+    return EpisodeResult.from_dict(data)

@@ -1,0 +1,270 @@
+"""The seed's state machine (Fig. 3): one episode from INIT to DONE or FAILED.
+
+States: INIT, GOHOME, GRAB_POINTCLOUD, SEGMENT, FUSE, CHECK_GRASPQUALITY, planner-specific states
+(COMPUTE_PCA for the PCA planner), COMPUTE_NEXTACTION, GOTONEXTPOSE, DONE, and FAILED with a
+reason: ``view_limit``, ``object_lost``, ``planner_gave_up``, ``unreachable`` (or ``error`` for an
+unexpected exception, whose traceback goes into the record). Every state entered is recorded with
+its start and duration.
+"""
+
+from __future__ import annotations
+
+import enum
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from ._errors import ConfigError
+from .camera import DepthCamera, DepthNoise, RenderScene
+from .episode import EpisodeConfig, EpisodeResult, StopReason, Transition, ViewRecord
+from .fusion import FusedCloud
+from .geometry import look_at
+from .grasping import Grasp, GraspDetector, ReportDetector
+from .objects import OBJECT_XY_WORLD, PlacedObject, place_object, resolve_object
+from .perception import SegmentationConfig, SegmentationResult, segment
+from .planners import ExplorationState, ViewSphere, make_planner
+from .robot import HOME_POSITION_WORLD, CameraMotion, FreeCamera
+
+#: Consecutive views with an empty segmentation after which the object counts as lost.
+MAX_LOST_VIEWS = 2
+
+DETECTORS: dict[str, Callable[[], GraspDetector]] = {"report": ReportDetector}
+
+
+def make_detector(name: str) -> GraspDetector:
+    """A grasp detector by name."""
+    if name not in DETECTORS:
+        raise ConfigError(f"unknown detector '{name}'; valid: {', '.join(DETECTORS)}")
+    return DETECTORS[name]()
+
+
+class State(enum.Enum):
+    INIT = "INIT"
+    GOHOME = "GOHOME"
+    GRAB_POINTCLOUD = "GRAB_POINTCLOUD"
+    SEGMENT = "SEGMENT"
+    FUSE = "FUSE"
+    CHECK_GRASPQUALITY = "CHECK_GRASPQUALITY"
+    COMPUTE_NEXTACTION = "COMPUTE_NEXTACTION"
+    GOTONEXTPOSE = "GOTONEXTPOSE"
+    DONE = "DONE"
+    FAILED = "FAILED"
+
+
+@dataclass
+class _Recorder:
+    t0: float = field(default_factory=time.perf_counter)
+    transitions: list[Transition] = field(default_factory=list)
+
+    def record(self, state: str, view: int, start: float, note: str = "") -> float:
+        end = time.perf_counter()
+        self.transitions.append(
+            Transition(state, view, (start - self.t0) * 1e3, (end - start) * 1e3, note)
+        )
+        return (end - start) * 1e3
+
+
+ViewCallback = Callable[[ViewRecord], None]
+
+
+def run_episode(
+    config: EpisodeConfig,
+    *,
+    on_view: ViewCallback | None = None,
+    camera: DepthCamera | None = None,
+    motion: CameraMotion | None = None,
+    segmentation: SegmentationConfig | None = None,
+) -> EpisodeResult:
+    """Run one episode of the seed's method and return its record.
+
+    Bad configuration (unknown object or planner, broken mesh) raises a ``ViewgraspError`` before
+    the episode starts; everything that goes wrong during the episode ends it as FAILED with a
+    reason instead.
+
+    Args:
+        config: object, pose, planner, limits and seed.
+        on_view: called with each view's record as soon as the view is processed.
+        camera: the depth camera (RealSense-D435-like, with noise unless ``config.noise`` is off).
+        motion: camera motion (a free-flying camera by default).
+        segmentation: segmentation parameters.
+    """
+    rec = _Recorder()
+    start = time.perf_counter()
+    spec = resolve_object(config.object, scale=config.scale)
+    placed = place_object(spec, config.pose)
+    sphere = ViewSphere(radius_m=config.radius_m, step_deg=config.step_deg)
+    planner = make_planner(config.planner, sphere=sphere)
+    detector = make_detector(config.detector)
+    cam = camera or DepthCamera(noise=DepthNoise("d400" if config.noise else "none"))
+    motion = motion or FreeCamera()
+    seg_cfg = segmentation or SegmentationConfig()
+    rng = np.random.default_rng(config.seed)
+    scene = RenderScene([placed.mesh_world])
+    rec.record(State.INIT.value, 0, start)
+
+    views: list[ViewRecord] = []
+    outcome: dict[str, Any] = {"reason": "error", "detail": "", "grasp": None}
+    try:
+        outcome = _explore(
+            placed, config, planner, detector, cam, motion, seg_cfg, scene, rng, rec, views, on_view
+        )
+    except Exception as exc:  # an episode must end in a record, never in a traceback
+        outcome = {
+            "reason": "error",
+            "detail": f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}",
+            "grasp": None,
+        }
+        rec.record(State.FAILED.value, len(views), time.perf_counter(), "error")
+    ext = placed.mesh_world.extents
+    return EpisodeResult(
+        config=config,
+        object_name=spec.name,
+        object_source=spec.source,
+        object_path=str(spec.path),
+        object_extents_m=(float(ext[0]), float(ext[1]), float(ext[2])),
+        spawn_quat_wxyz=placed.spawn_quat_wxyz,
+        rest_quat_wxyz=placed.rest_quat_wxyz,
+        rest_position_world=placed.rest_position_world,
+        success=outcome["reason"] == "grasp_found",
+        views=len(views),
+        stop_reason=outcome["reason"],
+        stop_detail=outcome["detail"],
+        grasp=outcome["grasp"],
+        view_records=tuple(views),
+        transitions=tuple(rec.transitions),
+        wall_time_s=time.perf_counter() - start,
+        versions=_versions(),
+    )
+
+
+def _explore(
+    placed: PlacedObject,
+    config: EpisodeConfig,
+    planner: Any,
+    detector: GraspDetector,
+    cam: DepthCamera,
+    motion: CameraMotion,
+    seg_cfg: SegmentationConfig,
+    scene: RenderScene,
+    rng: np.random.Generator,
+    rec: _Recorder,
+    views: list[ViewRecord],
+    on_view: ViewCallback | None,
+) -> dict[str, Any]:
+    def fail(reason: StopReason, detail: str) -> dict[str, Any]:
+        rec.record(State.FAILED.value, len(views), time.perf_counter(), reason)
+        return {"reason": reason, "detail": detail, "grasp": None}
+
+    t = time.perf_counter()
+    spawn_place = np.array([OBJECT_XY_WORLD[0], OBJECT_XY_WORLD[1], 0.0])
+    moved = motion.move_to(look_at(np.array(HOME_POSITION_WORLD), spawn_place))
+    rec.record(State.GOHOME.value, 0, t)
+    if not moved.reached:
+        return fail("unreachable", f"home pose not reachable: {moved.reason}")
+    T_world_cam = moved.T_world_cam
+    fused = FusedCloud(leaf_m=seg_cfg.voxel_leaf_m)
+    visited: list[np.ndarray] = []
+    lost = 0
+    for view in range(1, config.max_views + 1):
+        timings: dict[str, float] = {}
+        t = time.perf_counter()
+        frame = cam.render(scene, T_world_cam, rng=rng)
+        timings["render"] = rec.record(State.GRAB_POINTCLOUD.value, view, t)
+        t = time.perf_counter()
+        seg = segment(frame, config=seg_cfg, noise=cam.noise, rng=rng)
+        timings["segment"] = rec.record(State.SEGMENT.value, view, t, seg.status)
+        t = time.perf_counter()
+        fused = fused.fuse(seg.points_world, viewpoint_world=T_world_cam[:3, 3], view_id=view - 1)
+        timings["fuse"] = rec.record(State.FUSE.value, view, t)
+        t = time.perf_counter()
+        grasps = detector.detect(fused) if len(fused) else []
+        timings["grasp"] = rec.record(State.CHECK_GRASPQUALITY.value, view, t, f"{len(grasps)}")
+        visited.append(T_world_cam[:3, 3].copy())
+        lost = lost + 1 if len(seg.points_world) == 0 else 0
+
+        stop: dict[str, Any] | None = None
+        decision = None
+        next_ms: float | None = None
+        if grasps:
+            rec.record(State.DONE.value, view, time.perf_counter())
+            stop = {"reason": "grasp_found", "detail": "", "grasp": grasps[0].to_dict()}
+        elif len(fused) == 0 or lost >= MAX_LOST_VIEWS:
+            what = "never seen" if len(fused) == 0 else f"not seen in the last {lost} views"
+            stop = fail("object_lost", f"object {what} (segmentation: {seg.status})")
+        elif view == config.max_views:
+            stop = fail("view_limit", f"no grasp in {view} views")
+        else:
+            t = time.perf_counter()
+            state = ExplorationState(
+                fused, T_world_cam, np.array(visited[:-1]).reshape(-1, 3), view
+            )
+            decision = planner.next_view(state)
+            for name, ms in decision.stages_ms.items():
+                rec.transitions.append(Transition(name, view, (t - rec.t0) * 1e3, ms))
+            next_ms = rec.record(State.COMPUTE_NEXTACTION.value, view, t)
+        info = decision.info if decision is not None else {}
+        record = _view_record(view, T_world_cam, seg, fused, grasps, timings, info, next_ms)
+        views.append(record)
+        if on_view is not None:
+            on_view(record)
+        if stop is not None:
+            return stop
+        assert decision is not None
+        if decision.T_world_cam is None:
+            return fail("planner_gave_up", decision.reason)
+        t = time.perf_counter()
+        moved = motion.move_to(decision.T_world_cam)
+        rec.record(State.GOTONEXTPOSE.value, view, t, moved.reason)
+        if not moved.reached:
+            return fail("unreachable", moved.reason)
+        T_world_cam = moved.T_world_cam
+    raise AssertionError("unreachable: the loop returns at the view limit")
+
+
+def _view_record(
+    view: int,
+    T_world_cam: np.ndarray,
+    seg: SegmentationResult,
+    fused: FusedCloud,
+    grasps: list[Grasp],
+    timings: dict[str, float],
+    planner_info: dict[str, Any],
+    next_ms: float | None,
+) -> ViewRecord:
+    timings = dict(timings)
+    if next_ms is not None:
+        timings["next_view"] = next_ms
+    timings["total"] = sum(timings.values())
+    x, y, z = (float(c) for c in T_world_cam[:3, 3])
+    return ViewRecord(
+        view=view,
+        T_world_cam=T_world_cam.tolist(),
+        camera_position_world=(x, y, z),
+        points_seen=len(seg.points_world),
+        fused_points=len(fused),
+        segmentation_status=seg.status,
+        pixels_nonfinite=seg.num_pixels_nonfinite,
+        num_grasps=len(grasps),
+        best_quality_deg=float(grasps[0].quality_deg) if grasps else None,
+        timings_ms={k: round(v, 3) for k, v in timings.items()},
+        planner=planner_info,
+    )
+
+
+def _versions() -> dict[str, str]:
+    import open3d
+    import scipy
+    import trimesh
+
+    return {
+        "viewgrasp": __version__,
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "open3d": open3d.__version__,
+        "trimesh": trimesh.__version__,
+    }
