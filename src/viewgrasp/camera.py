@@ -113,11 +113,13 @@ class DepthNoise:
             raise ConfigError("noise needs subpixel >= 0 and baseline_m > 0")
 
     def sigma_m(self, depth_m: npt.ArrayLike, fx_px: float) -> FloatArray:
-        """Standard deviation of the depth error at ``depth_m``, [m]."""
-        z = np.asarray(depth_m, dtype=np.float64)
+        """Standard deviation of the depth error at ``depth_m``, [m] (float32 in, float32 out)."""
+        z = np.asarray(depth_m)
+        if z.dtype.kind != "f":
+            z = z.astype(np.float64)
         if self.model == "none":
             return np.zeros_like(z)
-        return z * z * self.subpixel / (fx_px * self.baseline_m)
+        return z * z * z.dtype.type(self.subpixel / (fx_px * self.baseline_m))
 
 
 @dataclass(frozen=True)
@@ -194,21 +196,31 @@ class RenderScene:
 
     def cast_depth(
         self, T_world_cam: FloatArray, intr: CameraIntrinsics, *, nthreads: int = 0
-    ) -> FloatArray:
-        """(H, W) noise-free camera-z depth, [m], ``inf`` where nothing is hit."""
+    ) -> npt.NDArray[np.float32]:
+        """(H, W) float32 noise-free camera-z depth, [m], ``inf`` where nothing is hit."""
         dirs_cam = _ray_dirs_cam(intr)
         R, eye = T_world_cam[:3, :3], T_world_cam[:3, 3]
-        depth = np.full(intr.height_px * intr.width_px, np.inf)
+        H, W = intr.height_px, intr.width_px
+        depth = np.full((H, W), np.inf, dtype=np.float32)
         if self.table is not None:
-            dz = dirs_cam @ R[2, :]
+            # A ray's world direction is R @ (u', v', 1) with u' = (u - cx) / fx: each component
+            # is a sum of a row term and a column term, so the plane hit is computed on the
+            # (H, W) grid by broadcasting, in float32, without forming the (H*W, 3) rays.
+            du = ((np.arange(W) - intr.cx_px) / intr.fx_px).astype(np.float32)
+            dv = ((np.arange(H) - intr.cy_px) / intr.fy_px).astype(np.float32)
+
+            def world_dir(axis: int) -> npt.NDArray[np.float32]:
+                r = R[axis].astype(np.float32)
+                return (r[0] * du)[None, :] + (r[1] * dv + r[2])[:, None]
+
             with np.errstate(divide="ignore", invalid="ignore"):
-                t = (self.table.z_m - eye[2]) / dz
-            hit = np.isfinite(t) & (t > 0)
-            x = eye[0] + t * (dirs_cam @ R[0, :])
-            y = eye[1] + t * (dirs_cam @ R[1, :])
+                t = np.float32(self.table.z_m - eye[2]) / world_dir(2)
+                x = np.float32(eye[0]) + t * world_dir(0)
+                y = np.float32(eye[1]) + t * world_dir(1)
             (x0, x1), (y0, y1) = self.table.x_range_m, self.table.y_range_m
-            hit &= (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+            hit = (t > 0) & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
             depth[hit] = t[hit]
+        depth = depth.reshape(-1)
         rows, cols = self._pixel_window(T_world_cam, intr)
         if rows.stop > rows.start and cols.stop > cols.start:
             idx = (
@@ -221,7 +233,7 @@ class RenderScene:
             rays[:, 3:] = d_world
             t_hit = self._scene.cast_rays(o3d.core.Tensor(rays), nthreads=nthreads)["t_hit"].numpy()
             depth[idx] = np.minimum(depth[idx], t_hit)
-        return depth.reshape(intr.height_px, intr.width_px)
+        return depth.reshape(H, W)
 
     def _pixel_window(self, T_world_cam: FloatArray, intr: CameraIntrinsics) -> tuple[slice, slice]:
         """Rows and columns of the image that the meshes' bounding box can cover."""
@@ -260,6 +272,7 @@ class DepthCamera:
         out = np.zeros(depth.shape, dtype=np.float32)
         z = depth[valid]
         if self.noise.model != "none":
-            z = z + rng.standard_normal(z.shape) * self.noise.sigma_m(z, intr.fx_px)
+            sigma = self.noise.sigma_m(z, intr.fx_px).astype(np.float32)
+            z = z + rng.standard_normal(z.shape, dtype=np.float32) * sigma
         out[valid] = z
         return DepthFrame(out, intr, np.array(T_world_cam, dtype=np.float64))

@@ -231,9 +231,9 @@ def segment(
     def to_world(idx: npt.NDArray[np.intp]) -> FloatArray:
         return transform_points(T, dirs_cam[idx] * depth[idx, None].astype(np.float64))
 
-    # Plane fit on a sample of the workspace points (3x oversampled: some fall outside the box).
-    n_draw = min(3 * cfg.plane_sample_size, len(valid_idx))
-    drawn = np.sort(rng.choice(valid_idx, size=n_draw, replace=False))
+    # Plane fit on a sample of the workspace points (3x oversampled: some fall outside the box;
+    # drawn with replacement, which is cheaper and does not matter to RANSAC).
+    drawn = valid_idx[rng.integers(0, len(valid_idx), size=3 * cfg.plane_sample_size)]
     sample = to_world(drawn)
     sample = sample[np.all((sample >= lo) & (sample <= hi), axis=1)]
     if len(sample) == 0:
@@ -241,15 +241,20 @@ def segment(
     plane = fit_table_plane(sample, cfg, rng)
     timings["plane"] = (time.perf_counter() - t0) * 1e3
     t1 = time.perf_counter()
-    z = depth[valid_idx].astype(np.float64)
     if plane is not None:
+        # Height above the plane of every pixel, in the camera frame: with the ray (u', v', 1)
+        # and the plane normal n_cam, height = z (n_cam . ray) + offset, by broadcasting.
         n_world = np.asarray(plane[:3])
-        n_cam = T[:3, :3].T @ n_world
-        height = z * (dirs_cam[valid_idx] @ n_cam) + (n_world @ T[:3, 3] + plane[3])
+        n_cam = (T[:3, :3].T @ n_world).astype(np.float32)
+        du = ((np.arange(intr.width_px) - intr.cx_px) / intr.fx_px).astype(np.float32)
+        dv = ((np.arange(intr.height_px) - intr.cy_px) / intr.fy_px).astype(np.float32)
+        ray_dot_n = (n_cam[0] * du)[None, :] + (n_cam[1] * dv + n_cam[2])[:, None]
+        z = np.where(np.isfinite(frame.depth_m), frame.depth_m, 0).astype(np.float32)
+        height = z * ray_dot_n + np.float32(n_world @ T[:3, 3] + plane[3])
         band = cfg.plane_band_sigmas * noise.sigma_m(z, intr.fx_px) + cfg.plane_band_min_m
-        above = height > band
-        counts["num_table"] = int(len(valid_idx) - np.count_nonzero(above))
-        keep_idx = valid_idx[above]
+        above = (height > band).reshape(-1) & frame.valid_mask().reshape(-1)
+        keep_idx = np.flatnonzero(above)
+        counts["num_table"] = int(len(valid_idx) - len(keep_idx))
     else:
         keep_idx = valid_idx
     points = to_world(keep_idx)

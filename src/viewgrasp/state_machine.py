@@ -79,6 +79,7 @@ def run_episode(
     camera: DepthCamera | None = None,
     motion: CameraMotion | None = None,
     segmentation: SegmentationConfig | None = None,
+    detector: GraspDetector | None = None,
 ) -> EpisodeResult:
     """Run one episode of the seed's method and return its record.
 
@@ -92,6 +93,7 @@ def run_episode(
         camera: the depth camera (RealSense-D435-like, with noise unless ``config.noise`` is off).
         motion: camera motion (a free-flying camera by default).
         segmentation: segmentation parameters.
+        detector: a grasp detector instance instead of ``config.detector``'s.
     """
     rec = _Recorder()
     start = time.perf_counter()
@@ -99,7 +101,7 @@ def run_episode(
     placed = place_object(spec, config.pose)
     sphere = ViewSphere(radius_m=config.radius_m, step_deg=config.step_deg)
     planner = make_planner(config.planner, sphere=sphere)
-    detector = make_detector(config.detector)
+    detector = detector or make_detector(config.detector)
     cam = camera or DepthCamera(noise=DepthNoise("d400" if config.noise else "none"))
     motion = motion or FreeCamera()
     seg_cfg = segmentation or SegmentationConfig()
