@@ -26,7 +26,7 @@ import numpy.typing as npt
 
 from ._errors import ConfigError, PerceptionError
 from ._o3d import o3d
-from .fusion import FusedCloud, voxel_keys
+from .fusion import FusedCloud, normal_bins, voxel_keys
 from .geometry import make_pose, matrix_to_quat_wxyz
 
 FloatArray = npt.NDArray[np.float64]
@@ -35,6 +35,9 @@ IndexArray = npt.NDArray[np.intp]
 #: Fewer valid points than this and a detector returns no grasp (no normals can be trusted).
 MIN_POINTS = 10
 _DOWN = np.array([0.0, 0.0, -1.0])
+#: Pairs whose every approach hits the table are cheap to reject and do not count towards
+#: ``max_candidates``; at most this many times ``max_candidates`` pairs are looked at in all.
+_TABLE_ONLY_FACTOR = 10
 _CORNER_SIGNS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
 
 
@@ -356,16 +359,20 @@ class ReportDetectorConfig:
             1.5 cm handle do not share a neighbourhood (3 leaves made the knife handle flat).
         normal_max_nn: at most this many neighbours per normal.
         quality_threshold_deg: the seed's 300 deg; quality is at most 360.
-        min_width_m: contacts closer than this are one surface, not a grasp.
+        min_width_m: contacts closer than this are not a grasp. 0: the two faces of a thin wall
+            (told apart by their normals) can be pinched, as a bowl's rim is.
         width_margin_m: contacts must be at most ``max_opening - width_margin_m`` apart.
         finger_clearance_m: free space on each side of the object when closing:
             opening = min(width + 2 * clearance, max opening).
         candidate_cell_m: only the best pair per cell of this edge (of the contacts' midpoint)
             and per closing-axis direction bin is tried, so the tried pairs spread out.
-        max_candidates: at most this many pairs are tried for a collision-free pose.
+        max_candidates: at most this many pairs are checked against the cloud (pairs that only
+            fail on the table, e.g. contacts just above it, are not counted).
         max_grasps: stop once this many collision-free grasps are found.
         num_approaches: approach directions tried per pair, evenly about the closing axis.
         table_z_m: table top height, world z.
+        thin_max_view_angle_deg: a thin-wall pair needs each face seen within this angle of
+            its normal (see :meth:`ReportDetector.candidates`).
         table_clearance_m: gripper boxes must stay this far above the table. The Panda fingertips
             reach 7 mm past the grasp target, so 2 mm still lets it pinch a knife lying flat.
     """
@@ -374,7 +381,7 @@ class ReportDetectorConfig:
     normal_radius_m: float = 0.01
     normal_max_nn: int = 20
     quality_threshold_deg: float = 300.0
-    min_width_m: float = 0.005
+    min_width_m: float = 0.0
     width_margin_m: float = 0.002
     finger_clearance_m: float = 0.01
     candidate_cell_m: float = 0.01
@@ -383,18 +390,31 @@ class ReportDetectorConfig:
     num_approaches: int = 16
     table_z_m: float = 0.0
     table_clearance_m: float = 0.002
+    thin_max_view_angle_deg: float = 70.0
 
     def __post_init__(self) -> None:
         _require(
             self,
-            positive=("leaf_m", "normal_radius_m", "min_width_m", "candidate_cell_m"),
-            nonnegative=("width_margin_m", "finger_clearance_m", "table_clearance_m"),
+            positive=("leaf_m", "normal_radius_m", "candidate_cell_m"),
+            nonnegative=(
+                "min_width_m",
+                "width_margin_m",
+                "finger_clearance_m",
+                "table_clearance_m",
+            ),
             finite=("table_z_m",),
             integers=(
                 *(("normal_max_nn", 3), ("max_candidates", 1)),
                 *(("max_grasps", 1), ("num_approaches", 1)),
             ),
         )
+        if not (
+            _is_number(self.thin_max_view_angle_deg) and 0 < self.thin_max_view_angle_deg <= 90
+        ):
+            raise ConfigError(
+                "ReportDetectorConfig.thin_max_view_angle_deg must be in (0, 90], got"
+                f" {self.thin_max_view_angle_deg!r}"
+            )
         if not (_is_number(self.quality_threshold_deg) and 0 < self.quality_threshold_deg <= 360):
             raise ConfigError(
                 "ReportDetectorConfig.quality_threshold_deg must be in (0, 360] (the seed uses"
@@ -403,19 +423,23 @@ class ReportDetectorConfig:
 
 
 def _downsample(
-    points: FloatArray, viewpoints: FloatArray, leaf_m: float
-) -> tuple[FloatArray, FloatArray, IndexArray]:
-    """Voxel centroids of (N, 3) points and of their viewpoints, (M, 3) each, and the (N,)
-    index of the centroid each point went into."""
+    points: FloatArray, normals: FloatArray, viewpoints: FloatArray, leaf_m: float
+) -> tuple[FloatArray, FloatArray, FloatArray, IndexArray]:
+    """One centroid per voxel and normal bin: (M, 3) points, unit normals and viewpoints, and
+    the (N,) index of the centroid each input point went into.
+
+    Splitting voxels by normal bin keeps the two faces of a wall thinner than a voxel apart.
+    """
     _, inverse, counts = np.unique(
-        voxel_keys(points, leaf_m), return_inverse=True, return_counts=True
+        voxel_keys(points, leaf_m, normal_bins(normals)), return_inverse=True, return_counts=True
     )
     inverse = inverse.reshape(-1)
     out = []
-    for arr in (points, viewpoints):
+    for arr in (points, normals, viewpoints):
         sums = np.stack([np.bincount(inverse, weights=arr[:, k]) for k in range(3)], axis=1)
         out.append(sums / counts[:, None])
-    return out[0], out[1], inverse
+    out[1] /= np.maximum(np.linalg.norm(out[1], axis=1, keepdims=True), 1e-12)
+    return out[0], out[1], out[2], inverse
 
 
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -460,6 +484,13 @@ class ReportDetector:
     table and whose boxes hold no point is kept: approaches are screened on the voxel centroids
     (a centroid in a box rejects the pose), then confirmed against every fused point exactly as
     :func:`gripper_collides` does, so every returned pose passes it.
+
+    Walls thinner than a voxel (the YCB bowl's is ~1 mm): each voxel keeps one centroid per
+    normal bin, so the two faces stay apart, and for pairs closer than a leaf the closing line is
+    taken from the normals (n_b - n_a) instead of the noise-dominated line joining the points.
+
+    Limits: as the grasp target sits at the contacts' midpoint,
+    objects lying flat lower than ~1.5-2 cm put the fingertips (7 mm past it) into the table.
     """
 
     config: ReportDetectorConfig = field(default_factory=ReportDetectorConfig)
@@ -467,13 +498,20 @@ class ReportDetector:
     name: str = "report"
 
     def candidates(
-        self, points_world: FloatArray, normals_world: FloatArray
+        self,
+        points_world: FloatArray,
+        normals_world: FloatArray,
+        viewpoints_world: FloatArray | None = None,
     ) -> tuple[IndexArray, IndexArray, FloatArray]:
         """All grasp-region pairs on a down-sampled cloud with outward unit normals.
 
         Args:
             points_world: (N, 3) points, at most one per ``leaf_m`` voxel, world frame, [m].
             normals_world: (N, 3) outward unit normals.
+            viewpoints_world: (N, 3) camera each point was seen from. Pairs closer than a leaf
+                count only when each face was seen from its own side within
+                ``thin_max_view_angle_deg`` of its normal (two faces seen from one camera can
+                only be a silhouette with noisy normals); without viewpoints they never count.
 
         Returns:
             (K,) indices a, (K,) indices b and (K,) quality [deg], by quality descending.
@@ -482,13 +520,15 @@ class ReportDetector:
         max_width = self.gripper.max_opening_m - cfg.width_margin_m
         if n < 2 or max_width < cfg.min_width_m:
             return np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0)
-        keys = voxel_keys(points_world, cfg.leaf_m)
+        bins = normal_bins(normals_world)
+        keys = voxel_keys(points_world, cfg.leaf_m, bins)
         order = np.argsort(keys, kind="stable")
         sorted_keys = keys[order]
-        ts = np.arange(cfg.min_width_m - cfg.leaf_m, max_width + cfg.leaf_m, cfg.leaf_m)
-        ts = ts[ts > 0]
+        ts = np.arange(0.0, max_width + cfg.leaf_m, cfg.leaf_m)
+        ts = ts[ts + cfg.leaf_m >= cfg.min_width_m]
         samples = points_world[:, None, :] - ts[None, :, None] * normals_world[:, None, :]
-        sample_keys = voxel_keys(samples.reshape(-1, 3), cfg.leaf_m)
+        # A partner faces the other way: look it up in the opposite normal bin (b ^ 1).
+        sample_keys = voxel_keys(samples.reshape(-1, 3), cfg.leaf_m, np.repeat(bins ^ 1, len(ts)))
         pos = np.minimum(np.searchsorted(sorted_keys, sample_keys), n - 1)
         hit = sorted_keys[pos] == sample_keys
         i, j = np.flatnonzero(hit) // len(ts), order[pos[hit]]
@@ -497,8 +537,27 @@ class ReportDetector:
         a, b = a[a != b], b[a != b]
         d = points_world[b] - points_world[a]
         width = np.linalg.norm(d, axis=1)
-        cos_a = np.einsum("ij,ij->i", normals_world[a], d) / np.maximum(width, 1e-12)
-        cos_b = np.einsum("ij,ij->i", normals_world[b], d) / np.maximum(width, 1e-12)
+        # The two faces of a wall thinner than a voxel: their points are closer than the noise,
+        # so the line joining them says nothing; the closing line is taken from the normals.
+        thin = width < cfg.leaf_m
+        axis = d / np.maximum(width, 1e-12)[:, None]
+        from_normals = normals_world[b] - normals_world[a]
+        from_normals /= np.maximum(np.linalg.norm(from_normals, axis=1, keepdims=True), 1e-12)
+        axis[thin] = from_normals[thin]
+        if viewpoints_world is None:
+            seen_face_on = np.zeros(len(a), dtype=bool)
+        else:
+            cos_max = math.cos(math.radians(cfg.thin_max_view_angle_deg))
+
+            def face_on(k: IndexArray) -> npt.NDArray[np.bool_]:
+                to_cam = viewpoints_world[k] - points_world[k]
+                cos = np.einsum("ij,ij->i", normals_world[k], to_cam)
+                return cos >= cos_max * np.linalg.norm(to_cam, axis=1)
+
+            seen_face_on = face_on(a) & face_on(b)
+        thin_ok = ~thin | seen_face_on
+        cos_a = np.einsum("ij,ij->i", normals_world[a], axis)
+        cos_b = np.einsum("ij,ij->i", normals_world[b], axis)
         # Orient each pair so n_a . d <= 0; the facing test is then n_a . d < 0 < n_b . d.
         flip = cos_a > 0
         a, b = np.where(flip, b, a), np.where(flip, a, b)
@@ -508,6 +567,7 @@ class ReportDetector:
             _fold_deg(cos_a), _fold_deg(cos_b)
         )
         keep = (width >= cfg.min_width_m) & (width <= max_width) & (cos_a < 0) & (cos_b > 0)
+        keep &= thin_ok  # symmetric in a and b, so the flip above does not matter
         keep &= quality >= cfg.quality_threshold_deg
         a, b, quality = a[keep], b[keep], quality[keep]
         best = np.argsort(-quality, kind="stable")
@@ -549,30 +609,40 @@ class ReportDetector:
         cfg, grip = self.config, self.gripper
         pts = np.asarray(cloud.points_world, dtype=np.float64).reshape(-1, 3)
         vps = np.asarray(cloud.viewpoints_world, dtype=np.float64).reshape(-1, 3)
-        if vps.shape != pts.shape:
+        nrm = np.asarray(cloud.normals_world, dtype=np.float64).reshape(-1, 3)
+        if vps.shape != pts.shape or nrm.shape != pts.shape:
             return []
-        ok = np.all(np.isfinite(pts), axis=1) & np.all(np.isfinite(vps), axis=1)
-        pts, vps = pts[ok], vps[ok]
+        ok = np.all(np.isfinite(np.hstack([pts, vps, nrm])), axis=1)
+        pts, vps, nrm = pts[ok], vps[ok], nrm[ok]
         if len(pts) < MIN_POINTS:
             return []
-        down, down_vps, voxel_of = _downsample(pts, vps, cfg.leaf_m)
+        down, normals, down_vps, voxel_of = _downsample(pts, nrm, vps, cfg.leaf_m)
         if len(down) < MIN_POINTS:
             return []
-        normals = estimate_normals(
-            down, down_vps, radius_m=cfg.normal_radius_m, max_nn=cfg.normal_max_nn
-        )
-        a_idx, b_idx, quality = self.candidates(down, normals)
-        tried = self._spread(down, a_idx, b_idx)[: cfg.max_candidates]
+        a_idx, b_idx, quality = self.candidates(down, normals, down_vps)
+        tried = self._spread(down, a_idx, b_idx)[: _TABLE_ONLY_FACTOR * cfg.max_candidates]
         mean_vp = vps.mean(axis=0)
         grasps: list[Grasp] = []
+        checked = 0
         for a, b, q in zip(a_idx[tried], b_idx[tried], quality[tried], strict=True):
             width = float(np.linalg.norm(down[b] - down[a]))
             opening = min(width + 2.0 * cfg.finger_clearance_m, grip.max_opening_m)
-            T = self._first_clear_pose(down[a], down[b], opening, mean_vp, down, pts, voxel_of)
+            closing = down[b] - down[a] if width >= cfg.leaf_m else normals[b] - normals[a]
+            T, screened = self._first_clear_pose(
+                down[a],
+                down[b],
+                closing / np.linalg.norm(closing),
+                opening,
+                mean_vp,
+                down,
+                pts,
+                voxel_of,
+            )
+            checked += screened
             if T is not None:
                 values = (down[a], down[b], normals[a], normals[b], width, float(q), T, opening)
                 grasps.append(Grasp(*values, grasp_target_z_m=grip.grasp_target_z_m))
-            if len(grasps) >= cfg.max_grasps:
+            if len(grasps) >= cfg.max_grasps or checked >= cfg.max_candidates:
                 break
         return grasps
 
@@ -580,13 +650,15 @@ class ReportDetector:
         self,
         pa: FloatArray,
         pb: FloatArray,
+        closing_world: FloatArray,
         opening_m: float,
         mean_viewpoint_world: FloatArray,
         centroids_world: FloatArray,
         points_world: FloatArray,
         voxel_of: IndexArray,
-    ) -> FloatArray | None:
-        """The first ``T_world_grasp`` among the ordered approaches that collides with nothing.
+    ) -> tuple[FloatArray | None, bool]:
+        """The first ``T_world_grasp`` among the ordered approaches that collides with nothing,
+        and whether any approach cleared the table (so the cloud had to be checked).
 
         Exact against every point of ``points_world`` (N, 3), but fast: a point lies within
         ``leaf_m * sqrt(3)`` of its voxel's centroid (``centroids_world[voxel_of]``), so only the
@@ -594,7 +666,7 @@ class ReportDetector:
         """
         cfg = self.config
         mid = (pa + pb) / 2.0
-        y = (pb - pa) / np.linalg.norm(pb - pa)
+        y = closing_world
         zs = self.approaches(y, mid - mean_viewpoint_world)
         xs = _cross(y, zs)
         centers, halves = self.gripper.boxes_grasp(opening_m)
@@ -604,7 +676,7 @@ class ReportDetector:
         corner_z += mid[2] + y[2] * corners[:, 1]
         above = np.flatnonzero(corner_z.min(axis=1) >= cfg.table_z_m + cfg.table_clearance_m)
         if not len(above):
-            return None
+            return None, False
         # Screen every approach at once on the centroids: y (the closing axis) is shared by all
         # approaches, only x and z turn. float32 halves the memory traffic (exact to ~1e-8 m).
         rel = (centroids_world - mid).astype(np.float32)
@@ -625,8 +697,8 @@ class ReportDetector:
             for c, g in zip(c32, grown, strict=True):
                 near |= np.all(np.abs(q - c) <= g, axis=1)
             if not near.any():
-                return make_pose(R, mid)
+                return make_pose(R, mid), True
             close = points_world[near[voxel_of]] - mid
             if not _any_point_in_boxes(close @ R, centers, halves):
-                return make_pose(R, mid)
-        return None
+                return make_pose(R, mid), True
+        return None, True

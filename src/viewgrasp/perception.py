@@ -48,6 +48,7 @@ class SegmentationConfig:
         max_plane_tilt_deg: a fitted plane tilted more than this from horizontal is not the table.
         cluster_eps_m: Euclidean clustering neighbour distance, [m].
         min_cluster_points: clusters with fewer voxels are noise.
+        normal_radius_m, normal_max_nn: neighbourhood of the per-view surface normals.
     """
 
     workspace_min_world: tuple[float, float, float] = (
@@ -69,6 +70,8 @@ class SegmentationConfig:
     max_plane_tilt_deg: float = 20.0
     cluster_eps_m: float = 0.012
     min_cluster_points: int = 10
+    normal_radius_m: float = 0.012
+    normal_max_nn: int = 20
 
     def __post_init__(self) -> None:
         lo, hi = np.asarray(self.workspace_min_world), np.asarray(self.workspace_max_world)
@@ -89,6 +92,7 @@ class SegmentationResult:
 
     Attributes:
         points_world: (M, 3) object points after the voxel grid, world frame, [m].
+        normals_world: (M, 3) their unit surface normals, facing the camera.
         num_pixels_valid: pixels with a finite positive depth.
         num_pixels_nonfinite: pixels holding NaN or inf.
         num_in_workspace: points above the table band inside the pass-through box.
@@ -100,6 +104,7 @@ class SegmentationResult:
     """
 
     points_world: FloatArray
+    normals_world: FloatArray
     num_pixels_valid: int
     num_pixels_nonfinite: int
     num_in_workspace: int
@@ -207,10 +212,13 @@ def segment(
     counts: dict[str, object] = {"num_in_workspace": 0, "num_table": 0, "num_clusters": 0}
     plane: tuple[float, float, float, float] | None = None
 
-    def result(points: FloatArray, status: str) -> SegmentationResult:
+    def result(
+        points: FloatArray, status: str, normals: FloatArray | None = None
+    ) -> SegmentationResult:
         timings["total"] = (time.perf_counter() - t0) * 1e3
         return SegmentationResult(
             points_world=points,
+            normals_world=np.zeros((0, 3)) if normals is None else normals,
             num_pixels_valid=len(valid_idx),
             num_pixels_nonfinite=nonfinite,
             num_in_workspace=int(counts["num_in_workspace"]),  # type: ignore[call-overload]
@@ -270,4 +278,25 @@ def segment(
     obj, clusters = largest_cluster(voxels, cfg.cluster_eps_m, cfg.min_cluster_points)
     counts["num_clusters"] = clusters
     timings["cluster"] = (time.perf_counter() - t3) * 1e3
-    return result(obj, "ok" if len(obj) else "no_object")
+    if len(obj) == 0:
+        return result(obj, "no_object")
+    t4 = time.perf_counter()
+    normals = estimate_normals(
+        obj, T[:3, 3], radius_m=cfg.normal_radius_m, max_nn=cfg.normal_max_nn
+    )
+    timings["normals"] = (time.perf_counter() - t4) * 1e3
+    return result(obj, "ok", normals)
+
+
+def estimate_normals(
+    points_world: FloatArray, viewpoint_world: npt.ArrayLike, *, radius_m: float, max_nn: int
+) -> FloatArray:
+    """(N, 3) unit normals of (N, 3) points of one view, flipped to face ``viewpoint_world``.
+
+    Open3D's hybrid KD-tree search (at most ``max_nn`` neighbours within ``radius_m``). Normals
+    are taken per view, where every point faces the one camera, and fused with the points.
+    """
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_world))
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=radius_m, max_nn=max_nn))
+    pcd.orient_normals_towards_camera_location(np.asarray(viewpoint_world, dtype=np.float64))
+    return np.asarray(pcd.normals, dtype=np.float64)

@@ -181,7 +181,12 @@ def _explore(
         seg = segment(frame, config=seg_cfg, noise=cam.noise, rng=rng)
         timings["segment"] = rec.record(State.SEGMENT.value, view, t, seg.status)
         t = time.perf_counter()
-        fused = fused.fuse(seg.points_world, viewpoint_world=T_world_cam[:3, 3], view_id=view - 1)
+        fused = fused.fuse(
+            seg.points_world,
+            normals_world=seg.normals_world,
+            viewpoint_world=T_world_cam[:3, 3],
+            view_id=view - 1,
+        )
         timings["fuse"] = rec.record(State.FUSE.value, view, t)
         t = time.perf_counter()
         grasps = detector.detect(fused) if len(fused) else []
