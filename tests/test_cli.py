@@ -1,0 +1,170 @@
+"""cli.py: flags, error messages (no tracebacks), ``run`` and ``objects``.
+
+The CLI is called in-process through ``viewgrasp.cli.main`` (fast); two subprocess tests check
+what a user sees in a shell.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import trimesh
+
+from viewgrasp.cli import main
+
+
+def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    """Exit code, stdout and stderr of ``viewgrasp ARGS`` (argparse exits are caught)."""
+    try:
+        code = main(args)
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 1
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_unknown_object_suggests_and_points_to_the_catalogue(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    code, out, err = run_cli(["run", "--object", "bwol", "--out", str(tmp_path)], capsys)
+    assert code != 0
+    assert "did you mean" in err
+    assert "bowl" in err
+    assert "viewgrasp objects" in err
+    assert "Traceback" not in err + out
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    ("flags", "expected"),
+    [
+        (["--pose", "12"], "0-9"),
+        (["--pose", "x"], "0-9"),
+        (["--planner", "nope"], "pca"),
+        (["--max-views", "0"], ">= 1"),
+        (["--max-views", "two"], ">= 1"),
+        (["--seed", "-1"], ">= 0"),
+        (["--scale", "0"], "positive"),
+        (["--scale", "inf"], "positive"),
+    ],
+)
+def test_bad_flags_exit_non_zero_with_a_clear_message(
+    capsys: pytest.CaptureFixture[str], flags: list[str], expected: str
+) -> None:
+    code, _, err = run_cli(["run", "--object", "bowl", *flags], capsys)
+    assert code != 0
+    assert flags[0] in err
+    assert expected in err
+    assert "Traceback" not in err
+
+
+def test_mesh_in_millimetres_asks_for_scale(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    path = tmp_path / "box_mm.stl"
+    trimesh.creation.box(extents=(100.0, 100.0, 100.0)).export(path)
+    code, _, err = run_cli(["run", "--object", str(path), "--out", str(tmp_path)], capsys)
+    assert code != 0
+    assert "--scale" in err
+    assert "millimetres" in err
+
+
+def test_missing_mesh_file(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    path = tmp_path / "missing.obj"
+    code, _, err = run_cli(["run", "--object", str(path), "--out", str(tmp_path)], capsys)
+    assert code != 0
+    assert "missing.obj" in err
+    assert "does not exist" in err
+
+
+@pytest.mark.parametrize("content", ["", "garbage \x00 not an obj\nv 1 2\nf x y z\n"])
+def test_empty_or_garbage_mesh_file(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, content: str
+) -> None:
+    path = tmp_path / "broken.obj"
+    path.write_text(content)
+    code, out, err = run_cli(["run", "--object", str(path), "--out", str(tmp_path)], capsys)
+    assert code != 0
+    assert "broken.obj" in err
+    assert err.startswith("viewgrasp: error:")
+    assert "Traceback" not in err + out
+
+
+@pytest.mark.parametrize("command", [[], ["run"], ["objects"]])
+def test_help_works_for_every_command(
+    capsys: pytest.CaptureFixture[str], command: list[str]
+) -> None:
+    code, out, _ = run_cli([*command, "--help"], capsys)
+    assert code == 0
+    assert out.startswith("usage: viewgrasp")
+
+
+def test_no_command_is_an_error(capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = run_cli([], capsys)
+    assert code != 0
+    assert "COMMAND" in err or "required" in err
+
+
+def test_objects_lists_the_ycb_bowl_with_its_size(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run_cli(["objects", "--no-random", "--source", "ycb"], capsys)
+    assert code == 0
+    lines = out.splitlines()
+    bowl = [line for line in lines if line.startswith("024_bowl")]
+    assert len(bowl) == 1
+    fields = bowl[0].split()
+    assert fields[1:3] == ["bowl", "ycb"]
+    assert [float(f) for f in fields[3:6]] == pytest.approx([16.1, 16.1, 5.5], abs=0.1)
+    assert not any(line.startswith(("random_", "duck")) for line in lines)
+    assert len(lines) > 50  # the header and ~80 YCB objects
+
+
+def test_run_writes_the_episode_json(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    code, out, err = run_cli(
+        ["run", "--object", "bowl", "--max-views", "1", "--no-noise", "--out", str(tmp_path)],
+        capsys,
+    )
+    assert code == 0, err
+    [path] = tmp_path.glob("*.json")
+    assert path.name == "024_bowl_pose0_pca_seed0.json"
+    data = json.loads(path.read_text())
+    assert data["views"] == 1
+    assert data["config"]["noise"] is False
+    assert "outcome" in out
+    assert str(path) in out
+
+
+def test_shell_user_sees_no_traceback_for_an_unknown_object(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "viewgrasp.cli", "run", "--object", "bwol", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode != 0
+    assert "did you mean" in proc.stderr
+    assert "Traceback" not in proc.stderr + proc.stdout
+
+
+@pytest.mark.xfail(
+    reason="BUG: `viewgrasp objects | head` ends in a BrokenPipeError traceback: main() does not"
+    " handle BrokenPipeError when stdout is closed early",
+    strict=True,
+)
+def test_objects_piped_into_head_has_no_traceback() -> None:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "viewgrasp.cli", "objects", "--source", "ycb", "--no-random"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.readline()
+    proc.stdout.close()  # like `head -1`
+    err = proc.stderr.read()
+    proc.wait(timeout=120)
+    assert "Traceback" not in err
+    assert "BrokenPipeError" not in err

@@ -1,0 +1,399 @@
+"""planners/: PCA of clouds, the PCA planner's 10-degree steps and fallbacks, the fixed path."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from viewgrasp import ConfigError, FixedPlanner, PcaPlanner, ViewSphere, make_planner
+from viewgrasp.fusion import FusedCloud
+from viewgrasp.planners import PLANNERS, ExplorationState, PlannerDecision
+from viewgrasp.planners.base import angular_distance_deg
+from viewgrasp.planners.pca import principal_axes
+from viewgrasp.robot import HOME_POSITION_WORLD
+
+RADIUS = 0.5
+STEP = 10.0
+MIN_HEIGHT = ViewSphere().min_height_m
+
+
+def unit(v: npt.ArrayLike) -> np.ndarray:
+    a = np.asarray(v, dtype=np.float64)
+    return a / np.linalg.norm(a)
+
+
+def look_at_by_hand(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The seed's look-at, written out again so the planner tests don't trust geometry.look_at."""
+    z = unit(target - eye)
+    x = np.cross(z, [0.0, 1.0, 0.0])
+    if np.linalg.norm(x) < 1e-6:
+        x = np.cross(z, [1.0, 0.0, 0.0])
+    x = unit(x)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    T[:3, 3] = eye
+    return T
+
+
+def make_state(
+    points: np.ndarray, eye: np.ndarray, visited: Sequence[np.ndarray] = (), view_index: int = 1
+) -> ExplorationState:
+    # A 0.1 mm fusion grid keeps every point of these clouds (spaced >= 1 mm, or identical).
+    fused = FusedCloud(leaf_m=1e-4).fuse(points, viewpoint_world=eye, view_id=0)
+    return ExplorationState(
+        fused,
+        look_at_by_hand(eye, points.mean(axis=0)),
+        np.array(visited).reshape(-1, 3),
+        view_index,
+    )
+
+
+def assert_camera_on_sphere_looking_at(
+    decision: PlannerDecision, center: np.ndarray, radius: float = RADIUS
+) -> np.ndarray:
+    assert decision.T_world_cam is not None, decision.reason
+    T = decision.T_world_cam
+    eye = T[:3, 3]
+    assert np.linalg.norm(eye - center) == pytest.approx(radius, abs=1e-9)
+    np.testing.assert_allclose(T[:3, 2], unit(center - eye), atol=1e-9)
+    R = T[:3, :3]
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-9)
+    assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-9)
+    return eye
+
+
+@pytest.fixture
+def elongated(box_grid) -> np.ndarray:
+    """Points filling a 0.2 x 0.05 x 0.01 m box centred at (0.3, 0, 0.1): minor axis z."""
+    return box_grid((0.2, 0.05, 0.01), center=(0.3, 0.0, 0.1), step_m=0.005)
+
+
+# --- principal axes ------------------------------------------------------------------------------
+
+
+def test_principal_axes_of_an_elongated_box(elongated: np.ndarray) -> None:
+    pca = principal_axes(elongated)
+    np.testing.assert_allclose(pca.centroid_world, [0.3, 0.0, 0.1], atol=1e-12)
+    np.testing.assert_allclose(np.abs(pca.minor_world), [0.0, 0.0, 1.0], atol=1e-9)
+    np.testing.assert_allclose(np.abs(pca.axes_world[:, 1]), [0.0, 1.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(np.abs(pca.axes_world[:, 2]), [1.0, 0.0, 0.0], atol=1e-9)
+    assert np.all(np.diff(pca.variances_m2) > 0)
+    # A uniform grid of n points over [-a, a] has variance a^2 (n + 1) / (3 (n - 1)).
+    n, a = 41, 0.1
+    assert pca.variances_m2[2] == pytest.approx(a**2 * (n + 1) / (3 * (n - 1)), rel=1e-9)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    points=arrays(
+        np.float64,
+        st.tuples(st.integers(1, 60), st.just(3)),
+        elements=st.floats(-1.0, 1.0, allow_nan=False, allow_infinity=False),
+    )
+)
+def test_principal_axes_are_orthonormal_and_sorted(points: np.ndarray) -> None:
+    pca = principal_axes(points)
+    V = pca.axes_world
+    np.testing.assert_allclose(V.T @ V, np.eye(3), atol=1e-9)
+    assert np.all(np.diff(pca.variances_m2) >= -1e-12)
+    assert np.all(pca.variances_m2 >= -1e-12)
+    # Each axis is an eigenvector of the covariance with its variance.
+    c = points - points.mean(axis=0)
+    cov = c.T @ c / len(points)
+    np.testing.assert_allclose(cov @ V, V * pca.variances_m2, atol=1e-9)
+
+
+def test_principal_axes_of_nothing_raises() -> None:
+    with pytest.raises(ValueError):
+        principal_axes(np.zeros((0, 3)))
+
+
+# --- PCA planner ---------------------------------------------------------------------------------
+
+
+def test_one_pca_step_moves_ten_degrees_on_the_sphere(elongated: np.ndarray) -> None:
+    O = elongated.mean(axis=0)
+    E0 = O + RADIUS * unit([-1.0, 0.5, 2.0])
+    decision = PcaPlanner().next_view(make_state(elongated, E0))
+    E1 = assert_camera_on_sphere_looking_at(decision, O)
+    assert angular_distance_deg(E1, E0, O) == pytest.approx(STEP, abs=1e-9)
+    assert decision.info["fallback"] == []
+    assert "COMPUTE_PCA" in decision.stages_ms
+    # The move stays in the plane of v and the minor axis z (it turns v toward +-z).
+    normal = np.cross(E0 - O, [0.0, 0.0, 1.0])
+    assert (E1 - O) @ normal == pytest.approx(0.0, abs=1e-12)
+
+
+def test_first_pca_step_turns_toward_the_minor_axis_pointing_away_from_the_camera(
+    elongated: np.ndarray,
+) -> None:
+    # Documented sign rule: the first m satisfies m . v <= 0, so from above the camera goes down.
+    O = elongated.mean(axis=0)
+    E0 = O + RADIUS * unit([-1.0, 0.5, 2.0])
+    decision = PcaPlanner().next_view(make_state(elongated, E0))
+    m = np.array(decision.info["minor_axis_world"])
+    np.testing.assert_allclose(m, [0.0, 0.0, -1.0], atol=1e-9)
+    assert decision.T_world_cam is not None
+    assert decision.T_world_cam[2, 3] < E0[2]
+
+
+def test_pca_step_from_off_the_sphere_lands_on_it(elongated: np.ndarray) -> None:
+    O = elongated.mean(axis=0)
+    E0 = np.array(HOME_POSITION_WORLD)
+    decision = PcaPlanner().next_view(make_state(elongated, E0))
+    E1 = assert_camera_on_sphere_looking_at(decision, O)
+    assert angular_distance_deg(E1, E0, O) == pytest.approx(STEP, abs=1e-9)
+
+
+def test_consecutive_pca_steps_keep_their_direction(elongated: np.ndarray) -> None:
+    O = elongated.mean(axis=0)
+    E0 = O + RADIUS * unit([-1.0, 0.5, 2.0])
+    planner = PcaPlanner()
+    E1 = assert_camera_on_sphere_looking_at(planner.next_view(make_state(elongated, E0)), O)
+    d2 = planner.next_view(make_state(elongated, E1, visited=[E0], view_index=2))
+    E2 = assert_camera_on_sphere_looking_at(d2, O)
+    assert d2.info["fallback"] == []
+    assert angular_distance_deg(E1, E0, O) == pytest.approx(STEP, abs=1e-9)
+    assert angular_distance_deg(E2, E1, O) == pytest.approx(STEP, abs=1e-9)
+    assert angular_distance_deg(E2, E0, O) == pytest.approx(2 * STEP, abs=1e-7)
+
+
+def test_camera_on_the_minor_axis_uses_the_middle_axis(elongated: np.ndarray) -> None:
+    # Straight above the plate-like box: v = +z = +-m, so the move turns toward +-y (middle axis).
+    O = elongated.mean(axis=0)
+    E0 = O + np.array([0.0, 0.0, RADIUS])
+    decision = PcaPlanner().next_view(make_state(elongated, E0))
+    E1 = assert_camera_on_sphere_looking_at(decision, O)
+    assert "v_parallel_m" in decision.info["fallback"]
+    np.testing.assert_allclose(np.abs(decision.info["minor_axis_world"]), [0, 1, 0], atol=1e-9)
+    assert angular_distance_deg(E1, E0, O) == pytest.approx(STEP, abs=1e-9)
+    assert E1[0] == pytest.approx(O[0], abs=1e-12)  # moved in the y-z plane through O
+    assert abs(E1[1] - O[1]) == pytest.approx(RADIUS * np.sin(np.radians(STEP)), abs=1e-12)
+
+
+@pytest.mark.xfail(
+    reason="BUG: after a v-parallel-m fallback the stored previous axis is the middle axis, which"
+    " is perpendicular to the next minor axis, so the next m's sign is decided by rounding noise"
+    " (m @ m_prev ~ 0): for most clouds the camera turns back toward the view it came from, hits"
+    " the revisit check and takes the horizontal step instead of continuing (14.1 deg, not 20 deg)",
+    strict=True,
+)
+def test_steps_keep_their_direction_after_the_parallel_fallback(elongated: np.ndarray) -> None:
+    # The same box, exact and with 10 um jitter under five seeds: every run must continue.
+    clouds = [elongated] + [
+        elongated + np.random.default_rng(seed).normal(0.0, 1e-5, elongated.shape)
+        for seed in range(5)
+    ]
+    angles = []
+    for points in clouds:
+        O = points.mean(axis=0)
+        E0 = O + np.array([0.0, 0.0, RADIUS])
+        planner = PcaPlanner()
+        E1 = assert_camera_on_sphere_looking_at(planner.next_view(make_state(points, E0)), O)
+        d2 = planner.next_view(make_state(points, E1, visited=[E0], view_index=2))
+        angles.append(angular_distance_deg(assert_camera_on_sphere_looking_at(d2, O), E0, O))
+    np.testing.assert_allclose(angles, 2 * STEP, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "points",
+    [
+        np.array([[0.3, 0.0, 0.05], [0.31, 0.0, 0.05], [0.3, 0.01, 0.06]]),  # 3 points
+        np.column_stack([np.linspace(0.25, 0.35, 20), np.zeros(20), np.full(20, 0.05)]),  # a line
+        np.tile([0.3, 0.0, 0.05], (12, 1)),  # one point seen 12 times
+    ],
+    ids=["three_points", "collinear", "one_point"],
+)
+def test_degenerate_cloud_walks_around_the_object(points: np.ndarray) -> None:
+    O = points.mean(axis=0)
+    E0 = O + RADIUS * unit([np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4)])
+    decision = PcaPlanner().next_view(make_state(points, E0))
+    E1 = assert_camera_on_sphere_looking_at(decision, O)
+    assert "degenerate_cloud" in decision.info["fallback"]
+    # m := z x v = +y: the camera steps sideways, 10 deg about O.
+    np.testing.assert_allclose(decision.info["minor_axis_world"], [0.0, 1.0, 0.0], atol=1e-12)
+    assert angular_distance_deg(E1, E0, O) == pytest.approx(STEP, abs=1e-9)
+    assert E1[1] > O[1]
+
+
+@pytest.mark.xfail(
+    reason="BUG: the degenerate-cloud fallback is documented as a step 'along the horizontal circle"
+    " about O', but rotating E about v x m with m = z x v is a great-circle step: the height above"
+    " O drops by cos(10 deg) each time (0.354 -> 0.348 m at 45 deg), so repeated fallback steps"
+    " spiral down instead of circling the object",
+    strict=True,
+)
+def test_degenerate_cloud_step_keeps_the_height() -> None:
+    points = np.array([[0.3, 0.0, 0.05], [0.31, 0.0, 0.05], [0.3, 0.01, 0.06]])
+    O = points.mean(axis=0)
+    E0 = O + RADIUS * unit([1.0, 0.0, 1.0])
+    decision = PcaPlanner().next_view(make_state(points, E0))
+    assert decision.T_world_cam is not None
+    assert decision.T_world_cam[2, 3] == pytest.approx(E0[2], abs=1e-9)
+
+
+def test_step_below_min_height_is_lifted(box_grid) -> None:
+    # A flat plate (minor axis z) seen from 10.4 deg elevation: the step goes down to 0.37 deg,
+    # below the 0.10 m floor, and is lifted along its meridian to z = 0.10 exactly.
+    points = box_grid((0.2, 0.2, 0.004), center=(0.3, 0.0, 0.05), step_m=0.01)
+    O = points.mean(axis=0)
+    elevation = np.arcsin((0.14 - O[2]) / RADIUS)
+    E0 = O + RADIUS * np.array([np.cos(elevation), 0.0, np.sin(elevation)])
+    decision = PcaPlanner().next_view(make_state(points, E0))
+    E1 = assert_camera_on_sphere_looking_at(decision, O)
+    assert "lifted_above_min_height" in decision.info["fallback"]
+    assert E1[2] == pytest.approx(MIN_HEIGHT, abs=1e-12)
+    assert E1[1] == pytest.approx(O[1], abs=1e-12)  # same azimuth
+    assert E1[0] > O[0]
+
+
+def test_blocked_downward_step_goes_sideways(box_grid) -> None:
+    # Already at the floor: lifting the step brings it back to the camera, so step sideways.
+    points = box_grid((0.2, 0.2, 0.004), center=(0.3, 0.0, 0.05), step_m=0.01)
+    O = points.mean(axis=0)
+    elevation = np.arcsin((MIN_HEIGHT - O[2]) / RADIUS)
+    E0 = O + RADIUS * np.array([np.cos(elevation), 0.0, np.sin(elevation)])
+    decision = PcaPlanner().next_view(make_state(points, E0))
+    E1 = assert_camera_on_sphere_looking_at(decision, O)
+    assert "horizontal_step" in decision.info["fallback"]
+    assert E1[2] >= MIN_HEIGHT - 1e-12
+    assert angular_distance_deg(E1, E0, O) > PcaPlanner().revisit_deg
+
+
+def test_pca_planner_gives_up_when_every_next_view_was_visited(elongated: np.ndarray) -> None:
+    O = elongated.mean(axis=0)
+    E0 = O + RADIUS * unit([-1.0, 0.5, 2.0])
+    target = PcaPlanner().next_view(make_state(elongated, E0)).T_world_cam
+    assert target is not None
+    sideways = PcaPlanner().next_view(make_state(elongated, E0, visited=[target[:3, 3]]))
+    assert "horizontal_step" in sideways.info["fallback"]
+    assert sideways.T_world_cam is not None
+    visited = [target[:3, 3], sideways.T_world_cam[:3, 3]]
+    decision = PcaPlanner().next_view(make_state(elongated, E0, visited=visited))
+    assert decision.T_world_cam is None
+    assert "visited" in decision.reason
+
+
+def test_pca_planner_with_no_points_gives_up() -> None:
+    state = ExplorationState(
+        FusedCloud(),
+        look_at_by_hand(np.array(HOME_POSITION_WORLD), np.array([0.3, 0, 0])),
+        np.zeros((0, 3)),
+        1,
+    )
+    decision = PcaPlanner().next_view(state)
+    assert decision.T_world_cam is None
+    assert decision.reason
+
+
+def test_pca_planner_rejects_bad_options() -> None:
+    with pytest.raises(ConfigError, match="min_points"):
+        PcaPlanner(min_points=2)
+    with pytest.raises(ConfigError, match="revisit_deg"):
+        PcaPlanner(revisit_deg=10.0)
+
+
+# --- fixed planner -------------------------------------------------------------------------------
+
+
+def run_fixed(points: np.ndarray, start: np.ndarray) -> tuple[list[np.ndarray], PlannerDecision]:
+    planner = FixedPlanner()
+    O = points.mean(axis=0)
+    eyes: list[np.ndarray] = []
+    eye = start
+    for _ in range(4):
+        decision = planner.next_view(make_state(points, eye, visited=eyes))
+        eye = assert_camera_on_sphere_looking_at(decision, O)
+        eyes.append(eye)
+    return eyes, planner.next_view(make_state(points, eye, visited=eyes))
+
+
+def test_fixed_planner_visits_the_four_prism_corner_views(box_grid) -> None:
+    # A 8 x 8 x 10 cm box: the views point from the base centre to the top corners,
+    # direction (+-0.04, +-0.04, 0.10), placed on the sphere about the centroid.
+    points = box_grid((0.08, 0.08, 0.10), center=(0.3, 0.0, 0.05), step_m=0.01)
+    O = points.mean(axis=0)
+    eyes, last = run_fixed(points, start=np.array([0.14, 0.05, 0.94]))
+    expected = [
+        O + RADIUS * unit([sx * 0.04, sy * 0.04, 0.10])
+        for sx, sy in [(-1, 1), (-1, -1), (1, -1), (1, 1)]
+    ]  # nearest the start, then counter-clockwise
+    np.testing.assert_allclose(np.array(eyes), np.array(expected), atol=1e-9)
+    assert all(e[2] >= MIN_HEIGHT for e in eyes)
+    assert last.T_world_cam is None
+    assert last.reason
+
+
+def test_fixed_planner_lifts_views_of_a_flat_object(box_grid) -> None:
+    points = box_grid((0.2, 0.2, 0.01), center=(0.3, 0.0, 0.005), step_m=0.01)
+    O = points.mean(axis=0)
+    eyes, last = run_fixed(points, start=np.array(HOME_POSITION_WORLD))
+    for eye in eyes:
+        assert eye[2] == pytest.approx(MIN_HEIGHT, abs=1e-12)
+    azimuths = sorted(np.degrees(np.arctan2(e[1] - O[1], e[0] - O[0])) % 360 for e in eyes)
+    np.testing.assert_allclose(azimuths, [45.0, 135.0, 225.0, 315.0], atol=1e-9)
+    assert last.T_world_cam is None
+
+
+def test_fixed_planner_with_no_points_gives_up() -> None:
+    state = ExplorationState(
+        FusedCloud(),
+        look_at_by_hand(np.array(HOME_POSITION_WORLD), np.array([0.3, 0, 0])),
+        np.zeros((0, 3)),
+        1,
+    )
+    assert FixedPlanner().next_view(state).T_world_cam is None
+
+
+# --- registry and view sphere --------------------------------------------------------------------
+
+
+def test_make_planner_by_name() -> None:
+    assert set(PLANNERS) >= {"pca", "fixed"}
+    assert isinstance(make_planner("pca"), PcaPlanner)
+    assert isinstance(make_planner("fixed"), FixedPlanner)
+    assert make_planner("pca") is not make_planner("pca")
+    sphere = ViewSphere(radius_m=0.4)
+    fixed = make_planner("fixed", sphere=sphere)
+    assert isinstance(fixed, FixedPlanner)
+    assert fixed.sphere is sphere
+
+
+def test_make_planner_unknown_name_lists_the_valid_ones() -> None:
+    with pytest.raises(ConfigError) as info:
+        make_planner("nope")
+    message = str(info.value)
+    assert "nope" in message
+    for name in PLANNERS:
+        assert name in message
+
+
+@pytest.mark.parametrize(
+    "kwargs", [{"radius_m": 0.0}, {"step_deg": 0.0}, {"step_deg": 180.0}, {"min_height_m": -0.1}]
+)
+def test_view_sphere_rejects_bad_values(kwargs: dict[str, float]) -> None:
+    with pytest.raises(ConfigError):
+        ViewSphere(**kwargs)
+
+
+def test_clamp_height_keeps_the_radius_and_azimuth() -> None:
+    sphere = ViewSphere()
+    O = np.array([0.3, 0.0, 0.05])
+    low = O + RADIUS * unit([1.0, 1.0, -0.2])
+    lifted = sphere.clamp_height(low, O)
+    assert lifted[2] == pytest.approx(MIN_HEIGHT)
+    assert np.linalg.norm(lifted - O) == pytest.approx(RADIUS, abs=1e-12)
+    assert lifted[0] - O[0] == pytest.approx(lifted[1] - O[1], abs=1e-12)
+    high = O + RADIUS * unit([1.0, 0.0, 1.0])
+    np.testing.assert_array_equal(sphere.clamp_height(high, O), high)
+    # The whole sphere below the floor: straight up.
+    deep = np.array([0.3, 0.0, -1.0])
+    np.testing.assert_allclose(
+        sphere.clamp_height(deep + np.array([RADIUS, 0, 0]), deep), deep + np.array([0, 0, RADIUS])
+    )
