@@ -66,11 +66,6 @@ def test_intrinsics_reject_bad_values(kwargs: dict[str, float]) -> None:
         CameraIntrinsics(**kwargs)  # type: ignore[arg-type]
 
 
-@pytest.mark.xfail(
-    reason="BUG: CameraIntrinsics accepts a non-integer image size (640.5 px), which later breaks"
-    " np.meshgrid/reshape in rendering instead of raising ConfigError",
-    strict=True,
-)
 def test_intrinsics_reject_fractional_image_size() -> None:
     with pytest.raises(ConfigError):
         CameraIntrinsics(width_px=640.5)  # type: ignore[arg-type]

@@ -149,11 +149,6 @@ def test_shell_user_sees_no_traceback_for_an_unknown_object(tmp_path: Path) -> N
     assert "Traceback" not in proc.stderr + proc.stdout
 
 
-@pytest.mark.xfail(
-    reason="BUG: `viewgrasp objects | head` ends in a BrokenPipeError traceback: main() does not"
-    " handle BrokenPipeError when stdout is closed early",
-    strict=True,
-)
 def test_objects_piped_into_head_has_no_traceback() -> None:
     proc = subprocess.Popen(
         [sys.executable, "-m", "viewgrasp.cli", "objects", "--source", "ycb", "--no-random"],

@@ -58,30 +58,15 @@ def test_bowl_size_is_that_of_the_ycb_bowl() -> None:
     assert z == pytest.approx(0.055, abs=0.002)
 
 
-_RANDOM_URDF_BUG = pytest.mark.xfail(
-    reason="BUG: catalogue() gives every pybullet_data random_urdfs/NNN/NNN.obj scale 1.0, but the"
-    " meshes are 2-8 units across and their NNN.urdf scales them by 0.015, so all 1,000"
-    " random_NNN names fail to load ('likely in millimetres')",
-    strict=True,
-)
-
-
 @pytest.mark.parametrize(
     "name",
     [
         "pb_mug",
         "duck",
         "teddy",
-        pytest.param(
-            "bunny",
-            marks=pytest.mark.xfail(
-                reason="BUG: pybullet_data's bunny.obj is 1.97 units tall but _PYBULLET_SCALES"
-                " gives it scale 1.0, so the catalogue name 'bunny' fails to load",
-                strict=True,
-            ),
-        ),
-        pytest.param("random_000", marks=_RANDOM_URDF_BUG),
-        pytest.param("random_999", marks=_RANDOM_URDF_BUG),
+        "bunny",
+        "random_000",
+        "random_999",
     ],
 )
 def test_pybullet_catalogue_entries_load_at_table_top_size(name: str) -> None:

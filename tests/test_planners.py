@@ -177,13 +177,6 @@ def test_camera_on_the_minor_axis_uses_the_middle_axis(elongated: np.ndarray) ->
     assert abs(E1[1] - O[1]) == pytest.approx(RADIUS * np.sin(np.radians(STEP)), abs=1e-12)
 
 
-@pytest.mark.xfail(
-    reason="BUG: after a v-parallel-m fallback the stored previous axis is the middle axis, which"
-    " is perpendicular to the next minor axis, so the next m's sign is decided by rounding noise"
-    " (m @ m_prev ~ 0): for most clouds the camera turns back toward the view it came from, hits"
-    " the revisit check and takes the horizontal step instead of continuing (14.1 deg, not 20 deg)",
-    strict=True,
-)
 def test_steps_keep_their_direction_after_the_parallel_fallback(elongated: np.ndarray) -> None:
     # The same box, exact and with 10 um jitter under five seeds: every run must continue.
     clouds = [elongated] + [
@@ -216,19 +209,12 @@ def test_degenerate_cloud_walks_around_the_object(points: np.ndarray) -> None:
     decision = PcaPlanner().next_view(make_state(points, E0))
     E1 = assert_camera_on_sphere_looking_at(decision, O)
     assert "degenerate_cloud" in decision.info["fallback"]
-    # m := z x v = +y: the camera steps sideways, 10 deg about O.
-    np.testing.assert_allclose(decision.info["minor_axis_world"], [0.0, 1.0, 0.0], atol=1e-12)
-    assert angular_distance_deg(E1, E0, O) == pytest.approx(STEP, abs=1e-9)
-    assert E1[1] > O[1]
+    # A turn of 10 deg about the vertical through O, keeping the height, toward +y.
+    azimuth = np.degrees(np.arctan2(E1[1] - O[1], E1[0] - O[0]))
+    assert azimuth == pytest.approx(STEP, abs=1e-9)
+    assert E1[2] == pytest.approx(E0[2], abs=1e-12)
 
 
-@pytest.mark.xfail(
-    reason="BUG: the degenerate-cloud fallback is documented as a step 'along the horizontal circle"
-    " about O', but rotating E about v x m with m = z x v is a great-circle step: the height above"
-    " O drops by cos(10 deg) each time (0.354 -> 0.348 m at 45 deg), so repeated fallback steps"
-    " spiral down instead of circling the object",
-    strict=True,
-)
 def test_degenerate_cloud_step_keeps_the_height() -> None:
     points = np.array([[0.3, 0.0, 0.05], [0.31, 0.0, 0.05], [0.3, 0.01, 0.06]])
     O = points.mean(axis=0)
@@ -261,7 +247,7 @@ def test_blocked_downward_step_goes_sideways(box_grid) -> None:
     E0 = O + RADIUS * np.array([np.cos(elevation), 0.0, np.sin(elevation)])
     decision = PcaPlanner().next_view(make_state(points, E0))
     E1 = assert_camera_on_sphere_looking_at(decision, O)
-    assert "horizontal_step" in decision.info["fallback"]
+    assert "turn_about_vertical" in decision.info["fallback"]
     assert E1[2] >= MIN_HEIGHT - 1e-12
     assert angular_distance_deg(E1, E0, O) > PcaPlanner().revisit_deg
 
@@ -269,12 +255,13 @@ def test_blocked_downward_step_goes_sideways(box_grid) -> None:
 def test_pca_planner_gives_up_when_every_next_view_was_visited(elongated: np.ndarray) -> None:
     O = elongated.mean(axis=0)
     E0 = O + RADIUS * unit([-1.0, 0.5, 2.0])
-    target = PcaPlanner().next_view(make_state(elongated, E0)).T_world_cam
+    Q = O + RADIUS * unit([-1.0, 0.3, 2.0])  # the camera before E0: it sets the course
+    target = PcaPlanner().next_view(make_state(elongated, E0, visited=[Q])).T_world_cam
     assert target is not None
-    sideways = PcaPlanner().next_view(make_state(elongated, E0, visited=[target[:3, 3]]))
-    assert "horizontal_step" in sideways.info["fallback"]
+    sideways = PcaPlanner().next_view(make_state(elongated, E0, visited=[target[:3, 3], Q]))
+    assert "turn_about_vertical" in sideways.info["fallback"]
     assert sideways.T_world_cam is not None
-    visited = [target[:3, 3], sideways.T_world_cam[:3, 3]]
+    visited = [target[:3, 3], sideways.T_world_cam[:3, 3], Q]
     decision = PcaPlanner().next_view(make_state(elongated, E0, visited=visited))
     assert decision.T_world_cam is None
     assert "visited" in decision.reason

@@ -216,18 +216,12 @@ def test_a_successful_episode_records_its_grasp(episodes: list[EpisodeResult]) -
 def test_read_episode_round_trips(tmp_path: Path, episodes: list[EpisodeResult]) -> None:
     for result in episodes:
         back = read_episode(result.write_json(tmp_path))
-        assert back.to_dict() == json.loads(json.dumps(result.to_dict()))
+        assert json.loads(json.dumps(back.to_dict())) == json.loads(json.dumps(result.to_dict()))
         assert back.config == result.config
         assert back.transitions == result.transitions
         assert back.outcome == result.outcome
 
 
-@pytest.mark.xfail(
-    reason="BUG: EpisodeResult.from_dict passes the JSON list for ViewRecord.camera_position_world"
-    " (typed tuple[float, float, float]) straight through, so a read-back record is not equal"
-    " to the one written",
-    strict=True,
-)
 def test_read_episode_gives_back_an_equal_result(tmp_path: Path, bowl: EpisodeResult) -> None:
     back = read_episode(bowl.write_json(tmp_path))
     assert back.view_records == bowl.view_records

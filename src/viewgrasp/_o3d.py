@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import importlib
+from typing import Any
 
 
 def _preload_libusb() -> None:
@@ -26,6 +28,7 @@ def _preload_libusb() -> None:
 
 _preload_libusb()
 
-import open3d as o3d  # noqa: E402
+# Typed as Any: Open3D's bundled stubs reject valid calls (numpy arrays to ``o3d.core.Tensor``).
+o3d: Any = importlib.import_module("open3d")
 
 __all__ = ["o3d"]

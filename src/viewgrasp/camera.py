@@ -48,6 +48,10 @@ class CameraIntrinsics:
     max_range_m: float = 3.0
 
     def __post_init__(self) -> None:
+        for name in ("width_px", "height_px"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer):
+                raise ConfigError(f"{name} must be a whole number of pixels, got {value!r}")
         if self.width_px < 2 or self.height_px < 2:
             raise ConfigError(
                 f"image must be at least 2x2 px, got {self.width_px}x{self.height_px}"
@@ -220,7 +224,7 @@ class RenderScene:
             (x0, x1), (y0, y1) = self.table.x_range_m, self.table.y_range_m
             hit = (t > 0) & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
             depth[hit] = t[hit]
-        depth = depth.reshape(-1)
+        flat = depth.reshape(-1)  # a view: writes go into depth
         rows, cols = self._pixel_window(T_world_cam, intr)
         if rows.stop > rows.start and cols.stop > cols.start:
             idx = (
@@ -232,8 +236,8 @@ class RenderScene:
             rays[:, :3] = eye
             rays[:, 3:] = d_world
             t_hit = self._scene.cast_rays(o3d.core.Tensor(rays), nthreads=nthreads)["t_hit"].numpy()
-            depth[idx] = np.minimum(depth[idx], t_hit)
-        return depth.reshape(H, W)
+            flat[idx] = np.minimum(flat[idx], t_hit)
+        return depth
 
     def _pixel_window(self, T_world_cam: FloatArray, intr: CameraIntrinsics) -> tuple[slice, slice]:
         """Rows and columns of the image that the meshes' bounding box can cover."""

@@ -6,6 +6,7 @@ Parses flags, builds a config, calls the library, prints.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
@@ -100,8 +101,10 @@ def _print_view(record: ViewRecord) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from .objects import resolve_object
     from .state_machine import run_episode
 
+    resolve_object(args.object, scale=args.scale)  # fail before printing anything
     config = EpisodeConfig(
         object=args.object,
         pose=args.pose,
@@ -158,6 +161,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("viewgrasp: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `viewgrasp objects | head`
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -10,6 +10,8 @@ from pathlib import Path
 from typing import Any, Final, Literal
 
 from ._errors import ConfigError, ViewgraspError
+from .geometry import spawn_quat_wxyz
+from .planners import PLANNERS
 
 SCHEMA_VERSION: Final = 1
 StopReason = Literal[
@@ -53,6 +55,9 @@ class EpisodeConfig:
             raise ConfigError(f"max_views must be >= 1, got {self.max_views}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f"seed must be an integer >= 0, got {self.seed!r}")
+        spawn_quat_wxyz(self.pose)  # raises ConfigError naming the valid range
+        if self.planner not in PLANNERS:
+            raise ConfigError(f"unknown planner '{self.planner}'; valid: {', '.join(PLANNERS)}")
         if self.robot != "free":
             raise ConfigError(f"unknown robot '{self.robot}'; valid: free")
 
@@ -173,16 +178,19 @@ class EpisodeResult:
             object_name=data["object"],
             object_source=data["object_source"],
             object_path=data["object_path"],
-            object_extents_m=tuple(data["object_extents_m"]),  # type: ignore[arg-type]
-            spawn_quat_wxyz=tuple(data["spawn_pose"]["quat_wxyz"]),  # type: ignore[arg-type]
-            rest_quat_wxyz=tuple(data["rest_pose"]["quat_wxyz"]),  # type: ignore[arg-type]
-            rest_position_world=tuple(data["rest_pose"]["position_world"]),  # type: ignore[arg-type]
+            object_extents_m=tuple(data["object_extents_m"]),
+            spawn_quat_wxyz=tuple(data["spawn_pose"]["quat_wxyz"]),
+            rest_quat_wxyz=tuple(data["rest_pose"]["quat_wxyz"]),
+            rest_position_world=tuple(data["rest_pose"]["position_world"]),
             success=data["success"],
             views=data["views"],
             stop_reason=data["stop_reason"],
             stop_detail=data["stop_detail"],
             grasp=data["grasp"],
-            view_records=tuple(ViewRecord(**v) for v in data["view_records"]),
+            view_records=tuple(
+                ViewRecord(**{**v, "camera_position_world": tuple(v["camera_position_world"])})
+                for v in data["view_records"]
+            ),
             transitions=tuple(Transition(**t) for t in data["transitions"]),
             wall_time_s=data["wall_time_s"],
             versions=data.get("versions", {}),

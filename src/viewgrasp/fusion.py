@@ -117,15 +117,17 @@ class FusedCloud:
         """
         vp = np.asarray(viewpoint_world, dtype=np.float64).reshape(3)
         new = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
+        finite = np.all(np.isfinite(new), axis=1)
         if normals_world is None:
+            new = new[finite]
             normals = vp - new
             normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
         else:
             normals = np.asarray(normals_world, dtype=np.float64).reshape(-1, 3)
             if normals.shape != new.shape:
                 raise ConfigError(f"normals {normals.shape} do not match points {new.shape}")
-        finite = np.all(np.isfinite(new), axis=1) & np.all(np.isfinite(normals), axis=1)
-        new, normals = new[finite], normals[finite]
+            finite &= np.all(np.isfinite(normals), axis=1)
+            new, normals = new[finite], normals[finite]
         keys = voxel_keys(new, self.leaf_m, normal_bins(normals))
         keys_unique, first = np.unique(keys, return_index=True)
         fresh = ~np.isin(keys_unique, self._keys, assume_unique=True)

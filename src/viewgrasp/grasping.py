@@ -341,7 +341,10 @@ def estimate_normals(
 class GraspDetector(Protocol):
     """Finds grasps on a fused cloud; the state machine and benchmark use only this."""
 
-    name: str
+    @property
+    def name(self) -> str:
+        """Short name recorded in the episode."""
+        ...
 
     def detect(self, cloud: FusedCloud) -> list[Grasp]:
         """Collision-free grasps, best first; ``[]`` when there is none or too few points."""

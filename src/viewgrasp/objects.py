@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import difflib
 import functools
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final, Literal
@@ -45,7 +46,9 @@ _PYBULLET_MESHES: Final[dict[str, str]] = {
     "bunny": "bunny.obj",
 }
 #: pybullet_data meshes are not all in metres; these scales make them table-top sized.
-_PYBULLET_SCALES: Final[dict[str, float]] = {"duck": 0.1, "teddy": 0.1, "bunny": 1.0, "pb_mug": 1.0}
+_PYBULLET_SCALES: Final[dict[str, float]] = {"duck": 0.1, "teddy": 0.1, "bunny": 0.1, "pb_mug": 1.0}
+#: The scale every ``random_urdfs/NNN/NNN.urdf`` gives its mesh, used when the URDF can't be read.
+_RANDOM_URDF_SCALE: Final = 0.015
 
 
 @dataclass(frozen=True)
@@ -91,8 +94,21 @@ def catalogue() -> dict[str, ObjectSpec]:
         mesh = folder / f"{folder.name}.obj"
         if mesh.is_file():
             name = f"random_{folder.name}"
-            entries[name] = ObjectSpec(name, "pybullet", mesh)
+            scale = _urdf_mesh_scale(folder / f"{folder.name}.urdf")
+            entries[name] = ObjectSpec(name, "pybullet", mesh, scale)
     return entries
+
+
+def _urdf_mesh_scale(urdf: Path) -> float:
+    """The (uniform) ``scale`` of the first ``<mesh>`` of a URDF, or the random_urdfs default."""
+    try:
+        found = re.search(r'<mesh[^>]*scale="([^"\s]+)', urdf.read_text())
+    except OSError:
+        found = None
+    try:
+        return float(found.group(1)) if found else _RANDOM_URDF_SCALE
+    except ValueError:
+        return _RANDOM_URDF_SCALE
 
 
 def resolve_object(name_or_path: str, *, scale: float = 1.0) -> ObjectSpec:

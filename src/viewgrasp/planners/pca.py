@@ -10,18 +10,18 @@ Where the seed is silent (each case is recorded in the decision's ``info["fallba
   side, a cloud is a 2.5D shell whose minor axis is close to the line of sight, so turning v
   toward the m that points at the camera converges on the view already taken. The first m is
   therefore oriented away from the camera (m . v <= 0), so the first step leaves the current line
-  of sight; every later m is oriented to agree with the previous one (m . m_prev >= 0), so the
-  camera keeps its course instead of swinging back and forth.
+  of sight; every later m is oriented along the camera's last move (m . (E - E_prev) >= 0), so
+  the camera keeps its course instead of swinging back and forth, also after a fallback.
 - **v parallel to m** (|v x m| < sin 1 deg): the axis is undefined; the middle principal axis is
   used instead, with the same sign rule.
 - **Degenerate cloud** (fewer than ``min_points`` points, or collinear: middle eigenvalue below
-  1e-10 m^2): no plane of least variance exists; the camera steps along the horizontal circle
-  about O instead (m := z x v), i.e. it walks around the object.
+  1e-10 m^2): no plane of least variance exists; the camera turns by one step about the vertical
+  through O instead (keeping its height), i.e. it walks around the object.
 - **Next point too low** (below ``ViewSphere.min_height_m``, or under the table): it is lifted
-  along its meridian to that height. If the lifted point is within ``revisit_deg`` of the current
-  camera (the move is blocked), the camera steps horizontally about O instead.
-- **Revisits**: when the target is within ``revisit_deg`` of a camera position already used, the
-  horizontal step is tried; if that too was visited, the planner gives up.
+  along its meridian to that height.
+- **Revisits** (also a lifted target that lands back where the camera is): when the target is
+  within ``revisit_deg`` of a camera position already used, the turn about the vertical is
+  tried; if that too was visited, the planner gives up.
 """
 
 from __future__ import annotations
@@ -81,7 +81,6 @@ class PcaPlanner:
     min_points: int = 10
     revisit_deg: float = 2.0
     name: str = "pca"
-    _previous_axis: FloatArray | None = None
 
     def __post_init__(self) -> None:
         if self.min_points < 3:
@@ -89,8 +88,8 @@ class PcaPlanner:
         if not 0 <= self.revisit_deg < self.sphere.step_deg:
             raise ConfigError(f"revisit_deg must be in [0, step_deg), got {self.revisit_deg}")
 
-    def _orient(self, axis: FloatArray, v: FloatArray) -> FloatArray:
-        reference = -v if self._previous_axis is None else self._previous_axis
+    @staticmethod
+    def _orient(axis: FloatArray, reference: FloatArray) -> FloatArray:
         return axis if axis @ reference >= 0 else -axis
 
     def next_view(self, state: ExplorationState) -> PlannerDecision:
@@ -107,26 +106,28 @@ class PcaPlanner:
             "variances_m2": pca.variances_m2.tolist(),
             "fallback": [],
         }
+        # Direction the camera moved last (or, at the first step, away from the line of sight).
+        last_move = E - state.visited_world[-1] if len(state.visited_world) else np.zeros(3)
+        course = last_move if np.linalg.norm(last_move) > 1e-9 else -v
         degenerate = len(points) < self.min_points or pca.variances_m2[1] < 1e-10
+        t1 = time.perf_counter()
         if degenerate:
             info["fallback"].append("degenerate_cloud")
-            m = self._horizontal_tangent(v)
+            target = self._turn_about_vertical(E, O, course)
         else:
-            m = self._orient(pca.minor_world, v)
+            m = self._orient(pca.minor_world, course)
             if np.linalg.norm(np.cross(v, m)) < _PARALLEL_SIN:
                 info["fallback"].append("v_parallel_m")
-                m = self._orient(pca.axes_world[:, 1], v)
-            self._previous_axis = m
-        info["minor_axis_world"] = m.tolist()
-        t1 = time.perf_counter()
-        target = self._step(E, O, m)
+                m = self._orient(pca.axes_world[:, 1], course)
+            info["minor_axis_world"] = m.tolist()
+            target = self._step(E, O, m)
         if target[2] < self.sphere.min_height_m:
             info["fallback"].append("lifted_above_min_height")
             target = self.sphere.clamp_height(target, O)
         visited = [*state.visited_world, E]
         if any(angular_distance_deg(target, q, O) < self.revisit_deg for q in visited):
-            info["fallback"].append("horizontal_step")
-            target = self.sphere.clamp_height(self._step(E, O, self._horizontal_tangent(v)), O)
+            info["fallback"].append("turn_about_vertical")
+            target = self.sphere.clamp_height(self._turn_about_vertical(E, O, course), O)
             if any(angular_distance_deg(target, q, O) < self.revisit_deg for q in visited):
                 stages = {"COMPUTE_PCA": (t1 - t0) * 1e3}
                 return PlannerDecision(None, "every next view was already visited", stages, info)
@@ -142,8 +143,14 @@ class PcaPlanner:
         )
         return self.sphere.project(rotated, O)
 
-    @staticmethod
-    def _horizontal_tangent(v: FloatArray) -> FloatArray:
-        """Unit horizontal direction perpendicular to v (walking around the vertical through O)."""
-        t = np.cross(_Z, v)
-        return unit(t) if np.linalg.norm(t) > 1e-9 else np.array([1.0, 0.0, 0.0])
+    def _turn_about_vertical(self, E: FloatArray, O: FloatArray, course: FloatArray) -> FloatArray:
+        """E turned by one step about the vertical through O, the way ``course`` points, on the
+        sphere about O (a camera straight above O is first tipped toward +x)."""
+        radial = E - O
+        if np.linalg.norm(radial[:2]) < 1e-9:
+            radial = radial + np.array([1e-3, 0.0, 0.0])
+        sign = 1.0 if np.cross(_Z, radial) @ course >= 0 else -1.0
+        angle = sign * np.radians(self.sphere.step_deg)
+        return self.sphere.project(
+            rotate_about_axis(O + radial, axis=_Z, angle_rad=angle, center=O), O
+        )
