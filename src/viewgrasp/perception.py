@@ -207,8 +207,10 @@ def segment(
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     depth = frame.depth_m.reshape(-1)
-    nonfinite = int(np.count_nonzero(~np.isfinite(depth)))
-    valid_idx = np.flatnonzero(frame.valid_mask().reshape(-1))
+    finite = np.isfinite(depth)
+    nonfinite = int(depth.size - np.count_nonzero(finite))
+    valid = finite & (depth > 0)
+    valid_idx = np.flatnonzero(valid)
     counts: dict[str, object] = {"num_in_workspace": 0, "num_table": 0, "num_clusters": 0}
     plane: tuple[float, float, float, float] | None = None
 
@@ -257,10 +259,10 @@ def segment(
         du = ((np.arange(intr.width_px) - intr.cx_px) / intr.fx_px).astype(np.float32)
         dv = ((np.arange(intr.height_px) - intr.cy_px) / intr.fy_px).astype(np.float32)
         ray_dot_n = (n_cam[0] * du)[None, :] + (n_cam[1] * dv + n_cam[2])[:, None]
-        z = np.where(np.isfinite(frame.depth_m), frame.depth_m, 0).astype(np.float32)
+        z = np.where(valid, depth, 0).astype(np.float32).reshape(ray_dot_n.shape)
         height = z * ray_dot_n + np.float32(n_world @ T[:3, 3] + plane[3])
-        band = cfg.plane_band_sigmas * noise.sigma_m(z, intr.fx_px) + cfg.plane_band_min_m
-        above = (height > band).reshape(-1) & frame.valid_mask().reshape(-1)
+        band = noise.sigma_m(z, intr.fx_px) * np.float32(cfg.plane_band_sigmas)
+        above = (height > band + np.float32(cfg.plane_band_min_m)).reshape(-1) & valid
         keep_idx = np.flatnonzero(above)
         counts["num_table"] = int(len(valid_idx) - len(keep_idx))
     else:
