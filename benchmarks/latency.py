@@ -72,7 +72,74 @@ def main() -> int:
         print(f"{name:<10}{row}{max(fused):>11}", flush=True)
     row = "".join(f"{statistics.median(every[s]):11.1f}" for s in stages)
     print(f"{'all':<10}{row}")
+    compare_variants(camera)
     return 0
+
+
+def _median_ms(fn, repeats: int = 7) -> float:  # type: ignore[no-untyped-def]
+    import time
+
+    fn()
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t) * 1e3)
+    return statistics.median(times)
+
+
+def compare_variants(camera) -> None:  # type: ignore[no-untyped-def]
+    """Ours against the straightforward variants, same frames, same run, as ratios."""
+    import numpy as np
+
+    from viewgrasp._o3d import o3d
+    from viewgrasp.camera import RenderScene
+    from viewgrasp.geometry import look_at
+    from viewgrasp.objects import place_object, resolve_object
+    from viewgrasp.perception import SegmentationConfig, segment
+
+    placed = place_object(resolve_object("pitcher"), 0)
+    scene = RenderScene([placed.mesh_world])
+    T = look_at(np.array([0.14, 0.0, 0.94]), placed.center_world)
+    rng = np.random.default_rng(0)
+    frame = camera.render(scene, T, rng=rng)
+    cfg = SegmentationConfig()
+
+    def render_all_rays() -> None:
+        # Every pixel's ray cast against the object mesh (no bounding-box window).
+        scene._pixel_window = lambda *_: (slice(0, 480), slice(0, 640))  # type: ignore[method-assign]
+        try:
+            camera.render(scene, T, rng=rng)
+        finally:
+            del scene._pixel_window
+
+    def open3d_pipeline() -> None:
+        # The report's order with Open3D on the whole image: crop, voxel, plane, DBSCAN, normals.
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(frame.points_world()))
+        box = o3d.geometry.AxisAlignedBoundingBox(cfg.workspace_min_world, cfg.workspace_max_world)
+        pcd = pcd.crop(box).voxel_down_sample(cfg.voxel_leaf_m)
+        _, inliers = pcd.segment_plane(0.006, 3, 200)
+        pcd = pcd.select_by_index(inliers, invert=True)
+        labels = np.asarray(pcd.cluster_dbscan(eps=cfg.cluster_eps_m, min_points=3))
+        if (labels >= 0).any():
+            pcd = pcd.select_by_index(
+                np.flatnonzero(labels == np.bincount(labels[labels >= 0]).argmax())
+            )
+        pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=0.012, max_nn=20))
+
+    ours_render = _median_ms(lambda: camera.render(scene, T, rng=rng))
+    all_render = _median_ms(render_all_rays)
+    ours_seg = _median_ms(lambda: segment(frame, config=cfg, rng=rng))
+    o3d_seg = _median_ms(open3d_pipeline)
+    print("\nvariants on one pitcher frame (median ms, same run)")
+    print(
+        f"render: windowed cast {ours_render:.1f}, all rays {all_render:.1f}, "
+        f"ratio {all_render / ours_render:.2f}x"
+    )
+    print(
+        f"segment: ours {ours_seg:.1f}, plain Open3D pipeline {o3d_seg:.1f}, "
+        f"ratio {o3d_seg / ours_seg:.2f}x"
+    )
 
 
 if __name__ == "__main__":
