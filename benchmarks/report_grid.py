@@ -19,12 +19,20 @@ PLANNERS = ("pca", "fixed")
 
 
 def _run(job: tuple[str, int, str, int, str]) -> tuple[str, int, str, str, float]:
-    from viewgrasp import EpisodeConfig
+    from viewgrasp import EpisodeConfig, ViewgraspError, read_episode
+    from viewgrasp.episode import episode_file_name
+    from viewgrasp.objects import resolve_object
     from viewgrasp.state_machine import run_episode
 
     name, pose, planner, seed, out = job
-    result = run_episode(EpisodeConfig(object=name, pose=pose, planner=planner, seed=seed))
-    result.write_json(out)
+    config = EpisodeConfig(object=name, pose=pose, planner=planner, seed=seed)
+    try:  # already done in an earlier (perhaps killed) run: read it back
+        result = read_episode(Path(out) / episode_file_name(resolve_object(name).name, config))
+        if result.config != config:
+            raise ViewgraspError("settings differ")
+    except ViewgraspError:
+        result = run_episode(config)
+        result.write_json(out)
     cell = str(result.views) if result.success else result.stop_reason
     return name, pose, planner, cell, result.wall_time_s
 
@@ -53,7 +61,6 @@ def main() -> int:
             row = [cells[(name, p, planner)] for p in range(10)]
             ok = sum(c.isdigit() for c in row)
             print(f"| {name} | {planner} | " + " | ".join(row) + f" | {ok}/10 |")
-    Path(args.out).mkdir(parents=True, exist_ok=True)
     return 0
 
 

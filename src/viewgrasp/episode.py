@@ -197,10 +197,8 @@ class EpisodeResult:
         )
 
     def file_name(self) -> str:
-        """``<object>_pose<k>_<planner>_seed<s>.json`` (object names made file-safe)."""
-        safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in Path(self.object_name).stem)
-        c = self.config
-        return f"{safe}_pose{c.pose}_{c.planner}_seed{c.seed}.json"
+        """``<object>_pose<k>_<planner>_seed<s>.json`` (see ``episode_file_name``)."""
+        return episode_file_name(self.object_name, self.config)
 
     def write_json(self, out_dir: str | os.PathLike[str]) -> Path:
         """Write atomically (temporary file, then rename) into ``out_dir``; returns the path."""
@@ -217,6 +215,13 @@ class EpisodeResult:
                 f"cannot write the episode to '{folder}': {exc.strerror}"
             ) from None
         return path
+
+
+def episode_file_name(object_name: str, config: EpisodeConfig) -> str:
+    """``<object>_pose<k>_<planner>_seed<s>.json`` for a resolved object name (catalogue name or
+    mesh path; made file-safe)."""
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in Path(object_name).stem)
+    return f"{safe}_pose{config.pose}_{config.planner}_seed{config.seed}.json"
 
 
 def read_episode(path: str | os.PathLike[str]) -> EpisodeResult:
