@@ -8,41 +8,32 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from ._errors import ViewgraspError
 from .episode import EpisodeConfig, ViewRecord
 from .planners import PLANNERS
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got '{text}'") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {value}")
-    return value
+def _int_in(lo: int, hi: int | None, what: str) -> Callable[[str], int]:
+    """An argparse type: a whole number in [lo, hi] (no upper bound when hi is None)."""
+
+    def parse(text: str) -> int:
+        valid = f"{lo}-{hi}" if hi is not None else f">= {lo}"
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what} {valid}, got '{text}'") from None
+        if value < lo or (hi is not None and value > hi):
+            raise argparse.ArgumentTypeError(f"{what} {value} is out of range; valid: {valid}")
+        return value
+
+    return parse
 
 
-def _pose_index(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a pose index 0-9, got '{text}'") from None
-    if not 0 <= value <= 9:
-        raise argparse.ArgumentTypeError(f"pose index {value} is out of range; valid: 0-9")
-    return value
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a seed >= 0, got '{text}'") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a seed >= 0, got {value}")
-    return value
+_positive_int = _int_in(1, None, "a whole number")
+_pose_index = _int_in(0, 9, "a pose index")
+_seed = _int_in(0, None, "a seed")
 
 
 def _positive_float(text: str) -> float:
