@@ -23,9 +23,9 @@ from viewgrasp.grasping import (
     GripperSpec,
     ReportDetector,
     ReportDetectorConfig,
-    estimate_normals,
     gripper_collides,
 )
+from viewgrasp.perception import estimate_normals
 
 FloatArray = npt.NDArray[np.float64]
 LEAF = ReportDetectorConfig().leaf_m

@@ -16,18 +16,33 @@ from __future__ import annotations
 
 import functools
 import math
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import numpy.typing as npt
 
-from ._errors import ConfigError, PerceptionError
-from ._o3d import o3d
+from ._errors import ConfigError
 from .fusion import FusedCloud, normal_bins, voxel_keys
 from .geometry import make_pose, matrix_to_quat_wxyz
+from .gripper import (
+    _CORNER_SIGNS,
+    GripperSpec,
+    _any_point_in_boxes,
+    _is_number,
+    _require,
+    gripper_collides,
+)
+
+__all__ = [
+    "MIN_POINTS",
+    "Grasp",
+    "GraspDetector",
+    "GripperSpec",
+    "ReportDetector",
+    "ReportDetectorConfig",
+    "gripper_collides",
+]
 
 FloatArray = npt.NDArray[np.float64]
 IndexArray = npt.NDArray[np.intp]
@@ -38,184 +53,6 @@ _DOWN = np.array([0.0, 0.0, -1.0])
 #: Pairs whose every approach hits the table are cheap to reject and do not count towards
 #: ``max_candidates``; at most this many times ``max_candidates`` pairs are looked at in all.
 _TABLE_ONLY_FACTOR = 10
-_CORNER_SIGNS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
-
-
-def _is_number(v: object) -> bool:
-    return isinstance(v, int | float | np.floating) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _require(
-    obj: object,
-    *,
-    positive: tuple[str, ...] = (),
-    nonnegative: tuple[str, ...] = (),
-    finite: tuple[str, ...] = (),
-    integers: tuple[tuple[str, int], ...] = (),
-) -> None:
-    """Raise ``ConfigError`` naming the first field of ``obj`` out of its range."""
-    owner = type(obj).__name__
-    for names, rule, ok in (
-        (positive, "a number > 0", lambda v: _is_number(v) and v > 0),
-        (nonnegative, "a number >= 0", lambda v: _is_number(v) and v >= 0),
-        (finite, "a finite number", _is_number),
-    ):
-        for name in names:
-            if not ok(getattr(obj, name)):
-                raise ConfigError(f"{owner}.{name} must be {rule}, got {getattr(obj, name)!r}")
-    for name, least in integers:
-        v = getattr(obj, name)
-        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < least:
-            raise ConfigError(f"{owner}.{name} must be an integer >= {least}, got {v!r}")
-
-
-@dataclass(frozen=True)
-class GripperSpec:
-    """Sizes of a parallel-jaw gripper as boxes in its hand frame, [m]. Defaults: Panda.
-
-    Attributes:
-        max_opening_m: largest distance between the finger pads.
-        finger_width_m: finger pad extent along hand x.
-        finger_thickness_m: finger extent along the closing axis (hand y), outward of its pad.
-        finger_length_m: finger extent along the approach (hand z).
-        finger_base_z_m: hand z where the fingers start (the finger joints' origin).
-        palm_half_extents_m: (x, y, z) half sizes of the box bounding the hand, centred on the
-            hand z axis.
-        palm_center_z_m: hand z of that box's centre.
-        grasp_target_z_m: hand z of the grasp target, between the finger pads.
-    """
-
-    max_opening_m: float = 0.08
-    finger_width_m: float = 0.021
-    finger_thickness_m: float = 0.0264
-    finger_length_m: float = 0.0538
-    finger_base_z_m: float = 0.0584
-    palm_half_extents_m: tuple[float, float, float] = (0.0316, 0.104, 0.046)
-    palm_center_z_m: float = 0.02
-    grasp_target_z_m: float = 0.105
-
-    def __post_init__(self) -> None:
-        _require(
-            self,
-            positive=(
-                *("max_opening_m", "finger_width_m", "finger_thickness_m", "finger_length_m"),
-                *("finger_base_z_m", "grasp_target_z_m"),
-            ),
-            finite=("palm_center_z_m",),
-        )
-        half = tuple(self.palm_half_extents_m)
-        if len(half) != 3 or not all(_is_number(v) and v > 0 for v in half):
-            raise ConfigError(f"GripperSpec.palm_half_extents_m needs 3 numbers > 0, got {half!r}")
-        object.__setattr__(self, "palm_half_extents_m", tuple(float(v) for v in half))
-        tip = self.finger_base_z_m + self.finger_length_m
-        if not self.finger_base_z_m < self.grasp_target_z_m <= tip:
-            raise ConfigError(
-                f"GripperSpec.grasp_target_z_m ({self.grasp_target_z_m}) must lie between the"
-                f" finger base ({self.finger_base_z_m}) and the fingertips ({tip})"
-            )
-
-    @classmethod
-    @functools.cache
-    def panda(cls) -> GripperSpec:
-        """The Franka Panda hand, measured from pybullet_data's ``franka_panda`` files.
-
-        Finger boxes are the bounds of ``meshes/collision/finger.obj``; the finger joint origin,
-        its 0-0.04 m limit (per finger) and the grasp target come from ``panda.urdf``; the palm
-        box is the bounds of ``hand.obj`` made symmetric about the hand z axis (it covers it).
-        """
-        import pybullet_data
-        import trimesh
-
-        root = Path(pybullet_data.getDataPath()) / "franka_panda"
-        urdf = ET.parse(root / "panda.urdf").getroot()
-
-        def joint(name: str, child: str) -> ET.Element:
-            found = urdf.find(f"joint[@name='{name}']/{child}")
-            if found is None:  # pragma: no cover - the file ships with pybullet
-                raise ConfigError(f"joint {name!r} has no <{child}> in {root / 'panda.urdf'}")
-            return found
-
-        def origin_z(name: str) -> float:
-            return float(joint(name, "origin").get("xyz", "0 0 0").split()[2])
-
-        upper = float(joint("panda_finger_joint1", "limit").get("upper", "0.04"))
-        lo_f, hi_f = trimesh.load(root / "meshes/collision/finger.obj", force="mesh").bounds
-        lo_h, hi_h = trimesh.load(root / "meshes/collision/hand.obj", force="mesh").bounds
-        return cls(
-            max_opening_m=2.0 * upper,
-            finger_width_m=float(hi_f[0] - lo_f[0]),
-            finger_thickness_m=float(hi_f[1]),
-            finger_length_m=float(hi_f[2]),
-            finger_base_z_m=origin_z("panda_finger_joint1"),
-            palm_half_extents_m=(
-                float(max(-lo_h[0], hi_h[0])),
-                float(max(-lo_h[1], hi_h[1])),
-                float(hi_h[2] - lo_h[2]) / 2.0,
-            ),
-            palm_center_z_m=float(hi_h[2] + lo_h[2]) / 2.0,
-            grasp_target_z_m=origin_z("panda_grasptarget_hand"),
-        )
-
-    def boxes_grasp(self, opening_m: float) -> tuple[FloatArray, FloatArray]:
-        """Palm, left and right finger boxes at ``opening_m``, in the grasp frame.
-
-        Returns:
-            centers (3, 3) and half extents (3, 3), rows palm / left (+y) / right (-y), [m].
-        """
-        t, half_len = self.finger_thickness_m, self.finger_length_m / 2.0
-        fy = opening_m / 2.0 + t / 2.0
-        fz = self.finger_base_z_m + half_len - self.grasp_target_z_m
-        pz = self.palm_center_z_m - self.grasp_target_z_m
-        centers = np.array([[0.0, 0.0, pz], [0.0, fy, fz], [0.0, -fy, fz]])
-        finger_half = [self.finger_width_m / 2.0, t / 2.0, half_len]
-        return centers, np.array([self.palm_half_extents_m, finger_half, finger_half])
-
-
-def _any_point_in_boxes(points: FloatArray, centers: FloatArray, halves: FloatArray) -> bool:
-    """Whether any of (N, 3) points lies inside (or on) any of the boxes, same frame."""
-    return any(
-        bool(np.all(np.abs(points - c) <= h, axis=1).any())
-        for c, h in zip(centers, halves, strict=True)
-    )
-
-
-def gripper_collides(
-    T_world_grasp: npt.ArrayLike,
-    *,
-    opening_m: float,
-    gripper: GripperSpec,
-    points_world: npt.ArrayLike,
-    table_z_m: float = 0.0,
-    table_clearance_m: float = 0.0,
-) -> str | None:
-    """Why the gripper at this pose would collide, or ``None`` when it is clear.
-
-    Args:
-        T_world_grasp: (4, 4) grasp pose (origin at the grasp target, axes as the hand frame).
-        opening_m: distance between the finger pads, [m], in (0, ``gripper.max_opening_m``].
-        gripper: box model of the gripper.
-        points_world: (N, 3) obstacle points (the fused cloud), world frame, [m].
-        table_z_m: height of the table top, world z, [m].
-        table_clearance_m: how far above the table every box corner must stay, [m].
-
-    Returns:
-        ``"table"`` when a corner of the palm or a finger box is below ``table_z_m +
-        table_clearance_m``; ``"cloud"`` when a point lies inside (or on) the palm or a finger
-        box; ``None`` otherwise.
-    """
-    T = np.asarray(T_world_grasp, dtype=np.float64)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise ConfigError(f"T_world_grasp must be a finite (4, 4) matrix, got shape {T.shape}")
-    if not 0 < opening_m <= gripper.max_opening_m + 1e-12:
-        raise ConfigError(f"opening_m must be in (0, {gripper.max_opening_m}], got {opening_m}")
-    centers, halves = gripper.boxes_grasp(opening_m)
-    corners = (centers[:, None, :] + _CORNER_SIGNS[None] * halves[:, None, :]).reshape(-1, 3)
-    if (corners @ T[2, :3] + T[2, 3]).min() < table_z_m + table_clearance_m:
-        return "table"
-    pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
-    if _any_point_in_boxes((pts - T[:3, 3]) @ T[:3, :3], centers, halves):
-        return "cloud"
-    return None
 
 
 _GRASP_FIELDS = (
@@ -298,43 +135,6 @@ class Grasp:
         if missing:
             raise ConfigError(f"a grasp record lacks the fields {missing}")
         return cls(**{k: data[k] for k in _GRASP_FIELDS})
-
-
-def estimate_normals(
-    points_world: npt.ArrayLike, viewpoints_world: npt.ArrayLike, *, radius_m: float, max_nn: int
-) -> FloatArray:
-    """Unit surface normals, each flipped to face the camera that saw its point.
-
-    Open3D's PCA normals over a hybrid neighbourhood (``max_nn`` nearest within ``radius_m``);
-    a normal n at p is flipped when ``dot(n, viewpoint - p) < 0``. Inputs are not modified.
-
-    Args:
-        points_world: (N, 3) finite points, world frame, [m].
-        viewpoints_world: (N, 3) camera position each point was seen from, world frame, [m].
-        radius_m: neighbourhood radius, [m].
-        max_nn: at most this many neighbours (>= 3).
-
-    Returns:
-        (N, 3) float64 outward unit normals, world frame.
-    """
-    if not (_is_number(radius_m) and radius_m > 0):
-        raise ConfigError(f"estimate_normals: radius_m must be a number > 0, got {radius_m!r}")
-    if isinstance(max_nn, bool) or not isinstance(max_nn, int | np.integer) or max_nn < 3:
-        raise ConfigError(f"estimate_normals: max_nn must be an integer >= 3, got {max_nn!r}")
-    pts = np.array(points_world, dtype=np.float64).reshape(-1, 3)
-    vps = np.asarray(viewpoints_world, dtype=np.float64)
-    if vps.shape != pts.shape:
-        raise PerceptionError(f"need one viewpoint per point: {vps.shape} vs {pts.shape}")
-    if not (np.all(np.isfinite(pts)) and np.all(np.isfinite(vps))):
-        raise PerceptionError("points and viewpoints must be finite (drop NaN points first)")
-    if len(pts) == 0:
-        return np.zeros((0, 3))
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
-    param = o3d.geometry.KDTreeSearchParamHybrid(radius=float(radius_m), max_nn=int(max_nn))
-    pcd.estimate_normals(search_param=param)
-    normals = np.array(pcd.normals, dtype=np.float64)
-    normals[np.einsum("ij,ij->i", normals, vps - pts) < 0] *= -1.0
-    return normals
 
 
 @runtime_checkable

@@ -15,6 +15,7 @@ Leaf size: the seed's 0.02 m grid leaves a 2 cm knife one voxel wide and it is l
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -22,7 +23,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
 
-from ._errors import ConfigError
+from ._errors import ConfigError, PerceptionError
 from ._o3d import o3d
 from .camera import DepthFrame, DepthNoise, _ray_dirs_cam
 from .fusion import voxel_keys
@@ -291,14 +292,40 @@ def segment(
 
 
 def estimate_normals(
-    points_world: FloatArray, viewpoint_world: npt.ArrayLike, *, radius_m: float, max_nn: int
+    points_world: npt.ArrayLike, viewpoints_world: npt.ArrayLike, *, radius_m: float, max_nn: int
 ) -> FloatArray:
-    """(N, 3) unit normals of (N, 3) points of one view, flipped to face ``viewpoint_world``.
+    """Unit surface normals, each flipped to face the camera that saw its point.
 
-    Open3D's hybrid KD-tree search (at most ``max_nn`` neighbours within ``radius_m``). Normals
-    are taken per view, where every point faces the one camera, and fused with the points.
+    Open3D's PCA normals over a hybrid neighbourhood (``max_nn`` nearest within ``radius_m``);
+    a normal n at p is flipped when ``dot(n, viewpoint - p) < 0``. Inputs are not modified.
+
+    Args:
+        points_world: (N, 3) finite points, world frame, [m].
+        viewpoints_world: (N, 3) camera position each point was seen from, or one (3,) camera
+            for all, world frame, [m].
+        radius_m: neighbourhood radius, [m].
+        max_nn: at most this many neighbours (>= 3).
+
+    Returns:
+        (N, 3) float64 outward unit normals, world frame.
     """
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points_world))
-    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=radius_m, max_nn=max_nn))
-    pcd.orient_normals_towards_camera_location(np.asarray(viewpoint_world, dtype=np.float64))
-    return np.asarray(pcd.normals, dtype=np.float64)
+    if not (isinstance(radius_m, int | float) and math.isfinite(radius_m) and radius_m > 0):
+        raise ConfigError(f"estimate_normals: radius_m must be a number > 0, got {radius_m!r}")
+    if isinstance(max_nn, bool) or not isinstance(max_nn, int | np.integer) or max_nn < 3:
+        raise ConfigError(f"estimate_normals: max_nn must be an integer >= 3, got {max_nn!r}")
+    pts = np.array(points_world, dtype=np.float64).reshape(-1, 3)
+    vps = np.asarray(viewpoints_world, dtype=np.float64)
+    if vps.shape == (3,):
+        vps = np.broadcast_to(vps, pts.shape)
+    if vps.shape != pts.shape:
+        raise PerceptionError(f"need one viewpoint per point: {vps.shape} vs {pts.shape}")
+    if not (np.all(np.isfinite(pts)) and np.all(np.isfinite(vps))):
+        raise PerceptionError("points and viewpoints must be finite (drop NaN points first)")
+    if len(pts) == 0:
+        return np.zeros((0, 3))
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    param = o3d.geometry.KDTreeSearchParamHybrid(radius=float(radius_m), max_nn=int(max_nn))
+    pcd.estimate_normals(search_param=param)
+    normals = np.array(pcd.normals, dtype=np.float64)
+    normals[np.einsum("ij,ij->i", normals, vps - pts) < 0] *= -1.0
+    return normals

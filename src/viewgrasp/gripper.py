@@ -1,0 +1,201 @@
+"""The Franka Panda gripper as boxes, and the collision test of a gripper pose (seed IV-F).
+
+Hand frame (``panda_hand``): z = approach (palm towards fingertips), y = closing direction (the
+fingers move along +-y), x = y x z. The grasp frame is the hand frame moved ``grasp_target_z_m``
+along z (``panda_grasptarget``); its origin is the midpoint of the contacts. Box sizes come from
+the collision meshes of ``pybullet_data``'s ``franka_panda/panda.urdf``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from ._errors import ConfigError
+
+FloatArray = npt.NDArray[np.float64]
+
+_CORNER_SIGNS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+
+
+def _is_number(v: object) -> bool:
+    return isinstance(v, int | float | np.floating) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _require(
+    obj: object,
+    *,
+    positive: tuple[str, ...] = (),
+    nonnegative: tuple[str, ...] = (),
+    finite: tuple[str, ...] = (),
+    integers: tuple[tuple[str, int], ...] = (),
+) -> None:
+    """Raise ``ConfigError`` naming the first field of ``obj`` out of its range."""
+    owner = type(obj).__name__
+    for names, rule, ok in (
+        (positive, "a number > 0", lambda v: _is_number(v) and v > 0),
+        (nonnegative, "a number >= 0", lambda v: _is_number(v) and v >= 0),
+        (finite, "a finite number", _is_number),
+    ):
+        for name in names:
+            if not ok(getattr(obj, name)):
+                raise ConfigError(f"{owner}.{name} must be {rule}, got {getattr(obj, name)!r}")
+    for name, least in integers:
+        v = getattr(obj, name)
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < least:
+            raise ConfigError(f"{owner}.{name} must be an integer >= {least}, got {v!r}")
+
+
+@dataclass(frozen=True)
+class GripperSpec:
+    """Sizes of a parallel-jaw gripper as boxes in its hand frame, [m]. Defaults: Panda.
+
+    Attributes:
+        max_opening_m: largest distance between the finger pads.
+        finger_width_m: finger pad extent along hand x.
+        finger_thickness_m: finger extent along the closing axis (hand y), outward of its pad.
+        finger_length_m: finger extent along the approach (hand z).
+        finger_base_z_m: hand z where the fingers start (the finger joints' origin).
+        palm_half_extents_m: (x, y, z) half sizes of the box bounding the hand, centred on the
+            hand z axis.
+        palm_center_z_m: hand z of that box's centre.
+        grasp_target_z_m: hand z of the grasp target, between the finger pads.
+    """
+
+    max_opening_m: float = 0.08
+    finger_width_m: float = 0.021
+    finger_thickness_m: float = 0.0264
+    finger_length_m: float = 0.0538
+    finger_base_z_m: float = 0.0584
+    palm_half_extents_m: tuple[float, float, float] = (0.0316, 0.104, 0.046)
+    palm_center_z_m: float = 0.02
+    grasp_target_z_m: float = 0.105
+
+    def __post_init__(self) -> None:
+        _require(
+            self,
+            positive=(
+                *("max_opening_m", "finger_width_m", "finger_thickness_m", "finger_length_m"),
+                *("finger_base_z_m", "grasp_target_z_m"),
+            ),
+            finite=("palm_center_z_m",),
+        )
+        half = tuple(self.palm_half_extents_m)
+        if len(half) != 3 or not all(_is_number(v) and v > 0 for v in half):
+            raise ConfigError(f"GripperSpec.palm_half_extents_m needs 3 numbers > 0, got {half!r}")
+        object.__setattr__(self, "palm_half_extents_m", tuple(float(v) for v in half))
+        tip = self.finger_base_z_m + self.finger_length_m
+        if not self.finger_base_z_m < self.grasp_target_z_m <= tip:
+            raise ConfigError(
+                f"GripperSpec.grasp_target_z_m ({self.grasp_target_z_m}) must lie between the"
+                f" finger base ({self.finger_base_z_m}) and the fingertips ({tip})"
+            )
+
+    @classmethod
+    @functools.cache
+    def panda(cls) -> GripperSpec:
+        """The Franka Panda hand, measured from pybullet_data's ``franka_panda`` files.
+
+        Finger boxes are the bounds of ``meshes/collision/finger.obj``; the finger joint origin,
+        its 0-0.04 m limit (per finger) and the grasp target come from ``panda.urdf``; the palm
+        box is the bounds of ``hand.obj`` made symmetric about the hand z axis (it covers it).
+        """
+        import pybullet_data
+        import trimesh
+
+        root = Path(pybullet_data.getDataPath()) / "franka_panda"
+        urdf = ET.parse(root / "panda.urdf").getroot()
+
+        def joint(name: str, child: str) -> ET.Element:
+            found = urdf.find(f"joint[@name='{name}']/{child}")
+            if found is None:  # pragma: no cover - the file ships with pybullet
+                raise ConfigError(f"joint {name!r} has no <{child}> in {root / 'panda.urdf'}")
+            return found
+
+        def origin_z(name: str) -> float:
+            return float(joint(name, "origin").get("xyz", "0 0 0").split()[2])
+
+        upper = float(joint("panda_finger_joint1", "limit").get("upper", "0.04"))
+        lo_f, hi_f = trimesh.load(root / "meshes/collision/finger.obj", force="mesh").bounds
+        lo_h, hi_h = trimesh.load(root / "meshes/collision/hand.obj", force="mesh").bounds
+        return cls(
+            max_opening_m=2.0 * upper,
+            finger_width_m=float(hi_f[0] - lo_f[0]),
+            finger_thickness_m=float(hi_f[1]),
+            finger_length_m=float(hi_f[2]),
+            finger_base_z_m=origin_z("panda_finger_joint1"),
+            palm_half_extents_m=(
+                float(max(-lo_h[0], hi_h[0])),
+                float(max(-lo_h[1], hi_h[1])),
+                float(hi_h[2] - lo_h[2]) / 2.0,
+            ),
+            palm_center_z_m=float(hi_h[2] + lo_h[2]) / 2.0,
+            grasp_target_z_m=origin_z("panda_grasptarget_hand"),
+        )
+
+    def boxes_grasp(self, opening_m: float) -> tuple[FloatArray, FloatArray]:
+        """Palm, left and right finger boxes at ``opening_m``, in the grasp frame.
+
+        Returns:
+            centers (3, 3) and half extents (3, 3), rows palm / left (+y) / right (-y), [m].
+        """
+        t, half_len = self.finger_thickness_m, self.finger_length_m / 2.0
+        fy = opening_m / 2.0 + t / 2.0
+        fz = self.finger_base_z_m + half_len - self.grasp_target_z_m
+        pz = self.palm_center_z_m - self.grasp_target_z_m
+        centers = np.array([[0.0, 0.0, pz], [0.0, fy, fz], [0.0, -fy, fz]])
+        finger_half = [self.finger_width_m / 2.0, t / 2.0, half_len]
+        return centers, np.array([self.palm_half_extents_m, finger_half, finger_half])
+
+
+def _any_point_in_boxes(points: FloatArray, centers: FloatArray, halves: FloatArray) -> bool:
+    """Whether any of (N, 3) points lies inside (or on) any of the boxes, same frame."""
+    return any(
+        bool(np.all(np.abs(points - c) <= h, axis=1).any())
+        for c, h in zip(centers, halves, strict=True)
+    )
+
+
+def gripper_collides(
+    T_world_grasp: npt.ArrayLike,
+    *,
+    opening_m: float,
+    gripper: GripperSpec,
+    points_world: npt.ArrayLike,
+    table_z_m: float = 0.0,
+    table_clearance_m: float = 0.0,
+) -> str | None:
+    """Why the gripper at this pose would collide, or ``None`` when it is clear.
+
+    Args:
+        T_world_grasp: (4, 4) grasp pose (origin at the grasp target, axes as the hand frame).
+        opening_m: distance between the finger pads, [m], in (0, ``gripper.max_opening_m``].
+        gripper: box model of the gripper.
+        points_world: (N, 3) obstacle points (the fused cloud), world frame, [m].
+        table_z_m: height of the table top, world z, [m].
+        table_clearance_m: how far above the table every box corner must stay, [m].
+
+    Returns:
+        ``"table"`` when a corner of the palm or a finger box is below ``table_z_m +
+        table_clearance_m``; ``"cloud"`` when a point lies inside (or on) the palm or a finger
+        box; ``None`` otherwise.
+    """
+    T = np.asarray(T_world_grasp, dtype=np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ConfigError(f"T_world_grasp must be a finite (4, 4) matrix, got shape {T.shape}")
+    if not 0 < opening_m <= gripper.max_opening_m + 1e-12:
+        raise ConfigError(f"opening_m must be in (0, {gripper.max_opening_m}], got {opening_m}")
+    centers, halves = gripper.boxes_grasp(opening_m)
+    corners = (centers[:, None, :] + _CORNER_SIGNS[None] * halves[:, None, :]).reshape(-1, 3)
+    if (corners @ T[2, :3] + T[2, 3]).min() < table_z_m + table_clearance_m:
+        return "table"
+    pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
+    if _any_point_in_boxes((pts - T[:3, 3]) @ T[:3, :3], centers, halves):
+        return "cloud"
+    return None
