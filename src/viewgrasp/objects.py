@@ -211,18 +211,33 @@ def place_object(spec: ObjectSpec, pose_index: int) -> PlacedObject:
     """Rotate the mesh about its bounding-box centre by spawn pose ``pose_index``, centre it at
     (0.30, 0) and lower it until its lowest point touches the table z = 0 (static placement;
     physics settling comes later)."""
-    quat = spawn_quat_wxyz(pose_index)
+    R = quat_wxyz_to_matrix(spawn_quat_wxyz(pose_index))
     mesh_obj = load_mesh(spec)
-    R = quat_wxyz_to_matrix(quat)
     center_obj = mesh_obj.bounds.mean(axis=0)
     rotated = (np.asarray(mesh_obj.vertices) - center_obj) @ R.T
     lo, hi = rotated.min(axis=0), rotated.max(axis=0)
-    shift = np.array(
-        [OBJECT_XY_WORLD[0] - (lo[0] + hi[0]) / 2, OBJECT_XY_WORLD[1] - (lo[1] + hi[1]) / 2, -lo[2]]
-    )
-    T_world_obj = make_pose(R, shift - R @ center_obj)
-    mesh_world = trimesh.Trimesh(vertices=rotated + shift, faces=mesh_obj.faces, process=False)
-    return PlacedObject(spec, pose_index, quat, T_world_obj, mesh_world)
+    x0, y0 = OBJECT_XY_WORLD
+    shift = np.array([x0 - (lo[0] + hi[0]) / 2, y0 - (lo[1] + hi[1]) / 2, -lo[2]])
+    return placed_at(spec, pose_index, make_pose(R, shift - R @ center_obj), mesh_obj=mesh_obj)
+
+
+def placed_at(
+    spec: ObjectSpec,
+    pose_index: int,
+    T_world_obj: npt.ArrayLike,
+    *,
+    mesh_obj: trimesh.Trimesh | None = None,
+) -> PlacedObject:
+    """The object with its mesh frame at ``T_world_obj`` (a rest pose read back from a record,
+    or one found by physics); ``pose_index`` names the spawn pose it came from. ``mesh_obj`` is
+    the spec's mesh when already loaded."""
+    T = np.asarray(T_world_obj, dtype=np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ConfigError(f"T_world_obj must be a finite 4x4 matrix, got shape {T.shape}")
+    mesh_obj = load_mesh(spec) if mesh_obj is None else mesh_obj
+    vertices = np.asarray(mesh_obj.vertices) @ T[:3, :3].T + T[:3, 3]
+    mesh_world = trimesh.Trimesh(vertices=vertices, faces=mesh_obj.faces, process=False)
+    return PlacedObject(spec, pose_index, spawn_quat_wxyz(pose_index), T, mesh_world)
 
 
 def object_size_m(spec: ObjectSpec) -> tuple[float, float, float]:
