@@ -25,11 +25,12 @@ from viewgrasp import (
     ViewRecord,
     read_episode,
 )
+from viewgrasp.detectors import DETECTORS
 from viewgrasp.fusion import FusedCloud
 from viewgrasp.geometry import look_at
 from viewgrasp.grasping import Grasp
 from viewgrasp.robot import HOME_POSITION_WORLD, MotionResult
-from viewgrasp.state_machine import DETECTORS, run_episode
+from viewgrasp.state_machine import run_episode
 
 SEED_STATES = ("INIT", "GOHOME", "GRAB_POINTCLOUD", "SEGMENT", "FUSE", "CHECK_GRASPQUALITY")
 STOP_REASONS = {"grasp_found", "view_limit", "object_lost", "planner_gave_up", "unreachable"}

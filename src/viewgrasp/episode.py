@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any, Final, Literal
 
 from ._errors import ConfigError, ViewgraspError
+from .detectors import DETECTORS
 from .geometry import spawn_quat_wxyz
 from .planners import PLANNERS
 
@@ -58,6 +59,8 @@ class EpisodeConfig:
         spawn_quat_wxyz(self.pose)  # raises ConfigError naming the valid range
         if self.planner not in PLANNERS:
             raise ConfigError(f"unknown planner '{self.planner}'; valid: {', '.join(PLANNERS)}")
+        if self.detector not in DETECTORS:
+            raise ConfigError(f"unknown detector '{self.detector}'; valid: {', '.join(DETECTORS)}")
         if self.robot != "free":
             raise ConfigError(f"unknown robot '{self.robot}'; valid: free")
 

@@ -19,12 +19,12 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from ._errors import ConfigError
 from .camera import DepthCamera, DepthNoise, RenderScene
+from .detectors import make_detector
 from .episode import EpisodeConfig, EpisodeResult, StopReason, Transition, ViewRecord
 from .fusion import FusedCloud
 from .geometry import look_at
-from .grasping import Grasp, GraspDetector, ReportDetector
+from .grasping import Grasp, GraspDetector
 from .objects import OBJECT_XY_WORLD, PlacedObject, place_object, resolve_object
 from .perception import SegmentationConfig, SegmentationResult, segment
 from .planners import ExplorationState, ViewSphere, make_planner
@@ -32,15 +32,6 @@ from .robot import HOME_POSITION_WORLD, CameraMotion, FreeCamera
 
 #: Consecutive views with an empty segmentation after which the object counts as lost.
 MAX_LOST_VIEWS = 2
-
-DETECTORS: dict[str, Callable[[], GraspDetector]] = {"report": ReportDetector}
-
-
-def make_detector(name: str) -> GraspDetector:
-    """A grasp detector by name."""
-    if name not in DETECTORS:
-        raise ConfigError(f"unknown detector '{name}'; valid: {', '.join(DETECTORS)}")
-    return DETECTORS[name]()
 
 
 class State(enum.Enum):

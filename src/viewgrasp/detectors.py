@@ -1,0 +1,19 @@
+"""The grasp detectors by name: one registry for the state machine, the CLI and the benchmark."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Final
+
+from ._errors import ConfigError
+from .grasping import GraspDetector, ReportDetector
+
+#: Detector name -> factory. ``report`` is the report's 300 deg rule (the default).
+DETECTORS: Final[dict[str, Callable[[], GraspDetector]]] = {"report": ReportDetector}
+
+
+def make_detector(name: str) -> GraspDetector:
+    """A grasp detector by name."""
+    if name not in DETECTORS:
+        raise ConfigError(f"unknown detector '{name}'; valid: {', '.join(DETECTORS)}")
+    return DETECTORS[name]()
