@@ -1,0 +1,397 @@
+"""Geometric check of a found grasp against the true object mesh (issue 3, item 2).
+
+The explorer only sees the fused partial cloud; after the episode, the simulator's true mesh
+says whether a grasp is really there. :func:`check_grasp` runs four tests in order and stops at
+the first that fails:
+
+1. ``contact_off_surface``: a contact is further than ``surface_tolerance_m`` from the surface.
+2. ``outside_friction_cone``: a true outward normal at a contact is more than atan(mu) from the
+   direction its finger pushes from (``-y`` at contact a, ``+y`` at contact b; y is the grasp
+   frame's closing axis, along b - a). The normal is that of the closest face or, if that one
+   fails, of the face the finger meets moving along y within the tolerance of the contact (the
+   near face of a wall thinner than the tolerance, the side face next to an edge).
+3. ``too_wide``: the object's true extent along the closing line through the grasp centre,
+   between the open finger pads, exceeds ``grasp.opening_m`` (or ``opening_m`` exceeds the
+   gripper's maximum); ``misses_object``: that line meets no surface between the pads.
+4. ``collides_with_table`` / ``collides_with_object``: a palm or finger box at ``T_world_grasp``
+   and ``opening_m`` reaches below ``table_z + table_clearance`` or holds true surface points
+   (or has its centre inside the object).
+
+Everything is in the world frame, in metres; angles are in degrees. Grasp frame: see
+:mod:`viewgrasp.gripper`.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any, Final, Literal, get_args
+
+import numpy as np
+import numpy.typing as npt
+import trimesh
+
+from ._errors import ConfigError, MeshError
+from ._o3d import o3d
+from .grasping import Grasp
+from .gripper import _CORNER_SIGNS, GripperSpec, _require
+
+__all__ = ["REASONS", "CheckReason", "GeometricCheck", "GeometricCheckConfig", "TrueObject"]
+__all__ += ["check_grasp"]
+
+FloatArray = npt.NDArray[np.float64]
+CheckReason = Literal[
+    "ok",
+    "contact_off_surface",
+    "outside_friction_cone",
+    "too_wide",
+    "misses_object",
+    "collides_with_table",
+    "collides_with_object",
+]
+#: Every value :attr:`GeometricCheck.reason` can take, in the order the tests run.
+REASONS: Final[tuple[str, ...]] = get_args(CheckReason)
+#: Below this |cos| between a face normal and the grasp's own normal, the grasp normal cannot
+#: orient the face; the closing line does.
+_AMBIGUOUS_COS: Final = 0.1
+#: Slack on the width comparisons (float32 ray casts), [m].
+_WIDTH_SLACK_M: Final = 1e-6
+
+
+@dataclass(frozen=True)
+class GeometricCheckConfig:
+    """Settings of :func:`check_grasp`; lengths in [m], world frame.
+
+    Attributes:
+        surface_tolerance_m: how far a contact may lie from the true surface. Default 6 mm:
+            3 sigma of one depth pixel at the 0.5 m view-sphere radius (D400 model, f = 385 px:
+            1.04 mm) plus half a detector leaf (2.5 mm, the most a 5 mm-leaf centroid lies off
+            a surface through its leaf, at an edge or on a curve) = 5.6 mm. From the ~0.9 m
+            home view a pixel's sigma is 3.4 mm, but a contact averages a leaf of 4 mm-voxel
+            centroids (~3 pixels per voxel there), so its sigma is ~1.6 mm (bound 7.3 mm).
+            Measured on the report detector's grasps (5 objects x 10 poses x 2 planners, 77
+            grasps): median 0.3 mm, 95th percentile 3 mm, largest 5.4 mm. A contact on a
+            surface that is not there is off by centimetres and still fails.
+        friction_coefficient: mu of the friction cone; its half-angle is atan(mu)
+            (26.6 deg for the default 0.5).
+        table_z_m: table top height, world z.
+        table_clearance_m: how far above the table every box corner must stay. Default 0: the
+            table is known exactly and the boxes already bound the finger meshes, so a corner
+            touching the table (z = table_z) is not a collision; only going below it is. (The
+            detector keeps its own 2 mm safety margin; this check judges feasibility.)
+        gripper: box model of the hand and fingers (default the Panda's).
+    """
+
+    surface_tolerance_m: float = 0.006
+    friction_coefficient: float = 0.5
+    table_z_m: float = 0.0
+    table_clearance_m: float = 0.0
+    gripper: GripperSpec = field(default_factory=GripperSpec.panda)
+
+    def __post_init__(self) -> None:
+        _require(
+            self,
+            positive=("surface_tolerance_m", "friction_coefficient"),
+            nonnegative=("table_clearance_m",),
+            finite=("table_z_m",),
+        )
+        if not isinstance(self.gripper, GripperSpec):
+            raise ConfigError(
+                f"GeometricCheckConfig.gripper must be a GripperSpec, got {self.gripper!r}"
+            )
+
+    @property
+    def cone_half_angle_deg(self) -> float:
+        """Friction cone half-angle atan(mu), [deg]."""
+        return math.degrees(math.atan(self.friction_coefficient))
+
+
+@functools.cache
+def _default_config() -> GeometricCheckConfig:
+    return GeometricCheckConfig()
+
+
+class TrueObject:
+    """The true object mesh, prepared once per episode for :func:`check_grasp`.
+
+    Holds an Open3D ``RaycastingScene`` (closest points, ray casts), outward unit face normals
+    and a dense surface sample for the gripper collision test.
+
+    Non-watertight meshes (the YCB bowl and mug) are handled: surface distances are unsigned;
+    collisions are surface points inside a box, not occupancy. Face normals are trusted as
+    outward (``normals_oriented``) when the winding is consistent (all five report objects);
+    their global sign is that of the signed volume about the bounding-box centre (exact for a
+    closed mesh, right for a scan with holes). Otherwise each face normal is oriented per
+    contact by the grasp's own outward normal (by the closing line where that is ambiguous),
+    and inside/outside falls back to a ray-parity vote, which holes can fool.
+
+    Attributes:
+        vertices_world: (V, 3) float64 vertices, world frame, [m].
+        faces: (F, 3) int64 vertex indices.
+        face_normals_world: (F, 3) unit face normals, outward when ``normals_oriented``
+            (zero for zero-area faces).
+        surface_points_world: (V + num_samples, 3) the vertices plus area-uniform surface
+            samples, world frame, [m]. 25,000 samples on the YCB pitcher (0.13 m^2) are ~2 mm
+            apart, so a box entering the object by more than that holds some.
+        is_watertight: the mesh is closed (trimesh's test after merging vertices).
+        normals_oriented: face normals point out of the material.
+    """
+
+    def __init__(
+        self, mesh_world: trimesh.Trimesh, *, num_samples: int = 25_000, seed: int = 0
+    ) -> None:
+        """Build from a world-frame mesh; ``seed`` fixes the surface sample.
+
+        Raises:
+            MeshError: no triangles, non-finite or out-of-range indices, or zero area.
+            ConfigError: ``num_samples`` < 0 or ``seed`` < 0.
+        """
+        for name, value in (("num_samples", num_samples), ("seed", seed)):
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+                raise ConfigError(f"TrueObject {name} must be an integer >= 0, got {value!r}")
+        V = np.asarray(mesh_world.vertices, dtype=np.float64).reshape(-1, 3)
+        F = np.asarray(mesh_world.faces, dtype=np.int64).reshape(-1, 3)
+        if len(F) == 0 or not np.all(np.isfinite(V)) or F.min() < 0 or F.max() >= len(V):
+            raise MeshError("the true mesh needs triangles with finite, in-range vertices")
+        mesh = trimesh.Trimesh(vertices=V, faces=F, process=True)  # merges duplicate vertices
+        V = np.array(mesh.vertices, dtype=np.float64)
+        F = np.array(mesh.faces, dtype=np.int64)
+        tri = V[F]
+        cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        area2 = np.linalg.norm(cross, axis=1)
+        if not area2.sum() > 0:
+            raise MeshError("the true mesh has zero surface area")
+        rel = tri - (V.min(axis=0) + V.max(axis=0)) / 2.0
+        signed_volume = float(np.einsum("ij,ij->", rel[:, 0], np.cross(rel[:, 1], rel[:, 2])))
+        self.is_watertight = bool(mesh.is_watertight)
+        self.normals_oriented = bool(mesh.is_winding_consistent) and signed_volume != 0.0
+        sign = -1.0 if signed_volume < 0 else 1.0
+        normals = sign * cross / np.where(area2 > 0, area2, 1.0)[:, None]
+        rng = np.random.default_rng(seed)
+        pick = rng.choice(len(F), size=int(num_samples), p=area2 / area2.sum())
+        r1, r2 = np.sqrt(rng.random(int(num_samples))), rng.random(int(num_samples))
+        bary = np.column_stack([1 - r1, r1 * (1 - r2), r1 * r2])
+        samples = np.einsum("ij,ijk->ik", bary, tri[pick])
+        used = np.unique(F)
+        for arr in (V, F, normals):
+            arr.setflags(write=False)
+        self.vertices_world: FloatArray = V
+        self.faces: npt.NDArray[np.int64] = F
+        self.face_normals_world: FloatArray = normals
+        self.surface_points_world: FloatArray = np.vstack([V[used], samples])
+        self.surface_points_world.setflags(write=False)
+        self._points_t = np.ascontiguousarray(self.surface_points_world.T)
+        tmesh = o3d.t.geometry.TriangleMesh()
+        tmesh.vertex.positions = o3d.core.Tensor(V.astype(np.float32))
+        tmesh.triangle.indices = o3d.core.Tensor(F.astype(np.int32))
+        self._scene = o3d.t.geometry.RaycastingScene()
+        self._scene.add_triangles(tmesh)
+        # Open3D builds its BVH on the first query: pay for it here, not in the first check.
+        self.cast(V[:1], np.array([[0.0, 0.0, 1.0]]))
+        self.closest_points(V[:1])
+
+    def closest_points(self, points_world: npt.ArrayLike) -> tuple[FloatArray, npt.NDArray[Any]]:
+        """(N, 3) closest surface points and (N,) their face indices, for (N, 3) points."""
+        q = np.asarray(points_world, dtype=np.float32).reshape(-1, 3)
+        out = self._scene.compute_closest_points(o3d.core.Tensor(q), nthreads=1)
+        ids = out["primitive_ids"].numpy().astype(np.int64)
+        return out["points"].numpy().astype(np.float64), ids
+
+    def surface_distance_m(self, points_world: npt.ArrayLike) -> FloatArray:
+        """(N,) unsigned distance of (N, 3) world points to the surface, [m]."""
+        p = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
+        return np.asarray(np.linalg.norm(p - self.closest_points(p)[0], axis=1))
+
+    def cast(self, origins: FloatArray, dirs: FloatArray) -> tuple[FloatArray, npt.NDArray[Any]]:
+        """(N,) hit distances (``inf`` on a miss; in units of |dir|) and (N,) face indices of
+        rays from (N, 3) ``origins`` along (N, 3) ``dirs``, world frame."""
+        rays = np.hstack([origins, dirs]).astype(np.float32)
+        out = self._scene.cast_rays(o3d.core.Tensor(rays), nthreads=1)
+        t = out["t_hit"].numpy().astype(np.float64)
+        ids = out["primitive_ids"].numpy().astype(np.int64)
+        return t, np.where(np.isfinite(t), ids, -1)
+
+    def outward(self, face: int, hint_world: FloatArray, fallback_world: FloatArray) -> FloatArray:
+        """Unit outward normal of ``face``: the mesh's own when ``normals_oriented``, else the
+        face normal turned towards ``hint_world`` (towards ``fallback_world`` when it is
+        within ~6 deg of perpendicular to the hint)."""
+        n = self.face_normals_world[face]
+        if self.normals_oriented:
+            return n
+        cos = float(n @ hint_world)
+        if abs(cos) < _AMBIGUOUS_COS:
+            cos = float(n @ fallback_world)
+        return -n if cos < 0 else n
+
+    def inside(self, points_world: FloatArray, dirs: FloatArray) -> npt.NDArray[np.bool_]:
+        """(N,) whether (N, 3) world points are inside the material. With oriented normals:
+        the first face a ray along (N, 3) ``dirs`` meets faces away from it (exact for a
+        closed mesh; a ray leaving through a hole says outside). Otherwise a 3-ray parity vote
+        (Open3D occupancy; exact for a closed mesh, a guess with holes)."""
+        if not self.normals_oriented:
+            q = o3d.core.Tensor(np.asarray(points_world, dtype=np.float32))
+            occupied = self._scene.compute_occupancy(q, nthreads=1, nsamples=3).numpy()
+            return np.asarray(occupied > 0.5)
+        faces = self.cast(points_world, dirs)[1]
+        out = np.zeros(len(faces), dtype=bool)
+        hit = faces >= 0
+        out[hit] = np.einsum("ij,ij->i", self.face_normals_world[faces[hit]], dirs[hit]) > 0
+        return out
+
+
+@dataclass(frozen=True)
+class GeometricCheck:
+    """Outcome of :func:`check_grasp`; numbers of tests that did not run are None.
+
+    Attributes:
+        ok: every test passed.
+        reason: ``"ok"`` or the test that failed (see :data:`REASONS`).
+        contact_distance_a_m, contact_distance_b_m: contacts' distances to the surface, [m].
+        cone_angle_a_deg, cone_angle_b_deg: angle between the true outward normal and the
+            direction its finger pushes from (-y at a, +y at b), [deg].
+        cone_half_angle_deg: the friction cone's half-angle atan(mu) they were held to, [deg].
+        true_width_m: object extent along the closing line through the grasp centre, [m]:
+            from each open pad (``opening_m / 2`` from the centre) inward to the first surface,
+            or out to where the material ends when a pad starts inside it; 0 when the line
+            meets no surface between the pads.
+        lowest_box_z_m: lowest palm or finger box corner, world z, [m].
+        colliding_points: true surface points inside the palm or finger boxes.
+        embedded_boxes: boxes whose centre is inside the object (a box wholly inside holds
+            no surface point).
+    """
+
+    ok: bool
+    reason: CheckReason
+    contact_distance_a_m: float
+    contact_distance_b_m: float
+    cone_half_angle_deg: float
+    cone_angle_a_deg: float | None = None
+    cone_angle_b_deg: float | None = None
+    true_width_m: float | None = None
+    lowest_box_z_m: float | None = None
+    colliding_points: int | None = None
+    embedded_boxes: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.reason not in REASONS:
+            raise ConfigError(f"unknown check reason {self.reason!r}; valid: {', '.join(REASONS)}")
+        if self.ok != (self.reason == "ok"):
+            raise ConfigError(f"GeometricCheck.ok={self.ok} contradicts reason {self.reason!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (bool, str, float, int or None values)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> GeometricCheck:
+        """Inverse of :meth:`to_dict`."""
+        try:
+            return cls(**data)
+        except TypeError as exc:
+            raise ConfigError(f"not a geometric check record: {exc}") from None
+
+
+def check_grasp(
+    grasp: Grasp, truth: TrueObject, *, config: GeometricCheckConfig | None = None
+) -> GeometricCheck:
+    """Check ``grasp`` against the true mesh: the four tests of the module doc, in order.
+
+    Args:
+        grasp: contacts, normals (world frame, [m]), ``T_world_grasp`` and ``opening_m``.
+            Contact a is on the -y side of the grasp frame, b on the +y side.
+        truth: the true object, world frame.
+        config: tolerances and the gripper; default :class:`GeometricCheckConfig()`.
+
+    Returns:
+        The first failed test (or ``"ok"``) with the numbers measured up to it. Bad grasps
+        give a failed check, never an exception.
+    """
+    cfg = config if config is not None else _default_config()
+    grip, tol, limit = cfg.gripper, cfg.surface_tolerance_m, cfg.cone_half_angle_deg
+    contacts = np.vstack([grasp.contact_a_world, grasp.contact_b_world])
+    closest, faces = truth.closest_points(contacts)
+    dist = np.linalg.norm(contacts - closest, axis=1)
+    rec: dict[str, Any] = {
+        "contact_distance_a_m": float(dist[0]),
+        "contact_distance_b_m": float(dist[1]),
+        "cone_half_angle_deg": limit,
+    }
+
+    def done(reason: CheckReason) -> GeometricCheck:
+        return GeometricCheck(ok=reason == "ok", reason=reason, **rec)
+
+    if not dist.max() <= tol:
+        return done("contact_off_surface")
+
+    # 2. Friction cones. Finger a pushes along +y, so a's outward normal should be near -y.
+    T = grasp.T_world_grasp
+    R, center = T[:3, :3], T[:3, 3]
+    y = R[:, 1]
+    push = np.vstack([y, -y])  # direction each finger pushes, at a and at b
+    hints = np.vstack([grasp.normal_a_world, grasp.normal_b_world])
+    normals = [truth.outward(int(f), h, -p) for f, h, p in zip(faces, hints, push, strict=True)]
+    angles = np.array([_angle_deg(normals[k], -push[k]) for k in (0, 1)])
+    if angles.max() > limit:
+        # The closest face may be the wrong one (the far face of a thin wall, the next face at
+        # an edge); the face the finger meets when moving along y near the contact also counts.
+        t, hit_faces = truth.cast(contacts - tol * push, push)
+        for k in np.flatnonzero((angles > limit) & (t <= 2.0 * tol)):
+            n = truth.outward(int(hit_faces[k]), hints[k], -push[k])
+            angles[k] = min(angles[k], _angle_deg(n, -push[k]))
+    rec["cone_angle_a_deg"], rec["cone_angle_b_deg"] = float(angles[0]), float(angles[1])
+    if not angles.max() <= limit:
+        return done("outside_friction_cone")
+
+    # 3. True width along the closing line: from where each finger pad starts (opening / 2
+    # from the centre) inward to the first surface; through to the material's far end when a
+    # pad starts inside it (material behind the pads is the collision test's business).
+    half = grasp.opening_m / 2.0
+    origins = np.vstack([center - half * y, center + half * y])
+    t = truth.cast(origins, push)[0]
+    inside = truth.inside(origins, push)
+    t_out = np.full(2, 0.0)
+    if inside.any():
+        t_out[inside] = truth.cast(origins[inside], -push[inside])[0]
+    ends: list[float] = []
+    for side, sign in ((0, -1.0), (1, 1.0)):
+        if inside[side]:
+            ends.append(sign * (half + (float(t_out[side]) if np.isfinite(t_out[side]) else 0.0)))
+        elif t[side] <= 2.0 * half:
+            ends.append(sign * (half - float(t[side])))
+    rec["true_width_m"] = float(max(ends) - min(ends)) if ends else 0.0
+    if not ends:
+        return done("misses_object")
+    if (
+        rec["true_width_m"] > min(grip.max_opening_m, grasp.opening_m) + _WIDTH_SLACK_M
+        or grasp.opening_m > grip.max_opening_m + _WIDTH_SLACK_M
+    ):
+        return done("too_wide")
+
+    # 4. Collisions of the palm and finger boxes, table first (as gripper_collides).
+    centers, halves = grip.boxes_grasp(grasp.opening_m)
+    corners = (centers[:, None, :] + _CORNER_SIGNS[None] * halves[:, None, :]).reshape(-1, 3)
+    rec["lowest_box_z_m"] = float((corners @ R[2] + T[2, 3]).min())
+    if rec["lowest_box_z_m"] < cfg.table_z_m + cfg.table_clearance_m:
+        return done("collides_with_table")
+    q = R.T @ (truth._points_t - center[:, None])  # (3, N) grasp frame; rows are fast
+    count = 0
+    for c, h in zip(centers, halves, strict=True):
+        held = np.abs(q[1] - c[1]) <= h[1]
+        held &= np.abs(q[0] - c[0]) <= h[0]
+        held &= np.abs(q[2] - c[2]) <= h[2]
+        count += int(np.count_nonzero(held))
+    rec["colliding_points"] = count
+    back = np.repeat(-R[:, 2][None], len(centers), axis=0)  # back along the approach
+    rec["embedded_boxes"] = int(np.count_nonzero(truth.inside(centers @ R.T + center, back)))
+    if count or rec["embedded_boxes"]:
+        return done("collides_with_object")
+    return done("ok")
+
+
+def _angle_deg(u: FloatArray, v: FloatArray) -> float:
+    """Angle between two vectors, [deg]; 180 when one of them is zero (a degenerate face)."""
+    nu, nv = float(np.linalg.norm(u)), float(np.linalg.norm(v))
+    if nu < 1e-12 or nv < 1e-12:
+        return 180.0
+    return math.degrees(math.acos(max(-1.0, min(1.0, float(u @ v) / (nu * nv)))))
