@@ -14,6 +14,8 @@ from .camera import DepthCamera as DepthCamera
 from .camera import DepthFrame as DepthFrame
 from .camera import DepthNoise as DepthNoise
 from .camera import RenderScene as RenderScene
+from .detectors import DETECTORS as DETECTORS
+from .detectors import make_detector as make_detector
 from .episode import EpisodeConfig as EpisodeConfig
 from .episode import EpisodeResult as EpisodeResult
 from .episode import ViewRecord as ViewRecord
@@ -53,9 +55,16 @@ def run_episode(
     seed: int = 0,
     noise: bool = True,
     scale: float = 1.0,
+    detector: str = "report",
+    settle: bool = True,
+    verify: bool = False,
 ) -> EpisodeResult:
-    """Run one episode: ``viewgrasp.run_episode(object="pitcher", pose=4, planner="pca")``."""
-    return _run_episode(
+    """Run one episode: ``viewgrasp.run_episode(object="pitcher", pose=4, planner="pca")``.
+
+    With ``verify=True`` the grasp is then checked on the true mesh and lifted in physics
+    (``grasp_verified``, ``grasp_lifted``); the explorer itself never sees the true mesh.
+    """
+    result = _run_episode(
         EpisodeConfig(
             object=object,
             pose=pose,
@@ -64,5 +73,12 @@ def run_episode(
             seed=seed,
             noise=noise,
             scale=scale,
+            detector=detector,
+            settle=settle,
         )
     )
+    if verify:
+        from .truth import verify_episode
+
+        result = verify_episode(result)
+    return result

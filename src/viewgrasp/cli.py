@@ -11,7 +11,8 @@ import sys
 from collections.abc import Callable, Sequence
 
 from ._errors import ViewgraspError
-from .episode import EpisodeConfig, ViewRecord
+from .detectors import DETECTORS
+from .episode import EpisodeConfig, EpisodeResult, ViewRecord
 from .planners import PLANNERS
 
 
@@ -64,7 +65,26 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=_seed, default=0, help="seed for noise and RANSAC (0)")
     run.add_argument("--scale", type=_positive_float, default=1.0, help="mesh scale to metres")
     run.add_argument("--no-noise", action="store_true", help="switch the depth noise off")
+    run.add_argument(
+        "--detector", choices=sorted(DETECTORS), default="report", help="grasp detector (report)"
+    )
+    run.add_argument(
+        "--no-settle",
+        action="store_true",
+        help="keep the static placement instead of letting the object fall to rest (physics)",
+    )
+    run.add_argument(
+        "--verify",
+        action="store_true",
+        help="after the episode, check its grasp on the true mesh and lift it in physics",
+    )
     run.add_argument("--out", default="runs", help="folder for the episode JSON (runs)")
+
+    verify = sub.add_parser(
+        "verify", help="re-check a saved episode's grasp (true mesh geometry, physics lift)"
+    )
+    verify.add_argument("episode", help="an episode JSON written by `viewgrasp run`")
+    verify.add_argument("--no-lift", action="store_true", help="geometric check only")
 
     objects = sub.add_parser("objects", help="list the object catalogue with sizes")
     objects.add_argument(
@@ -104,10 +124,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
         seed=args.seed,
         noise=not args.no_noise,
         scale=args.scale,
+        detector=args.detector,
+        settle=not args.no_settle,
     )
     print(f"object {args.object}  pose {args.pose}  planner {args.planner}  seed {args.seed}")
     print("view  camera position (m)         points   fused  quality  time(ms)")
     result = run_episode(config, on_view=_print_view)
+    if args.verify:
+        from .truth import verify_episode
+
+        result = verify_episode(result)
     path = result.write_json(args.out)
     grasp = result.grasp
     if result.success and grasp is not None:
@@ -117,8 +143,28 @@ def _cmd_run(args: argparse.Namespace) -> int:
         )
     else:
         print(f"outcome {result.outcome} after {result.views} view(s): {result.stop_detail}")
+    if args.verify:
+        _print_verification(result)
     print(f"episode written to {path}")
     return 0 if result.stop_reason != "error" else 1
+
+
+def _print_verification(result: EpisodeResult) -> None:
+    v = result.verification
+    verified = {True: "yes", False: "no", None: "-"}[result.grasp_verified]
+    lifted = {True: "yes", False: "no", None: "-"}[result.grasp_lifted]
+    print(f"grasp verified on the true mesh: {verified} ({v.get('verified_reason', '-')})")
+    print(f"grasp lifted in physics: {lifted} ({v.get('lifted_reason', '-')})")
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from .episode import read_episode
+    from .truth import verify_episode
+
+    result = verify_episode(read_episode(args.episode), lift=not args.no_lift)
+    print(f"episode {args.episode}: {result.outcome} after {result.views} view(s)")
+    _print_verification(result)
+    return 0
 
 
 def _cmd_objects(args: argparse.Namespace) -> int:
@@ -145,6 +191,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _cmd_run(args)
+        if args.command == "verify":
+            return _cmd_verify(args)
         return _cmd_objects(args)
     except ViewgraspError as exc:
         print(f"viewgrasp: error: {exc}", file=sys.stderr)

@@ -16,7 +16,13 @@ from .planners import PLANNERS
 
 SCHEMA_VERSION: Final = 1
 StopReason = Literal[
-    "grasp_found", "view_limit", "object_lost", "planner_gave_up", "unreachable", "error"
+    "grasp_found",
+    "view_limit",
+    "object_lost",
+    "planner_gave_up",
+    "unreachable",
+    "settle_failed",
+    "error",
 ]
 
 
@@ -35,6 +41,8 @@ class EpisodeConfig:
         detector: grasp detector name.
         robot: camera motion (``free``).
         radius_m, step_deg: view sphere radius [m] and planner step [deg].
+        settle: let the spawned object fall to rest in physics before the first view
+            (False: the static placement, lowest point on the table).
     """
 
     object: str
@@ -48,6 +56,7 @@ class EpisodeConfig:
     robot: str = "free"
     radius_m: float = 0.5
     step_deg: float = 10.0
+    settle: bool = True
 
     def __post_init__(self) -> None:
         if isinstance(self.max_views, bool) or not isinstance(self.max_views, int):
@@ -112,6 +121,10 @@ class EpisodeResult:
     """The record of one episode, as written to JSON.
 
     ``views`` counts the depth images taken up to and including the one that gave the grasp.
+    ``grasp_verified`` (geometric check on the true mesh) and ``grasp_lifted`` (physics lift
+    test) are None until the grasp is checked after the episode (``truth.verify_episode``);
+    the explorer never sees them. ``verification`` holds their reasons and numbers, ``settle``
+    the physics settling of the spawned object (empty with ``settle=False``).
     """
 
     config: EpisodeConfig
@@ -120,6 +133,7 @@ class EpisodeResult:
     object_path: str
     object_extents_m: tuple[float, float, float]
     spawn_quat_wxyz: tuple[float, float, float, float]
+    spawn_position_world: tuple[float, float, float]
     rest_quat_wxyz: tuple[float, float, float, float]
     rest_position_world: tuple[float, float, float]
     success: bool
@@ -131,6 +145,10 @@ class EpisodeResult:
     transitions: tuple[Transition, ...]
     wall_time_s: float
     versions: dict[str, str] = field(default_factory=dict)
+    settle: dict[str, Any] = field(default_factory=dict)
+    grasp_verified: bool | None = None
+    grasp_lifted: bool | None = None
+    verification: dict[str, Any] = field(default_factory=dict)
 
     @property
     def outcome(self) -> str:
@@ -147,7 +165,10 @@ class EpisodeResult:
             "object_path": self.object_path,
             "object_extents_m": list(self.object_extents_m),
             "pose_index": self.config.pose,
-            "spawn_pose": {"quat_wxyz": list(self.spawn_quat_wxyz)},
+            "spawn_pose": {
+                "quat_wxyz": list(self.spawn_quat_wxyz),
+                "position_world": list(self.spawn_position_world),
+            },
             "rest_pose": {
                 "quat_wxyz": list(self.rest_quat_wxyz),
                 "position_world": list(self.rest_position_world),
@@ -164,6 +185,10 @@ class EpisodeResult:
             "view_records": [asdict(v) for v in self.view_records],
             "transitions": [asdict(t) for t in self.transitions],
             "wall_time_s": self.wall_time_s,
+            "settle": self.settle,
+            "grasp_verified": self.grasp_verified,
+            "grasp_lifted": self.grasp_lifted,
+            "verification": self.verification,
             "config": cfg,
             "versions": self.versions,
         }
@@ -183,6 +208,7 @@ class EpisodeResult:
             object_path=data["object_path"],
             object_extents_m=tuple(data["object_extents_m"]),
             spawn_quat_wxyz=tuple(data["spawn_pose"]["quat_wxyz"]),
+            spawn_position_world=tuple(data["spawn_pose"]["position_world"]),
             rest_quat_wxyz=tuple(data["rest_pose"]["quat_wxyz"]),
             rest_position_world=tuple(data["rest_pose"]["position_world"]),
             success=data["success"],
@@ -197,6 +223,10 @@ class EpisodeResult:
             transitions=tuple(Transition(**t) for t in data["transitions"]),
             wall_time_s=data["wall_time_s"],
             versions=data.get("versions", {}),
+            settle=data.get("settle", {}),
+            grasp_verified=data.get("grasp_verified"),
+            grasp_lifted=data.get("grasp_lifted"),
+            verification=data.get("verification", {}),
         )
 
     def file_name(self) -> str:

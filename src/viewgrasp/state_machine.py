@@ -2,8 +2,9 @@
 
 States: INIT, GOHOME, GRAB_POINTCLOUD, SEGMENT, FUSE, CHECK_GRASPQUALITY, planner-specific states
 (COMPUTE_PCA for the PCA planner), COMPUTE_NEXTACTION, GOTONEXTPOSE, DONE, and FAILED with a
-reason: ``view_limit``, ``object_lost``, ``planner_gave_up``, ``unreachable`` (or ``error`` for an
-unexpected exception, whose traceback goes into the record). Every state entered is recorded with
+reason: ``view_limit``, ``object_lost``, ``planner_gave_up``, ``unreachable``, ``settle_failed``
+(the spawned object fell off or through the table), or ``error`` for an unexpected exception,
+whose traceback goes into the record. Every state entered is recorded with
 its start and duration.
 """
 
@@ -30,6 +31,10 @@ from .perception import SegmentationConfig, SegmentationResult, segment
 from .planners import ExplorationState, ViewSphere, make_planner
 from .robot import HOME_POSITION_WORLD, CameraMotion, FreeCamera
 
+#: Settling outcomes after which the episode goes on (``not_at_rest``: still moving slowly when
+#: the settling time ran out; it is recorded). Others (fell off, fell through, no collision
+#: shape) end the episode as FAILED(settle_failed).
+SETTLE_USABLE = ("rest", "not_at_rest")
 #: Consecutive views with an empty segmentation after which the object counts as lost.
 MAX_LOST_VIEWS = 2
 
@@ -97,15 +102,42 @@ def run_episode(
     motion = motion or FreeCamera()
     seg_cfg = segmentation or SegmentationConfig()
     rng = np.random.default_rng(config.seed)
+    spawned = placed
+    settle_info: dict[str, Any] = {}
+    settled_ok = True
+    if config.settle:
+        from .physics import rested, settle
+
+        settled = settle(placed, seed=config.seed)
+        settle_info = settled.to_dict()
+        settled_ok = settled.status in SETTLE_USABLE
+        if settled_ok:
+            placed = rested(placed, settled)
     scene = RenderScene([placed.mesh_world])
-    rec.record(State.INIT.value, 0, start)
+    rec.record(State.INIT.value, 0, start, settle_info.get("status", "static"))
 
     views: list[ViewRecord] = []
     outcome: dict[str, Any] = {"reason": "error", "detail": "", "grasp": None}
     try:
-        outcome = _explore(
-            placed, config, planner, detector, cam, motion, seg_cfg, scene, rng, rec, views, on_view
-        )
+        if not settled_ok:
+            rec.record(State.FAILED.value, 0, time.perf_counter(), "settle_failed")
+            detail = f"settling: {settle_info.get('status')}: {settle_info.get('reason', '')}"
+            outcome = {"reason": "settle_failed", "detail": detail, "grasp": None}
+        else:
+            outcome = _explore(
+                placed,
+                config,
+                planner,
+                detector,
+                cam,
+                motion,
+                seg_cfg,
+                scene,
+                rng,
+                rec,
+                views,
+                on_view,
+            )
     except Exception as exc:  # an episode must end in a record, never in a traceback
         outcome = {
             "reason": "error",
@@ -121,6 +153,7 @@ def run_episode(
         object_path=str(spec.path),
         object_extents_m=(float(ext[0]), float(ext[1]), float(ext[2])),
         spawn_quat_wxyz=placed.spawn_quat_wxyz,
+        spawn_position_world=spawned.rest_position_world,
         rest_quat_wxyz=placed.rest_quat_wxyz,
         rest_position_world=placed.rest_position_world,
         success=outcome["reason"] == "grasp_found",
@@ -132,6 +165,7 @@ def run_episode(
         transitions=tuple(rec.transitions),
         wall_time_s=time.perf_counter() - start,
         versions=_versions(),
+        settle=settle_info,
     )
 
 

@@ -1,0 +1,254 @@
+"""physics.py: V-HACD cache, settling, the lift test, and recorded failures on bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from viewgrasp import ConfigError, MeshError
+from viewgrasp.geometry import make_pose
+from viewgrasp.grasping import Grasp
+from viewgrasp.objects import ObjectSpec, PlacedObject, placed_at, resolve_object
+from viewgrasp.physics import (
+    LiftConfig,
+    LiftResult,
+    PhysicsConfig,
+    collision_shape,
+    collision_shape_path,
+    lift_test,
+    rested,
+    settle,
+)
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A fresh V-HACD cache for this module."""
+    return tmp_path_factory.mktemp("vhacd")
+
+
+@pytest.fixture(scope="module")
+def physics(cache: Path) -> PhysicsConfig:
+    return PhysicsConfig(cache_dir=cache)
+
+
+@pytest.fixture(scope="module")
+def lift_config(physics: PhysicsConfig) -> LiftConfig:
+    return LiftConfig(physics=physics)
+
+
+def _box(
+    tmp_path_factory: pytest.TempPathFactory, extents: tuple[float, float, float], T: np.ndarray
+) -> PlacedObject:
+    """A box centred in its own frame, written to an .stl and placed with mesh pose ``T``."""
+    path = tmp_path_factory.mktemp("meshes") / f"box_{'x'.join(map(str, extents))}.stl"
+    trimesh.creation.box(extents=extents).export(path)
+    return placed_at(resolve_object(str(path)), 0, T)
+
+
+def _rot_x(deg: float) -> np.ndarray:
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _grasp(
+    center: tuple[float, float, float],
+    closing: tuple[float, float, float],
+    *,
+    approach: tuple[float, float, float] = (0.0, 0.0, -1.0),
+    width: float = 0.05,
+    opening: float = 0.07,
+) -> Grasp:
+    """A grasp built by hand per gripper.py: y = closing axis, z = approach (default: from
+    above), x = y x z, origin at the contacts' midpoint."""
+    y, z, c = (np.array(v, dtype=float) for v in (closing, approach, center))
+    T = make_pose(np.column_stack([np.cross(y, z), y, z]), c)
+    a, b = c - y * width / 2.0, c + y * width / 2.0
+    return Grasp(a, b, -y, y, width, 360.0, T, opening)
+
+
+@pytest.fixture(scope="module")
+def standing_box(tmp_path_factory: pytest.TempPathFactory) -> PlacedObject:
+    """A 5 x 5 x 10 cm box standing on the table at (0.3, 0)."""
+    return _box(tmp_path_factory, (0.05, 0.05, 0.10), make_pose(np.eye(3), [0.3, 0.0, 0.05]))
+
+
+@pytest.fixture(scope="module")
+def edge_box(tmp_path_factory: pytest.TempPathFactory) -> PlacedObject:
+    """A 5 x 8 x 12 cm box on its edge (45 deg about x), its lowest edge on the table."""
+    R = _rot_x(45.0)
+    lowest = (trimesh.creation.box(extents=(0.05, 0.08, 0.12)).vertices @ R.T)[:, 2].min()
+    return _box(tmp_path_factory, (0.05, 0.08, 0.12), make_pose(R, [0.3, 0.0, -lowest]))
+
+
+def test_box_on_its_edge_settles_face_down(edge_box: PlacedObject, physics: PhysicsConfig) -> None:
+    result = settle(edge_box, seed=0, config=physics)
+    assert result.status == "rest", result.reason
+    assert result.collision_shape == "vhacd"
+    down = rested(edge_box, result)
+    assert abs(float(down.mesh_world.bounds[0, 2])) < 0.002  # lowest point on the table
+    assert abs(result.clearance_m - float(down.mesh_world.bounds[0, 2])) < 1e-9
+    # Some box axis is vertical: a face lies on the table.
+    assert np.abs(result.T_world_obj_rest[2, :3]).max() > math.cos(math.radians(3.0))
+    assert np.allclose(down.T_world_obj, result.T_world_obj_rest)
+    assert down.spec == edge_box.spec and down.pose_index == edge_box.pose_index
+    assert down.spawn_quat_wxyz == edge_box.spawn_quat_wxyz
+    assert edge_box.T_world_obj[2, 3] != result.T_world_obj_rest[2, 3]  # input not changed
+    x, y, z = result.rest_position_world
+    assert (x, y, z) == tuple(result.T_world_obj_rest[:3, 3])
+    assert abs(np.linalg.norm(result.rest_quat_wxyz) - 1.0) < 1e-12
+    json.dumps(result.to_dict())
+
+
+def test_same_seed_same_rest_pose_bit_identical(
+    edge_box: PlacedObject, physics: PhysicsConfig
+) -> None:
+    first = settle(edge_box, seed=7, config=physics)
+    second = settle(edge_box, seed=7, config=physics)
+    assert np.array_equal(first.T_world_obj_rest, second.T_world_obj_rest)
+    assert first.rest_quat_wxyz == second.rest_quat_wxyz
+    assert first.settle_time_s == second.settle_time_s
+
+
+def test_grasp_across_two_faces_lifts_and_repeats(
+    standing_box: PlacedObject, lift_config: LiftConfig
+) -> None:
+    # Contacts on the +-x faces, closing along x, from above. They sit 2.5 cm under the top
+    # face: at mid-height (5 cm down) the palm, 3.9 cm above the grasp target, hits the top.
+    grasp = _grasp((0.3, 0.0, 0.075), (1.0, 0.0, 0.0))
+    result = lift_test(standing_box, grasp, seed=0, config=lift_config)
+    assert result.lifted, result.detail
+    assert result.reason == "lifted"
+    assert result.object_rise_m >= 0.08
+    assert 0.045 < result.finger_gap_m < 0.056  # the fingers hold the 5 cm box
+    again = lift_test(standing_box, grasp, seed=0, config=lift_config)
+    same = [f.name for f in dataclasses.fields(LiftResult) if f.name != "wall_time_s"]
+    assert all(getattr(result, k) == getattr(again, k) for k in same)
+    json.dumps(result.to_dict())
+
+
+def test_palm_on_the_top_face_blocks_the_approach(
+    standing_box: PlacedObject, lift_config: LiftConfig
+) -> None:
+    grasp = _grasp((0.3, 0.0, 0.05), (1.0, 0.0, 0.0))  # mid-height: the palm reaches the top
+    result = lift_test(standing_box, grasp, seed=0, config=lift_config)
+    assert (result.lifted, result.reason) == (False, "approach_blocked"), result.detail
+
+
+def test_gripper_starting_inside_the_box_is_recorded(
+    tmp_path_factory: pytest.TempPathFactory, lift_config: LiftConfig
+) -> None:
+    # A 30 cm tall box grasped at its middle from above: 10 cm back, palm and fingers are in it.
+    tall = _box(tmp_path_factory, (0.05, 0.05, 0.30), make_pose(np.eye(3), [0.3, 0.0, 0.15]))
+    grasp = _grasp((0.3, 0.0, 0.15), (1.0, 0.0, 0.0), opening=0.03)
+    result = lift_test(tall, grasp, seed=0, config=lift_config)
+    assert (result.lifted, result.reason) == (False, "gripper_starts_in_collision")
+    assert "object" in result.detail
+    assert result.sim_time_s == 0.0
+
+
+def test_gripper_starting_in_the_table_is_recorded(
+    standing_box: PlacedObject, lift_config: LiftConfig
+) -> None:
+    grasp = _grasp((0.3, 0.0, 0.10), (1.0, 0.0, 0.0), approach=(0.0, 0.0, 1.0))  # from below
+    result = lift_test(standing_box, grasp, seed=0, config=lift_config)
+    assert (result.lifted, result.reason) == (False, "gripper_starts_in_collision")
+    assert "table" in result.detail
+
+
+def test_grasp_in_the_air_beside_the_object_misses(
+    standing_box: PlacedObject, lift_config: LiftConfig
+) -> None:
+    grasp = _grasp((0.3, 0.2, 0.05), (1.0, 0.0, 0.0))
+    result = lift_test(standing_box, grasp, seed=0, config=lift_config)
+    assert (result.lifted, result.reason) == (False, "missed"), result.detail
+    assert abs(result.object_rise_m) < 1e-3
+    assert result.finger_gap_m < 0.002  # closed on nothing
+
+
+def _flat_square() -> PlacedObject:
+    """A 10 cm square of zero thickness, built directly (its spec names no file)."""
+    v = np.array([[0.25, -0.05, 0.0], [0.35, -0.05, 0.0], [0.35, 0.05, 0.0], [0.25, 0.05, 0.0]])
+    mesh = trimesh.Trimesh(v, [[0, 1, 2], [0, 2, 3]], process=False)
+    spec = ObjectSpec("flat", "file", Path("/nonexistent/flat.obj"))
+    return PlacedObject(spec, 0, (1.0, 0.0, 0.0, 0.0), np.eye(4), mesh)
+
+
+def test_flat_mesh_gives_recorded_failures(physics: PhysicsConfig, lift_config: LiftConfig) -> None:
+    flat = _flat_square()
+    with pytest.raises(MeshError, match="flat"):
+        collision_shape(flat.mesh_world, cache_dir=physics.cache_dir)
+    result = settle(flat, seed=0, config=physics)
+    assert (result.status, result.collision_shape) == ("shape_failed", "none")
+    assert "flat" in result.reason
+    assert np.array_equal(result.T_world_obj_rest, flat.T_world_obj)
+    json.dumps(result.to_dict())
+    lift = lift_test(flat, _grasp((0.3, 0.0, 0.01), (1.0, 0.0, 0.0)), seed=0, config=lift_config)
+    assert (lift.lifted, lift.reason) == (False, "shape_failed")
+
+
+def test_thin_plate_falls_back_to_its_convex_hull(
+    tmp_path_factory: pytest.TempPathFactory, physics: PhysicsConfig
+) -> None:
+    # V-HACD writes no hull for a 0.2 mm plate (measured): its convex hull is used and said so.
+    plate = _box(tmp_path_factory, (0.1, 0.1, 0.0002), make_pose(np.eye(3), [0.3, 0.0, 1e-4]))
+    result = settle(plate, seed=0, config=physics)
+    assert result.collision_shape == "convex_hull"
+    assert result.status in ("rest", "not_at_rest")
+    assert "convex hull" in result.reason
+
+
+def test_object_spawned_beside_the_table_falls_off(
+    tmp_path_factory: pytest.TempPathFactory, physics: PhysicsConfig
+) -> None:
+    outside = _box(tmp_path_factory, (0.05, 0.05, 0.10), make_pose(np.eye(3), [1.0, 0.0, 0.05]))
+    result = settle(outside, seed=0, config=physics)
+    assert result.status == "fell_off", result.reason
+    assert "left the table" in result.reason
+
+
+def test_sinking_under_the_threshold_counts_as_falling_through(
+    standing_box: PlacedObject, physics: PhysicsConfig
+) -> None:
+    # Physically the table holds; a threshold above the drop height shows the classification.
+    strict = dataclasses.replace(physics, fell_through_z_m=0.004)
+    assert settle(standing_box, seed=0, config=strict).status == "fell_through"
+
+
+def test_vhacd_cache_second_call_is_a_hit(cache: Path) -> None:
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.03)
+    first = collision_shape(mesh, cache_dir=cache)
+    second = collision_shape(mesh, cache_dir=cache)
+    assert (first.cache_hit, second.cache_hit) == (False, True)
+    assert first.path == second.path == collision_shape_path(mesh, cache_dir=cache)
+    assert first.path.is_file() and first.path.parent == cache
+    assert second.wall_time_s < 0.2 and second.wall_time_s < first.wall_time_s
+    assert first.kind == "vhacd" and len(first.hulls_obj) >= 1
+    for a, b in zip(first.hulls_obj, second.hulls_obj, strict=True):
+        assert np.array_equal(a, b)
+    # The decomposition stays in the mesh's own frame and hugs it (refitted to the vertices).
+    hulls = np.vstack(first.hulls_obj)
+    assert np.abs(hulls.min(axis=0) - mesh.bounds[0]).max() < 1e-3
+    assert np.abs(hulls.max(axis=0) - mesh.bounds[1]).max() < 1e-3
+    with pytest.raises(ConfigError):
+        collision_shape(mesh, cache_dir=cache, resolution=10)
+
+
+def test_configs_check_their_ranges() -> None:
+    with pytest.raises(ConfigError, match="timestep_s"):
+        PhysicsConfig(timestep_s=0.0)
+    with pytest.raises(ConfigError, match="lateral_friction"):
+        PhysicsConfig(lateral_friction=-0.1)
+    with pytest.raises(ConfigError, match="table"):
+        PhysicsConfig(table_x_range_m=(0.9, -0.3))
+    with pytest.raises(ConfigError, match="min_mass_kg"):
+        PhysicsConfig(min_mass_kg=2.0)
+    with pytest.raises(ConfigError, match="finger_force_n"):
+        LiftConfig(finger_force_n=0.0)
+    assert PhysicsConfig(fell_off_z_m=-1.0).fell_off_z_m == -1.0
