@@ -23,12 +23,12 @@ from typing import Any, Final, Literal
 
 import numpy as np
 import numpy.typing as npt
-import pybullet
 import pybullet_data
 import scipy.spatial
 import trimesh
 
 from ._errors import ConfigError, MeshError
+from ._pybullet import pybullet
 from .geometry import invert_pose, make_pose, matrix_to_quat_wxyz, quat_wxyz_to_matrix
 from .grasping import Grasp
 from .gripper import GripperSpec, _require
