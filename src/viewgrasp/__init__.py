@@ -35,6 +35,12 @@ from .objects import place_object as place_object
 from .objects import resolve_object as resolve_object
 from .perception import SegmentationConfig as SegmentationConfig
 from .perception import segment as segment
+from .physics import LiftConfig as LiftConfig
+from .physics import LiftResult as LiftResult
+from .physics import PhysicsConfig as PhysicsConfig
+from .physics import SettleResult as SettleResult
+from .physics import lift_test as lift_test
+from .physics import settle as settle
 from .planners import PLANNERS as PLANNERS
 from .planners import FixedPlanner as FixedPlanner
 from .planners import PcaPlanner as PcaPlanner
@@ -44,6 +50,11 @@ from .planners import make_planner as make_planner
 from .robot import CameraMotion as CameraMotion
 from .robot import FreeCamera as FreeCamera
 from .state_machine import run_episode as _run_episode
+from .truth import verify_episode as verify_episode
+from .verification import GeometricCheck as GeometricCheck
+from .verification import GeometricCheckConfig as GeometricCheckConfig
+from .verification import TrueObject as TrueObject
+from .verification import check_grasp as check_grasp
 
 
 def run_episode(
@@ -78,7 +89,5 @@ def run_episode(
         )
     )
     if verify:
-        from .truth import verify_episode
-
         result = verify_episode(result)
     return result
