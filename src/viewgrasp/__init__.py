@@ -9,6 +9,8 @@ from ._errors import MeshError as MeshError
 from ._errors import PerceptionError as PerceptionError
 from ._errors import UnknownObjectError as UnknownObjectError
 from ._errors import ViewgraspError as ViewgraspError
+from .antipodal import AntipodalDetector as AntipodalDetector
+from .antipodal import AntipodalDetectorConfig as AntipodalDetectorConfig
 from .camera import CameraIntrinsics as CameraIntrinsics
 from .camera import DepthCamera as DepthCamera
 from .camera import DepthFrame as DepthFrame

@@ -116,9 +116,10 @@ class AntipodalDetectorConfig:
         min_pad_coverage: least share of pad cells holding a patch point, in [0, 1]. A contact
             on a rim or next to an edge covers about half the disc.
         min_patch_in_cone: least share of a patch's points whose normal is in the cone, [0, 1].
-            These two defaults (0.35, 0.6) lifted the most objects in the physics lift test on
-            the report's grid (5 objects x 10 poses x 2 planners): 29 lifts of 56 grasps found,
-            against 16 of 47 with (0.5, 0.8) and 29 of 62 with (0.25, 0.5).
+            Defaults (0.5, 0.8): on the report's grid (5 objects x 10 poses x 2 planners, one
+            run of the physics lift test as it stood) they found 46 grasps of which 27 lifted,
+            against 60 / 25 with (0.35, 0.6), 62 / 24 with (0.25, 0.5) and 68 / 23 for the
+            report's rule; re-check once the lift test is settled.
         max_patch_depth_std_m: largest depth spread (std along the closing line) of a patch.
         min_width_m: contacts closer than this are not a grasp (0: thin walls can be pinched).
         width_margin_m: contacts must be at most ``max_opening - width_margin_m`` apart.
@@ -151,8 +152,8 @@ class AntipodalDetectorConfig:
     pad_depth_m: float = 0.004
     pad_cell_m: float = 0.0025
     pad_cell_spacings: float = 1.5
-    min_pad_coverage: float = 0.35
-    min_patch_in_cone: float = 0.6
+    min_pad_coverage: float = 0.5
+    min_patch_in_cone: float = 0.8
     max_patch_depth_std_m: float = 0.003
     min_width_m: float = 0.0
     width_margin_m: float = 0.002

@@ -11,7 +11,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from ._errors import ViewgraspError
-from .detectors import DETECTORS
+from .detectors import DETECTORS, QUALITY_UNITS
 from .episode import EpisodeConfig, EpisodeResult, ViewRecord
 from .planners import PLANNERS
 
@@ -139,7 +139,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if result.success and grasp is not None:
         print(
             f"outcome DONE after {result.views} view(s): grasp width"
-            f" {grasp['width_m'] * 100:.1f} cm, quality {grasp['quality_deg']:.1f} deg"
+            f" {grasp['width_m'] * 100:.1f} cm, quality {grasp['quality_deg']:.2f}"
+            f" {QUALITY_UNITS.get(config.detector, '')}"
         )
     else:
         print(f"outcome {result.outcome} after {result.views} view(s): {result.stop_detail}")

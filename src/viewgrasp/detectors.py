@@ -6,10 +6,18 @@ from collections.abc import Callable
 from typing import Final
 
 from ._errors import ConfigError
+from .antipodal import AntipodalDetector
 from .grasping import GraspDetector, ReportDetector
 
-#: Detector name -> factory. ``report`` is the report's 300 deg rule (the default).
-DETECTORS: Final[dict[str, Callable[[], GraspDetector]]] = {"report": ReportDetector}
+#: Detector name -> factory. ``report`` is the report's 300 deg rule (the default);
+#: ``antipodal`` the friction-cone detector with smoothed normals and contact patches.
+DETECTORS: Final[dict[str, Callable[[], GraspDetector]]] = {
+    "report": ReportDetector,
+    "antipodal": AntipodalDetector,
+}
+
+#: What ``Grasp.quality_deg`` holds for each detector, for printing.
+QUALITY_UNITS: Final[dict[str, str]] = {"report": "deg", "antipodal": "score 0-1"}
 
 
 def make_detector(name: str) -> GraspDetector:

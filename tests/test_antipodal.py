@@ -1,0 +1,445 @@
+"""antipodal.py: friction-cone antipodal grasps with smoothed normals and pad-patch support."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from viewgrasp._errors import ConfigError, ViewgraspError
+from viewgrasp.antipodal import (
+    AntipodalCandidates,
+    AntipodalDetector,
+    AntipodalDetectorConfig,
+    smooth_normals,
+)
+from viewgrasp.fusion import FusedCloud
+from viewgrasp.geometry import angle_between_deg, quat_wxyz_to_matrix, unit
+from viewgrasp.grasping import MIN_POINTS, Grasp, GraspDetector, GripperSpec, ReportDetector
+from viewgrasp.gripper import gripper_collides
+from viewgrasp.perception import estimate_normals
+
+FloatArray = npt.NDArray[np.float64]
+CENTRE_XY = np.array([0.3, 0.0])
+#: The five faces of a box standing on the table (no bottom): (axis, sign).
+FACES = ((0, 1), (0, -1), (1, 1), (1, -1), (2, 1))
+CONE_DEG = math.degrees(math.atan(0.5))
+
+
+def face_grid(
+    size: tuple[float, float, float],
+    axis: int,
+    sign: int,
+    spacing: float,
+    *,
+    span: dict[int, tuple[float, float]] | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """Grid points on one face of a box centred over (0.3, 0) on z = 0, and its normal.
+
+    ``span`` limits the face's in-plane axes to [lo, hi] (box-centred coordinates).
+    """
+    half = np.asarray(size) / 2.0
+    center = np.array([0.3, 0.0, half[2]])
+    u, v = (k for k in range(3) if k != axis)
+    limits = {k: (-half[k], half[k]) for k in (u, v)} | (span or {})
+    gu, gv = (np.arange(limits[k][0], limits[k][1] + 1e-9, spacing) for k in (u, v))
+    A, B = np.meshgrid(gu, gv, indexing="ij")
+    pts = np.zeros((A.size, 3))
+    pts[:, u], pts[:, v], pts[:, axis] = A.ravel(), B.ravel(), sign * half[axis]
+    normal = np.zeros(3)
+    normal[axis] = sign
+    return pts + center, normal
+
+
+def fuse_views(views: list[tuple[FloatArray, FloatArray, FloatArray]]) -> FusedCloud:
+    """Fuse (points, normals, viewpoint) views, in order, on a 1 mm grid."""
+    cloud = FusedCloud(leaf_m=0.001)
+    for view_id, (pts, normals, viewpoint) in enumerate(views):
+        cloud = cloud.fuse(pts, normals_world=normals, viewpoint_world=viewpoint, view_id=view_id)
+    return cloud
+
+
+def box_cloud(
+    size: tuple[float, float, float],
+    *,
+    spacing: float = 0.003,
+    faces: tuple[tuple[int, int], ...] = FACES,
+    spans: dict[tuple[int, int], dict[int, tuple[float, float]]] | None = None,
+    noise_m: float = 0.0,
+    seed: int = 0,
+) -> FusedCloud:
+    """A box on the table at (0.3, 0), each face one view from 0.5 m outside it.
+
+    With ``noise_m``, points get Gaussian noise and each view's normals are estimated from the
+    noisy points (1 cm radius, as the per-view normals of the pipeline), so they are noisy too.
+    """
+    rng = np.random.default_rng(seed)
+    views = []
+    for axis, sign in faces:
+        pts, normal = face_grid(size, axis, sign, spacing, span=(spans or {}).get((axis, sign)))
+        viewpoint = pts.mean(axis=0) + 0.5 * normal
+        if noise_m:
+            pts = pts + rng.normal(0.0, noise_m, pts.shape)
+            normals = estimate_normals(pts, viewpoint, radius_m=0.01, max_nn=20)
+        else:
+            normals = np.tile(normal, (len(pts), 1))
+        views.append((pts, normals, viewpoint))
+    return fuse_views(views)
+
+
+def tilted_plates(tilt_deg: float, *, spacing: float = 0.002) -> FusedCloud:
+    """Two 4 x 8 cm plates 5 cm apart along x, lifted 2 cm off the table: plate a faces -x,
+    plate b is turned ``tilt_deg`` about z (normal (cos t, sin t, 0)); each seen from outside."""
+    t = math.radians(tilt_deg)
+    s, z = np.meshgrid(
+        np.arange(-0.02, 0.02 + 1e-9, spacing), np.arange(0.02, 0.10 + 1e-9, spacing), indexing="ij"
+    )
+    s, z = s.ravel(), z.ravel()
+    views = []
+    for origin, normal, along in (
+        (np.array([0.275, 0.0, 0.0]), np.array([-1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])),
+        (
+            np.array([0.325, 0.0, 0.0]),
+            np.array([math.cos(t), math.sin(t), 0.0]),
+            np.array([-math.sin(t), math.cos(t), 0.0]),
+        ),
+    ):
+        pts = origin + s[:, None] * along + z[:, None] * np.array([0.0, 0.0, 1.0])
+        viewpoint = pts.mean(axis=0) + 0.5 * normal + np.array([0.0, 0.0, 0.3])
+        views.append((pts, np.tile(normal, (len(pts), 1)), viewpoint))
+    return fuse_views(views)
+
+
+def closing_axis(g: Grasp) -> FloatArray:
+    return unit(g.contact_b_world - g.contact_a_world)
+
+
+def assert_valid_grasp(g: Grasp, cloud: FusedCloud, gripper: GripperSpec) -> None:
+    """Pose orthonormal, y along the closing line, origin at the contacts' midpoint, and the
+    gripper clear of the cloud and the table (exactly as ``gripper_collides`` tests it)."""
+    T = g.T_world_grasp
+    R = T[:3, :3]
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-9)
+    assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-9)
+    assert float(np.dot(R[:, 1], closing_axis(g))) == pytest.approx(1.0, abs=1e-9)
+    np.testing.assert_allclose(T[:3, 3], (g.contact_a_world + g.contact_b_world) / 2, atol=1e-12)
+    assert g.opening_m == pytest.approx(min(g.width_m + 2 * 0.01, gripper.max_opening_m))
+    clear = gripper_collides(
+        T,
+        opening_m=g.opening_m,
+        gripper=gripper,
+        points_world=cloud.points_world,
+        table_clearance_m=0.002,
+    )
+    assert clear is None
+    # Both (patch mean) normals inside the friction cone about the closing line, facing out.
+    y = closing_axis(g)
+    assert angle_between_deg(g.normal_a_world, -y) <= CONE_DEG + 1e-9
+    assert angle_between_deg(g.normal_b_world, y) <= CONE_DEG + 1e-9
+
+
+@pytest.fixture(scope="module")
+def box5() -> FusedCloud:
+    return box_cloud((0.05, 0.05, 0.10))
+
+
+@pytest.fixture(scope="module")
+def box5_grasps(box5: FusedCloud) -> list[Grasp]:
+    return AntipodalDetector().detect(box5)
+
+
+# --- known geometry -----------------------------------------------------------------------
+
+
+def test_grasp_across_5cm_box(box5: FusedCloud, box5_grasps: list[Grasp]) -> None:
+    assert box5_grasps
+    qualities = [g.quality_deg for g in box5_grasps]
+    assert qualities == sorted(qualities, reverse=True)
+    assert all(0.0 <= q <= 1.0 for q in qualities)
+    assert qualities[0] > 0.95  # exact faces: full pads, flat, on axis, near the centre
+    for g in box5_grasps:
+        assert_valid_grasp(g, box5, GripperSpec())
+        # The closing axis is a face normal (world x or y), the width the box's, exactly.
+        y = closing_axis(g)
+        axis = int(np.argmax(np.abs(y)))
+        assert axis in (0, 1)
+        assert abs(y[axis]) == pytest.approx(1.0, abs=1e-9)
+        assert g.width_m == pytest.approx(0.05, abs=1e-9)
+        for p in (g.contact_a_world, g.contact_b_world):
+            assert abs(p[axis] - CENTRE_XY[axis]) == pytest.approx(0.025, abs=1e-9)
+
+
+def test_best_grasp_closes_near_the_centroid(box5: FusedCloud) -> None:
+    cand = AntipodalDetector().candidates(box5)
+    assert isinstance(cand, AntipodalCandidates) and len(cand) > 10
+    # The centre term favours closing lines through the cloud's centroid.
+    assert cand.centre_offset_m[0] < 0.01
+    assert cand.centre_offset_m[0] <= np.median(cand.centre_offset_m)
+    # The quality is the documented weighted mean of its terms, sorted, in [0, 1].
+    cfg = AntipodalDetectorConfig()
+    w = np.array([cfg.weight_cone, cfg.weight_coverage, cfg.weight_flatness, cfg.weight_width])
+    w = np.append(w, cfg.weight_centre)
+    np.testing.assert_allclose(cand.quality, cand.terms @ (w / w.sum()), atol=1e-12)
+    assert np.all(np.diff(cand.quality) <= 1e-12)
+    assert np.all((cand.terms >= 0) & (cand.terms <= 1))
+    # Pads away from the face edges lie on full faces; pads over an edge cover less of it.
+    np.testing.assert_allclose(cand.coverage[0], 1.0)
+    assert 0.5 <= cand.coverage.min() < 1.0
+    np.testing.assert_allclose(cand.depth_std_m[0], 0.0, atol=1e-9)
+
+
+def test_no_grasp_across_box_wider_than_the_gripper() -> None:
+    assert AntipodalDetector().detect(box_cloud((0.12, 0.12, 0.12))) == []
+
+
+@pytest.mark.parametrize("axis", [0, 2])
+def test_no_grasp_on_a_lone_plane(axis: int) -> None:
+    size = (0.06, 0.10, 0.10) if axis == 0 else (0.10, 0.10, 0.10)
+    cloud = box_cloud(size, faces=((axis, 1),))
+    assert len(cloud) > 1000
+    assert AntipodalDetector().detect(cloud) == []
+
+
+def test_faces_tilted_40_deg_are_outside_the_cone() -> None:
+    # Plate b turned 40 deg: a pair proposed along one plate's normal meets the other plate's
+    # normal 40 deg off the closing line, outside the 26.6 deg cone of mu = 0.5. (The seed's
+    # 300 deg rule read literally, with the better-aligned normal, scores 140 + 180 = 320 and
+    # accepts; ``ReportDetector`` takes the worse one, 140 + 140 = 280, and rejects too.)
+    cloud = tilted_plates(40.0)
+    assert AntipodalDetector().detect(cloud) == []
+    assert len(AntipodalDetector().candidates(cloud)) == 0
+
+
+def test_the_cone_decides_where_the_300_deg_rule_does_not() -> None:
+    # Plate b turned 29 deg: the pairs found close 5 deg off plate a's normal and 24 deg off
+    # plate b's. The 300 deg rule accepts them (151 + 156 = 307); so does the cone of mu = 0.5
+    # (26.6 deg), but not that of mu = 0.4 (21.8 deg).
+    cloud = tilted_plates(29.0)
+    assert ReportDetector().detect(cloud)
+    grasps = AntipodalDetector().detect(cloud)
+    assert grasps
+    for g in grasps:
+        assert_valid_grasp(g, cloud, GripperSpec())
+        y = closing_axis(g)
+        worst = max(angle_between_deg(g.normal_a_world, -y), angle_between_deg(g.normal_b_world, y))
+        assert math.degrees(math.atan(0.4)) < worst <= CONE_DEG
+    assert AntipodalDetector(AntipodalDetectorConfig(friction_coef=0.4)).detect(cloud) == []
+
+
+def test_slightly_tilted_faces_are_a_grasp() -> None:
+    cloud = tilted_plates(10.0)
+    grasps = AntipodalDetector().detect(cloud)
+    assert grasps
+    for g in grasps:
+        assert_valid_grasp(g, cloud, GripperSpec())
+
+
+def test_thin_strip_patch_ranks_below_full_faces() -> None:
+    # The +y face was only seen as a 3 mm vertical strip: grasps across y rest one pad on it.
+    strip = {(1, 1): {0: (-0.0015, 0.0015)}}
+    cloud = box_cloud((0.05, 0.05, 0.10), spacing=0.001, spans=strip)
+    lenient = AntipodalDetector(
+        AntipodalDetectorConfig(min_pad_coverage=0.0, max_grasps=80, max_candidates=80)
+    )
+    cand = lenient.candidates(cloud)
+    across_y = np.abs(cand.closing_world[:, 1]) > 0.99
+    assert across_y.any() and (~across_y).any()
+    # Every pair across y has a pad on the strip: poor coverage, and it ranks below all the
+    # pairs across x (full faces under both pads).
+    assert cand.coverage[across_y].min(axis=1).max() < AntipodalDetectorConfig().min_pad_coverage
+    assert np.flatnonzero(across_y).min() > np.flatnonzero(~across_y).max()
+    grasps = lenient.detect(cloud)
+    kinds = [abs(closing_axis(g)[1]) > 0.99 for g in grasps]
+    assert True in kinds and False in kinds
+    assert kinds == sorted(kinds)  # all across-x grasps first
+    # With the default coverage threshold (0.5) the strip (0.31) is no support at all.
+    assert all(abs(closing_axis(g)[1]) < 0.01 for g in AntipodalDetector().detect(cloud))
+
+
+def test_noisy_box_still_gives_the_grasp() -> None:
+    cloud = box_cloud((0.05, 0.05, 0.10), noise_m=0.0015, seed=3)
+    grasps = AntipodalDetector().detect(cloud)
+    assert grasps
+    for g in grasps:
+        assert g.width_m == pytest.approx(0.05, abs=0.003)
+        y = closing_axis(g)
+        assert max(abs(y[0]), abs(y[1])) > math.cos(math.radians(5.0))
+        assert_valid_grasp(g, cloud, GripperSpec())
+
+
+def test_smoothing_removes_normal_noise() -> None:
+    cloud = box_cloud((0.05, 0.05, 0.10), noise_m=0.0015, seed=3, faces=((0, 1),))
+    pts, raw = cloud.points_world, cloud.normals_world
+    inner = np.abs(pts[:, 1]) < 0.015  # away from the face's edges
+    inner &= (pts[:, 2] > 0.015) & (pts[:, 2] < 0.085)
+    smooth = smooth_normals(pts, raw, radius_m=0.015)
+    truth = np.array([1.0, 0.0, 0.0])
+    err_raw = np.degrees(np.arccos(np.clip(raw[inner] @ truth, -1, 1)))
+    err_smooth = np.degrees(np.arccos(np.clip(smooth[inner] @ truth, -1, 1)))
+    assert np.median(err_raw) > 5.0
+    assert np.median(err_smooth) < 0.5 * np.median(err_raw)
+    assert np.percentile(err_smooth, 95) < CONE_DEG / 2
+
+
+def test_smoothing_keeps_the_two_faces_of_a_thin_wall_apart() -> None:
+    # Two 4 x 4 cm sheets 1 mm apart, facing away from each other (a bowl's wall).
+    g = np.arange(-0.02, 0.02 + 1e-9, 0.002)
+    A, B = np.meshgrid(g, g, indexing="ij")
+    sheet = np.column_stack([np.zeros(A.size), A.ravel(), B.ravel()])
+    offset = np.array([0.0005, 0.0, 0.0])
+    pts = np.vstack([sheet + offset, sheet - offset])
+    normals = np.vstack([np.tile([1.0, 0, 0], (A.size, 1)), np.tile([-1.0, 0, 0], (A.size, 1))])
+    out = smooth_normals(pts, normals, radius_m=0.015)
+    np.testing.assert_allclose(out, normals, atol=1e-9)
+
+
+def test_smoothing_a_one_voxel_strip_keeps_its_mean_normal() -> None:
+    # Points on a line have no PCA normal; the mean of the given normals stands in.
+    pts = np.column_stack([np.zeros(30), np.zeros(30), np.linspace(0.0, 0.06, 30)])
+    normals = np.tile(unit(np.array([1.0, 0.2, 0.0])), (30, 1))
+    np.testing.assert_allclose(smooth_normals(pts, normals, radius_m=0.015), normals, atol=1e-12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    quat=st.tuples(*[st.floats(-1, 1)] * 4).filter(lambda q: np.linalg.norm(q) > 0.1),
+    seed=st.integers(0, 2**16),
+)
+def test_smoothed_normals_are_unit_oriented_and_rotate_with_the_cloud(
+    quat: tuple[float, float, float, float], seed: int
+) -> None:
+    rng = np.random.default_rng(seed)
+    # A noisy patch of a sphere of radius 5 cm, normals pointing out (as seen from outside).
+    d = rng.normal(size=(300, 3))
+    d[:, 2] = np.abs(d[:, 2]) + 0.5
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    pts = 0.05 * d + rng.normal(0, 0.0005, d.shape)
+    raw = unit(d + rng.normal(0, 0.1, d.shape))
+    out = smooth_normals(pts, raw, radius_m=0.015)
+    np.testing.assert_allclose(np.linalg.norm(out, axis=1), 1.0, atol=1e-9)
+    assert np.all(np.einsum("ij,ij->i", out, raw) > 0)
+    R = quat_wxyz_to_matrix(np.asarray(quat) / np.linalg.norm(quat))
+    turned = smooth_normals(pts @ R.T + [0.3, 0.0, 0.1], raw @ R.T, radius_m=0.015)
+    np.testing.assert_allclose(turned, out @ R.T, atol=1e-6)
+
+
+# --- bad and degenerate input ---------------------------------------------------------------
+
+
+def test_empty_tiny_and_nan_clouds_give_no_grasp(box5: FusedCloud) -> None:
+    detector = AntipodalDetector()
+    assert detector.detect(FusedCloud()) == []
+    assert len(detector.candidates(FusedCloud())) == 0
+    n = MIN_POINTS - 1
+    few = FusedCloud(
+        points_world=box5.points_world[:n],
+        normals_world=box5.normals_world[:n],
+        viewpoints_world=box5.viewpoints_world[:n],
+        view_ids=box5.view_ids[:n],
+    )
+    assert detector.detect(few) == []
+    nan = FusedCloud().fuse(np.full((50, 3), np.nan), viewpoint_world=[0, 0, 1], view_id=0)
+    assert detector.detect(nan) == []
+    all_nan = FusedCloud(
+        points_world=np.full((50, 3), np.nan),
+        normals_world=np.full((50, 3), np.nan),
+        viewpoints_world=np.zeros((50, 3)),
+        view_ids=np.zeros(50, dtype=np.int64),
+    )
+    assert detector.detect(all_nan) == []
+
+
+def test_nan_points_are_ignored(box5: FusedCloud, box5_grasps: list[Grasp]) -> None:
+    with_nan = FusedCloud(
+        points_world=np.vstack([box5.points_world, np.full((5, 3), np.nan)]),
+        normals_world=np.vstack([box5.normals_world, np.full((5, 3), np.nan)]),
+        viewpoints_world=np.vstack([box5.viewpoints_world, np.zeros((5, 3))]),
+        view_ids=np.concatenate([box5.view_ids, np.zeros(5, dtype=np.int64)]),
+    )
+    grasps = AntipodalDetector().detect(with_nan)
+    assert [g.quality_deg for g in grasps] == [g.quality_deg for g in box5_grasps]
+
+
+def test_inputs_are_not_modified(box5: FusedCloud) -> None:
+    before = [a.copy() for a in (box5.points_world, box5.normals_world, box5.viewpoints_world)]
+    AntipodalDetector().detect(box5)
+    after = (box5.points_world, box5.normals_world, box5.viewpoints_world)
+    for b, a in zip(before, after, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"friction_coef": 0.0},
+        {"friction_coef": -0.5},
+        {"friction_coef": float("nan")},
+        {"leaf_m": 0.0},
+        {"smooth_radius_m": -0.01},
+        {"smooth_max_angle_deg": 0.0},
+        {"smooth_max_angle_deg": 190.0},
+        {"pad_radius_m": 0.0},
+        {"pad_depth_m": float("inf")},
+        {"pad_cell_m": -1.0},
+        {"min_pad_coverage": 1.5},
+        {"min_patch_in_cone": -0.1},
+        {"max_patch_depth_std_m": 0.0},
+        {"width_margin_m": -0.001},
+        {"weight_cone": -1.0},
+        {
+            "weight_cone": 0.0,
+            "weight_coverage": 0.0,
+            "weight_flatness": 0.0,
+            "weight_width": 0.0,
+            "weight_centre": 0.0,
+        },
+        {"max_grasps": 0},
+        {"max_candidates": 2.5},
+        {"num_approaches": True},
+        {"max_patch_candidates": 0},
+        {"thin_max_view_angle_deg": 95.0},
+        {"table_z_m": float("nan")},
+    ],
+)
+def test_config_validation(kwargs: dict[str, Any]) -> None:
+    with pytest.raises(ConfigError) as info:
+        AntipodalDetectorConfig(**kwargs)
+    assert isinstance(info.value, ViewgraspError)
+    assert next(iter(kwargs)) in str(info.value) or "weights" in str(info.value)
+
+
+def test_config_defaults_and_cone() -> None:
+    cfg = AntipodalDetectorConfig()
+    assert cfg.friction_coef == 0.5
+    assert cfg.cone_half_angle_deg == pytest.approx(26.565, abs=1e-3)
+    with pytest.raises(ConfigError):
+        smooth_normals(np.zeros((3, 3)), np.zeros((3, 3)), radius_m=0.0)
+    with pytest.raises(ConfigError):
+        smooth_normals(np.zeros((3, 3)), np.zeros((2, 3)), radius_m=0.01)
+    assert smooth_normals(np.zeros((0, 3)), np.zeros((0, 3)), radius_m=0.01).shape == (0, 3)
+
+
+def test_detector_satisfies_the_protocol() -> None:
+    detector = AntipodalDetector()
+    assert isinstance(detector, GraspDetector)
+    assert detector.name == "antipodal"
+
+
+def test_detect_does_not_enumerate_pairs() -> None:
+    # ~6k points, ~18M pairs. It takes ~10 ms on one core here; the bound is generous.
+    cloud = box_cloud((0.05, 0.05, 0.10), spacing=0.002)
+    assert 4000 < len(cloud) < 6500
+    detector = AntipodalDetector()
+    detector.detect(cloud)
+    times = []
+    for _ in range(5):
+        start = time.perf_counter()
+        assert detector.detect(cloud)
+        times.append(time.perf_counter() - start)
+    assert min(times) < 0.1
