@@ -140,7 +140,7 @@ def main() -> int:
     if geo:
         text += (
             f"\n\nmedian geometric check {statistics.median(geo):.1f} ms "
-            f"(incl. building the true-mesh scene), median lift test "
+            f"(after building the true-mesh scene once), median lift test "
             f"{statistics.median(lift):.0f} ms, over {len(geo)} grasps; "
             f"total {time.perf_counter() - t0:.0f} s with {args.workers} workers"
         )
