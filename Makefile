@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/viewgrasp run --object pitcher --pose 4 --planner pca --out runs/demo
+	$(BIN)/viewgrasp run --object pitcher --pose 4 --planner pca --verify --out runs/demo
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -22,6 +22,7 @@ def main() -> int:
     parser.add_argument("--views", type=int, default=10, help="views per episode (10)")
     parser.add_argument("--cores", type=int, default=1, help="cores to pin to (1)")
     parser.add_argument("--objects", default="bowl,pitcher,mug,knife,sugar_box")
+    parser.add_argument("--detector", default="report", help="grasp detector (report)")
     args = parser.parse_args()
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(args.cores)
@@ -29,7 +30,7 @@ def main() -> int:
         os.sched_setaffinity(0, set(sorted(os.sched_getaffinity(0))[: args.cores]))
 
     from viewgrasp import DepthCamera, EpisodeConfig
-    from viewgrasp.grasping import ReportDetector
+    from viewgrasp.detectors import make_detector
     from viewgrasp.state_machine import run_episode
 
     class NeverStop:
@@ -38,7 +39,7 @@ def main() -> int:
         name = "report-never-stop"
 
         def __init__(self) -> None:
-            self.inner = ReportDetector()
+            self.inner = make_detector(args.detector)
 
         def detect(self, cloud):  # type: ignore[no-untyped-def]
             self.inner.detect(cloud)
@@ -46,7 +47,8 @@ def main() -> int:
 
     stages = ("render", "segment", "fuse", "grasp", "next_view", "total")
     print(
-        f"cores available {os.cpu_count()}, pinned to {args.cores}; views per episode {args.views}"
+        f"cores available {os.cpu_count()}, pinned to {args.cores}; views per episode {args.views};"
+        f" detector {args.detector}"
     )
     header = f"{'object':<10}" + "".join(f"{s:>11}" for s in stages) + f"{'fused pts':>11}"
     print("median ms per view")
