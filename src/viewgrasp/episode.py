@@ -9,8 +9,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Final, Literal
 
+import numpy as np
+
 from ._errors import ConfigError, ViewgraspError
 from .detectors import DETECTORS
+from .fusion import FusedCloud
 from .geometry import spawn_quat_wxyz
 from .planners import PLANNERS
 
@@ -149,6 +152,9 @@ class EpisodeResult:
     grasp_verified: bool | None = None
     grasp_lifted: bool | None = None
     verification: dict[str, Any] = field(default_factory=dict)
+    #: The fused cloud at the end (in memory; ``write_json`` puts it beside the JSON as
+    #: ``<stem>.cloud.npz``: points_world (N, 3) float32, view_ids (N,) int16, normals_world).
+    fused: FusedCloud | None = field(default=None, compare=False, repr=False)
 
     @property
     def outcome(self) -> str:
@@ -233,21 +239,45 @@ class EpisodeResult:
         """``<object>_pose<k>_<planner>_seed<s>.json`` (see ``episode_file_name``)."""
         return episode_file_name(self.object_name, self.config)
 
+    def _write_cloud(self, path: Path) -> None:
+        assert self.fused is not None
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".npz")
+        with os.fdopen(fd, "wb") as fh:
+            np.savez_compressed(
+                fh,
+                points_world=self.fused.points_world.astype(np.float32),
+                view_ids=self.fused.view_ids.astype(np.int16),
+                normals_world=self.fused.normals_world.astype(np.float32),
+            )
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+
     def write_json(self, out_dir: str | os.PathLike[str]) -> Path:
-        """Write atomically (temporary file, then rename) into ``out_dir``; returns the path."""
+        """Write atomically (temporary file, then rename) into ``out_dir``; returns the path.
+
+        The fused cloud, when held, goes beside it as ``<stem>.cloud.npz`` (see ``cloud_path``).
+        """
         folder = Path(out_dir)
         try:
             folder.mkdir(parents=True, exist_ok=True)
             path = folder / self.file_name()
+            if self.fused is not None:
+                self._write_cloud(path.with_suffix(".cloud.npz"))
             fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".json")
             with os.fdopen(fd, "w") as fh:
                 json.dump(self.to_dict(), fh, indent=1)
+            os.chmod(tmp, 0o644)
             os.replace(tmp, path)
         except OSError as exc:
             raise ViewgraspError(
                 f"cannot write the episode to '{folder}': {exc.strerror}"
             ) from None
         return path
+
+
+def cloud_path(episode_json: str | os.PathLike[str]) -> Path:
+    """The fused-cloud file written beside an episode JSON (it may not exist)."""
+    return Path(episode_json).with_suffix(".cloud.npz")
 
 
 def episode_file_name(object_name: str, config: EpisodeConfig) -> str:

@@ -161,6 +161,7 @@ def run_episode(
         stop_reason=outcome["reason"],
         stop_detail=outcome["detail"],
         grasp=outcome["grasp"],
+        fused=outcome.get("fused"),
         view_records=tuple(views),
         transitions=tuple(rec.transitions),
         wall_time_s=time.perf_counter() - start,
@@ -245,15 +246,15 @@ def _explore(
         if on_view is not None:
             on_view(record)
         if stop is not None:
-            return stop
+            return {**stop, "fused": fused}
         assert decision is not None
         if decision.T_world_cam is None:
-            return fail("planner_gave_up", decision.reason)
+            return {**fail("planner_gave_up", decision.reason), "fused": fused}
         t = time.perf_counter()
         moved = motion.move_to(decision.T_world_cam)
         rec.record(State.GOTONEXTPOSE.value, view, t, moved.reason)
         if not moved.reached:
-            return fail("unreachable", moved.reason)
+            return {**fail("unreachable", moved.reason), "fused": fused}
         T_world_cam = moved.T_world_cam
     raise AssertionError("unreachable: the loop returns at the view limit")
 
