@@ -13,6 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from clouds import box_cloud, face_grid
 from viewgrasp._errors import ConfigError, PerceptionError, ViewgraspError
 from viewgrasp.fusion import FusedCloud
 from viewgrasp.geometry import angle_between_deg, make_pose, quat_wxyz_to_matrix, unit
@@ -29,44 +30,6 @@ from viewgrasp.perception import estimate_normals
 
 FloatArray = npt.NDArray[np.float64]
 LEAF = ReportDetectorConfig().leaf_m
-#: The five faces of a box standing on the table (no bottom): (axis, sign).
-FACES = ((0, 1), (0, -1), (1, 1), (1, -1), (2, 1))
-
-
-def face_grid(
-    size: tuple[float, float, float], axis: int, sign: int, spacing: float
-) -> tuple[FloatArray, FloatArray]:
-    """Points on one face of a box centred over (0.3, 0) on z = 0, and the face's normal."""
-    half = np.asarray(size) / 2.0
-    center = np.array([0.3, 0.0, half[2]])
-    u, v = (k for k in range(3) if k != axis)
-    gu, gv = (np.arange(-half[k], half[k] + 1e-9, spacing) for k in (u, v))
-    A, B = np.meshgrid(gu, gv, indexing="ij")
-    pts = np.zeros((A.size, 3))
-    pts[:, u], pts[:, v], pts[:, axis] = A.ravel(), B.ravel(), sign * half[axis]
-    normal = np.zeros(3)
-    normal[axis] = sign
-    return pts + center, normal
-
-
-def box_cloud(
-    size: tuple[float, float, float],
-    *,
-    spacing: float = 0.003,
-    noise_m: float = 0.0,
-    seed: int = 0,
-    faces: tuple[tuple[int, int], ...] = FACES,
-) -> FusedCloud:
-    """A box on the table at (0.3, 0), each face fused as one view from 0.5 m outside it."""
-    rng = np.random.default_rng(seed)
-    cloud = FusedCloud(leaf_m=0.001)
-    for view_id, (axis, sign) in enumerate(faces):
-        pts, normal = face_grid(size, axis, sign, spacing)
-        pts = pts + rng.normal(0.0, noise_m, pts.shape) if noise_m else pts
-        viewpoint = pts.mean(axis=0) + 0.5 * normal
-        normals = np.tile(normal, (len(pts), 1))
-        cloud = cloud.fuse(pts, normals_world=normals, viewpoint_world=viewpoint, view_id=view_id)
-    return cloud
 
 
 def box_corners_world(grasp: Grasp, gripper: GripperSpec) -> FloatArray:
@@ -123,7 +86,7 @@ def test_grasp_across_5cm_box(box5: FusedCloud, box5_grasps: list[Grasp]) -> Non
 
 
 def test_grasp_survives_noise_and_nan_points() -> None:
-    cloud = box_cloud((0.05, 0.05, 0.10), noise_m=0.0005, seed=3)
+    cloud = box_cloud((0.05, 0.05, 0.10), noise_m=0.0005, seed=3, noisy_normals=False)
     with_nan = FusedCloud(
         points_world=np.vstack([cloud.points_world, np.full((5, 3), np.nan)]),
         normals_world=np.vstack([cloud.normals_world, np.full((5, 3), np.nan)]),
