@@ -1,4 +1,4 @@
-"""Command line: ``viewgrasp run``, ``viewgrasp objects``.
+"""Command line: ``viewgrasp run | objects | verify | benchmark | summary | show``.
 
 Parses flags, builds a config, calls the library, prints.
 """
@@ -80,6 +80,50 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--out", default="runs", help="folder for the episode JSON (runs)")
 
+    run.add_argument(
+        "--report",
+        action="store_true",
+        help="also write an offline HTML 3D view of the episode and a PNG snapshot",
+    )
+
+    bench = sub.add_parser(
+        "benchmark", help="run the report's experiment grid: objects x poses x planners x seeds"
+    )
+    bench.add_argument("--objects", default="report", help="report | ycb | NAME,NAME,... (report)")
+    bench.add_argument("--poses", default="0-9", help="spawn poses, e.g. 0-9 or 0,4 (0-9)")
+    bench.add_argument("--planners", default="pca,fixed", help="comma separated (pca,fixed)")
+    bench.add_argument("--seeds", default="0", help="seeds, e.g. 0-4 (0)")
+    bench.add_argument("--max-views", type=_positive_int, default=10, help="view limit (10)")
+    bench.add_argument(
+        "--detector", choices=sorted(DETECTORS), default="report", help="grasp detector (report)"
+    )
+    bench.add_argument("--no-settle", action="store_true", help="static placement, no physics")
+    bench.add_argument(
+        "--verify", action="store_true", help="check each grasp on the true mesh and lift it"
+    )
+    bench.add_argument("--out", required=True, help="the benchmark folder")
+    bench.add_argument(
+        "--workers", type=_positive_int, default=None, help="processes (default: the cores)"
+    )
+    bench.add_argument(
+        "--resume", action="store_true", help="run only what the folder does not hold yet"
+    )
+    bench.add_argument(
+        "--backend", choices=["process", "ray"], default="process", help="where episodes run"
+    )
+    bench.add_argument("--address", default=None, help="Ray cluster address (--backend ray)")
+    bench.add_argument("--quiet", action="store_true", help="no progress lines")
+    bench.add_argument("--no-plots", action="store_true", help="skip the plots")
+
+    summary = sub.add_parser("summary", help="print a benchmark folder's summary again")
+    summary.add_argument("folder", help="a folder written by `viewgrasp benchmark`")
+    summary.add_argument("--plots", action="store_true", help="also (re)draw the plots")
+
+    show = sub.add_parser(
+        "show", help="write an offline HTML 3D view and a PNG snapshot of an episode"
+    )
+    show.add_argument("episode", help="an episode JSON written by `viewgrasp run`")
+
     verify = sub.add_parser(
         "verify", help="re-check a saved episode's grasp (true mesh geometry, physics lift)"
     )
@@ -147,6 +191,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.verify:
         _print_verification(result)
     print(f"episode written to {path}")
+    if args.report:
+        from .viewer import write_episode_report
+
+        html, png = write_episode_report(path)
+        print(f"3D view written to {html} and {png}")
     return 0 if result.stop_reason != "error" else 1
 
 
@@ -156,6 +205,59 @@ def _print_verification(result: EpisodeResult) -> None:
     lifted = {True: "yes", False: "no", None: "-"}[result.grasp_lifted]
     print(f"grasp verified on the true mesh: {verified} ({v.get('verified_reason', '-')})")
     print(f"grasp lifted in physics: {lifted} ({v.get('lifted_reason', '-')})")
+
+
+def _cmd_benchmark(args: argparse.Namespace) -> int:
+    from . import benchmark as bm
+
+    settings = bm.BenchmarkSettings(
+        max_views=args.max_views,
+        detector=args.detector,
+        settle=not args.no_settle,
+        verify=args.verify,
+    )
+    summary = bm.run_benchmark(
+        args.out,
+        objects=bm.parse_objects(args.objects),
+        poses=bm.parse_int_range(args.poses, name="--poses", maximum=9),
+        planners=bm.parse_names(args.planners, PLANNERS, name="planner"),
+        seeds=bm.parse_int_range(args.seeds, name="--seeds"),
+        settings=settings,
+        workers=args.workers,
+        resume=args.resume,
+        backend=args.backend,
+        address=args.address,
+        quiet=args.quiet,
+    )
+    print(bm.format_table(summary))
+    if not args.no_plots:
+        _plots(args.out)
+    return 0
+
+
+def _plots(folder: str) -> None:
+    from .plots import plot_all
+
+    for path in plot_all(folder):
+        if path.suffix == ".png":
+            print(f"plot written to {path}")
+
+
+def _cmd_summary(args: argparse.Namespace) -> int:
+    from .benchmark import format_table, summarize
+
+    print(format_table(summarize(args.folder)))
+    if args.plots:
+        _plots(args.folder)
+    return 0
+
+
+def _cmd_show(args: argparse.Namespace) -> int:
+    from .viewer import write_episode_report
+
+    html, png = write_episode_report(args.episode)
+    print(f"3D view written to {html} and {png}")
+    return 0
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
@@ -192,9 +294,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _cmd_run(args)
-        if args.command == "verify":
-            return _cmd_verify(args)
-        return _cmd_objects(args)
+        commands = {
+            "verify": _cmd_verify,
+            "benchmark": _cmd_benchmark,
+            "summary": _cmd_summary,
+            "show": _cmd_show,
+        }
+        return commands.get(args.command, _cmd_objects)(args)
     except ViewgraspError as exc:
         print(f"viewgrasp: error: {exc}", file=sys.stderr)
         return 2
