@@ -1,0 +1,538 @@
+"""Benchmark plots, made from the files only (``DIR/episodes.csv``), PNG and SVG.
+
+- ``plot_views_per_pose``: the report's Fig. 12, views to a grasp for each spawn pose, one bar per
+  planner, one panel per object; an object/pose a planner never solved is a hatched bar at the
+  view limit marked "F" ("E" when every episode of it raised).
+- ``plot_cumulative_success``: share of episodes with a grasp found by view k, one curve per
+  planner (dotted: found and verified on the true mesh, when the CSV has that column filled).
+- ``plot_heatmap``: views to a grasp per object x pose, one panel per planner, failures marked.
+
+Several seeds of one object/pose/planner are averaged: bars and cells show the mean views over
+the seeds that found a grasp, and "k/n" when only k of the n seeds did. Figures are built with
+``matplotlib.figure.Figure`` (no pyplot, no global backend change), so the ``*_figure`` builders can
+be used and inspected on their own.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.colors import to_rgb
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch, Rectangle
+
+from ._errors import ViewgraspError
+
+CSV_COLUMNS = (
+    "object",
+    "pose",
+    "planner",
+    "seed",
+    "status",
+    "success",
+    "views",
+    "stop_reason",
+    "grasp_verified",
+    "grasp_lifted",
+    "wall_time_s",
+    "ms_per_view",
+)
+_PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2")
+_FAILED_GREY = "#c8c8c8"
+PLOT_NAMES = ("views_per_pose", "cumulative_success", "heatmap_views")
+
+
+@dataclass(frozen=True)
+class EpisodeRow:
+    """One row of ``episodes.csv``.
+
+    Attributes:
+        object, pose, planner, seed: the episode's key.
+        status: ``ok`` or ``error`` (the episode raised).
+        success: a grasp was found.
+        views: depth images taken (up to and including the one that gave the grasp).
+        stop_reason: why the episode ended.
+        grasp_verified, grasp_lifted: grasp truth, None when not checked.
+        wall_time_s: wall time of the episode [s], None when empty.
+        ms_per_view: compute time per view [ms], None when empty.
+    """
+
+    object: str
+    pose: int
+    planner: str
+    seed: int
+    status: str
+    success: bool
+    views: int
+    stop_reason: str
+    grasp_verified: bool | None = None
+    grasp_lifted: bool | None = None
+    wall_time_s: float | None = None
+    ms_per_view: float | None = None
+
+    @property
+    def found(self) -> bool:
+        """The episode ran and found a grasp."""
+        return self.status == "ok" and self.success
+
+
+def _parse_bool(text: str, *, where: str, optional: bool) -> bool | None:
+    value = text.strip().lower()
+    if value in ("true", "1", "yes"):
+        return True
+    if value in ("false", "0", "no"):
+        return False
+    if optional and value in ("", "none", "nan"):
+        return None
+    valid = "True, False" + (" or empty" if optional else "")
+    raise ViewgraspError(f"{where}: expected {valid}, got {text!r}")
+
+
+def _parse_int(text: str, *, where: str, blank: int | None = None) -> int:
+    value = text.strip()
+    if value == "" and blank is not None:
+        return blank
+    try:
+        number = float(value)
+    except ValueError:
+        raise ViewgraspError(f"{where}: expected a whole number, got {text!r}") from None
+    if not number.is_integer():
+        raise ViewgraspError(f"{where}: expected a whole number, got {text!r}")
+    return int(number)
+
+
+def _parse_float(text: str, *, where: str) -> float | None:
+    value = text.strip()
+    if value == "":
+        return None
+    try:
+        return float(value)
+    except ValueError:
+        raise ViewgraspError(f"{where}: expected a number or empty, got {text!r}") from None
+
+
+def read_episodes_csv(path: str | os.PathLike[str]) -> list[EpisodeRow]:
+    """The rows of a benchmark's ``episodes.csv`` (columns ``CSV_COLUMNS``; extra ones ignored).
+
+    Raises:
+        ViewgraspError: the file is missing or unreadable, lacks a column, or holds a value
+            that does not parse (the message names the line and column).
+    """
+    try:
+        with open(path, newline="") as fh:
+            reader = csv.DictReader(fh)
+            missing = [c for c in CSV_COLUMNS if c not in (reader.fieldnames or ())]
+            if missing:
+                raise ViewgraspError(
+                    f"'{path}' is not an episodes table: missing column(s) {', '.join(missing)};"
+                    f" expected {','.join(CSV_COLUMNS)}"
+                )
+            raw = list(reader)
+    except OSError as exc:
+        raise ViewgraspError(f"cannot read '{path}': {exc.strerror}") from None
+    rows = []
+    for line, r in enumerate(raw, start=2):
+
+        def at(col: str, line: int = line) -> str:
+            return f"{path}, line {line}, column {col}"
+
+        status = r["status"].strip()
+        if status not in ("ok", "error"):
+            raise ViewgraspError(f"{at('status')}: expected ok or error, got {r['status']!r}")
+        views_blank = 0 if status == "error" else None
+        rows.append(
+            EpisodeRow(
+                object=r["object"].strip(),
+                pose=_parse_int(r["pose"], where=at("pose")),
+                planner=r["planner"].strip(),
+                seed=_parse_int(r["seed"], where=at("seed")),
+                status=status,
+                success=bool(
+                    _parse_bool(r["success"], where=at("success"), optional=status == "error")
+                ),
+                views=_parse_int(r["views"], where=at("views"), blank=views_blank),
+                stop_reason=r["stop_reason"].strip(),
+                grasp_verified=_parse_bool(
+                    r["grasp_verified"], where=at("grasp_verified"), optional=True
+                ),
+                grasp_lifted=_parse_bool(
+                    r["grasp_lifted"], where=at("grasp_lifted"), optional=True
+                ),
+                wall_time_s=_parse_float(r["wall_time_s"], where=at("wall_time_s")),
+                ms_per_view=_parse_float(r["ms_per_view"], where=at("ms_per_view")),
+            )
+        )
+    return rows
+
+
+@dataclass(frozen=True)
+class _Cell:
+    """The episodes (seeds) of one object/pose/planner."""
+
+    n: int
+    n_found: int
+    n_error: int
+    mean_views: float  # among the episodes that found a grasp; nan when none did
+    min_views: float
+    max_views: float
+
+
+def _cell(rows: Sequence[EpisodeRow]) -> _Cell:
+    views = [r.views for r in rows if r.found]
+    n_error = sum(r.status == "error" for r in rows)
+    if not views:
+        return _Cell(len(rows), 0, n_error, math.nan, math.nan, math.nan)
+    return _Cell(len(rows), len(views), n_error, float(np.mean(views)), min(views), max(views))
+
+
+def _unique(values: Iterable[str]) -> list[str]:
+    return list(dict.fromkeys(values))
+
+
+def _planner_colors(planners: Sequence[str]) -> dict[str, str]:
+    return {p: _PALETTE[i % len(_PALETTE)] for i, p in enumerate(planners)}
+
+
+def _view_limit(rows: Sequence[EpisodeRow], max_views: int | None) -> int:
+    if max_views is not None:
+        if max_views < 1:
+            raise ViewgraspError(f"max_views must be >= 1, got {max_views}")
+        return max_views
+    return max([r.views for r in rows] + [1])
+
+
+def _seeds_note(rows: Sequence[EpisodeRow]) -> str:
+    seeds = sorted({r.seed for r in rows})
+    if len(seeds) <= 1:
+        return f"seed {seeds[0]}" if seeds else "no seeds"
+    return f"mean over {len(seeds)} seeds"
+
+
+def _seeds_count(rows: Sequence[EpisodeRow]) -> str:
+    n = len({r.seed for r in rows})
+    return f"{n} seed" + ("s" if n != 1 else "")
+
+
+def _empty_figure(what: str) -> Figure:
+    fig = Figure(figsize=(6.0, 3.0), layout="constrained")
+    ax = fig.add_subplot()
+    ax.set_axis_off()
+    ax.set_title(what)
+    ax.text(0.5, 0.5, "no episodes in the table", ha="center", va="center", fontsize=12)
+    return fig
+
+
+def views_per_pose_figure(rows: Sequence[EpisodeRow], *, max_views: int | None = None) -> Figure:
+    """The report's Fig. 12: one panel per object, bars per pose and planner.
+
+    Args:
+        rows: episodes (``read_episodes_csv``).
+        max_views: the view limit, the height of a failure bar (default: the most views in
+            ``rows``).
+    """
+    if not rows:
+        return _empty_figure("Views to a grasp per spawn pose")
+    limit = _view_limit(rows, max_views)
+    objects, planners = _unique(r.object for r in rows), _unique(r.planner for r in rows)
+    poses = sorted({r.pose for r in rows})
+    colors = _planner_colors(planners)
+    ncols = min(3, math.ceil(len(objects) / 6))
+    nrows = math.ceil(len(objects) / ncols)
+    width = max(7.0, 0.55 * len(poses) * max(1, len(planners)) * 0.75 + 1.5) * ncols
+    fig = Figure(figsize=(min(width, 24.0), 0.6 + 1.9 * nrows), layout="constrained")
+    axes = fig.subplots(nrows, ncols, sharex=True, sharey=True, squeeze=False).ravel()
+    bar_w = 0.8 / len(planners)
+    by_key: dict[tuple[str, int, str], list[EpisodeRow]] = {}
+    for r in rows:
+        by_key.setdefault((r.object, r.pose, r.planner), []).append(r)
+    for ax, obj in zip(axes, objects, strict=False):
+        for j, planner in enumerate(planners):
+            color = colors[planner]
+            for i, pose in enumerate(poses):
+                group = by_key.get((obj, pose, planner))
+                if not group:
+                    continue
+                x = i - 0.4 + bar_w * (j + 0.5)
+                c = _cell(group)
+                if c.n_found == 0:
+                    ax.bar(
+                        x,
+                        limit,
+                        bar_w,
+                        color=(*to_rgb(color), 0.25),
+                        edgecolor=color,
+                        hatch="///",
+                        linewidth=0.8,
+                    )
+                    mark = "E" if c.n_error == c.n else "F"
+                    ax.text(
+                        x,
+                        limit + 0.1,
+                        mark,
+                        ha="center",
+                        va="bottom",
+                        fontsize=7,
+                        fontweight="bold",
+                        color=color,
+                    )
+                    continue
+                ax.bar(x, c.mean_views, bar_w, color=color, edgecolor="white", linewidth=0.4)
+                if c.max_views > c.min_views:
+                    ax.plot([x, x], [c.min_views, c.max_views], color="black", linewidth=0.8)
+                if c.n_found < c.n:
+                    ax.text(
+                        x,
+                        max(c.mean_views, c.max_views) + 0.1,
+                        f"{c.n_found}/{c.n}",
+                        ha="center",
+                        va="bottom",
+                        fontsize=6.5,
+                    )
+        found = sum(r.found for r in rows if r.object == obj)
+        total = sum(r.object == obj for r in rows)
+        ax.set_title(f"{obj}  ({found}/{total} episodes found a grasp)", fontsize=9, loc="left")
+        ax.set_ylim(0, limit * 1.25 + 0.5)
+        ax.axhline(limit, color="0.6", linewidth=0.6, linestyle="--", zorder=0)
+        ax.grid(axis="y", linewidth=0.3, alpha=0.6)
+        ax.set_axisbelow(True)
+        ax.set_xticks(range(len(poses)), [str(p) for p in poses])
+    for ax in axes[len(objects) :]:
+        ax.set_axis_off()
+    for ax in axes[::ncols]:
+        ax.set_ylabel("views")
+    for ax in axes[-ncols:]:
+        ax.set_xlabel("spawn pose (report's quaternion index)")
+        ax.xaxis.set_tick_params(labelbottom=True)
+    handles = [Patch(color=colors[p], label=p) for p in planners]
+    handles.append(
+        Patch(
+            facecolor="white",
+            edgecolor="0.3",
+            hatch="///",
+            label=f"F: no grasp found (drawn at the {limit}-view limit; E: episode raised)",
+        )
+    )
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8)
+    several = len({r.seed for r in rows}) > 1
+    notes = "\nwhiskers: min-max over seeds; k/n: seeds that found a grasp" if several else ""
+    fig.suptitle(f"Views to a grasp per spawn pose ({_seeds_note(rows)}){notes}", fontsize=11)
+    return fig
+
+
+def cumulative_success_figure(
+    rows: Sequence[EpisodeRow], *, max_views: int | None = None
+) -> Figure:
+    """Share of episodes with a grasp found by view k, one curve per planner.
+
+    Error episodes count as not found. When ``grasp_verified`` is filled for a planner, a dotted
+    curve of the same colour shows the share found by view k and verified on the true mesh.
+    """
+    if not rows:
+        return _empty_figure("Grasp found by view k")
+    limit = _view_limit(rows, max_views)
+    planners = _unique(r.planner for r in rows)
+    colors = _planner_colors(planners)
+    fig = Figure(figsize=(7.0, 4.5), layout="constrained")
+    ax = fig.add_subplot()
+    ks = np.arange(0, limit + 1)
+    for planner in planners:
+        group = [r for r in rows if r.planner == planner]
+        views = np.array([r.views for r in group if r.found], dtype=int)
+        share = np.array([100.0 * np.sum(views <= k) / len(group) for k in ks])
+        mean = f", mean {views.mean():.2f} views when found" if len(views) else ""
+        ax.step(
+            ks,
+            share,
+            where="post",
+            color=colors[planner],
+            linewidth=2,
+            label=f"{planner}: {len(views)}/{len(group)} found{mean}",
+        )
+        ax.plot(ks[1:], share[1:], "o", color=colors[planner], markersize=3)
+        checked = [r for r in group if r.grasp_verified is not None]
+        if checked:
+            ver = np.array([r.views for r in group if r.found and r.grasp_verified], dtype=int)
+            vshare = [100.0 * np.sum(ver <= k) / len(group) for k in ks]
+            ax.step(
+                ks,
+                vshare,
+                where="post",
+                color=colors[planner],
+                linestyle=":",
+                linewidth=1.6,
+                label=f"{planner}: found and verified on the true mesh ({len(ver)})",
+            )
+    ax.set_xlim(0, limit + 0.2)
+    ax.set_ylim(0, 102)
+    ax.set_xticks(ks)
+    ax.set_xlabel("views taken, k")
+    ax.set_ylabel("episodes with a grasp found by view k (%)")
+    ax.grid(linewidth=0.3, alpha=0.6)
+    ax.legend(loc="upper left", fontsize=8)
+    n_obj = len({r.object for r in rows})
+    n_pose = len({r.pose for r in rows})
+    ax.set_title(
+        f"Grasp found by view k ({len(rows)} episodes: {n_obj} objects x {n_pose} poses,"
+        f" {_seeds_count(rows)})",
+        fontsize=10,
+    )
+    return fig
+
+
+def heatmap_figure(rows: Sequence[EpisodeRow], *, max_views: int | None = None) -> Figure:
+    """Views to a grasp per object (rows) x spawn pose (columns), one panel per planner.
+
+    Cells: mean views among the seeds that found a grasp (colour and number, "k/n" below when
+    only some did); grey with "F" when none did ("E": every episode raised); blank "-" when the
+    table has no such episode.
+    """
+    if not rows:
+        return _empty_figure("Views to a grasp, object x pose")
+    limit = _view_limit(rows, max_views)
+    objects, planners = _unique(r.object for r in rows), _unique(r.planner for r in rows)
+    poses = sorted({r.pose for r in rows})
+    by_key: dict[tuple[str, int, str], list[EpisodeRow]] = {}
+    for r in rows:
+        by_key.setdefault((r.object, r.pose, r.planner), []).append(r)
+    label_w = 0.09 * max(len(o) for o in objects) + 0.3
+    panel_w = 0.42 * len(poses) + 0.3
+    fig = Figure(
+        figsize=(label_w + panel_w * len(planners) + 1.2, 1.3 + 0.36 * len(objects)),
+        layout="constrained",
+    )
+    axes = fig.subplots(1, len(planners), sharey=True, squeeze=False)[0]
+    cmap = colormaps["viridis"]
+    image = None
+    for ax, planner in zip(axes, planners, strict=True):
+        values = np.full((len(objects), len(poses)), np.nan)
+        for i, obj in enumerate(objects):
+            for j, pose in enumerate(poses):
+                group = by_key.get((obj, pose, planner))
+                if not group:
+                    ax.text(j, i, "-", ha="center", va="center", fontsize=7, color="0.5")
+                    continue
+                c = _cell(group)
+                if c.n_found == 0:
+                    ax.add_patch(_grey_cell(j, i))
+                    mark = "E" if c.n_error == c.n else "F"
+                    ax.text(j, i, mark, ha="center", va="center", fontsize=8, fontweight="bold")
+                    continue
+                values[i, j] = c.mean_views
+                rgb = cmap((c.mean_views - 1) / max(1, limit - 1))[:3]
+                ink = "black" if 0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2] > 0.5 else "white"
+                text = f"{c.mean_views:.3g}" + (f"\n{c.n_found}/{c.n}" if c.n_found < c.n else "")
+                ax.text(
+                    j, i, text, ha="center", va="center", fontsize=7, color=ink, linespacing=0.9
+                )
+        image = ax.imshow(values, cmap=cmap, vmin=1, vmax=max(limit, 2), aspect="auto")
+        found = sum(r.found for r in rows if r.planner == planner)
+        total = sum(r.planner == planner for r in rows)
+        ax.set_title(f"{planner} ({found}/{total} found)", fontsize=10)
+        ax.set_xticks(range(len(poses)), [str(p) for p in poses])
+        ax.set_yticks(range(len(objects)), objects)
+        ax.set_xlabel("spawn pose")
+        ax.set_xticks(np.arange(len(poses) + 1) - 0.5, minor=True)
+        ax.set_yticks(np.arange(len(objects) + 1) - 0.5, minor=True)
+        ax.grid(which="minor", color="white", linewidth=1.0)
+        ax.tick_params(which="minor", length=0)
+    if image is not None:
+        bar = fig.colorbar(image, ax=list(axes), shrink=0.9, pad=0.01)
+        bar.set_label("views to a grasp")
+    fig.suptitle(
+        f"Views to a grasp per object and pose ({_seeds_note(rows)}; F: none found, "
+        f"view limit {limit})",
+        fontsize=10,
+    )
+    return fig
+
+
+def _grey_cell(x: float, y: float) -> Rectangle:
+    return Rectangle((x - 0.5, y - 0.5), 1, 1, facecolor=_FAILED_GREY, edgecolor="none")
+
+
+def save_figure(fig: Figure, out_stem: str | os.PathLike[str]) -> list[Path]:
+    """Write ``<out_stem>.png`` (150 dpi) and ``<out_stem>.svg``; returns both paths."""
+    stem = Path(out_stem)
+    try:
+        stem.parent.mkdir(parents=True, exist_ok=True)
+        paths = [stem.with_name(stem.name + ".png"), stem.with_name(stem.name + ".svg")]
+        fig.savefig(paths[0], dpi=150)
+        fig.savefig(paths[1])
+    except OSError as exc:
+        raise ViewgraspError(f"cannot write the plot '{stem}': {exc.strerror}") from None
+    return paths
+
+
+def plot_views_per_pose(
+    episodes_csv: str | os.PathLike[str],
+    out_stem: str | os.PathLike[str],
+    *,
+    max_views: int | None = None,
+) -> list[Path]:
+    """The report's Fig. 12 from ``episodes_csv``; writes ``<out_stem>.png`` and ``.svg``."""
+    return save_figure(
+        views_per_pose_figure(read_episodes_csv(episodes_csv), max_views=max_views), out_stem
+    )
+
+
+def plot_cumulative_success(
+    episodes_csv: str | os.PathLike[str],
+    out_stem: str | os.PathLike[str],
+    *,
+    max_views: int | None = None,
+) -> list[Path]:
+    """Grasp found by view k, per planner; writes ``<out_stem>.png`` and ``.svg``."""
+    return save_figure(
+        cumulative_success_figure(read_episodes_csv(episodes_csv), max_views=max_views), out_stem
+    )
+
+
+def plot_heatmap(
+    episodes_csv: str | os.PathLike[str],
+    out_stem: str | os.PathLike[str],
+    *,
+    max_views: int | None = None,
+) -> list[Path]:
+    """Views per object x pose, a panel per planner; writes ``<out_stem>.png`` and ``.svg``."""
+    return save_figure(
+        heatmap_figure(read_episodes_csv(episodes_csv), max_views=max_views), out_stem
+    )
+
+
+def _settings_max_views(path: Path) -> int | None:
+    """``settings.max_views`` of a benchmark's ``benchmark.json``, or None when absent."""
+    try:
+        value = json.loads(path.read_text()).get("settings", {}).get("max_views")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return value if isinstance(value, int) and not isinstance(value, bool) and value >= 1 else None
+
+
+def plot_all(bench_dir: str | os.PathLike[str], *, max_views: int | None = None) -> list[Path]:
+    """All three plots of ``bench_dir/episodes.csv`` into ``bench_dir/plots/`` (PNG and SVG).
+
+    Args:
+        bench_dir: a benchmark folder.
+        max_views: the view limit (default: ``settings.max_views`` of ``bench_dir/benchmark.json``
+            when that file has it, else the most views in the table).
+
+    Returns:
+        the six files written, in the order of ``PLOT_NAMES`` (PNG before SVG).
+    """
+    folder = Path(bench_dir)
+    rows = read_episodes_csv(folder / "episodes.csv")
+    if max_views is None:
+        max_views = _settings_max_views(folder / "benchmark.json")
+    builders = (views_per_pose_figure, cumulative_success_figure, heatmap_figure)
+    paths: list[Path] = []
+    for name, build in zip(PLOT_NAMES, builders, strict=True):
+        paths += save_figure(build(rows, max_views=max_views), folder / "plots" / name)
+    return paths

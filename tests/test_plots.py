@@ -1,0 +1,193 @@
+"""Benchmark plots from a small synthetic episodes.csv: files, panels, failures, empty tables."""
+
+from __future__ import annotations
+
+import csv
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from viewgrasp import ViewgraspError
+from viewgrasp.plots import (
+    CSV_COLUMNS,
+    PLOT_NAMES,
+    cumulative_success_figure,
+    heatmap_figure,
+    plot_all,
+    plot_cumulative_success,
+    plot_heatmap,
+    plot_views_per_pose,
+    read_episodes_csv,
+    views_per_pose_figure,
+)
+
+MAX_VIEWS = 6
+
+
+def _rows() -> list[dict[str, object]]:
+    """2 objects x 3 poses x 3 planners x 2 seeds; planner 'never' finds nothing, one error."""
+    rows: list[dict[str, object]] = []
+    for obj in ("024_bowl", "025_mug"):
+        for pose in (0, 3, 7):
+            for planner in ("pca", "fixed", "never"):
+                for seed in (0, 1):
+                    views = 1 + (pose + seed + len(obj)) % 4
+                    success = planner != "never" and not (planner == "fixed" and pose == 7)
+                    if planner == "pca" and pose == 3 and seed == 1:
+                        success = False  # one of two seeds: a partial cell
+                    status = "ok"
+                    if planner == "never" and obj == "025_mug" and pose == 0:
+                        status = "error"  # every seed raised: an "E" cell
+                    rows.append(
+                        {
+                            "object": obj,
+                            "pose": pose,
+                            "planner": planner,
+                            "seed": seed,
+                            "status": status,
+                            "success": success if status == "ok" else "",
+                            "views": (views if success else MAX_VIEWS) if status == "ok" else "",
+                            "stop_reason": "grasp_found" if success else "view_limit",
+                            "grasp_verified": (seed == 0) if success else "",
+                            "grasp_lifted": "",
+                            "wall_time_s": 0.5,
+                            "ms_per_view": "" if status == "error" else 21.5,
+                        }
+                    )
+    return rows
+
+
+def _write(
+    path: Path, rows: list[dict[str, object]], columns: tuple[str, ...] = CSV_COLUMNS
+) -> Path:
+    with open(path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(columns), extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
+@pytest.fixture
+def bench(tmp_path: Path) -> Path:
+    _write(tmp_path / "episodes.csv", _rows())
+    return tmp_path
+
+
+def _png_size(path: Path) -> tuple[int, int]:
+    head = path.read_bytes()[:24]
+    assert head[:8] == b"\x89PNG\r\n\x1a\n"
+    return struct.unpack(">II", head[16:24])
+
+
+def _panels(fig) -> list:  # type: ignore[no-untyped-def]
+    """Axes that draw data (not switched off, not colour bars)."""
+    return [ax for ax in fig.axes if ax.axison and ax.get_label() != "<colorbar>"]
+
+
+def test_read_episodes_csv_parses_types(bench: Path) -> None:
+    rows = read_episodes_csv(bench / "episodes.csv")
+    assert len(rows) == 2 * 3 * 3 * 2
+    first = rows[0]
+    assert (first.object, first.pose, first.planner, first.seed) == ("024_bowl", 0, "pca", 0)
+    assert first.success is True and first.found and isinstance(first.views, int)
+    assert first.grasp_verified is True and first.grasp_lifted is None
+    errors = [r for r in rows if r.status == "error"]
+    assert len(errors) == 2 and all(not r.found and r.views == 0 for r in errors)
+    assert all(r.ms_per_view is None for r in errors)
+
+
+def test_read_episodes_csv_rejects_bad_tables(tmp_path: Path) -> None:
+    short = _write(tmp_path / "a.csv", _rows(), columns=CSV_COLUMNS[:-2])
+    with pytest.raises(ViewgraspError, match=r"missing column.*wall_time_s, ms_per_view"):
+        read_episodes_csv(short)
+    bad = _rows()
+    bad[4]["views"] = "three"
+    with pytest.raises(ViewgraspError, match="line 6, column views"):
+        read_episodes_csv(_write(tmp_path / "b.csv", bad))
+    with pytest.raises(ViewgraspError, match="cannot read"):
+        read_episodes_csv(tmp_path / "missing.csv")
+
+
+def test_views_per_pose_has_a_panel_per_object_and_marks_failures(bench: Path) -> None:
+    fig = views_per_pose_figure(read_episodes_csv(bench / "episodes.csv"), max_views=MAX_VIEWS)
+    panels = _panels(fig)
+    assert [ax.get_title(loc="left").split()[0] for ax in panels] == ["024_bowl", "025_mug"]
+    mug = panels[1]
+    hatched = [p for p in mug.patches if p.get_hatch()]
+    # 'never' fails at all 3 poses, 'fixed' at pose 7: hatched bars at the view limit
+    assert len(hatched) == 4
+    assert all(p.get_height() == pytest.approx(MAX_VIEWS) for p in hatched)
+    marks = sorted(t.get_text() for t in mug.texts)
+    assert marks.count("F") == 3 and marks.count("E") == 1 and "1/2" in marks
+
+
+def test_heatmap_has_a_panel_per_planner(bench: Path) -> None:
+    rows = read_episodes_csv(bench / "episodes.csv")
+    fig = heatmap_figure(rows)
+    panels = _panels(fig)
+    assert [ax.get_title().split()[0] for ax in panels] == ["pca", "fixed", "never"]
+    never = panels[2]
+    assert sorted(t.get_text() for t in never.texts) == ["E", "F", "F", "F", "F", "F"]
+    image = never.get_images()[0].get_array()
+    assert np.ma.getmaskarray(image).all() or np.all(np.isnan(image.filled(np.nan)))
+
+
+def test_cumulative_success_curves(bench: Path) -> None:
+    rows = read_episodes_csv(bench / "episodes.csv")
+    fig = cumulative_success_figure(rows, max_views=MAX_VIEWS)
+    (ax,) = _panels(fig)
+    steps = {ln.get_label().split(":")[0]: ln for ln in ax.lines if ln.get_linestyle() == "-"}
+    assert set(steps) == {"pca", "fixed", "never"}
+    never = steps["never"].get_ydata()
+    assert np.all(np.asarray(never) == 0.0)
+    pca = [r for r in rows if r.planner == "pca"]
+    expected = [100.0 * sum(r.found and r.views <= k for r in pca) / len(pca) for k in range(7)]
+    assert np.allclose(steps["pca"].get_ydata(), expected)
+    # verified curves only where grasp_verified is filled (pca and fixed, not 'never')
+    dotted = [ln.get_label() for ln in ax.lines if ln.get_linestyle() == ":"]
+    assert len(dotted) == 2
+
+
+def test_plot_all_writes_png_and_svg(bench: Path) -> None:
+    paths = plot_all(bench)
+    assert [p.name for p in paths] == [f"{n}.{ext}" for n in PLOT_NAMES for ext in ("png", "svg")]
+    for p in paths:
+        assert p.parent == bench / "plots" and p.stat().st_size > 10_000
+        if p.suffix == ".png":
+            width, height = _png_size(p)
+            assert width > 600 and height > 300
+        else:
+            assert "<svg" in p.read_text()[:2000]
+
+
+def test_single_plot_functions_write_to_their_stem(bench: Path) -> None:
+    csv_path = bench / "episodes.csv"
+    for plot in (plot_views_per_pose, plot_cumulative_success, plot_heatmap):
+        png, svg = plot(csv_path, bench / "out" / f"fig.{plot.__name__}")
+        assert png.name == f"fig.{plot.__name__}.png" and svg.suffix == ".svg"
+        assert png.stat().st_size > 10_000 and svg.stat().st_size > 10_000
+
+
+def test_empty_table_still_makes_every_plot(tmp_path: Path) -> None:
+    _write(tmp_path / "episodes.csv", [])
+    paths = plot_all(tmp_path)
+    assert len(paths) == 6 and all(p.stat().st_size > 1_000 for p in paths)
+    assert "no episodes" in (tmp_path / "plots" / "heatmap_views.svg").read_text()
+
+
+def test_one_planner_that_never_succeeds(tmp_path: Path) -> None:
+    rows = [r for r in _rows() if r["planner"] == "never" and r["status"] == "ok"]
+    _write(tmp_path / "episodes.csv", rows)
+    paths = plot_all(tmp_path)
+    assert len(paths) == 6
+    fig = views_per_pose_figure(read_episodes_csv(tmp_path / "episodes.csv"))
+    assert all(p.get_hatch() for ax in _panels(fig) for p in ax.patches)
+
+
+def test_plot_all_takes_the_view_limit_from_benchmark_json(bench: Path) -> None:
+    (bench / "benchmark.json").write_text('{"schema": 1, "settings": {"max_views": 9}}')
+    plot_all(bench)
+    svg = (bench / "plots" / "views_per_pose.svg").read_text()
+    assert "9-view limit" in svg and "6-view limit" not in svg
