@@ -132,22 +132,33 @@ def voxel_downsample(points: FloatArray, leaf_m: float) -> FloatArray:
 def fit_table_plane(
     points_world: FloatArray, config: SegmentationConfig, rng: np.random.Generator
 ) -> tuple[float, float, float, float] | None:
-    """RANSAC plane on a random sample, refined by least squares; None if no horizontal plane."""
+    """RANSAC plane on a random sample, refined by least squares; None if no horizontal plane.
+
+    Our own RANSAC, all hypotheses scored at once with numpy and driven only by ``rng``:
+    Open3D 0.20's ``segment_plane`` returned different planes for the same points and seed in
+    about one call in ten (isl-org/Open3D#7270), which made episodes irreproducible; this one
+    takes a few ms for 200 hypotheses, as Open3D's did.
+    """
     if len(points_world) < 3:
         return None
     n = min(config.plane_sample_size, len(points_world))
     sample = points_world[rng.choice(len(points_world), size=n, replace=False)]
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sample))
-    o3d.utility.random.seed(int(rng.integers(0, 2**31 - 1)))
-    model, inliers = pcd.segment_plane(
-        distance_threshold=config.plane_ransac_threshold_m,
-        ransac_n=3,
-        num_iterations=config.plane_ransac_iterations,
-    )
-    normal = np.asarray(model[:3], dtype=np.float64)
-    if len(inliers) < 3 or not np.linalg.norm(normal) > 0:
+    triples = sample[rng.integers(0, n, size=(config.plane_ransac_iterations, 3))]
+    normals = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
+    lengths = np.linalg.norm(normals, axis=1)
+    ok = lengths > 1e-12
+    if not np.any(ok):
         return None
-    inl = sample[np.asarray(inliers)]
+    normals = normals[ok] / lengths[ok, None]
+    offsets = -np.einsum("ij,ij->i", normals, triples[ok, 0])
+    inlier_counts = (np.abs(sample @ normals.T + offsets) <= config.plane_ransac_threshold_m).sum(
+        axis=0
+    )
+    best = int(np.argmax(inlier_counts))
+    inliers = np.abs(sample @ normals[best] + offsets[best]) <= config.plane_ransac_threshold_m
+    if np.count_nonzero(inliers) < 3:
+        return None
+    inl = sample[inliers]
     center = inl.mean(axis=0)
     normal = np.linalg.svd(inl - center, full_matrices=False)[2][2]
     if normal[2] < 0:

@@ -1,0 +1,709 @@
+"""The benchmark: a grid of episodes (objects x poses x planners x seeds) run in parallel into a
+folder that survives being killed, and its summary, read back from that folder only.
+
+A benchmark folder ``DIR`` holds ``benchmark.json`` (settings, their hash, the grid last asked
+for), ``results.sqlite`` (table ``episodes``, one row per finished episode keyed by object, pose,
+planner, seed and settings_hash, committed the moment the episode finishes: WAL, one transaction
+per episode, so SIGKILL loses no finished episode), ``episodes/*.json`` (schema-1 episode files)
+and, from ``write_summary``, ``summary.csv``, ``summary.md`` and ``episodes.csv``. Workers (a
+local process pool or Ray tasks) run ``run_job`` and return a dict; only the main process writes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import difflib
+import hashlib
+import io
+import itertools
+import json
+import math
+import multiprocessing
+import os
+import re
+import sqlite3
+import statistics
+import sys
+import tempfile
+import threading
+import time
+import traceback
+from collections import Counter
+from collections.abc import Callable, Collection, Generator, Iterable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, Final, Literal, NamedTuple
+
+from ._errors import ConfigError, ViewgraspError
+from .episode import EpisodeConfig, EpisodeResult
+from .objects import REPORT_OBJECTS, catalogue, resolve_object
+from .planners import PLANNERS
+
+Backend = Literal["process", "ray"]
+_Results = Generator[dict[str, Any], None, None]
+#: Columns of ``episodes.csv``, in order (the plotting code reads these names).
+EPISODE_COLUMNS: Final = (
+    "object", "pose", "planner", "seed", "status", "success", "views", "stop_reason",
+    "grasp_verified", "grasp_lifted", "wall_time_s", "ms_per_view",
+)  # fmt: skip
+_COLUMNS: Final = (*EPISODE_COLUMNS, "settings_hash", "episode_json", "traceback", "finished_at")
+_TABLE_SQL: Final = """CREATE TABLE IF NOT EXISTS episodes (
+    object TEXT NOT NULL, pose INTEGER NOT NULL, planner TEXT NOT NULL, seed INTEGER NOT NULL,
+    settings_hash TEXT NOT NULL, status TEXT NOT NULL CHECK (status IN ('ok', 'error')),
+    success INTEGER, views INTEGER, stop_reason TEXT, grasp_verified INTEGER,
+    grasp_lifted INTEGER, wall_time_s REAL, ms_per_view REAL, episode_json TEXT, traceback TEXT,
+    finished_at TEXT NOT NULL, PRIMARY KEY (object, pose, planner, seed, settings_hash))"""
+_RANGE_HELP: Final = "valid: a range such as '0-9', a list such as '0,3,5', or a number"
+_EPISODE_DEFAULTS: Final = {f.name: f.default for f in dataclasses.fields(EpisodeConfig)}
+#: Episodes run in worker processes with one thread each: with several threads OpenBLAS is not
+#: run-to-run deterministic and Open3D's results depend on the thread count, so a grid's results
+#: would depend on the machine, the worker count and on resuming.
+WORKER_ENV: Final = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+
+
+class BenchmarkError(ViewgraspError):
+    """A benchmark folder cannot be used (other settings, unwritable, full) or a backend fails."""
+
+
+def _split(text: str, empty_message: str) -> list[str]:
+    parts = [p.strip() for p in str(text).split(",")]
+    if not str(text).strip() or not all(parts):
+        raise ConfigError(empty_message)
+    return parts
+
+
+def parse_int_range(
+    text: str, *, name: str = "range", minimum: int = 0, maximum: int | None = None
+) -> tuple[int, ...]:
+    """Whole numbers from ``"0-9"``, ``"0,3,5"``, ``"2"`` or a mix (``"0-2,7"``), in the given
+    order without repeats. ``name`` (e.g. ``"--poses"``) starts every error message."""
+    values: list[int] = []
+    for part in _split(text, f"{name}: empty value {text!r}; {_RANGE_HELP}"):
+        found = re.fullmatch(r"(\d+)(?:\s*-\s*(\d+))?", part)
+        if found is None and re.fullmatch(r"-\s*\d.*", part):
+            raise ConfigError(f"{name}: negative number in {text!r}; values are >= {minimum}")
+        if found is None:
+            raise ConfigError(f"{name}: {part!r} is not a whole number or range; {_RANGE_HELP}")
+        lo, hi = int(found.group(1)), int(found.group(2) or found.group(1))
+        if lo > hi:
+            raise ConfigError(f"{name}: range '{part}' runs backwards; write '{hi}-{lo}'")
+        if lo < minimum or (maximum is not None and hi > maximum):
+            valid = f"{minimum}-{maximum}" if maximum is not None else f">= {minimum}"
+            raise ConfigError(f"{name}: '{part}' is out of range; valid: {valid}")
+        values.extend(range(lo, hi + 1))
+    return tuple(dict.fromkeys(values))
+
+
+def parse_names(text: str, valid: Collection[str], *, name: str = "planner") -> tuple[str, ...]:
+    """Comma-separated names, each one of ``valid`` (``parse_names("pca,fixed", PLANNERS)``)."""
+    names = _split(text, f"empty {name} list {text!r}; valid: {', '.join(valid)}")
+    for n in names:
+        if n not in valid:
+            close = difflib.get_close_matches(n, list(valid), n=2)
+            hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+            raise ConfigError(f"unknown {name} '{n}'{hint}; valid: {', '.join(valid)}")
+    return tuple(dict.fromkeys(names))
+
+
+def canonical_object(name: str) -> str:
+    """The name an object is stored under: its catalogue name (``bowl`` -> ``024_bowl``) or the
+    absolute path of a mesh file. Unknown names raise ``UnknownObjectError``."""
+    spec = resolve_object(name)
+    return str(spec.path) if spec.source == "file" else spec.name
+
+
+def parse_objects(text: str) -> tuple[str, ...]:
+    """Objects from ``"report"`` (the report's five), ``"ycb"`` (every YCB catalogue entry) or
+    ``"NAME,NAME,..."`` (names, aliases, mesh paths; may be mixed with the two sets)."""
+    valid = "'report', 'ycb', or catalogue names or mesh paths (see `viewgrasp objects`)"
+    out: list[str] = []
+    for token in _split(text, f"empty object list {text!r}; valid: {valid}"):
+        if token in ("report", "ycb"):
+            ycb = [n for n, spec in catalogue().items() if spec.source == "ycb"]
+            out.extend(map(canonical_object, REPORT_OBJECTS) if token == "report" else ycb)
+        else:
+            out.append(canonical_object(token))
+    return tuple(dict.fromkeys(out))
+
+
+@dataclass(frozen=True)
+class BenchmarkSettings:
+    """What every episode of a benchmark shares; part of each result's key (``hash``).
+
+    Attributes:
+        max_views: depth images allowed per episode (seed: 10).
+        detector: grasp detector name (``report``, ``antipodal``).
+        settle: let each object fall to rest in physics before the first view.
+        noise: add the D400 depth noise.
+        verify: check each grasp on the true mesh and lift it in physics (~1 s per grasp).
+        step_deg: planner step on the view sphere [deg].
+        radius_m: view sphere radius [m].
+    """
+
+    max_views: int = 10
+    detector: str = "report"
+    settle: bool = True
+    noise: bool = True
+    verify: bool = False
+    step_deg: float = float(_EPISODE_DEFAULTS["step_deg"])  # type: ignore[arg-type]
+    radius_m: float = float(_EPISODE_DEFAULTS["radius_m"])  # type: ignore[arg-type]
+
+    def __post_init__(self) -> None:
+        for flag in ("settle", "noise", "verify"):
+            if not isinstance(getattr(self, flag), bool):
+                raise ConfigError(f"{flag} must be True or False, got {getattr(self, flag)!r}")
+        for key in ("step_deg", "radius_m"):
+            value = getattr(self, key)
+            ok = isinstance(value, int | float) and not isinstance(value, bool)
+            if not (ok and math.isfinite(value) and value > 0):
+                raise ConfigError(f"{key} must be a positive finite number, got {value!r}")
+            object.__setattr__(self, key, float(value))  # 10 and 10.0 hash alike
+        self.episode_config(REPORT_OBJECTS[0], 0, "pca", 0)  # checks max_views and detector
+
+    def episode_config(self, object: str, pose: int, planner: str, seed: int) -> EpisodeConfig:
+        """The ``EpisodeConfig`` of one grid cell (``ConfigError`` for bad values)."""
+        return EpisodeConfig(
+            object=object, pose=pose, planner=planner, seed=seed, max_views=self.max_views,
+            noise=self.noise, detector=self.detector, settle=self.settle,
+            radius_m=self.radius_m, step_deg=self.step_deg,
+        )  # fmt: skip
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict of every setting (``BenchmarkSettings(**d)`` reads it back)."""
+        return dataclasses.asdict(self)
+
+    @property
+    def hash(self) -> str:
+        """16 hex digits of SHA-256 over the sorted JSON of ``to_dict``; stable across runs."""
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+class EpisodeKey(NamedTuple):
+    """One cell of the grid; with the settings hash, the primary key of a result row."""
+
+    object: str
+    pose: int
+    planner: str
+    seed: int
+
+
+def build_grid(
+    objects: Sequence[str],
+    poses: Sequence[int],
+    planners: Sequence[str],
+    seeds: Sequence[int],
+    settings: BenchmarkSettings,
+) -> list[EpisodeKey]:
+    """objects x poses x planners x seeds (repeats dropped), every cell checked as an
+    ``EpisodeConfig``; objects under their ``canonical_object`` names."""
+    axes = {"objects": objects, "poses": poses, "planners": planners, "seeds": seeds}
+    if empty := [k for k, v in axes.items() if not v]:
+        raise ConfigError(f"the grid is empty: no {' or '.join(empty)} given")
+    for planner in planners:
+        parse_names(planner, PLANNERS)
+    names = [canonical_object(o) for o in objects]
+    unique = (
+        dict.fromkeys(names),
+        dict.fromkeys(poses),
+        dict.fromkeys(planners),
+        dict.fromkeys(seeds),
+    )
+    grid = [EpisodeKey(*cell) for cell in itertools.product(*unique)]
+    for key in grid:
+        settings.episode_config(*key)
+    return grid
+
+
+def run_job(job: dict[str, Any]) -> dict[str, Any]:
+    """Run one episode, in any process. ``job``: object, pose, planner, seed and ``settings``
+    (``BenchmarkSettings.to_dict``). Returns the key, ``status`` (``ok``/``error``),
+    ``episode_json`` or ``traceback``, and ``wall_time_s``; never raises for a failing episode."""
+    start = time.perf_counter()
+    out: dict[str, Any] = {k: job[k] for k in EpisodeKey._fields}
+    try:
+        from . import state_machine, truth
+
+        settings = BenchmarkSettings(**job["settings"])
+        result = state_machine.run_episode(settings.episode_config(*EpisodeKey(**out)))
+        if settings.verify:
+            result = truth.verify_episode(result, lift=True)
+        out.update(status="ok", episode_json=json.dumps(result.to_dict()), traceback=None)
+    except Exception:
+        out.update(status="error", episode_json=None, traceback=traceback.format_exc())
+    return {**out, "wall_time_s": time.perf_counter() - start}
+
+
+def _watch_parent(parent_pid: int) -> None:
+    """Pool-worker initializer: exit as soon as the main process is gone (e.g. SIGKILL)."""
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+@contextlib.contextmanager
+def _environ(values: dict[str, str]) -> Iterator[None]:
+    """Set environment variables for the processes started inside the block."""
+    saved = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            os.environ.pop(k) if v is None else os.environ.update({k: v})
+
+
+def _pool_results(jobs: list[dict[str, Any]], workers: int) -> _Results:
+    """Results as they finish, from a pool of spawned single-threaded processes (a worker is
+    started by each ``submit`` until there are ``workers``)."""
+    if not jobs:
+        return
+    ctx = multiprocessing.get_context("spawn")  # no fork after Open3D/OpenMP threads exist
+    with _environ(WORKER_ENV):
+        pool = ProcessPoolExecutor(min(workers, len(jobs)), ctx, _watch_parent, (os.getpid(),))
+        futures = [pool.submit(run_job, job) for job in jobs]
+    try:
+        for future in as_completed(futures):
+            try:
+                result = future.result()
+            except BrokenProcessPool as exc:
+                raise BenchmarkError(
+                    "a worker process died (out of memory, or a crash in a native library);"
+                    " finished episodes are stored: run again with --resume"
+                ) from exc
+            yield result
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _ray_results(jobs: list[dict[str, Any]], address: str | None) -> _Results:
+    """Results as they finish, from one Ray task per job (on the Ray instance of this process,
+    else ``ray.init(address=address)``; a new local instance when ``address`` is None)."""
+    try:
+        import ray
+    except ImportError:
+        raise BenchmarkError(
+            "backend 'ray' needs Ray, which is not installed: pip install 'viewgrasp[ray]';"
+            " or use the default backend 'process'"
+        ) from None
+    started = not ray.is_initialized()
+    try:
+        if started:
+            options: dict[str, Any] = {} if address else {"include_dashboard": False}
+            ray.init(address=address, **options)
+    except Exception as exc:
+        where = f"the Ray cluster at {address!r}" if address else "a local Ray instance"
+        raise BenchmarkError(f"cannot start or reach {where}: {exc}") from exc
+    try:
+        task = ray.remote(num_cpus=1, runtime_env={"env_vars": WORKER_ENV})(run_job)
+        pending = {task.remote(job): job for job in jobs}
+        while pending:  # all the finished tasks every 0.2 s (one wait per task is O(n^2))
+            ready, _ = ray.wait(list(pending), num_returns=len(pending), timeout=0.2)
+            for ref in ready:
+                job = pending.pop(ref)
+                try:
+                    result = ray.get(ref)
+                except Exception as exc:  # the task's process died, or Ray gave up on it
+                    tb = "".join(traceback.format_exception(exc))
+                    result = {**job, "status": "error", "traceback": tb, "wall_time_s": None}
+                yield result
+    finally:
+        if started:
+            ray.shutdown()
+
+
+@contextlib.contextmanager
+def _io_errors(folder: Path) -> Iterator[None]:
+    """Turn sqlite and OS errors into a ``BenchmarkError`` that names the folder."""
+    try:
+        yield
+    except (sqlite3.Error, OSError) as exc:
+        raise BenchmarkError(
+            f"cannot write benchmark results to '{folder}': {exc}; check that the folder is"
+            " writable and the disk has space (finished episodes stay in results.sqlite:"
+            " run again with --resume)"
+        ) from exc
+
+
+def _write_text(path: Path, text: str) -> None:
+    """Write atomically: a temporary file in the same folder, then rename."""
+    with _io_errors(path.parent):
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
+        with os.fdopen(fd, "w", newline="") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+
+
+class _Store:
+    """``results.sqlite``: WAL journal, full sync, one transaction per finished episode."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+        with _io_errors(folder):
+            self.con = sqlite3.connect(folder / "results.sqlite", timeout=30.0)
+            self.con.execute("PRAGMA journal_mode=WAL")
+            self.con.execute("PRAGMA synchronous=FULL")
+            with self.con:
+                self.con.execute(_TABLE_SQL)
+
+    def keys(self, settings_hash: str, *, errors: bool = True) -> set[EpisodeKey]:
+        """Keys of the stored rows of these settings (with or without the error rows)."""
+        sql = "SELECT object, pose, planner, seed FROM episodes WHERE settings_hash = ?"
+        with _io_errors(self.folder):
+            rows = self.con.execute(sql + ("" if errors else " AND status = 'ok'"), [settings_hash])
+            return {EpisodeKey(*r) for r in rows}
+
+    def insert(self, row: dict[str, Any]) -> None:
+        """Commit one row (replacing an earlier error row of the same key)."""
+        sql = f"INSERT OR REPLACE INTO episodes ({', '.join(_COLUMNS)}) VALUES"
+        with _io_errors(self.folder), self.con:
+            self.con.execute(
+                f"{sql} ({', '.join('?' * len(_COLUMNS))})", list(map(row.get, _COLUMNS))
+            )
+
+    def close(self) -> None:
+        self.con.close()
+
+
+def _read_meta(folder: Path) -> dict[str, Any]:
+    """``benchmark.json``, or {} when there is none."""
+    path = folder / "benchmark.json"
+    try:
+        return dict(json.loads(path.read_text())) if path.is_file() else {}
+    except (OSError, json.JSONDecodeError) as exc:
+        raise BenchmarkError(f"cannot read '{path}': {exc}") from None
+
+
+def _check_folder(folder: Path, store: _Store, settings: BenchmarkSettings, resume: bool) -> None:
+    """Refuse a folder of other settings (naming them), or of these settings with results but
+    without ``resume``."""
+    old, new = _read_meta(folder).get("settings"), settings.to_dict()
+    if old is not None and old != new:
+        keys = [k for k in {**new, **old} if old.get(k, "(unset)") != new.get(k, "(unset)")]
+        diffs = [
+            f"{k}: {old.get(k, '(unset)')!r} there, {new.get(k, '(unset)')!r} asked" for k in keys
+        ]
+        raise BenchmarkError(
+            f"'{folder}' holds a benchmark with other settings ({'; '.join(diffs)}); use"
+            " another --out folder, or resume with the folder's settings"
+        )
+    if (done := len(store.keys(settings.hash))) and not resume:
+        raise BenchmarkError(
+            f"'{folder}' already holds {done} finished episode(s) of this benchmark; pass"
+            " --resume (resume=True) to run only the missing ones, or use another --out folder"
+        )
+
+
+def _store_result(store: _Store, folder: Path, result: dict[str, Any], hash: str) -> dict[str, Any]:
+    """Store one job's result: the episode JSON file first, then its row (committed)."""
+    row = {**result, "settings_hash": hash, "success": 0, "stop_reason": "error"}
+    row["finished_at"] = datetime.now(UTC).isoformat(timespec="milliseconds")
+    if result["status"] == "ok":
+        episode = EpisodeResult.from_dict(json.loads(result["episode_json"]))
+        with _io_errors(folder):
+            episode.write_json(folder / "episodes")
+        totals = [v.timings_ms.get("total", 0.0) for v in episode.view_records]
+        row.update(success=int(episode.success), views=episode.views, ms_per_view=_mean(totals))
+        row["stop_reason"] = episode.stop_reason
+        for k in ("grasp_verified", "grasp_lifted"):
+            row[k] = None if getattr(episode, k) is None else int(getattr(episode, k))
+    store.insert(row)
+    return row
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Where a run stands: ``done`` of ``total`` episodes (counting those found in the folder),
+    ``errors`` in this run, ``rate_per_s`` episodes per second, ``eta_s`` seconds left."""
+
+    done: int
+    total: int
+    errors: int
+    rate_per_s: float
+    eta_s: float
+    last: str
+
+    def line(self) -> str:
+        """``[12/100] 024_bowl pose 3 pca seed 0: DONE after 1 view(s) | 0.85 episodes/s, ...``"""
+        eta = f"{self.eta_s // 60:.0f} min {self.eta_s % 60:02.0f} s"
+        errors = f", {self.errors} error(s)" if self.errors else ""
+        rate = f"{self.rate_per_s:.2f} episodes/s, {eta} left{errors}"
+        return f"[{self.done}/{self.total}] {self.last} | {rate}"
+
+
+def run_benchmark(
+    out_dir: str | os.PathLike[str],
+    *,
+    objects: Sequence[str],
+    poses: Sequence[int],
+    planners: Sequence[str],
+    seeds: Sequence[int],
+    settings: BenchmarkSettings | None = None,
+    workers: int | None = None,
+    resume: bool = False,
+    retry_errors: bool = False,
+    backend: Backend = "process",
+    address: str | None = None,
+    quiet: bool = False,
+    progress: Callable[[Progress], None] | None = None,
+) -> Summary:
+    """Run the grid objects x poses x planners x seeds into ``out_dir``; returns
+    ``write_summary(out_dir)``. Episodes run in spawned single-threaded processes (``WORKER_ENV``),
+    so a script that calls this needs the ``if __name__ == "__main__":`` guard.
+
+    Args:
+        objects, poses, planners, seeds: the grid (see the ``parse_*`` functions).
+        settings: what all episodes share (default: the report's).
+        workers: local processes (default ``os.cpu_count()``); Ray schedules one task per
+            episode on its cluster.
+        resume: run only the cells without a stored row (needed when the folder has some);
+            ``retry_errors``: the cells stored as errors too.
+        backend: ``process`` or ``ray`` (``address``: the cluster; None: the Ray instance of
+            this process, or a new local one).
+        quiet: no progress lines on stderr; ``progress`` is called after every episode anyway.
+
+    Raises:
+        ConfigError: bad grid or settings (nothing written).
+        BenchmarkError: folder of other settings, or with results and no ``resume``;
+            unwritable or full folder (finished episodes stay stored); Ray missing.
+    """
+    settings = settings or BenchmarkSettings()
+    if workers is not None and (type(workers) is not int or workers < 1):
+        raise ConfigError(f"workers must be a whole number >= 1, got {workers!r}")
+    if backend not in ("process", "ray"):
+        raise ConfigError(f"unknown backend '{backend}'; valid: process, ray")
+    grid = build_grid(objects, poses, planners, seeds, settings)
+    folder, start = Path(out_dir), time.perf_counter()
+    with _io_errors(folder):
+        (folder / "episodes").mkdir(parents=True, exist_ok=True)
+    with contextlib.closing(_Store(folder)) as store:
+        _check_folder(folder, store, settings, resume)
+        axes = {
+            f"{a}s": list(dict.fromkeys(getattr(k, a) for k in grid)) for a in EpisodeKey._fields
+        }
+        meta = {"schema": 1, "settings": settings.to_dict(), "settings_hash": settings.hash}
+        _write_text(folder / "benchmark.json", json.dumps({**meta, "grid": axes}, indent=1))
+        for stale in (folder / "episodes").glob(".tmp-*"):  # left by a killed write
+            stale.unlink(missing_ok=True)
+        done = store.keys(settings.hash, errors=not retry_errors)
+        jobs = [{**k._asdict(), "settings": settings.to_dict()} for k in grid if k not in done]
+        skipped, ran, errors = len(grid) - len(jobs), 0, 0
+        if backend == "ray":
+            results = _ray_results(jobs, address)
+        else:
+            results = _pool_results(jobs, workers or os.cpu_count() or 1)
+        with contextlib.closing(results):
+            for result in results:
+                row = _store_result(store, folder, result, settings.hash)
+                ran, errors = ran + 1, errors + (row["status"] == "error")
+                rate = ran / max(time.perf_counter() - start, 1e-9)
+                if row["status"] == "error":
+                    outcome = "ERROR (traceback stored)"
+                else:
+                    outcome = "DONE" if row["success"] else f"FAILED({row['stop_reason']})"
+                    outcome += f" after {row['views']} view(s)"
+                what = f"{Path(row['object']).stem} pose {row['pose']} {row['planner']}"
+                what += f" seed {row['seed']}: {outcome}"
+                state = Progress(
+                    skipped + ran, len(grid), errors, rate, (len(jobs) - ran) / rate, what
+                )
+                if progress is not None:
+                    progress(state)
+                if not quiet:
+                    print(state.line(), file=sys.stderr, flush=True)
+    return write_summary(folder)
+
+
+def wilson_interval(successes: int, n: int, *, z: float = 1.959963984540054) -> tuple[float, float]:
+    """The Wilson score interval of a success rate (default 95 %); (0, 1) when ``n`` is 0.
+    ``wilson_interval(8, 10)`` is about (0.490, 0.943)."""
+    if not 0 <= successes <= n:
+        raise ConfigError(f"need 0 <= successes <= n, got {successes} of {n}")
+    if n == 0:
+        return (0.0, 1.0)
+    p, z2 = successes / n, z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def _mean(values: Iterable[float]) -> float | None:
+    values = list(values)
+    return statistics.fmean(values) if values else None
+
+
+@dataclass(frozen=True)
+class GroupSummary:
+    """The episodes of one planner (``object`` is ``"all"``) or of one planner x object.
+
+    Attributes:
+        episodes: episodes that finished without an error (the denominator of the rates).
+        errors: episodes that raised (rows with status ``error``).
+        successes: episodes that found a grasp; ``ci95`` the Wilson interval of their rate.
+        mean_views, median_views: views among successes (None without successes).
+        views_hist: view number -> successes that needed that many views.
+        failures: stop reason -> episodes that ended FAILED with it.
+        ms_per_view: mean over episodes of their mean compute time per view [ms].
+        verified, lifted: (grasps that passed, grasps checked) on the true mesh, in physics.
+    """
+
+    planner: str
+    object: str
+    episodes: int
+    errors: int
+    successes: int
+    ci95: tuple[float, float]
+    mean_views: float | None
+    median_views: float | None
+    views_hist: dict[int, int]
+    failures: dict[str, int]
+    ms_per_view: float | None
+    verified: tuple[int, int]
+    lifted: tuple[int, int]
+
+    @property
+    def success_rate(self) -> float | None:
+        return self.successes / self.episodes if self.episodes else None
+
+
+def _group(planner: str, obj: str, rows: list[dict[str, Any]]) -> GroupSummary:
+    ok = [r for r in rows if r["status"] == "ok"]
+    wins = [int(r["views"]) for r in ok if r["success"]]
+
+    def passed(column: str) -> tuple[int, int]:
+        checked = [int(r[column]) for r in ok if r[column] is not None]
+        return (sum(checked), len(checked))
+
+    return GroupSummary(
+        planner, obj, len(ok), len(rows) - len(ok), len(wins), wilson_interval(len(wins), len(ok)),
+        _mean(wins), statistics.median(wins) if wins else None, dict(sorted(Counter(wins).items())),
+        dict(Counter(r["stop_reason"] for r in ok if not r["success"]).most_common()),
+        _mean(r["ms_per_view"] for r in ok if r["ms_per_view"] is not None),
+        passed("grasp_verified"), passed("grasp_lifted"),
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Summary:
+    """A benchmark folder read back: ``planners`` (one group each), ``cells`` (planner x
+    object), the settings of ``benchmark.json`` and the rows (columns ``EPISODE_COLUMNS``)."""
+
+    out_dir: Path
+    settings: dict[str, Any]
+    planners: tuple[GroupSummary, ...]
+    cells: tuple[GroupSummary, ...]
+    rows: tuple[dict[str, Any], ...]
+
+
+def summarize(out_dir: str | os.PathLike[str]) -> Summary:
+    """The summary of a benchmark folder, from ``results.sqlite`` and ``benchmark.json`` only
+    (planners and objects in the grid's order)."""
+    folder = Path(out_dir)
+    path, meta = folder / "results.sqlite", _read_meta(folder)
+    if not path.is_file():
+        raise BenchmarkError(
+            f"no benchmark results in '{folder}' (results.sqlite is missing); run"
+            f" `viewgrasp benchmark --out {folder}` first"
+        )
+    sql = f"SELECT {', '.join(EPISODE_COLUMNS)} FROM episodes WHERE settings_hash LIKE ?"
+    try:
+        with contextlib.closing(sqlite3.connect(path)) as con:
+            con.row_factory = sqlite3.Row
+            order = " ORDER BY planner, object, pose, seed"
+            rows = [dict(r) for r in con.execute(sql + order, [meta.get("settings_hash", "%")])]
+    except sqlite3.Error as exc:
+        raise BenchmarkError(f"cannot read '{path}': {exc}") from None
+
+    def ordered(column: str) -> list[str]:
+        first = list(meta.get("grid", {}).get(f"{column}s", []))
+        rank = {v: i for i, v in enumerate(first)}
+        return sorted({r[column] for r in rows}, key=lambda v: (rank.get(v, len(rank)), v))
+
+    planners, objects = ordered("planner"), ordered("object")
+    by_planner = [_group(p, "all", [r for r in rows if r["planner"] == p]) for p in planners]
+    cells = [
+        _group(p, o, sel)
+        for p, o in itertools.product(planners, objects)
+        if (sel := [r for r in rows if r["planner"] == p and r["object"] == o])
+    ]
+    return Summary(folder, meta.get("settings", {}), tuple(by_planner), tuple(cells), tuple(rows))
+
+
+_HEADER: Final = (
+    "planner", "object", "episodes", "success", "95% CI", "mean views", "median views",
+    "views (n:count)", "failures", "ms/view", "verified", "lifted", "errors",
+)  # fmt: skip
+
+
+def _cells(g: GroupSummary) -> list[str]:
+    def num(value: float | None, digits: int = 2) -> str:
+        return "-" if value is None else f"{value:.{digits}f}"
+
+    rate = "-" if g.success_rate is None else f"{g.successes}/{g.episodes} ({g.success_rate:.0%})"
+    return [
+        g.planner, Path(g.object).stem, str(g.episodes), rate,
+        f"{g.ci95[0]:.2f}-{g.ci95[1]:.2f}", num(g.mean_views), num(g.median_views, 1),
+        " ".join(f"{v}:{c}" for v, c in g.views_hist.items()) or "-",
+        ", ".join(f"{k} {c}" for k, c in g.failures.items()) or "-", num(g.ms_per_view, 1),
+        *(f"{a}/{n}" if n else "-" for a, n in (g.verified, g.lifted)), str(g.errors),
+    ]  # fmt: skip
+
+
+def format_table(summary: Summary) -> str:
+    """The summary as aligned plain text: one row per planner, then one per planner x object."""
+    rows = [list(_HEADER), *(_cells(g) for g in (*summary.planners, *summary.cells))]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(_HEADER))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    if summary.cells:
+        lines.insert(2 + len(summary.planners), "")
+    settings = " ".join(f"{k}={v}" for k, v in summary.settings.items())
+    return f"benchmark {summary.out_dir}: {settings}\n" + "\n".join(lines) + "\n"
+
+
+def _csv(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows(["" if x is None else x for x in row] for row in rows)
+    return buffer.getvalue()
+
+
+def write_summary(out_dir: str | os.PathLike[str]) -> Summary:
+    """Write ``summary.csv`` (one row per planner and per planner x object), ``summary.md`` and
+    ``episodes.csv`` (one row per episode, columns ``EPISODE_COLUMNS``) into the folder, from
+    its files; returns the summary."""
+    summary = summarize(out_dir)
+    groups = (*summary.planners, *summary.cells)
+    top = max([summary.settings.get("max_views", 0), *(v for g in groups for v in g.views_hist)])
+    views = range(1, top + 1)
+    reasons = sorted({reason for g in groups for reason in g.failures})
+
+    head = "planner object episodes errors successes success_rate ci95_low ci95_high mean_views"
+    head += " median_views ms_per_view verified checked lifted lift_tested"
+    head += "".join(f" views_{v}" for v in views) + "".join(f" failed_{r}" for r in reasons)
+    table = [
+        [g.planner, g.object, g.episodes, g.errors, g.successes, g.success_rate, *g.ci95]
+        + [g.mean_views, g.median_views, g.ms_per_view, *g.verified, *g.lifted]
+        + [g.views_hist.get(v, 0) for v in views]
+        + [g.failures.get(r, 0) for r in reasons]
+        for g in groups
+    ]
+    md = [f"Benchmark settings: {json.dumps(summary.settings)}", ""]
+    md += ["| " + " | ".join(r) + " |" for r in ([*_HEADER], ["---"] * len(_HEADER))]
+    md += ["| " + " | ".join(_cells(g)) + " |" for g in groups]
+    folder = Path(out_dir)
+    _write_text(folder / "summary.csv", _csv(head.split(), table))
+    _write_text(folder / "summary.md", "\n".join(md) + "\n")
+    episodes = (list(map(r.get, EPISODE_COLUMNS)) for r in summary.rows)
+    _write_text(folder / "episodes.csv", _csv(EPISODE_COLUMNS, episodes))
+    return summary

@@ -1,0 +1,376 @@
+"""The benchmark: parsing, the durable results folder, resume, kill-and-resume, errors, summary,
+and the process-pool and Ray backends. Tiny grids (max_views 3): the file runs in about a minute."""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import os
+import re
+import signal
+import sqlite3
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+import trimesh
+
+from viewgrasp import (
+    REPORT_OBJECTS,
+    UnknownObjectError,
+    read_episode,
+    resolve_object,
+)
+from viewgrasp._errors import ConfigError
+from viewgrasp.benchmark import (
+    EPISODE_COLUMNS,
+    BenchmarkError,
+    BenchmarkSettings,
+    Progress,
+    _io_errors,
+    _Store,
+    build_grid,
+    format_table,
+    parse_int_range,
+    parse_names,
+    parse_objects,
+    run_benchmark,
+    summarize,
+    wilson_interval,
+)
+from viewgrasp.planners import PLANNERS
+
+SETTINGS = BenchmarkSettings(max_views=3)
+GRID: dict[str, Any] = {
+    "objects": ("bowl", "mug"),
+    "poses": (0, 1, 2),
+    "planners": ("pca", "fixed"),
+    "seeds": (0,),
+}
+TOTAL = 12
+
+
+def _rows(folder: Path) -> list[dict[str, Any]]:
+    with contextlib.closing(sqlite3.connect(folder / "results.sqlite")) as con:
+        con.row_factory = sqlite3.Row
+        return [dict(r) for r in con.execute("SELECT * FROM episodes")]
+
+
+def _outcomes(folder: Path) -> dict[tuple[Any, ...], tuple[Any, ...]]:
+    """(object, pose, planner, seed) -> (status, success, views, stop_reason)."""
+    keys = ("object", "pose", "planner", "seed")
+    values = ("status", "success", "views", "stop_reason")
+    return {tuple(r[k] for k in keys): tuple(r[v] for v in values) for r in _rows(folder)}
+
+
+def _count(folder: Path) -> int:
+    path = folder / "results.sqlite"
+    if not path.is_file():
+        return 0
+    try:
+        with contextlib.closing(sqlite3.connect(path, timeout=1.0)) as con:
+            return int(con.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
+    except sqlite3.Error:  # the table is not created yet
+        return 0
+
+
+@pytest.fixture(scope="module")
+def baseline(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The 12-episode grid, run uninterrupted in this process."""
+    out = tmp_path_factory.mktemp("baseline")
+    run_benchmark(out, **GRID, settings=SETTINGS, workers=1, quiet=True)
+    return out
+
+
+# --- parsing ---------------------------------------------------------------------------------
+
+
+def test_int_ranges_parse() -> None:
+    assert parse_int_range("0-9") == tuple(range(10))
+    assert parse_int_range("0,3,5") == (0, 3, 5)
+    assert parse_int_range("2") == (2,)
+    assert parse_int_range(" 0-2, 7 ,1") == (0, 1, 2, 7)
+    assert parse_int_range("4-4") == (4,)
+    assert parse_int_range("0-9", name="--poses", maximum=9)[-1] == 9
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("3-1", "runs backwards; write '1-3'"),
+        ("x", "'x' is not a whole number"),
+        ("", "empty value"),
+        ("1,,2", "empty value"),
+        ("-1", "negative number"),
+        ("1.5", "not a whole number"),
+        ("0-12", "'0-12' is out of range; valid: 0-9"),
+    ],
+)
+def test_malformed_ranges_are_refused(text: str, expected: str) -> None:
+    with pytest.raises(ConfigError, match=r"^--poses: ") as info:
+        parse_int_range(text, name="--poses", maximum=9)
+    assert expected in str(info.value)
+
+
+def test_seeds_x_names_the_flag_and_what_is_valid() -> None:
+    with pytest.raises(ConfigError) as info:
+        parse_int_range("x", name="--seeds")
+    assert str(info.value).startswith("--seeds: ")
+    assert "'0-9'" in str(info.value)
+
+
+def test_object_sets_and_names() -> None:
+    assert parse_objects("report") == tuple(resolve_object(n).name for n in REPORT_OBJECTS)
+    ycb = parse_objects("ycb")
+    assert len(ycb) > 70 and "024_bowl" in ycb and "duck" not in ycb
+    assert parse_objects("mug, 025_mug,duck") == ("025_mug", "duck")  # aliases fold
+    with pytest.raises(UnknownObjectError, match="did you mean"):
+        parse_objects("bowl,bwol")
+    with pytest.raises(ConfigError, match="empty object list"):
+        parse_objects(" ")
+
+
+def test_planner_names() -> None:
+    assert parse_names("pca,fixed,pca", PLANNERS) == ("pca", "fixed")
+    with pytest.raises(ConfigError, match=r"unknown planner 'pcaa'; did you mean 'pca'\?"):
+        parse_names("pcaa", PLANNERS)
+    with pytest.raises(ConfigError, match="valid: pca, fixed"):
+        parse_names("random", PLANNERS)
+    with pytest.raises(ConfigError, match="unknown planner"):
+        build_grid(["mug"], [0], ["pca", "nope"], [0], SETTINGS)
+    with pytest.raises(ConfigError, match="no seeds"):
+        build_grid(["mug"], [0], ["pca"], [], SETTINGS)
+    with pytest.raises(ConfigError, match="pose"):
+        build_grid(["mug"], [10], ["pca"], [0], SETTINGS)
+
+
+def test_settings_validate_and_hash_stably() -> None:
+    assert BenchmarkSettings().hash == BenchmarkSettings().hash
+    assert BenchmarkSettings(step_deg=10).hash == BenchmarkSettings(step_deg=10.0).hash
+    assert BenchmarkSettings(max_views=3).hash != BenchmarkSettings().hash
+    assert BenchmarkSettings(**SETTINGS.to_dict()) == SETTINGS
+    for bad in ({"max_views": 0}, {"detector": "x"}, {"radius_m": -1.0}, {"settle": "yes"}):
+        with pytest.raises(ConfigError):
+            BenchmarkSettings(**bad)
+
+
+def test_wilson_interval_known_values() -> None:
+    assert wilson_interval(8, 10) == pytest.approx((0.490, 0.943), abs=5e-4)
+    assert wilson_interval(0, 10) == pytest.approx((0.0, 0.278), abs=5e-4)
+    assert wilson_interval(10, 10) == pytest.approx((0.722, 1.0), abs=5e-4)
+    assert wilson_interval(34, 50) == pytest.approx((0.542, 0.792), abs=5e-4)
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+
+
+# --- runs ------------------------------------------------------------------------------------
+
+
+def test_a_grid_stores_one_row_per_key_and_the_summary_matches(baseline: Path) -> None:
+    rows = _rows(baseline)
+    assert len(rows) == len(_outcomes(baseline)) == TOTAL
+    assert {r["object"] for r in rows} == {"024_bowl", "025_mug"}
+    assert all(r["status"] == "ok" and r["traceback"] is None for r in rows)
+    for r in rows:
+        episode = read_episode(baseline / "episodes" / f"{r['object']}_pose{r['pose']}_"
+                               f"{r['planner']}_seed{r['seed']}.json")  # fmt: skip
+        assert (episode.success, episode.views, episode.stop_reason) == (
+            bool(r["success"]), r["views"], r["stop_reason"])  # fmt: skip
+        assert json.loads(r["episode_json"])["views"] == r["views"]
+        assert r["ms_per_view"] > 0 and r["wall_time_s"] > 0
+    summary = summarize(baseline)
+    assert [g.planner for g in summary.planners] == ["pca", "fixed"]
+    assert len(summary.cells) == 4
+    for group in (*summary.planners, *summary.cells):
+        mine = [r for r in rows if r["planner"] == group.planner]
+        mine = [r for r in mine if group.object in ("all", r["object"])]
+        wins = sorted(r["views"] for r in mine if r["success"])
+        assert group.episodes == len(mine) and group.errors == 0
+        assert group.successes == len(wins)
+        assert group.ci95 == wilson_interval(len(wins), len(mine))
+        assert sum(group.views_hist.values()) == len(wins)
+        assert sum(group.failures.values()) == len(mine) - len(wins)
+        if wins:
+            assert group.mean_views == pytest.approx(sum(wins) / len(wins))
+            assert group.median_views == statistics.median(wins)
+        assert group.verified == group.lifted == (0, 0)  # verify is off
+    with open(baseline / "episodes.csv") as fh:
+        table = list(csv.DictReader(fh))
+    assert tuple(table[0]) == EPISODE_COLUMNS and len(table) == TOTAL
+    assert (baseline / "summary.csv").read_text().startswith("planner,object,episodes,errors")
+    assert "| pca | all |" in (baseline / "summary.md").read_text()
+    text = format_table(summary)
+    assert "95% CI" in text and "024_bowl" in text and "max_views=3" in text
+
+
+def test_resume_runs_only_what_is_missing(tmp_path: Path, baseline: Path) -> None:
+    out = tmp_path / "bench"
+    run_benchmark(out, **{**GRID, "poses": (0,)}, settings=SETTINGS, workers=1, quiet=True)
+    first = {(r["object"], r["pose"], r["planner"]): r["finished_at"] for r in _rows(out)}
+    assert len(first) == 4
+    with pytest.raises(BenchmarkError, match=r"already holds 4 finished episode\(s\).*--resume"):
+        run_benchmark(out, **GRID, settings=SETTINGS, workers=1, quiet=True)
+    seen: list[Progress] = []
+    run_benchmark(out, **GRID, settings=SETTINGS, workers=1, resume=True, progress=seen.append)
+    assert len(seen) == TOTAL - 4 and seen[0].done == 5 and seen[-1].done == TOTAL
+    assert all(p.total == TOTAL for p in seen)
+    again = {(r["object"], r["pose"], r["planner"]): r["finished_at"] for r in _rows(out)}
+    assert all(again[k] == v for k, v in first.items())  # not run again
+    assert _outcomes(out) == _outcomes(baseline)
+    seen.clear()
+    run_benchmark(out, **GRID, settings=SETTINGS, resume=True, progress=seen.append)
+    assert seen == []  # nothing left
+
+
+def test_other_settings_are_refused_naming_them(tmp_path: Path) -> None:
+    out = tmp_path / "bench"
+    one = {**GRID, "objects": ("mug",), "poses": (0,), "planners": ("pca",)}
+    run_benchmark(out, **one, settings=SETTINGS, workers=1, quiet=True)
+    other = BenchmarkSettings(max_views=2, detector="antipodal")
+    for resume in (False, True):
+        with pytest.raises(BenchmarkError) as info:
+            run_benchmark(out, **one, settings=other, workers=1, resume=resume, quiet=True)
+        message = str(info.value)
+        assert "other settings" in message and str(out) in message
+        assert "max_views: 3 there, 2 asked" in message
+        assert "detector: 'report' there, 'antipodal' asked" in message
+        assert "settle" not in message
+    assert len(_rows(out)) == 1
+
+
+def _live_in_group(pgid: int) -> list[int]:
+    """Processes of a process group that are not zombies (Linux /proc)."""
+    live = []
+    for entry in Path("/proc").iterdir():
+        with contextlib.suppress(OSError, ValueError, IndexError):
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            if int(fields[2]) == pgid and fields[0] != "Z":
+                live.append(int(entry.name))
+    return live
+
+
+def test_sigkill_loses_nothing_and_resume_equals_an_uninterrupted_run(
+    tmp_path: Path, baseline: Path
+) -> None:
+    out = tmp_path / "killed"
+    code = (
+        "from viewgrasp.benchmark import BenchmarkSettings, run_benchmark\n"
+        f"run_benchmark({str(out)!r}, **{GRID!r}, settings=BenchmarkSettings(max_views=3),"
+        " workers=2, quiet=True)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while _count(out) < 2:
+            assert proc.poll() is None, "the benchmark ended before it was killed"
+            assert time.monotonic() < deadline, "no episode finished within 120 s"
+            time.sleep(0.02)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+        stored = _count(out)
+        assert 2 <= stored < TOTAL
+        if Path("/proc/self/stat").exists():  # the pool's workers end with their parent
+            deadline = time.monotonic() + 10
+            while _live_in_group(proc.pid) and time.monotonic() < deadline:
+                time.sleep(0.1)
+            assert _live_in_group(proc.pid) == []
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    seen: list[Progress] = []
+    run_benchmark(out, **GRID, settings=SETTINGS, workers=1, resume=True, progress=seen.append)
+    assert len(seen) == TOTAL - stored
+    assert len(_rows(out)) == TOTAL  # no duplicates
+    assert _outcomes(out) == _outcomes(baseline)
+    assert len(list((out / "episodes").glob("*.json"))) == TOTAL
+
+
+def test_an_episode_that_raises_is_an_error_row_and_the_batch_goes_on(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    broken = tmp_path / "broken.obj"
+    broken.write_text("this is not a mesh\n")  # resolves as a path, fails to load in the worker
+    out = tmp_path / "bench"
+    grid = {"objects": ("mug", str(broken)), "poses": (0,), "planners": ("pca",), "seeds": (0, 1)}
+    summary = run_benchmark(out, **grid, settings=SETTINGS, workers=2)
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 4 and all(re.match(r"\[\d/4\] ", line) for line in lines)
+    assert "episodes/s" in lines[0] and " left" in lines[0] and "2 error(s)" in lines[-1]
+    assert sum("broken pose 0 pca seed" in line and "ERROR" in line for line in lines) == 2
+    rows = {(Path(r["object"]).name, r["seed"]): r for r in _rows(out)}
+    assert {k: r["status"] for k, r in rows.items()} == {
+        ("025_mug", 0): "ok", ("025_mug", 1): "ok",
+        ("broken.obj", 0): "error", ("broken.obj", 1): "error",
+    }  # fmt: skip
+    error = rows[("broken.obj", 0)]
+    assert "Traceback" in error["traceback"] and "broken.obj" in error["traceback"]
+    assert error["episode_json"] is None and error["success"] == 0 and error["views"] is None
+    group = summary.planners[0]
+    assert (group.episodes, group.errors) == (2, 2) and "error" not in group.failures
+    finished = {k: r["finished_at"] for k, r in rows.items()}
+    run_benchmark(out, **grid, settings=SETTINGS, workers=2, resume=True, quiet=True)
+    assert {(Path(r["object"]).name, r["seed"]): r["finished_at"] for r in _rows(out)} == finished
+    trimesh.creation.box(extents=(0.05, 0.05, 0.1)).export(broken)  # fixed: retry the errors
+    run_benchmark(out, **grid, settings=SETTINGS, resume=True, retry_errors=True, quiet=True)
+    assert [r["status"] for r in _rows(out)] == ["ok"] * 4
+    assert capsys.readouterr().err == ""  # quiet
+
+
+def test_unwritable_folder_and_full_disk_are_clear_errors(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    one = {**GRID, "objects": ("mug",), "planners": ("pca",)}
+    with pytest.raises(BenchmarkError, match=r"cannot write benchmark results to .*a_file"):
+        run_benchmark(blocker / "bench", **one, settings=SETTINGS, workers=1, quiet=True)
+    original, calls = _Store.insert, []
+
+    def full_after_one(self: _Store, row: dict[str, Any]) -> None:
+        calls.append(row)
+        if len(calls) == 2:
+            with _io_errors(self.folder):
+                raise sqlite3.OperationalError("database or disk is full")
+        original(self, row)
+
+    monkeypatch.setattr(_Store, "insert", full_after_one)
+    out = tmp_path / "bench"
+    with pytest.raises(BenchmarkError) as info:
+        run_benchmark(out, **one, settings=SETTINGS, workers=1, quiet=True)
+    assert str(out) in str(info.value) and "disk is full" in str(info.value)
+    assert "--resume" in str(info.value)
+    assert len(_rows(out)) == 1  # the finished episode is kept
+    monkeypatch.setattr(_Store, "insert", original)
+    run_benchmark(out, **one, settings=SETTINGS, workers=1, resume=True, quiet=True)
+    assert len(_rows(out)) == 3
+
+
+def test_summary_of_a_folder_without_results_is_a_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(BenchmarkError, match=r"no benchmark results in .*viewgrasp benchmark"):
+        summarize(tmp_path)
+
+
+def test_ray_missing_is_a_clear_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
+    one = {**GRID, "objects": ("mug",), "poses": (0,), "planners": ("pca",)}
+    with pytest.raises(BenchmarkError, match=r"pip install 'viewgrasp\[ray\]'"):
+        run_benchmark(tmp_path, **one, settings=SETTINGS, backend="ray", quiet=True)
+
+
+def test_ray_backend_on_a_local_instance(tmp_path: Path, baseline: Path) -> None:
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False)
+    try:
+        out = tmp_path / "ray"
+        one = {**GRID, "poses": (0, 1), "planners": ("pca",)}
+        summary = run_benchmark(out, **one, settings=SETTINGS, backend="ray", quiet=True)
+        assert ray.is_initialized()  # the test's instance is left running
+    finally:
+        ray.shutdown()
+    expected = {k: v for k, v in _outcomes(baseline).items() if k[1] in (0, 1) and k[2] == "pca"}
+    assert _outcomes(out) == expected
+    assert sum(g.episodes for g in summary.planners) == 4
