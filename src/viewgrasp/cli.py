@@ -112,6 +112,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--backend", choices=["process", "ray"], default="process", help="where episodes run"
     )
     bench.add_argument("--address", default=None, help="Ray cluster address (--backend ray)")
+    bench.add_argument(
+        "--retry-errors", action="store_true", help="with --resume, re-run episodes that raised"
+    )
+    bench.add_argument("--no-noise", action="store_true", help="switch the depth noise off")
     bench.add_argument("--quiet", action="store_true", help="no progress lines")
     bench.add_argument("--no-plots", action="store_true", help="skip the plots")
 
@@ -214,6 +218,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         max_views=args.max_views,
         detector=args.detector,
         settle=not args.no_settle,
+        noise=not args.no_noise,
         verify=args.verify,
     )
     summary = bm.run_benchmark(
@@ -225,6 +230,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         settings=settings,
         workers=args.workers,
         resume=args.resume,
+        retry_errors=args.retry_errors,
         backend=args.backend,
         address=args.address,
         quiet=args.quiet,

@@ -1,0 +1,66 @@
+"""The benchmark, summary and show commands, run in-process on a tiny grid."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from viewgrasp.cli import main
+
+
+def test_benchmark_then_summary_then_show(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "bench"
+    args = [
+        "benchmark",
+        "--objects",
+        "mug",
+        "--poses",
+        "0",
+        "--planners",
+        "pca,fixed",
+        "--max-views",
+        "2",
+        "--out",
+        str(out),
+        "--workers",
+        "1",
+        "--quiet",
+    ]
+    assert main(args) == 0
+    printed = capsys.readouterr().out
+    assert "025_mug" in printed and "pca" in printed and "fixed" in printed
+    assert (out / "results.sqlite").is_file() and (out / "summary.md").is_file()
+    for name in ("views_per_pose", "cumulative_success", "heatmap_views"):
+        assert (out / "plots" / f"{name}.png").stat().st_size > 1000
+    # Same folder, same settings, no --resume: refused with a hint; with --resume: nothing to do.
+    assert main(args) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert main([*args, "--resume", "--no-plots"]) == 0
+    capsys.readouterr()
+    assert main(["summary", str(out)]) == 0
+    assert "025_mug" in capsys.readouterr().out
+    episode = next((out / "episodes").glob("*.json"))
+    assert main(["show", str(episode)]) == 0
+    assert episode.with_suffix(".html").stat().st_size > 10_000
+    assert episode.with_suffix(".png").is_file()
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "message"),
+    [
+        ("--poses", "3-1", "backwards"),
+        ("--seeds", "x", "not a whole number"),
+        ("--objects", "bwol", "did you mean"),
+        ("--planners", "pca,nope", "nope"),
+    ],
+)
+def test_benchmark_bad_grid_is_a_clear_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], flag: str, value: str, message: str
+) -> None:
+    assert main(["benchmark", flag, value, "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+    assert not (tmp_path / "b" / "results.sqlite").exists()
