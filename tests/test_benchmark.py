@@ -28,22 +28,24 @@ from viewgrasp import (
 )
 from viewgrasp._errors import ConfigError
 from viewgrasp.benchmark import (
-    EPISODE_COLUMNS,
-    BenchmarkError,
     BenchmarkSettings,
     Progress,
-    _io_errors,
     _Store,
     build_grid,
-    format_table,
     parse_int_range,
     parse_names,
     parse_objects,
     run_benchmark,
+)
+from viewgrasp.planners import PLANNERS
+from viewgrasp.results import (
+    EPISODE_COLUMNS,
+    BenchmarkError,
+    format_table,
+    io_errors,
     summarize,
     wilson_interval,
 )
-from viewgrasp.planners import PLANNERS
 
 SETTINGS = BenchmarkSettings(max_views=3)
 GRID: dict[str, Any] = {
@@ -333,7 +335,7 @@ def test_unwritable_folder_and_full_disk_are_clear_errors(
     def full_after_one(self: _Store, row: dict[str, Any]) -> None:
         calls.append(row)
         if len(calls) == 2:
-            with _io_errors(self.folder):
+            with io_errors(self.folder):
                 raise sqlite3.OperationalError("database or disk is full")
         original(self, row)
 

@@ -12,11 +12,9 @@ local process pool or Ray tasks) run ``run_job`` and return a dict; only the mai
 from __future__ import annotations
 
 import contextlib
-import csv
 import dataclasses
 import difflib
 import hashlib
-import io
 import itertools
 import json
 import math
@@ -24,14 +22,11 @@ import multiprocessing
 import os
 import re
 import sqlite3
-import statistics
 import sys
-import tempfile
 import threading
 import time
 import traceback
-from collections import Counter
-from collections.abc import Callable, Collection, Generator, Iterable, Iterator, Sequence
+from collections.abc import Callable, Collection, Generator, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -39,18 +34,23 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Final, Literal, NamedTuple
 
-from ._errors import ConfigError, ViewgraspError
+from ._errors import ConfigError
 from .episode import EpisodeConfig, EpisodeResult
 from .objects import REPORT_OBJECTS, catalogue, resolve_object
 from .planners import PLANNERS
+from .results import (
+    EPISODE_COLUMNS,
+    BenchmarkError,
+    Summary,
+    io_errors,
+    mean,
+    read_meta,
+    write_summary,
+    write_text_atomic,
+)
 
 Backend = Literal["process", "ray"]
 _Results = Generator[dict[str, Any], None, None]
-#: Columns of ``episodes.csv``, in order (the plotting code reads these names).
-EPISODE_COLUMNS: Final = (
-    "object", "pose", "planner", "seed", "status", "success", "views", "stop_reason",
-    "grasp_verified", "grasp_lifted", "wall_time_s", "ms_per_view",
-)  # fmt: skip
 _COLUMNS: Final = (*EPISODE_COLUMNS, "settings_hash", "episode_json", "traceback", "finished_at")
 _TABLE_SQL: Final = """CREATE TABLE IF NOT EXISTS episodes (
     object TEXT NOT NULL, pose INTEGER NOT NULL, planner TEXT NOT NULL, seed INTEGER NOT NULL,
@@ -64,10 +64,6 @@ _EPISODE_DEFAULTS: Final = {f.name: f.default for f in dataclasses.fields(Episod
 #: run-to-run deterministic and Open3D's results depend on the thread count, so a grid's results
 #: would depend on the machine, the worker count and on resuming.
 WORKER_ENV: Final = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
-
-
-class BenchmarkError(ViewgraspError):
-    """A benchmark folder cannot be used (other settings, unwritable, full) or a backend fails."""
 
 
 def _split(text: str, empty_message: str) -> list[str]:
@@ -321,34 +317,12 @@ def _ray_results(jobs: list[dict[str, Any]], address: str | None) -> _Results:
             ray.shutdown()
 
 
-@contextlib.contextmanager
-def _io_errors(folder: Path) -> Iterator[None]:
-    """Turn sqlite and OS errors into a ``BenchmarkError`` that names the folder."""
-    try:
-        yield
-    except (sqlite3.Error, OSError) as exc:
-        raise BenchmarkError(
-            f"cannot write benchmark results to '{folder}': {exc}; check that the folder is"
-            " writable and the disk has space (finished episodes stay in results.sqlite:"
-            " run again with --resume)"
-        ) from exc
-
-
-def _write_text(path: Path, text: str) -> None:
-    """Write atomically: a temporary file in the same folder, then rename."""
-    with _io_errors(path.parent):
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
-        with os.fdopen(fd, "w", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-
-
 class _Store:
     """``results.sqlite``: WAL journal, full sync, one transaction per finished episode."""
 
     def __init__(self, folder: Path) -> None:
         self.folder = folder
-        with _io_errors(folder):
+        with io_errors(folder):
             self.con = sqlite3.connect(folder / "results.sqlite", timeout=30.0)
             self.con.execute("PRAGMA journal_mode=WAL")
             self.con.execute("PRAGMA synchronous=FULL")
@@ -358,14 +332,14 @@ class _Store:
     def keys(self, settings_hash: str, *, errors: bool = True) -> set[EpisodeKey]:
         """Keys of the stored rows of these settings (with or without the error rows)."""
         sql = "SELECT object, pose, planner, seed FROM episodes WHERE settings_hash = ?"
-        with _io_errors(self.folder):
+        with io_errors(self.folder):
             rows = self.con.execute(sql + ("" if errors else " AND status = 'ok'"), [settings_hash])
             return {EpisodeKey(*r) for r in rows}
 
     def insert(self, row: dict[str, Any]) -> None:
         """Commit one row (replacing an earlier error row of the same key)."""
         sql = f"INSERT OR REPLACE INTO episodes ({', '.join(_COLUMNS)}) VALUES"
-        with _io_errors(self.folder), self.con:
+        with io_errors(self.folder), self.con:
             self.con.execute(
                 f"{sql} ({', '.join('?' * len(_COLUMNS))})", list(map(row.get, _COLUMNS))
             )
@@ -374,19 +348,10 @@ class _Store:
         self.con.close()
 
 
-def _read_meta(folder: Path) -> dict[str, Any]:
-    """``benchmark.json``, or {} when there is none."""
-    path = folder / "benchmark.json"
-    try:
-        return dict(json.loads(path.read_text())) if path.is_file() else {}
-    except (OSError, json.JSONDecodeError) as exc:
-        raise BenchmarkError(f"cannot read '{path}': {exc}") from None
-
-
 def _check_folder(folder: Path, store: _Store, settings: BenchmarkSettings, resume: bool) -> None:
     """Refuse a folder of other settings (naming them), or of these settings with results but
     without ``resume``."""
-    old, new = _read_meta(folder).get("settings"), settings.to_dict()
+    old, new = read_meta(folder).get("settings"), settings.to_dict()
     if old is not None and old != new:
         keys = [k for k in {**new, **old} if old.get(k, "(unset)") != new.get(k, "(unset)")]
         diffs = [
@@ -409,10 +374,10 @@ def _store_result(store: _Store, folder: Path, result: dict[str, Any], hash: str
     row["finished_at"] = datetime.now(UTC).isoformat(timespec="milliseconds")
     if result["status"] == "ok":
         episode = EpisodeResult.from_dict(json.loads(result["episode_json"]))
-        with _io_errors(folder):
+        with io_errors(folder):
             episode.write_json(folder / "episodes")
         totals = [v.timings_ms.get("total", 0.0) for v in episode.view_records]
-        row.update(success=int(episode.success), views=episode.views, ms_per_view=_mean(totals))
+        row.update(success=int(episode.success), views=episode.views, ms_per_view=mean(totals))
         row["stop_reason"] = episode.stop_reason
         for k in ("grasp_verified", "grasp_lifted"):
             row[k] = None if getattr(episode, k) is None else int(getattr(episode, k))
@@ -483,7 +448,7 @@ def run_benchmark(
         raise ConfigError(f"unknown backend '{backend}'; valid: process, ray")
     grid = build_grid(objects, poses, planners, seeds, settings)
     folder, start = Path(out_dir), time.perf_counter()
-    with _io_errors(folder):
+    with io_errors(folder):
         (folder / "episodes").mkdir(parents=True, exist_ok=True)
     with contextlib.closing(_Store(folder)) as store:
         _check_folder(folder, store, settings, resume)
@@ -491,7 +456,7 @@ def run_benchmark(
             f"{a}s": list(dict.fromkeys(getattr(k, a) for k in grid)) for a in EpisodeKey._fields
         }
         meta = {"schema": 1, "settings": settings.to_dict(), "settings_hash": settings.hash}
-        _write_text(folder / "benchmark.json", json.dumps({**meta, "grid": axes}, indent=1))
+        write_text_atomic(folder / "benchmark.json", json.dumps({**meta, "grid": axes}, indent=1))
         for stale in (folder / "episodes").glob(".tmp-*"):  # left by a killed write
             stale.unlink(missing_ok=True)
         done = store.keys(settings.hash, errors=not retry_errors)
@@ -521,189 +486,3 @@ def run_benchmark(
                 if not quiet:
                     print(state.line(), file=sys.stderr, flush=True)
     return write_summary(folder)
-
-
-def wilson_interval(successes: int, n: int, *, z: float = 1.959963984540054) -> tuple[float, float]:
-    """The Wilson score interval of a success rate (default 95 %); (0, 1) when ``n`` is 0.
-    ``wilson_interval(8, 10)`` is about (0.490, 0.943)."""
-    if not 0 <= successes <= n:
-        raise ConfigError(f"need 0 <= successes <= n, got {successes} of {n}")
-    if n == 0:
-        return (0.0, 1.0)
-    p, z2 = successes / n, z * z
-    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
-    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
-
-
-def _mean(values: Iterable[float]) -> float | None:
-    values = list(values)
-    return statistics.fmean(values) if values else None
-
-
-@dataclass(frozen=True)
-class GroupSummary:
-    """The episodes of one planner (``object`` is ``"all"``) or of one planner x object.
-
-    Attributes:
-        episodes: episodes that finished without an error (the denominator of the rates).
-        errors: episodes that raised (rows with status ``error``).
-        successes: episodes that found a grasp; ``ci95`` the Wilson interval of their rate.
-        mean_views, median_views: views among successes (None without successes).
-        views_hist: view number -> successes that needed that many views.
-        failures: stop reason -> episodes that ended FAILED with it.
-        ms_per_view: mean over episodes of their mean compute time per view [ms].
-        verified, lifted: (grasps that passed, grasps checked) on the true mesh, in physics.
-    """
-
-    planner: str
-    object: str
-    episodes: int
-    errors: int
-    successes: int
-    ci95: tuple[float, float]
-    mean_views: float | None
-    median_views: float | None
-    views_hist: dict[int, int]
-    failures: dict[str, int]
-    ms_per_view: float | None
-    verified: tuple[int, int]
-    lifted: tuple[int, int]
-
-    @property
-    def success_rate(self) -> float | None:
-        return self.successes / self.episodes if self.episodes else None
-
-
-def _group(planner: str, obj: str, rows: list[dict[str, Any]]) -> GroupSummary:
-    ok = [r for r in rows if r["status"] == "ok"]
-    wins = [int(r["views"]) for r in ok if r["success"]]
-
-    def passed(column: str) -> tuple[int, int]:
-        checked = [int(r[column]) for r in ok if r[column] is not None]
-        return (sum(checked), len(checked))
-
-    return GroupSummary(
-        planner, obj, len(ok), len(rows) - len(ok), len(wins), wilson_interval(len(wins), len(ok)),
-        _mean(wins), statistics.median(wins) if wins else None, dict(sorted(Counter(wins).items())),
-        dict(Counter(r["stop_reason"] for r in ok if not r["success"]).most_common()),
-        _mean(r["ms_per_view"] for r in ok if r["ms_per_view"] is not None),
-        passed("grasp_verified"), passed("grasp_lifted"),
-    )  # fmt: skip
-
-
-@dataclass(frozen=True)
-class Summary:
-    """A benchmark folder read back: ``planners`` (one group each), ``cells`` (planner x
-    object), the settings of ``benchmark.json`` and the rows (columns ``EPISODE_COLUMNS``)."""
-
-    out_dir: Path
-    settings: dict[str, Any]
-    planners: tuple[GroupSummary, ...]
-    cells: tuple[GroupSummary, ...]
-    rows: tuple[dict[str, Any], ...]
-
-
-def summarize(out_dir: str | os.PathLike[str]) -> Summary:
-    """The summary of a benchmark folder, from ``results.sqlite`` and ``benchmark.json`` only
-    (planners and objects in the grid's order)."""
-    folder = Path(out_dir)
-    path, meta = folder / "results.sqlite", _read_meta(folder)
-    if not path.is_file():
-        raise BenchmarkError(
-            f"no benchmark results in '{folder}' (results.sqlite is missing); run"
-            f" `viewgrasp benchmark --out {folder}` first"
-        )
-    sql = f"SELECT {', '.join(EPISODE_COLUMNS)} FROM episodes WHERE settings_hash LIKE ?"
-    try:
-        with contextlib.closing(sqlite3.connect(path)) as con:
-            con.row_factory = sqlite3.Row
-            order = " ORDER BY planner, object, pose, seed"
-            rows = [dict(r) for r in con.execute(sql + order, [meta.get("settings_hash", "%")])]
-    except sqlite3.Error as exc:
-        raise BenchmarkError(f"cannot read '{path}': {exc}") from None
-
-    def ordered(column: str) -> list[str]:
-        first = list(meta.get("grid", {}).get(f"{column}s", []))
-        rank = {v: i for i, v in enumerate(first)}
-        return sorted({r[column] for r in rows}, key=lambda v: (rank.get(v, len(rank)), v))
-
-    planners, objects = ordered("planner"), ordered("object")
-    by_planner = [_group(p, "all", [r for r in rows if r["planner"] == p]) for p in planners]
-    cells = [
-        _group(p, o, sel)
-        for p, o in itertools.product(planners, objects)
-        if (sel := [r for r in rows if r["planner"] == p and r["object"] == o])
-    ]
-    return Summary(folder, meta.get("settings", {}), tuple(by_planner), tuple(cells), tuple(rows))
-
-
-_HEADER: Final = (
-    "planner", "object", "episodes", "success", "95% CI", "mean views", "median views",
-    "views (n:count)", "failures", "ms/view", "verified", "lifted", "errors",
-)  # fmt: skip
-
-
-def _cells(g: GroupSummary) -> list[str]:
-    def num(value: float | None, digits: int = 2) -> str:
-        return "-" if value is None else f"{value:.{digits}f}"
-
-    rate = "-" if g.success_rate is None else f"{g.successes}/{g.episodes} ({g.success_rate:.0%})"
-    return [
-        g.planner, Path(g.object).stem, str(g.episodes), rate,
-        f"{g.ci95[0]:.2f}-{g.ci95[1]:.2f}", num(g.mean_views), num(g.median_views, 1),
-        " ".join(f"{v}:{c}" for v, c in g.views_hist.items()) or "-",
-        ", ".join(f"{k} {c}" for k, c in g.failures.items()) or "-", num(g.ms_per_view, 1),
-        *(f"{a}/{n}" if n else "-" for a, n in (g.verified, g.lifted)), str(g.errors),
-    ]  # fmt: skip
-
-
-def format_table(summary: Summary) -> str:
-    """The summary as aligned plain text: one row per planner, then one per planner x object."""
-    rows = [list(_HEADER), *(_cells(g) for g in (*summary.planners, *summary.cells))]
-    widths = [max(len(r[i]) for r in rows) for i in range(len(_HEADER))]
-    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    if summary.cells:
-        lines.insert(2 + len(summary.planners), "")
-    settings = " ".join(f"{k}={v}" for k, v in summary.settings.items())
-    return f"benchmark {summary.out_dir}: {settings}\n" + "\n".join(lines) + "\n"
-
-
-def _csv(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(header)
-    writer.writerows(["" if x is None else x for x in row] for row in rows)
-    return buffer.getvalue()
-
-
-def write_summary(out_dir: str | os.PathLike[str]) -> Summary:
-    """Write ``summary.csv`` (one row per planner and per planner x object), ``summary.md`` and
-    ``episodes.csv`` (one row per episode, columns ``EPISODE_COLUMNS``) into the folder, from
-    its files; returns the summary."""
-    summary = summarize(out_dir)
-    groups = (*summary.planners, *summary.cells)
-    top = max([summary.settings.get("max_views", 0), *(v for g in groups for v in g.views_hist)])
-    views = range(1, top + 1)
-    reasons = sorted({reason for g in groups for reason in g.failures})
-
-    head = "planner object episodes errors successes success_rate ci95_low ci95_high mean_views"
-    head += " median_views ms_per_view verified checked lifted lift_tested"
-    head += "".join(f" views_{v}" for v in views) + "".join(f" failed_{r}" for r in reasons)
-    table = [
-        [g.planner, g.object, g.episodes, g.errors, g.successes, g.success_rate, *g.ci95]
-        + [g.mean_views, g.median_views, g.ms_per_view, *g.verified, *g.lifted]
-        + [g.views_hist.get(v, 0) for v in views]
-        + [g.failures.get(r, 0) for r in reasons]
-        for g in groups
-    ]
-    md = [f"Benchmark settings: {json.dumps(summary.settings)}", ""]
-    md += ["| " + " | ".join(r) + " |" for r in ([*_HEADER], ["---"] * len(_HEADER))]
-    md += ["| " + " | ".join(_cells(g)) + " |" for g in groups]
-    folder = Path(out_dir)
-    _write_text(folder / "summary.csv", _csv(head.split(), table))
-    _write_text(folder / "summary.md", "\n".join(md) + "\n")
-    episodes = (list(map(r.get, EPISODE_COLUMNS)) for r in summary.rows)
-    _write_text(folder / "episodes.csv", _csv(EPISODE_COLUMNS, episodes))
-    return summary

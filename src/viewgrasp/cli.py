@@ -213,6 +213,7 @@ def _print_verification(result: EpisodeResult) -> None:
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
     from . import benchmark as bm
+    from .results import format_table
 
     settings = bm.BenchmarkSettings(
         max_views=args.max_views,
@@ -235,7 +236,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         address=args.address,
         quiet=args.quiet,
     )
-    print(bm.format_table(summary))
+    print(format_table(summary))
     if not args.no_plots:
         _plots(args.out)
     return 0
@@ -250,7 +251,7 @@ def _plots(folder: str) -> None:
 
 
 def _cmd_summary(args: argparse.Namespace) -> int:
-    from .benchmark import format_table, summarize
+    from .results import format_table, summarize
 
     print(format_table(summarize(args.folder)))
     if args.plots:

@@ -1,0 +1,253 @@
+"""A benchmark folder's results on disk, and their summary, read back from the files only.
+
+``results.sqlite`` (table ``episodes``), ``benchmark.json`` and, from ``write_summary``,
+``summary.csv``, ``summary.md`` and ``episodes.csv`` (see ``benchmark`` for the folder layout).
+Plots and reports read these files, never the in-memory state of a run.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import itertools
+import json
+import math
+import os
+import sqlite3
+import statistics
+import tempfile
+from collections import Counter
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Final
+
+from ._errors import ConfigError, ViewgraspError
+
+#: Columns of ``episodes.csv``, in order (the plotting code reads these names).
+EPISODE_COLUMNS: Final = (
+    "object", "pose", "planner", "seed", "status", "success", "views", "stop_reason",
+    "grasp_verified", "grasp_lifted", "wall_time_s", "ms_per_view",
+)  # fmt: skip
+
+
+class BenchmarkError(ViewgraspError):
+    """A benchmark folder cannot be used (other settings, unwritable, full) or a backend fails."""
+
+
+@contextlib.contextmanager
+def io_errors(folder: Path) -> Iterator[None]:
+    """Turn sqlite and OS errors into a ``BenchmarkError`` that names the folder."""
+    try:
+        yield
+    except (sqlite3.Error, OSError) as exc:
+        raise BenchmarkError(
+            f"cannot write benchmark results to '{folder}': {exc}; check that the folder is"
+            " writable and the disk has space (finished episodes stay in results.sqlite:"
+            " run again with --resume)"
+        ) from exc
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write atomically: a temporary file in the same folder, then rename."""
+    with io_errors(path.parent):
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
+        with os.fdopen(fd, "w", newline="") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+
+
+def read_meta(folder: Path) -> dict[str, Any]:
+    """``benchmark.json``, or {} when there is none."""
+    path = folder / "benchmark.json"
+    try:
+        return dict(json.loads(path.read_text())) if path.is_file() else {}
+    except (OSError, json.JSONDecodeError) as exc:
+        raise BenchmarkError(f"cannot read '{path}': {exc}") from None
+
+
+def wilson_interval(successes: int, n: int, *, z: float = 1.959963984540054) -> tuple[float, float]:
+    """The Wilson score interval of a success rate (default 95 %); (0, 1) when ``n`` is 0.
+    ``wilson_interval(8, 10)`` is about (0.490, 0.943)."""
+    if not 0 <= successes <= n:
+        raise ConfigError(f"need 0 <= successes <= n, got {successes} of {n}")
+    if n == 0:
+        return (0.0, 1.0)
+    p, z2 = successes / n, z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def mean(values: Iterable[float]) -> float | None:
+    values = list(values)
+    return statistics.fmean(values) if values else None
+
+
+@dataclass(frozen=True)
+class GroupSummary:
+    """The episodes of one planner (``object`` is ``"all"``) or of one planner x object.
+
+    Attributes:
+        episodes: episodes that finished without an error (the denominator of the rates).
+        errors: episodes that raised (rows with status ``error``).
+        successes: episodes that found a grasp; ``ci95`` the Wilson interval of their rate.
+        mean_views, median_views: views among successes (None without successes).
+        views_hist: view number -> successes that needed that many views.
+        failures: stop reason -> episodes that ended FAILED with it.
+        ms_per_view: mean over episodes of their mean compute time per view [ms].
+        verified, lifted: (grasps that passed, grasps checked) on the true mesh, in physics.
+    """
+
+    planner: str
+    object: str
+    episodes: int
+    errors: int
+    successes: int
+    ci95: tuple[float, float]
+    mean_views: float | None
+    median_views: float | None
+    views_hist: dict[int, int]
+    failures: dict[str, int]
+    ms_per_view: float | None
+    verified: tuple[int, int]
+    lifted: tuple[int, int]
+
+    @property
+    def success_rate(self) -> float | None:
+        return self.successes / self.episodes if self.episodes else None
+
+
+def _group(planner: str, obj: str, rows: list[dict[str, Any]]) -> GroupSummary:
+    ok = [r for r in rows if r["status"] == "ok"]
+    wins = [int(r["views"]) for r in ok if r["success"]]
+
+    def passed(column: str) -> tuple[int, int]:
+        checked = [int(r[column]) for r in ok if r[column] is not None]
+        return (sum(checked), len(checked))
+
+    return GroupSummary(
+        planner, obj, len(ok), len(rows) - len(ok), len(wins), wilson_interval(len(wins), len(ok)),
+        mean(wins), statistics.median(wins) if wins else None, dict(sorted(Counter(wins).items())),
+        dict(Counter(r["stop_reason"] for r in ok if not r["success"]).most_common()),
+        mean(r["ms_per_view"] for r in ok if r["ms_per_view"] is not None),
+        passed("grasp_verified"), passed("grasp_lifted"),
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Summary:
+    """A benchmark folder read back: ``planners`` (one group each), ``cells`` (planner x
+    object), the settings of ``benchmark.json`` and the rows (columns ``EPISODE_COLUMNS``)."""
+
+    out_dir: Path
+    settings: dict[str, Any]
+    planners: tuple[GroupSummary, ...]
+    cells: tuple[GroupSummary, ...]
+    rows: tuple[dict[str, Any], ...]
+
+
+def summarize(out_dir: str | os.PathLike[str]) -> Summary:
+    """The summary of a benchmark folder, from ``results.sqlite`` and ``benchmark.json`` only
+    (planners and objects in the grid's order)."""
+    folder = Path(out_dir)
+    path, meta = folder / "results.sqlite", read_meta(folder)
+    if not path.is_file():
+        raise BenchmarkError(
+            f"no benchmark results in '{folder}' (results.sqlite is missing); run"
+            f" `viewgrasp benchmark --out {folder}` first"
+        )
+    sql = f"SELECT {', '.join(EPISODE_COLUMNS)} FROM episodes WHERE settings_hash LIKE ?"
+    try:
+        with contextlib.closing(sqlite3.connect(path)) as con:
+            con.row_factory = sqlite3.Row
+            order = " ORDER BY planner, object, pose, seed"
+            rows = [dict(r) for r in con.execute(sql + order, [meta.get("settings_hash", "%")])]
+    except sqlite3.Error as exc:
+        raise BenchmarkError(f"cannot read '{path}': {exc}") from None
+
+    def ordered(column: str) -> list[str]:
+        first = list(meta.get("grid", {}).get(f"{column}s", []))
+        rank = {v: i for i, v in enumerate(first)}
+        return sorted({r[column] for r in rows}, key=lambda v: (rank.get(v, len(rank)), v))
+
+    planners, objects = ordered("planner"), ordered("object")
+    by_planner = [_group(p, "all", [r for r in rows if r["planner"] == p]) for p in planners]
+    cells = [
+        _group(p, o, sel)
+        for p, o in itertools.product(planners, objects)
+        if (sel := [r for r in rows if r["planner"] == p and r["object"] == o])
+    ]
+    return Summary(folder, meta.get("settings", {}), tuple(by_planner), tuple(cells), tuple(rows))
+
+
+_HEADER: Final = (
+    "planner", "object", "episodes", "success", "95% CI", "mean views", "median views",
+    "views (n:count)", "failures", "ms/view", "verified", "lifted", "errors",
+)  # fmt: skip
+
+
+def _cells(g: GroupSummary) -> list[str]:
+    def num(value: float | None, digits: int = 2) -> str:
+        return "-" if value is None else f"{value:.{digits}f}"
+
+    rate = "-" if g.success_rate is None else f"{g.successes}/{g.episodes} ({g.success_rate:.0%})"
+    return [
+        g.planner, Path(g.object).stem, str(g.episodes), rate,
+        f"{g.ci95[0]:.2f}-{g.ci95[1]:.2f}", num(g.mean_views), num(g.median_views, 1),
+        " ".join(f"{v}:{c}" for v, c in g.views_hist.items()) or "-",
+        ", ".join(f"{k} {c}" for k, c in g.failures.items()) or "-", num(g.ms_per_view, 1),
+        *(f"{a}/{n}" if n else "-" for a, n in (g.verified, g.lifted)), str(g.errors),
+    ]  # fmt: skip
+
+
+def format_table(summary: Summary) -> str:
+    """The summary as aligned plain text: one row per planner, then one per planner x object."""
+    rows = [list(_HEADER), *(_cells(g) for g in (*summary.planners, *summary.cells))]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(_HEADER))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    if summary.cells:
+        lines.insert(2 + len(summary.planners), "")
+    settings = " ".join(f"{k}={v}" for k, v in summary.settings.items())
+    return f"benchmark {summary.out_dir}: {settings}\n" + "\n".join(lines) + "\n"
+
+
+def _csv(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows(["" if x is None else x for x in row] for row in rows)
+    return buffer.getvalue()
+
+
+def write_summary(out_dir: str | os.PathLike[str]) -> Summary:
+    """Write ``summary.csv`` (one row per planner and per planner x object), ``summary.md`` and
+    ``episodes.csv`` (one row per episode, columns ``EPISODE_COLUMNS``) into the folder, from
+    its files; returns the summary."""
+    summary = summarize(out_dir)
+    groups = (*summary.planners, *summary.cells)
+    top = max([summary.settings.get("max_views", 0), *(v for g in groups for v in g.views_hist)])
+    views = range(1, top + 1)
+    reasons = sorted({reason for g in groups for reason in g.failures})
+
+    head = "planner object episodes errors successes success_rate ci95_low ci95_high mean_views"
+    head += " median_views ms_per_view verified checked lifted lift_tested"
+    head += "".join(f" views_{v}" for v in views) + "".join(f" failed_{r}" for r in reasons)
+    table = [
+        [g.planner, g.object, g.episodes, g.errors, g.successes, g.success_rate, *g.ci95]
+        + [g.mean_views, g.median_views, g.ms_per_view, *g.verified, *g.lifted]
+        + [g.views_hist.get(v, 0) for v in views]
+        + [g.failures.get(r, 0) for r in reasons]
+        for g in groups
+    ]
+    md = [f"Benchmark settings: {json.dumps(summary.settings)}", ""]
+    md += ["| " + " | ".join(r) + " |" for r in ([*_HEADER], ["---"] * len(_HEADER))]
+    md += ["| " + " | ".join(_cells(g)) + " |" for g in groups]
+    folder = Path(out_dir)
+    write_text_atomic(folder / "summary.csv", _csv(head.split(), table))
+    write_text_atomic(folder / "summary.md", "\n".join(md) + "\n")
+    episodes = (list(map(r.get, EPISODE_COLUMNS)) for r in summary.rows)
+    write_text_atomic(folder / "episodes.csv", _csv(EPISODE_COLUMNS, episodes))
+    return summary
