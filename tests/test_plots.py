@@ -11,7 +11,6 @@ import pytest
 
 from viewgrasp import ViewgraspError
 from viewgrasp.plots import (
-    CSV_COLUMNS,
     PLOT_NAMES,
     cumulative_success_figure,
     heatmap_figure,
@@ -22,6 +21,7 @@ from viewgrasp.plots import (
     read_episodes_csv,
     views_per_pose_figure,
 )
+from viewgrasp.results import EPISODE_COLUMNS
 
 MAX_VIEWS = 6
 
@@ -60,7 +60,7 @@ def _rows() -> list[dict[str, object]]:
 
 
 def _write(
-    path: Path, rows: list[dict[str, object]], columns: tuple[str, ...] = CSV_COLUMNS
+    path: Path, rows: list[dict[str, object]], columns: tuple[str, ...] = EPISODE_COLUMNS
 ) -> Path:
     with open(path, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(columns), extrasaction="ignore")
@@ -99,7 +99,7 @@ def test_read_episodes_csv_parses_types(bench: Path) -> None:
 
 
 def test_read_episodes_csv_rejects_bad_tables(tmp_path: Path) -> None:
-    short = _write(tmp_path / "a.csv", _rows(), columns=CSV_COLUMNS[:-2])
+    short = _write(tmp_path / "a.csv", _rows(), columns=EPISODE_COLUMNS[:-2])
     with pytest.raises(ViewgraspError, match=r"missing column.*wall_time_s, ms_per_view"):
         read_episodes_csv(short)
     bad = _rows()

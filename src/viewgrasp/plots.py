@@ -30,21 +30,8 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
 
 from ._errors import ViewgraspError
+from .results import EPISODE_COLUMNS
 
-CSV_COLUMNS = (
-    "object",
-    "pose",
-    "planner",
-    "seed",
-    "status",
-    "success",
-    "views",
-    "stop_reason",
-    "grasp_verified",
-    "grasp_lifted",
-    "wall_time_s",
-    "ms_per_view",
-)
 _PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2")
 _FAILED_GREY = "#c8c8c8"
 PLOT_NAMES = ("views_per_pose", "cumulative_success", "heatmap_views")
@@ -120,7 +107,7 @@ def _parse_float(text: str, *, where: str) -> float | None:
 
 
 def read_episodes_csv(path: str | os.PathLike[str]) -> list[EpisodeRow]:
-    """The rows of a benchmark's ``episodes.csv`` (columns ``CSV_COLUMNS``; extra ones ignored).
+    """The rows of a benchmark's ``episodes.csv`` (columns ``EPISODE_COLUMNS``; extra ones ignored).
 
     Raises:
         ViewgraspError: the file is missing or unreadable, lacks a column, or holds a value
@@ -129,11 +116,11 @@ def read_episodes_csv(path: str | os.PathLike[str]) -> list[EpisodeRow]:
     try:
         with open(path, newline="") as fh:
             reader = csv.DictReader(fh)
-            missing = [c for c in CSV_COLUMNS if c not in (reader.fieldnames or ())]
+            missing = [c for c in EPISODE_COLUMNS if c not in (reader.fieldnames or ())]
             if missing:
                 raise ViewgraspError(
                     f"'{path}' is not an episodes table: missing column(s) {', '.join(missing)};"
-                    f" expected {','.join(CSV_COLUMNS)}"
+                    f" expected {','.join(EPISODE_COLUMNS)}"
                 )
             raw = list(reader)
     except OSError as exc:
