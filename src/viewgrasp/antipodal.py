@@ -62,6 +62,7 @@ from scipy import sparse
 from scipy.spatial import cKDTree
 
 from ._errors import ConfigError
+from ._validate import is_number, require
 from .fusion import FusedCloud
 from .grasping import (
     _TABLE_ONLY_FACTOR,
@@ -71,7 +72,7 @@ from .grasping import (
     ReportDetectorConfig,
     _downsample,
 )
-from .gripper import GripperSpec, _is_number, _require
+from .gripper import GripperSpec
 
 __all__ = [
     "AntipodalCandidates",
@@ -175,7 +176,7 @@ class AntipodalDetectorConfig:
     thin_max_view_angle_deg: float = 70.0
 
     def __post_init__(self) -> None:
-        _require(
+        require(
             self,
             positive=(
                 *("friction_coef", "leaf_m", "smooth_radius_m", "pad_radius_m", "pad_depth_m"),
@@ -195,7 +196,7 @@ class AntipodalDetectorConfig:
         )
         for name in ("min_pad_coverage", "min_patch_in_cone"):
             value = getattr(self, name)
-            if not (_is_number(value) and 0 <= value <= 1):
+            if not (is_number(value) and 0 <= value <= 1):
                 raise ConfigError(
                     f"AntipodalDetectorConfig.{name} must be in [0, 1], got {value!r}"
                 )
@@ -204,7 +205,7 @@ class AntipodalDetectorConfig:
             ("thin_max_view_angle_deg", 0.0, 90.0),
         ):
             value = getattr(self, name)
-            if not (_is_number(value) and low < value <= high):
+            if not (is_number(value) and low < value <= high):
                 raise ConfigError(
                     f"AntipodalDetectorConfig.{name} must be in ({low:g}, {high:g}], got {value!r}"
                 )
@@ -243,9 +244,9 @@ def smooth_normals(
     Returns:
         (N, 3) float64 unit normals, each with a positive dot product with the given one.
     """
-    if not (_is_number(radius_m) and radius_m > 0):
+    if not (is_number(radius_m) and radius_m > 0):
         raise ConfigError(f"smooth_normals: radius_m must be a number > 0, got {radius_m!r}")
-    if not (_is_number(max_angle_deg) and 0 < max_angle_deg <= 180):
+    if not (is_number(max_angle_deg) and 0 < max_angle_deg <= 180):
         raise ConfigError(
             f"smooth_normals: max_angle_deg must be in (0, 180], got {max_angle_deg!r}"
         )

@@ -23,14 +23,13 @@ import numpy as np
 import numpy.typing as npt
 
 from ._errors import ConfigError
+from ._validate import is_number, require
 from .fusion import FusedCloud, normal_bins, voxel_keys
 from .geometry import make_pose, matrix_to_quat_wxyz
 from .gripper import (
     _CORNER_SIGNS,
     GripperSpec,
     _any_point_in_boxes,
-    _is_number,
-    _require,
     gripper_collides,
 )
 
@@ -102,7 +101,7 @@ class Grasp:
                     raise ConfigError(f"Grasp.{name} must be a unit vector, got {value!r}")
                 a.setflags(write=False)
                 object.__setattr__(self, name, a)
-            elif not (_is_number(value) and value >= 0):
+            elif not (is_number(value) and value >= 0):
                 raise ConfigError(f"Grasp.{name} must be a finite number >= 0, got {value!r}")
             else:
                 object.__setattr__(self, name, float(value))
@@ -196,7 +195,7 @@ class ReportDetectorConfig:
     thin_max_view_angle_deg: float = 70.0
 
     def __post_init__(self) -> None:
-        _require(
+        require(
             self,
             positive=("leaf_m", "normal_radius_m", "candidate_cell_m"),
             nonnegative=(
@@ -211,14 +210,12 @@ class ReportDetectorConfig:
                 *(("max_grasps", 1), ("num_approaches", 1)),
             ),
         )
-        if not (
-            _is_number(self.thin_max_view_angle_deg) and 0 < self.thin_max_view_angle_deg <= 90
-        ):
+        if not (is_number(self.thin_max_view_angle_deg) and 0 < self.thin_max_view_angle_deg <= 90):
             raise ConfigError(
                 "ReportDetectorConfig.thin_max_view_angle_deg must be in (0, 90], got"
                 f" {self.thin_max_view_angle_deg!r}"
             )
-        if not (_is_number(self.quality_threshold_deg) and 0 < self.quality_threshold_deg <= 360):
+        if not (is_number(self.quality_threshold_deg) and 0 < self.quality_threshold_deg <= 360):
             raise ConfigError(
                 "ReportDetectorConfig.quality_threshold_deg must be in (0, 360] (the seed uses"
                 f" 300), got {self.quality_threshold_deg!r}"

@@ -9,7 +9,6 @@ the collision meshes of ``pybullet_data``'s ``franka_panda/panda.urdf``.
 from __future__ import annotations
 
 import functools
-import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,38 +17,11 @@ import numpy as np
 import numpy.typing as npt
 
 from ._errors import ConfigError
+from ._validate import is_number, require
 
 FloatArray = npt.NDArray[np.float64]
 
 _CORNER_SIGNS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
-
-
-def _is_number(v: object) -> bool:
-    return isinstance(v, int | float | np.floating) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _require(
-    obj: object,
-    *,
-    positive: tuple[str, ...] = (),
-    nonnegative: tuple[str, ...] = (),
-    finite: tuple[str, ...] = (),
-    integers: tuple[tuple[str, int], ...] = (),
-) -> None:
-    """Raise ``ConfigError`` naming the first field of ``obj`` out of its range."""
-    owner = type(obj).__name__
-    for names, rule, ok in (
-        (positive, "a number > 0", lambda v: _is_number(v) and v > 0),
-        (nonnegative, "a number >= 0", lambda v: _is_number(v) and v >= 0),
-        (finite, "a finite number", _is_number),
-    ):
-        for name in names:
-            if not ok(getattr(obj, name)):
-                raise ConfigError(f"{owner}.{name} must be {rule}, got {getattr(obj, name)!r}")
-    for name, least in integers:
-        v = getattr(obj, name)
-        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < least:
-            raise ConfigError(f"{owner}.{name} must be an integer >= {least}, got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -78,7 +50,7 @@ class GripperSpec:
     grasp_target_z_m: float = 0.105
 
     def __post_init__(self) -> None:
-        _require(
+        require(
             self,
             positive=(
                 *("max_opening_m", "finger_width_m", "finger_thickness_m", "finger_length_m"),
@@ -87,7 +59,7 @@ class GripperSpec:
             finite=("palm_center_z_m",),
         )
         half = tuple(self.palm_half_extents_m)
-        if len(half) != 3 or not all(_is_number(v) and v > 0 for v in half):
+        if len(half) != 3 or not all(is_number(v) and v > 0 for v in half):
             raise ConfigError(f"GripperSpec.palm_half_extents_m needs 3 numbers > 0, got {half!r}")
         object.__setattr__(self, "palm_half_extents_m", tuple(float(v) for v in half))
         tip = self.finger_base_z_m + self.finger_length_m

@@ -29,9 +29,10 @@ import trimesh
 
 from ._errors import ConfigError, MeshError
 from ._pybullet import pybullet
+from ._validate import require
 from .geometry import invert_pose, make_pose, matrix_to_quat_wxyz, quat_wxyz_to_matrix
 from .grasping import Grasp
-from .gripper import GripperSpec, _require
+from .gripper import GripperSpec
 from .objects import PlacedObject, load_mesh
 
 FloatArray = npt.NDArray[np.float64]
@@ -173,7 +174,7 @@ def _validate(obj: Any, positive: tuple[str, ...]) -> None:
     names = [f.name for f in fields(obj) if f.type == "float" and f.name not in positive]
     signed = tuple(n for n in names if n.endswith("_z_m"))
     rest = tuple(n for n in names if n not in signed)
-    _require(obj, positive=positive, nonnegative=rest, finite=signed)
+    require(obj, positive=positive, nonnegative=rest, finite=signed)
 
 
 @dataclass(frozen=True)
@@ -216,7 +217,7 @@ class PhysicsConfig:
         positive: tuple[str, ...] = ("timestep_s", "density_kg_m3", "min_mass_kg", "max_mass_kg")
         positive += ("settle_max_time_s", "rest_linear_m_s", "rest_angular_rad_s")
         _validate(self, (*positive, "table_thickness_m"))
-        _require(self, integers=(("vhacd_resolution", 10_000),))
+        require(self, integers=(("vhacd_resolution", 10_000),))
         if self.min_mass_kg > self.max_mass_kg:
             raise ConfigError("PhysicsConfig.min_mass_kg must not exceed max_mass_kg")
         (x0, x1), (y0, y1) = self.table_x_range_m, self.table_y_range_m

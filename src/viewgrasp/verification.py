@@ -34,8 +34,9 @@ import trimesh
 
 from ._errors import ConfigError, MeshError
 from ._o3d import o3d
+from ._validate import require
 from .grasping import Grasp
-from .gripper import _CORNER_SIGNS, GripperSpec, _require
+from .gripper import _CORNER_SIGNS, GripperSpec
 
 __all__ = ["REASONS", "CheckReason", "GeometricCheck", "GeometricCheckConfig", "TrueObject"]
 __all__ += ["check_grasp"]
@@ -90,7 +91,7 @@ class GeometricCheckConfig:
     gripper: GripperSpec = field(default_factory=GripperSpec.panda)
 
     def __post_init__(self) -> None:
-        _require(
+        require(
             self,
             positive=("surface_tolerance_m", "friction_coefficient"),
             nonnegative=("table_clearance_m",),

@@ -1,0 +1,38 @@
+"""Range checks for the frozen configuration dataclasses: one message style everywhere."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._errors import ConfigError
+
+
+def is_number(v: object) -> bool:
+    """A finite real number (not a bool)."""
+    return isinstance(v, int | float | np.floating) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def require(
+    obj: object,
+    *,
+    positive: tuple[str, ...] = (),
+    nonnegative: tuple[str, ...] = (),
+    finite: tuple[str, ...] = (),
+    integers: tuple[tuple[str, int], ...] = (),
+) -> None:
+    """Raise ``ConfigError`` naming the first field of ``obj`` out of its range."""
+    owner = type(obj).__name__
+    for names, rule, ok in (
+        (positive, "a number > 0", lambda v: is_number(v) and v > 0),
+        (nonnegative, "a number >= 0", lambda v: is_number(v) and v >= 0),
+        (finite, "a finite number", is_number),
+    ):
+        for name in names:
+            if not ok(getattr(obj, name)):
+                raise ConfigError(f"{owner}.{name} must be {rule}, got {getattr(obj, name)!r}")
+    for name, least in integers:
+        v = getattr(obj, name)
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < least:
+            raise ConfigError(f"{owner}.{name} must be an integer >= {least}, got {v!r}")
