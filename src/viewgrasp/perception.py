@@ -15,7 +15,6 @@ Leaf size: the seed's 0.02 m grid leaves a 2 cm knife one voxel wide and it is l
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -25,6 +24,7 @@ from scipy import ndimage
 
 from ._errors import ConfigError, PerceptionError
 from ._o3d import o3d
+from ._validate import is_number
 from .camera import DepthFrame, DepthNoise, _ray_dirs_cam
 from .fusion import voxel_keys
 from .geometry import transform_points
@@ -320,7 +320,7 @@ def estimate_normals(
     Returns:
         (N, 3) float64 outward unit normals, world frame.
     """
-    if not (isinstance(radius_m, int | float) and math.isfinite(radius_m) and radius_m > 0):
+    if not (is_number(radius_m) and radius_m > 0):
         raise ConfigError(f"estimate_normals: radius_m must be a number > 0, got {radius_m!r}")
     if isinstance(max_nn, bool) or not isinstance(max_nn, int | np.integer) or max_nn < 3:
         raise ConfigError(f"estimate_normals: max_nn must be an integer >= 3, got {max_nn!r}")
