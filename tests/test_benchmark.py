@@ -40,6 +40,7 @@ from viewgrasp.benchmark import (
 from viewgrasp.planners import PLANNERS
 from viewgrasp.results import (
     EPISODE_COLUMNS,
+    MOTION_COLUMNS,
     BenchmarkError,
     format_table,
     io_errors,
@@ -202,7 +203,10 @@ def test_a_grid_stores_one_row_per_key_and_the_summary_matches(baseline: Path) -
         assert group.verified == group.lifted == (0, 0)  # verify is off
     with open(baseline / "episodes.csv") as fh:
         table = list(csv.DictReader(fh))
-    assert tuple(table[0]) == EPISODE_COLUMNS and len(table) == TOTAL
+    assert tuple(table[0]) == (*EPISODE_COLUMNS, *MOTION_COLUMNS) and len(table) == TOTAL
+    for row in table:  # the arm's cost of motion, per episode
+        assert float(row["joint_path_rad"]) > 0 and float(row["planning_s"]) > 0
+        assert int(row["unreachable_moves"]) == int(row["stop_reason"] == "unreachable")
     assert (baseline / "summary.csv").read_text().startswith("planner,object,episodes,errors")
     assert "| pca | all |" in (baseline / "summary.md").read_text()
     text = format_table(summary)

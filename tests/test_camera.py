@@ -9,15 +9,22 @@ import pytest
 import trimesh
 
 from viewgrasp import ConfigError
+from viewgrasp._o3d import o3d
 from viewgrasp.camera import (
+    OCCLUDER_NEAR_PLANE_M,
     CameraIntrinsics,
     DepthCamera,
     DepthFrame,
     DepthNoise,
     RenderScene,
     TableSpec,
+    _box_corners,
+    _cast_occluders,
+    _clipped_box_window,
+    _ray_dirs_cam,
 )
-from viewgrasp.geometry import look_at
+from viewgrasp.geometry import invert_pose, look_at, make_pose, transform_points
+from viewgrasp.objects import place_object, resolve_object
 
 NO_NOISE = DepthNoise("none")
 
@@ -208,3 +215,180 @@ def test_render_does_not_keep_a_reference_to_the_pose(table_only: RenderScene) -
     frame = DepthCamera(noise=NO_NOISE).render(table_only, T, rng=np.random.default_rng(0))
     T[0, 3] = 99.0
     assert frame.T_world_cam[0, 3] == pytest.approx(0.3)
+
+
+# --- occluders (the robot's links) ---------------------------------------------------------------
+
+
+def _render_before_occluders(
+    cam: DepthCamera, scene: RenderScene, T_world_cam: np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
+    """The depth image as ``DepthCamera.render`` made it before occluders existed (a frozen copy
+    of that code path: closed-form table, the meshes' bounding-box window, then the noise)."""
+    intr = cam.intrinsics
+    R, eye = T_world_cam[:3, :3], T_world_cam[:3, 3]
+    H, W = intr.height_px, intr.width_px
+    depth = np.full((H, W), np.inf, dtype=np.float32)
+    assert scene.table is not None
+    du = ((np.arange(W) - intr.cx_px) / intr.fx_px).astype(np.float32)
+    dv = ((np.arange(H) - intr.cy_px) / intr.fy_px).astype(np.float32)
+
+    def world_dir(axis: int) -> np.ndarray:
+        r = R[axis].astype(np.float32)
+        return (r[0] * du)[None, :] + (r[1] * dv + r[2])[:, None]
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.float32(scene.table.z_m - eye[2]) / world_dir(2)
+        x = np.float32(eye[0]) + t * world_dir(0)
+        y = np.float32(eye[1]) + t * world_dir(1)
+    (x0, x1), (y0, y1) = scene.table.x_range_m, scene.table.y_range_m
+    hit = (t > 0) & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+    depth[hit] = t[hit]
+    flat = depth.reshape(-1)
+    corners = np.vstack([_box_corners(m.bounds) for m in scene.meshes_world])
+    pc = transform_points(invert_pose(T_world_cam), corners)
+    if np.any(pc[:, 2] <= 1e-6):
+        rows, cols = slice(0, H), slice(0, W)
+    else:
+        u = intr.fx_px * pc[:, 0] / pc[:, 2] + intr.cx_px
+        v = intr.fy_px * pc[:, 1] / pc[:, 2] + intr.cy_px
+        cols = slice(
+            int(np.clip(np.floor(u.min()) - 1, 0, W)), int(np.clip(np.ceil(u.max()) + 2, 0, W))
+        )
+        rows = slice(
+            int(np.clip(np.floor(v.min()) - 1, 0, H)), int(np.clip(np.ceil(v.max()) + 2, 0, H))
+        )
+    idx = (
+        np.arange(rows.start, rows.stop)[:, None] * W + np.arange(cols.start, cols.stop)
+    ).reshape(-1)
+    d_world = _ray_dirs_cam(intr)[idx] @ R.T
+    rays = np.empty((len(idx), 6), dtype=np.float32)
+    rays[:, :3] = eye
+    rays[:, 3:] = d_world
+    t_hit = scene._scene.cast_rays(o3d.core.Tensor(rays), nthreads=cam.nthreads)["t_hit"].numpy()
+    flat[idx] = np.minimum(flat[idx], t_hit)
+    valid = np.isfinite(depth) & (depth >= intr.min_range_m) & (depth <= intr.max_range_m)
+    out = np.zeros(depth.shape, dtype=np.float32)
+    z = depth[valid]
+    sigma = cam.noise.sigma_m(z, intr.fx_px).astype(np.float32)
+    out[valid] = z + rng.standard_normal(z.shape, dtype=np.float32) * sigma
+    return out
+
+
+@pytest.fixture(scope="module")
+def mug_scene() -> RenderScene:
+    return RenderScene([place_object(resolve_object("mug"), 2).mesh_world])
+
+
+@pytest.mark.parametrize(
+    ("eye", "target"),
+    [
+        ((0.3, 0.0, 0.8), (0.3, 0.0, 0.0)),  # from above
+        ((0.0, 0.3, 0.35), (0.3, 0.0, 0.0)),  # oblique
+        # Beside the mug looking away, its bounding box behind the camera: the full-image cast.
+        ((0.36, 0.0, 0.078), (0.9, 0.0, 0.0)),
+    ],
+)
+def test_render_without_occluders_is_bit_identical_to_before(
+    mug_scene: RenderScene, eye: tuple[float, float, float], target: tuple[float, float, float]
+) -> None:
+    cam = DepthCamera()
+    T = look_at(eye, target)
+    expected = _render_before_occluders(cam, mug_scene, T, np.random.default_rng(5))
+    assert np.count_nonzero(expected) > 1000
+    for frame in (
+        cam.render(mug_scene, T, rng=np.random.default_rng(5)),
+        cam.render(mug_scene, T, rng=np.random.default_rng(5), occluders=()),
+        cam.render_layers(mug_scene, T, rng=np.random.default_rng(5))[0],
+    ):
+        np.testing.assert_array_equal(frame.depth_m, expected)
+
+
+def test_render_layers_split_the_noise_free_depth(mug_scene: RenderScene) -> None:
+    plate = trimesh.creation.box(extents=(0.03, 0.03, 0.005))
+    plate.apply_translation((0.3, 0.0, 0.4))
+    cam = DepthCamera(noise=NO_NOISE)
+    T = down_pose(0.7)
+    frame, layers = cam.render_layers(mug_scene, T, rng=np.random.default_rng(0), occluders=[plate])
+    np.testing.assert_array_equal(
+        frame.depth_m,
+        cam.render(mug_scene, T, rng=np.random.default_rng(0), occluders=[plate]).depth_m,
+    )
+    # Scene meshes and table together are what cast_depth returns; the plate is its own layer.
+    np.testing.assert_array_equal(
+        np.minimum(layers.object_depth_m, layers.table_depth_m),
+        mug_scene.cast_depth(T, cam.intrinsics),
+    )
+    assert np.isfinite(layers.object_depth_m).sum() > 1000
+    assert np.all(np.isfinite(layers.table_depth_m))  # the table fills the image from 0.7 m
+    robot = np.isfinite(layers.robot_depth_m)
+    np.testing.assert_allclose(layers.robot_depth_m[robot], 0.7 - 0.4025, atol=1e-5)
+    nearest = layers.nearest_depth_m()
+    np.testing.assert_array_equal(frame.depth_m[frame.valid_mask()], nearest[frame.valid_mask()])
+
+
+def box_in_camera_frame(
+    T_world_cam: np.ndarray, lo_cam: tuple[float, ...], hi_cam: tuple[float, ...]
+) -> trimesh.Trimesh:
+    """A box given by its corners in the camera frame, as a world-frame mesh."""
+    lo, hi = np.asarray(lo_cam), np.asarray(hi_cam)
+    box = trimesh.creation.box(extents=hi - lo)
+    box.apply_transform(T_world_cam @ make_pose(np.eye(3), (lo + hi) / 2))
+    return box
+
+
+@pytest.mark.parametrize("z_front_m", [-0.01, OCCLUDER_NEAR_PLANE_M / 2])
+def test_occluder_wholly_behind_the_camera_casts_nothing(
+    mug_scene: RenderScene, z_front_m: float
+) -> None:
+    cam = DepthCamera()
+    T = down_pose(0.6)
+    # A big box behind the camera (or reaching only into the ignored slab before the near
+    # plane); a naive projection of its corners would cover the whole image.
+    behind = box_in_camera_frame(T, (-0.5, -0.5, -0.4), (0.5, 0.5, z_front_m))
+    idx, t_hit = _cast_occluders([behind], T, cam.intrinsics)
+    assert len(idx) == 0 and len(t_hit) == 0
+    frame, layers = cam.render_layers(
+        mug_scene, T, rng=np.random.default_rng(3), occluders=[behind]
+    )
+    assert np.all(np.isinf(layers.robot_depth_m))
+    np.testing.assert_array_equal(
+        frame.depth_m, cam.render(mug_scene, T, rng=np.random.default_rng(3)).depth_m
+    )
+
+
+def test_occluder_straddling_the_near_plane_renders_where_visible() -> None:
+    # A bar beside the camera, from 5 cm behind it to 40 cm in front, 5 to 15 cm to its right:
+    # its inner face x_cam = 0.05 is seen at depth 0.05 / u' for u' = (u - cx) / fx >= 0.125.
+    cam = DepthCamera(noise=NO_NOISE)
+    intr = cam.intrinsics
+    T = down_pose(0.6)
+    bar = box_in_camera_frame(T, (0.05, -0.05, -0.05), (0.15, 0.05, 0.4))
+    corners_cam = transform_points(invert_pose(T), _box_corners(bar.bounds))
+    assert corners_cam[:, 2].min() < 0 < OCCLUDER_NEAR_PLANE_M < corners_cam[:, 2].max()
+    rows, cols = _clipped_box_window(corners_cam, intr)
+    assert cols.start > intr.cx_px and cols.stop == intr.width_px  # not the full image
+    assert (rows.start, rows.stop) == (0, intr.height_px)
+    _, layers = cam.render_layers(
+        RenderScene([], table=None), T, rng=np.random.default_rng(0), occluders=[bar]
+    )
+    # The same bar cast on every pixel of the image, from the camera centre.
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(np.asarray(bar.vertices, dtype=np.float32)),
+        o3d.core.Tensor(np.asarray(bar.faces, dtype=np.uint32)),
+    )
+    rays = np.empty((intr.width_px * intr.height_px, 6), dtype=np.float32)
+    rays[:, :3] = T[:3, 3]
+    rays[:, 3:] = _ray_dirs_cam(intr) @ T[:3, :3].T
+    full = (
+        scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().reshape(layers.robot_depth_m.shape)
+    )
+    hit = np.isfinite(full)
+    assert hit.sum() > 10_000
+    assert full[hit].min() > OCCLUDER_NEAR_PLANE_M  # nothing visible in front of the near plane
+    np.testing.assert_array_equal(np.isfinite(layers.robot_depth_m), hit)
+    np.testing.assert_allclose(layers.robot_depth_m[hit], full[hit], rtol=1e-5)
+    # And both are the analytic face.
+    u = np.broadcast_to((np.arange(intr.width_px) - intr.cx_px) / intr.fx_px, hit.shape)
+    np.testing.assert_allclose(full[hit], 0.05 / u[hit], rtol=1e-4)

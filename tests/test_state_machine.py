@@ -9,6 +9,7 @@ import json
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -67,7 +68,11 @@ def pitcher() -> EpisodeResult:
 def knife_fixed(never: str) -> EpisodeResult:
     """The fixed path with no grasp ever found: home plus the four corner views."""
     return run_episode(
-        EpisodeConfig(object="knife", pose=0, planner="fixed", max_views=10, detector=never)
+        # The free camera: the fixed path's low corners behind the base are out of the arm's
+        # reach, and this test is about the path (test_robot_panda covers the arm's fallbacks).
+        EpisodeConfig(
+            object="knife", pose=0, planner="fixed", max_views=10, detector=never, robot="free"
+        )
     )
 
 
@@ -110,9 +115,10 @@ def assert_well_formed(result: EpisodeResult) -> None:
     # axis, ~10 deg off vertical, aims at the object's centre line x = 0.3, y = 0, so it passes
     # within 1 cm + 0.2 h of that line at every height h up to the object's top.
     first = result.view_records[0]
-    np.testing.assert_allclose(first.camera_position_world, HOME_POSITION_WORLD)
+    # The arm reaches home within its IK tolerance (0.1 mm); the free camera exactly.
+    np.testing.assert_allclose(first.camera_position_world, HOME_POSITION_WORLD, atol=1e-3)
     T = np.array(first.T_world_cam)
-    np.testing.assert_allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-9)
+    np.testing.assert_allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-6)
     eye, z = T[:3, 3], T[:3, 2]
     for height in np.linspace(0.0, result.object_extents_m[2], 5):
         p = np.array([0.3, 0.0, height]) - eye
@@ -157,8 +163,8 @@ def test_fixed_planner_takes_at_most_home_plus_four_views(
     # After home, every camera sits on the 0.5 m view sphere about the point it looks at.
     for record in knife_fixed.view_records[1:]:
         T = np.array(record.T_world_cam)
-        assert T[2, 3] >= 0.10 - 1e-9
-        np.testing.assert_allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-9)
+        assert T[2, 3] >= 0.10 - 1e-3
+        np.testing.assert_allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-6)
 
 
 def test_json_has_every_field_of_the_design(tmp_path: Path, episodes: list[EpisodeResult]) -> None:
@@ -173,7 +179,9 @@ def test_json_has_every_field_of_the_design(tmp_path: Path, episodes: list[Episo
         assert len(data["rest_pose"]["quat_wxyz"]) == 4
         assert len(data["rest_pose"]["position_world"]) == 3
         assert data["planner"] == result.config.planner
-        assert data["robot"] == "free"
+        assert data["robot"] == result.config.robot == data["motion"]["robot"]
+        if data["robot"] == "panda":  # the default
+            assert data["occlusion"]["views"] == result.views
         assert data["seed"] == 0
         assert isinstance(data["success"], bool)
         assert data["views"] == len(data["view_records"]) == result.views
@@ -257,13 +265,16 @@ def looking_up(T_world_cam: np.ndarray) -> np.ndarray:
     return look_at(eye, eye + np.array([0.0, 0.0, 1.0]))
 
 
-@dataclass
 class AwayAfterHome(FreeCamera):
     """Reaches home, then turns the camera to the sky at every later target."""
 
-    moves: int = 0
+    def __init__(self) -> None:
+        super().__init__()
+        self.moves = 0
 
-    def move_to(self, T_world_cam_target: np.ndarray) -> MotionResult:
+    def move_to(
+        self, T_world_cam_target: np.ndarray, *, look_at_world: np.ndarray | None = None
+    ) -> MotionResult:
         self.moves += 1
         if self.moves == 1:
             return super().move_to(T_world_cam_target)
@@ -277,9 +288,17 @@ class SkyCamera:
     name: str = "sky"
     targets: list[np.ndarray] = field(default_factory=list)
 
-    def move_to(self, T_world_cam_target: np.ndarray) -> MotionResult:
+    def move_to(
+        self, T_world_cam_target: np.ndarray, *, look_at_world: np.ndarray | None = None
+    ) -> MotionResult:
         self.targets.append(np.array(T_world_cam_target))
         return MotionResult(True, looking_up(T_world_cam_target))
+
+    def body_meshes_world(self) -> tuple[()]:
+        return ()
+
+    def summary(self) -> dict[str, Any]:
+        return {"robot": self.name, "moves": len(self.targets)}
 
 
 def test_object_lost_after_home_ends_failed_not_in_an_exception(never: str) -> None:
@@ -310,8 +329,16 @@ def test_protocol_motion_that_never_sees_the_object() -> None:
 class Unreachable:
     name: str = "stuck"
 
-    def move_to(self, T_world_cam_target: np.ndarray) -> MotionResult:
+    def move_to(
+        self, T_world_cam_target: np.ndarray, *, look_at_world: np.ndarray | None = None
+    ) -> MotionResult:
         return MotionResult(False, np.eye(4), reason="joint limits")
+
+    def body_meshes_world(self) -> tuple[()]:
+        return ()
+
+    def summary(self) -> dict[str, Any]:
+        return {"robot": self.name, "moves": 0, "unreachable": 1}
 
 
 def test_unreachable_home_ends_failed() -> None:
@@ -335,7 +362,9 @@ def test_pca_episode_without_grasps_stops_at_the_view_limit(never: str) -> None:
         target = np.array(record.planner["target_world"])
         assert np.linalg.norm(target - O) == pytest.approx(0.5, abs=1e-9)
     for before, after in zip(result.view_records, result.view_records[1:], strict=False):
-        np.testing.assert_allclose(after.camera_position_world, before.planner["target_world"])
+        if after.motion["fallback"] == "exact":  # the arm reached the planned view
+            target = before.planner["target_world"]
+            np.testing.assert_allclose(after.camera_position_world, target, atol=1e-3)
     # The same seed gives the same episode.
     again = run_episode(config)
     assert [v.points_seen for v in again.view_records] == [v.points_seen for v in seen]

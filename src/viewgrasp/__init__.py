@@ -15,6 +15,7 @@ from .camera import CameraIntrinsics as CameraIntrinsics
 from .camera import DepthCamera as DepthCamera
 from .camera import DepthFrame as DepthFrame
 from .camera import DepthNoise as DepthNoise
+from .camera import RenderLayers as RenderLayers
 from .camera import RenderScene as RenderScene
 from .detectors import DETECTORS as DETECTORS
 from .detectors import make_detector as make_detector
@@ -49,8 +50,23 @@ from .planners import PcaPlanner as PcaPlanner
 from .planners import Planner as Planner
 from .planners import ViewSphere as ViewSphere
 from .planners import make_planner as make_planner
+from .robot import ROBOTS as ROBOTS
 from .robot import CameraMotion as CameraMotion
 from .robot import FreeCamera as FreeCamera
+from .robot import MotionResult as MotionResult
+from .robot import make_motion as make_motion
+from .robot.motion_planning import JointPlanner as JointPlanner
+from .robot.motion_planning import MotionPlanningConfig as MotionPlanningConfig
+from .robot.motion_planning import PlanResult as PlanResult
+from .robot.panda import PandaCamera as PandaCamera
+from .robot.panda import PandaConfig as PandaConfig
+from .robot.panda_model import IKConfig as IKConfig
+from .robot.panda_model import IKResult as IKResult
+from .robot.panda_model import PandaModel as PandaModel
+from .self_filter import OcclusionStats as OcclusionStats
+from .self_filter import SelfFilterConfig as SelfFilterConfig
+from .self_filter import filter_robot_pixels as filter_robot_pixels
+from .self_filter import occlusion_stats as occlusion_stats
 from .state_machine import run_episode as _run_episode
 from .truth import verify_episode as verify_episode
 from .verification import GeometricCheck as GeometricCheck
@@ -70,6 +86,7 @@ def run_episode(
     scale: float = 1.0,
     detector: str = "report",
     settle: bool = True,
+    robot: str = "panda",
     verify: bool = False,
 ) -> EpisodeResult:
     """Run one episode: ``viewgrasp.run_episode(object="pitcher", pose=4, planner="pca")``.
@@ -88,6 +105,7 @@ def run_episode(
             scale=scale,
             detector=detector,
             settle=settle,
+            robot=robot,
         )
     )
     if verify:

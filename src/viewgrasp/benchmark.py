@@ -40,10 +40,12 @@ from .objects import REPORT_OBJECTS, catalogue, resolve_object
 from .planners import PLANNERS
 from .results import (
     EPISODE_COLUMNS,
+    MOTION_COLUMNS,
     BenchmarkError,
     Summary,
     io_errors,
     mean,
+    motion_columns,
     read_meta,
     write_summary,
     write_text_atomic,
@@ -51,13 +53,18 @@ from .results import (
 
 Backend = Literal["process", "ray"]
 _Results = Generator[dict[str, Any], None, None]
-_COLUMNS: Final = (*EPISODE_COLUMNS, "settings_hash", "episode_json", "traceback", "finished_at")
+_COLUMNS: Final = (
+    *EPISODE_COLUMNS, *MOTION_COLUMNS, "settings_hash", "episode_json", "traceback", "finished_at"
+)  # fmt: skip
 _TABLE_SQL: Final = """CREATE TABLE IF NOT EXISTS episodes (
     object TEXT NOT NULL, pose INTEGER NOT NULL, planner TEXT NOT NULL, seed INTEGER NOT NULL,
     settings_hash TEXT NOT NULL, status TEXT NOT NULL CHECK (status IN ('ok', 'error')),
     success INTEGER, views INTEGER, stop_reason TEXT, grasp_verified INTEGER,
     grasp_lifted INTEGER, wall_time_s REAL, ms_per_view REAL, episode_json TEXT, traceback TEXT,
     finished_at TEXT NOT NULL, PRIMARY KEY (object, pose, planner, seed, settings_hash))"""
+#: Columns added after the first release: a folder written before them gets them on opening.
+_COUNTS: Final = ("unreachable_moves", "fallback_moves", "occluded_views")
+_ADDED_COLUMNS: Final = {n: "INTEGER" if n in _COUNTS else "REAL" for n in MOTION_COLUMNS}
 _RANGE_HELP: Final = "valid: a range such as '0-9', a list such as '0,3,5', or a number"
 _EPISODE_DEFAULTS: Final = {f.name: f.default for f in dataclasses.fields(EpisodeConfig)}
 #: Episodes run in worker processes with one thread each: with several threads OpenBLAS is not
@@ -139,6 +146,7 @@ class BenchmarkSettings:
         verify: check each grasp on the true mesh and lift it in physics (~1 s per grasp).
         step_deg: planner step on the view sphere [deg].
         radius_m: view sphere radius [m].
+        robot: camera motion, ``panda`` (the arm) or ``free`` (a free-flying camera).
     """
 
     max_views: int = 10
@@ -148,6 +156,7 @@ class BenchmarkSettings:
     verify: bool = False
     step_deg: float = float(_EPISODE_DEFAULTS["step_deg"])  # type: ignore[arg-type]
     radius_m: float = float(_EPISODE_DEFAULTS["radius_m"])  # type: ignore[arg-type]
+    robot: str = str(_EPISODE_DEFAULTS["robot"])
 
     def __post_init__(self) -> None:
         for flag in ("settle", "noise", "verify"):
@@ -166,7 +175,7 @@ class BenchmarkSettings:
         return EpisodeConfig(
             object=object, pose=pose, planner=planner, seed=seed, max_views=self.max_views,
             noise=self.noise, detector=self.detector, settle=self.settle,
-            radius_m=self.radius_m, step_deg=self.step_deg,
+            radius_m=self.radius_m, step_deg=self.step_deg, robot=self.robot,
         )  # fmt: skip
 
     def to_dict(self) -> dict[str, Any]:
@@ -328,6 +337,10 @@ class _Store:
             self.con.execute("PRAGMA synchronous=FULL")
             with self.con:
                 self.con.execute(_TABLE_SQL)
+                have = {row[1] for row in self.con.execute("PRAGMA table_info(episodes)")}
+                for name, kind in _ADDED_COLUMNS.items():
+                    if name not in have:
+                        self.con.execute(f"ALTER TABLE episodes ADD COLUMN {name} {kind}")
 
     def keys(self, settings_hash: str, *, errors: bool = True) -> set[EpisodeKey]:
         """Keys of the stored rows of these settings (with or without the error rows)."""
@@ -378,6 +391,7 @@ def _store_result(store: _Store, folder: Path, result: dict[str, Any], hash: str
             episode.write_json(folder / "episodes")
         totals = [v.timings_ms.get("total", 0.0) for v in episode.view_records]
         row.update(success=int(episode.success), views=episode.views, ms_per_view=mean(totals))
+        row.update(motion_columns(episode))
         row["stop_reason"] = episode.stop_reason
         for k in ("grasp_verified", "grasp_lifted"):
             row[k] = None if getattr(episode, k) is None else int(getattr(episode, k))

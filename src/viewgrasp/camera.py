@@ -6,6 +6,18 @@ The object is ray cast with Open3D's ``RaycastingScene``; the table is the plane
 finite rectangle, intersected in closed form. Only the rays inside the image rectangle of the
 meshes' bounding box are cast: a ray that misses the box cannot hit a mesh, so the image is exact
 and the cast, the costly part, shrinks to the part of the image the object can cover.
+
+Occluders (the robot arm's link meshes, world frame, a new pose every view) are cast into the same
+image: one ``RaycastingScene`` per render holds all of them, and only the rays inside the union of
+the per-link image windows are cast. A link wholly in front of the near plane z =
+``OCCLUDER_NEAR_PLANE_M`` (camera frame) gets the rectangle of its projected vertices; a link
+crossing the plane gets that of its bounding box clipped against the plane, so a link beside the
+camera does not force a full-image cast; a link wholly behind the plane casts nothing. Occluder
+rays start on the near plane: occluder geometry closer to the camera than it is ignored, as by a
+renderer's near clip plane, and the rest is exact. The observed depth is the nearest of scene
+meshes, table and occluders, so an occluder closer than ``min_range_m`` gives no return and hides
+what lies behind it. The scene meshes keep their own window, so a render without occluders is
+unchanged. ``DepthCamera.render_layers`` also returns the noise-free depth of each layer.
 """
 
 from __future__ import annotations
@@ -13,7 +25,7 @@ from __future__ import annotations
 import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -165,6 +177,151 @@ class DepthFrame:
         return transform_points(self.T_world_cam, self.points_cam())
 
 
+#: Near clip plane of the occluder cast: camera-frame z, [m]. Occluder geometry closer to the
+#: camera than this is ignored (it lies far inside ``min_range_m`` anyway).
+OCCLUDER_NEAR_PLANE_M = 0.01
+
+# The 8 corners of an axis-aligned box are indexed 4 ix + 2 iy + iz; an edge joins two corners
+# that differ in one bit.
+_BOX_EDGES = np.array([(i, i | bit) for i in range(8) for bit in (1, 2, 4) if not i & bit])
+
+
+def _box_corners(bounds: npt.ArrayLike) -> FloatArray:
+    """(8, 3) corners of the axis-aligned box ``bounds`` = (lo, hi), indexed 4 ix + 2 iy + iz."""
+    lo, hi = np.asarray(bounds, dtype=np.float64)
+    return np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
+
+
+def _window_of_points_cam(points_cam: FloatArray, intr: CameraIntrinsics) -> tuple[slice, slice]:
+    """Rows and columns of the image covering the projections of (N, 3) points with z > 0, with a
+    margin of one pixel (rays are cast in float32)."""
+    pc = points_cam
+    u = intr.fx_px * pc[:, 0] / pc[:, 2] + intr.cx_px
+    v = intr.fy_px * pc[:, 1] / pc[:, 2] + intr.cy_px
+    c0 = int(np.clip(np.floor(u.min()) - 1, 0, intr.width_px))
+    c1 = int(np.clip(np.ceil(u.max()) + 2, 0, intr.width_px))
+    r0 = int(np.clip(np.floor(v.min()) - 1, 0, intr.height_px))
+    r1 = int(np.clip(np.ceil(v.max()) + 2, 0, intr.height_px))
+    return (slice(r0, r1), slice(c0, c1))
+
+
+def _clipped_box_window(
+    corners_cam: FloatArray, intr: CameraIntrinsics, near_m: float = OCCLUDER_NEAR_PLANE_M
+) -> tuple[slice, slice]:
+    """Image window of the part of a box in front of the plane z = ``near_m`` (camera frame).
+
+    The clipped box is the convex polytope whose vertices are the corners with z >= ``near_m`` and
+    the intersections of the 12 edges with the plane; its image lies inside the bounding rectangle
+    of their projections. Empty slices when the whole box is behind the plane.
+
+    Args:
+        corners_cam: (8, 3) box corners, camera frame, indexed as ``_box_corners`` returns them.
+        intr: the camera's intrinsics.
+        near_m: the near plane, [m], > 0.
+    """
+    z = corners_cam[:, 2]
+    front = z >= near_m
+    if not np.any(front):
+        return (slice(0, 0), slice(0, 0))
+    if np.all(front):
+        return _window_of_points_cam(corners_cam, intr)
+    i, j = _BOX_EDGES[:, 0], _BOX_EDGES[:, 1]
+    crossing = (z[i] - near_m) * (z[j] - near_m) < 0
+    i, j = i[crossing], j[crossing]
+    s = (near_m - z[i]) / (z[j] - z[i])
+    cut = corners_cam[i] + s[:, None] * (corners_cam[j] - corners_cam[i])
+    cut[:, 2] = near_m  # exactly on the plane, whatever the rounding
+    return _window_of_points_cam(np.vstack([corners_cam[front], cut]), intr)
+
+
+def _raycasting_scene(meshes: Sequence[trimesh.Trimesh]) -> Any:
+    """One Open3D ``RaycastingScene`` holding all the (world-frame) meshes as one geometry."""
+    scene = o3d.t.geometry.RaycastingScene()
+    meshes = [m for m in meshes if len(m.faces) > 0]
+    if not meshes:
+        return scene
+    offsets = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
+    tmesh = o3d.t.geometry.TriangleMesh()
+    tmesh.vertex.positions = o3d.core.Tensor(
+        np.vstack([np.asarray(m.vertices, dtype=np.float32) for m in meshes])
+    )
+    tmesh.triangle.indices = o3d.core.Tensor(
+        np.vstack(
+            [
+                np.asarray(m.faces, dtype=np.int32) + np.int32(o)
+                for m, o in zip(meshes, offsets, strict=True)
+            ]
+        )
+    )
+    scene.add_triangles(tmesh)
+    return scene
+
+
+def _cast_occluders(
+    occluders: Sequence[trimesh.Trimesh],
+    T_world_cam: FloatArray,
+    intr: CameraIntrinsics,
+    *,
+    nthreads: int = 0,
+    near_m: float = OCCLUDER_NEAR_PLANE_M,
+) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.float32]]:
+    """Camera-z depth of the occluders on the pixels inside the union of their windows.
+
+    Returns:
+        (K,) flat (row-major) pixel indices that were cast, and their (K,) float32 depths, [m],
+        ``inf`` where the ray misses; pixels outside the windows see no occluder.
+    """
+    empty = (np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.float32))
+    meshes = [m for m in occluders if len(m.faces) > 0]
+    if not meshes:
+        return empty
+    T_cam_world = invert_pose(T_world_cam)
+    mask = np.zeros((intr.height_px, intr.width_px), dtype=bool)
+    for mesh in meshes:
+        vertices_cam = transform_points(T_cam_world, np.asarray(mesh.vertices))
+        z = vertices_cam[:, 2]
+        if np.all(z < near_m):
+            continue  # wholly behind the near plane
+        if np.all(z >= near_m):
+            # The image of the triangles lies in the hull of their projected vertices: tighter
+            # than the world-frame box of a rotated link.
+            rows, cols = _window_of_points_cam(vertices_cam, intr)
+        else:
+            rows, cols = _clipped_box_window(
+                transform_points(T_cam_world, _box_corners(mesh.bounds)), intr, near_m
+            )
+        mask[rows, cols] = True
+    idx = np.flatnonzero(mask)
+    if len(idx) == 0:
+        return empty
+    R, eye = T_world_cam[:3, :3], T_world_cam[:3, 3]
+    d_world = _ray_dirs_cam(intr)[idx] @ R.T
+    rays = np.empty((len(idx), 6), dtype=np.float32)
+    # Rays start on the near plane: the direction has camera z = 1, so t = near_m is that plane
+    # and the depth is near_m + t_hit.
+    rays[:, :3] = eye + near_m * d_world
+    rays[:, 3:] = d_world
+    t_hit = _raycasting_scene(meshes).cast_rays(o3d.core.Tensor(rays), nthreads=nthreads)
+    return idx, t_hit["t_hit"].numpy() + np.float32(near_m)
+
+
+@dataclass
+class _SceneCast:
+    """One cast of a ``RenderScene``: the table's depth image and the meshes' hits in the window.
+
+    Attributes:
+        depth_m: (H, W) float32 table depth, [m], ``inf`` where nothing.
+        mesh_idx: (K,) flat pixel indices of the window that was cast.
+        mesh_t_hit: (K,) float32 mesh depth on those pixels, [m], ``inf`` where missed.
+    """
+
+    depth_m: npt.NDArray[np.float32]
+    mesh_idx: npt.NDArray[np.intp]
+    mesh_t_hit: npt.NDArray[np.float32]
+
+
 @dataclass
 class RenderScene:
     """Meshes to ray cast (world frame) plus the analytic table.
@@ -185,23 +342,22 @@ class RenderScene:
             tmesh.vertex.positions = o3d.core.Tensor(np.asarray(mesh.vertices, dtype=np.float32))
             tmesh.triangle.indices = o3d.core.Tensor(np.asarray(mesh.faces, dtype=np.int32))
             self._scene.add_triangles(tmesh)
-            lo, hi = mesh.bounds
-            corners.append(
-                np.array(
-                    [
-                        [x, y, z]
-                        for x in (lo[0], hi[0])
-                        for y in (lo[1], hi[1])
-                        for z in (lo[2], hi[2])
-                    ]
-                )
-            )
+            corners.append(_box_corners(mesh.bounds))
         self._bbox_corners_world = np.vstack(corners) if corners else np.zeros((0, 3))
 
     def cast_depth(
         self, T_world_cam: FloatArray, intr: CameraIntrinsics, *, nthreads: int = 0
     ) -> npt.NDArray[np.float32]:
         """(H, W) float32 noise-free camera-z depth, [m], ``inf`` where nothing is hit."""
+        cast = self._cast(T_world_cam, intr, nthreads=nthreads)
+        flat = cast.depth_m.reshape(-1)  # a view: writes go into depth
+        flat[cast.mesh_idx] = np.minimum(flat[cast.mesh_idx], cast.mesh_t_hit)
+        return cast.depth_m
+
+    def _cast(
+        self, T_world_cam: FloatArray, intr: CameraIntrinsics, *, nthreads: int
+    ) -> _SceneCast:
+        """The table's depth image and the meshes' depth inside their pixel window."""
         dirs_cam = _ray_dirs_cam(intr)
         R, eye = T_world_cam[:3, :3], T_world_cam[:3, 3]
         H, W = intr.height_px, intr.width_px
@@ -224,20 +380,19 @@ class RenderScene:
             (x0, x1), (y0, y1) = self.table.x_range_m, self.table.y_range_m
             hit = (t > 0) & (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
             depth[hit] = t[hit]
-        flat = depth.reshape(-1)  # a view: writes go into depth
         rows, cols = self._pixel_window(T_world_cam, intr)
-        if rows.stop > rows.start and cols.stop > cols.start:
-            idx = (
-                np.arange(rows.start, rows.stop)[:, None] * intr.width_px
-                + np.arange(cols.start, cols.stop)[None, :]
-            ).reshape(-1)
-            d_world = dirs_cam[idx] @ R.T
-            rays = np.empty((len(idx), 6), dtype=np.float32)
-            rays[:, :3] = eye
-            rays[:, 3:] = d_world
-            t_hit = self._scene.cast_rays(o3d.core.Tensor(rays), nthreads=nthreads)["t_hit"].numpy()
-            flat[idx] = np.minimum(flat[idx], t_hit)
-        return depth
+        if not (rows.stop > rows.start and cols.stop > cols.start):
+            return _SceneCast(depth, np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.float32))
+        idx = (
+            np.arange(rows.start, rows.stop)[:, None] * intr.width_px
+            + np.arange(cols.start, cols.stop)[None, :]
+        ).reshape(-1)
+        d_world = dirs_cam[idx] @ R.T
+        rays = np.empty((len(idx), 6), dtype=np.float32)
+        rays[:, :3] = eye
+        rays[:, 3:] = d_world
+        t_hit = self._scene.cast_rays(o3d.core.Tensor(rays), nthreads=nthreads)["t_hit"].numpy()
+        return _SceneCast(depth, idx, t_hit)
 
     def _pixel_window(self, T_world_cam: FloatArray, intr: CameraIntrinsics) -> tuple[slice, slice]:
         """Rows and columns of the image that the meshes' bounding box can cover."""
@@ -247,13 +402,28 @@ class RenderScene:
         pc = transform_points(invert_pose(T_world_cam), self._bbox_corners_world)
         if np.any(pc[:, 2] <= 1e-6):
             return full  # the box reaches behind the camera: cast everything
-        u = intr.fx_px * pc[:, 0] / pc[:, 2] + intr.cx_px
-        v = intr.fy_px * pc[:, 1] / pc[:, 2] + intr.cy_px
-        c0 = int(np.clip(np.floor(u.min()) - 1, 0, intr.width_px))
-        c1 = int(np.clip(np.ceil(u.max()) + 2, 0, intr.width_px))
-        r0 = int(np.clip(np.floor(v.min()) - 1, 0, intr.height_px))
-        r1 = int(np.clip(np.ceil(v.max()) + 2, 0, intr.height_px))
-        return (slice(r0, r1), slice(c0, c1))
+        return _window_of_points_cam(pc, intr)
+
+
+@dataclass(frozen=True)
+class RenderLayers:
+    """Noise-free layers of one render, [m], ``inf`` where nothing: for the self filter and for
+    occlusion statistics (the truth, never given to the explorer).
+
+    Attributes:
+        object_depth_m: (H, W) float32 depth of the scene's meshes alone (no table, no occluders).
+        robot_depth_m: (H, W) float32 depth of the occluder meshes alone (geometry closer than
+            ``OCCLUDER_NEAR_PLANE_M`` ignored).
+        table_depth_m: (H, W) float32 depth of the table alone.
+    """
+
+    object_depth_m: npt.NDArray[np.float32]
+    robot_depth_m: npt.NDArray[np.float32]
+    table_depth_m: npt.NDArray[np.float32]
+
+    def nearest_depth_m(self) -> npt.NDArray[np.float32]:
+        """(H, W) float32 noise-free depth of the nearest surface, before the range check, [m]."""
+        return np.minimum(np.minimum(self.object_depth_m, self.table_depth_m), self.robot_depth_m)
 
 
 @dataclass(frozen=True)
@@ -265,13 +435,60 @@ class DepthCamera:
     nthreads: int = 0
 
     def render(
-        self, scene: RenderScene, T_world_cam: FloatArray, *, rng: np.random.Generator
+        self,
+        scene: RenderScene,
+        T_world_cam: FloatArray,
+        *,
+        rng: np.random.Generator,
+        occluders: Sequence[trimesh.Trimesh] = (),
     ) -> DepthFrame:
-        """Ray cast ``scene`` from ``T_world_cam`` and add seeded depth noise."""
+        """Ray cast ``scene`` and the ``occluders`` from ``T_world_cam``, add seeded depth noise.
+
+        Args:
+            scene: the object meshes and the table.
+            T_world_cam: (4, 4) camera pose, optical frame.
+            rng: generator of the depth noise.
+            occluders: meshes in front of the scene that move every view (the robot's links),
+                world frame, [m]; with none, the frame is bit-identical to the scene's alone.
+        """
+        return self._render(scene, T_world_cam, rng=rng, occluders=occluders, layers=False)[0]
+
+    def render_layers(
+        self,
+        scene: RenderScene,
+        T_world_cam: FloatArray,
+        *,
+        rng: np.random.Generator,
+        occluders: Sequence[trimesh.Trimesh] = (),
+    ) -> tuple[DepthFrame, RenderLayers]:
+        """``render``, plus the noise-free depth of the object, the occluders and the table.
+
+        The frame equals ``render``'s for the same generator state; the layers cost three (H, W)
+        images more, no extra ray.
+        """
+        frame, layers = self._render(scene, T_world_cam, rng=rng, occluders=occluders, layers=True)
+        assert layers is not None
+        return frame, layers
+
+    def _render(
+        self,
+        scene: RenderScene,
+        T_world_cam: FloatArray,
+        *,
+        rng: np.random.Generator,
+        occluders: Sequence[trimesh.Trimesh],
+        layers: bool,
+    ) -> tuple[DepthFrame, RenderLayers | None]:
         intr = self.intrinsics
-        depth = scene.cast_depth(
-            np.asarray(T_world_cam, dtype=np.float64), intr, nthreads=self.nthreads
-        )
+        T = np.asarray(T_world_cam, dtype=np.float64)
+        cast = scene._cast(T, intr, nthreads=self.nthreads)
+        table = cast.depth_m.copy() if layers else cast.depth_m
+        depth = cast.depth_m
+        flat = depth.reshape(-1)  # a view: writes go into depth
+        flat[cast.mesh_idx] = np.minimum(flat[cast.mesh_idx], cast.mesh_t_hit)
+        robot_idx, robot_t_hit = _cast_occluders(occluders, T, intr, nthreads=self.nthreads)
+        if len(robot_idx):
+            flat[robot_idx] = np.minimum(flat[robot_idx], robot_t_hit)
         valid = np.isfinite(depth) & (depth >= intr.min_range_m) & (depth <= intr.max_range_m)
         out = np.zeros(depth.shape, dtype=np.float32)
         z = depth[valid]
@@ -279,4 +496,19 @@ class DepthCamera:
             sigma = self.noise.sigma_m(z, intr.fx_px).astype(np.float32)
             z = z + rng.standard_normal(z.shape, dtype=np.float32) * sigma
         out[valid] = z
-        return DepthFrame(out, intr, np.array(T_world_cam, dtype=np.float64))
+        frame = DepthFrame(out, intr, np.array(T_world_cam, dtype=np.float64))
+        if not layers:
+            return frame, None
+
+        def layer(
+            idx: npt.NDArray[np.intp], t_hit: npt.NDArray[np.float32]
+        ) -> npt.NDArray[np.float32]:
+            image = np.full(depth.shape, np.inf, dtype=np.float32)
+            image.reshape(-1)[idx] = t_hit
+            return image
+
+        return frame, RenderLayers(
+            object_depth_m=layer(cast.mesh_idx, cast.mesh_t_hit),
+            robot_depth_m=layer(robot_idx, robot_t_hit),
+            table_depth_m=table,
+        )

@@ -14,6 +14,7 @@ from ._errors import ViewgraspError
 from .detectors import DETECTORS, QUALITY_UNITS
 from .episode import EpisodeConfig, EpisodeResult, ViewRecord
 from .planners import PLANNERS
+from .robot.base import ROBOTS
 
 
 def _int_in(lo: int, hi: int | None, what: str) -> Callable[[str], int]:
@@ -79,6 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="after the episode, check its grasp on the true mesh and lift it in physics",
     )
     run.add_argument("--out", default="runs", help="folder for the episode JSON (runs)")
+    _robot_argument(run)
 
     run.add_argument(
         "--report",
@@ -117,6 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--no-noise", action="store_true", help="switch the depth noise off")
     bench.add_argument("--quiet", action="store_true", help="no progress lines")
+    _robot_argument(bench)
     bench.add_argument("--no-plots", action="store_true", help="skip the plots")
 
     summary = sub.add_parser("summary", help="print a benchmark folder's summary again")
@@ -149,12 +152,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _robot_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--robot",
+        choices=ROBOTS,
+        default="panda",
+        help="panda: the camera on a Panda arm (IK, motion planning, the arm in view);"
+        " free: a free-flying camera that reaches every view (panda)",
+    )
+
+
 def _print_view(record: ViewRecord) -> None:
     x, y, z = record.camera_position_world
     q = "-" if record.best_quality_deg is None else f"{record.best_quality_deg:6.1f}"
+    move = record.motion
+    reach = str(move.get("fallback", "-"))
+    plan_ms = float(move.get("ik_ms", 0.0)) + float(move.get("planning_ms", 0.0))
+    hidden = record.occlusion.get("hidden_fraction")
+    arm = "-" if hidden is None else f"{hidden:.0%}"
     print(
         f"{record.view:>4}  ({x:+.3f}, {y:+.3f}, {z:+.3f})  {record.points_seen:>6}"
-        f"  {record.fused_points:>6}  {q:>7}  {record.timings_ms.get('total', 0.0):8.1f}",
+        f"  {record.fused_points:>6}  {q:>7}  {record.timings_ms.get('total', 0.0):8.1f}"
+        f"  {reach:>8}  {plan_ms:7.1f}  {arm:>6}",
         flush=True,
     )
 
@@ -174,9 +193,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
         scale=args.scale,
         detector=args.detector,
         settle=not args.no_settle,
+        robot=args.robot,
     )
     print(f"object {args.object}  pose {args.pose}  planner {args.planner}  seed {args.seed}")
-    print("view  camera position (m)         points   fused  quality  time(ms)")
+    print(f"robot {config.robot}")
+    print(
+        "view  camera position (m)         points   fused  quality  time(ms)     move  plan(ms)"
+        "  hidden"
+    )
     result = run_episode(config, on_view=_print_view)
     if args.verify:
         from .truth import verify_episode
@@ -221,6 +245,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         settle=not args.no_settle,
         noise=not args.no_noise,
         verify=args.verify,
+        robot=args.robot,
     )
     summary = bm.run_benchmark(
         args.out,

@@ -16,6 +16,7 @@ from .detectors import DETECTORS
 from .fusion import FusedCloud
 from .geometry import spawn_quat_wxyz
 from .planners import PLANNERS
+from .robot.base import ROBOTS
 
 SCHEMA_VERSION: Final = 1
 StopReason = Literal[
@@ -42,7 +43,8 @@ class EpisodeConfig:
         noise: add the D400 depth noise.
         scale: mesh scale factor to metres (0.001 for a mesh in millimetres).
         detector: grasp detector name.
-        robot: camera motion (``free``).
+        robot: camera motion: ``panda`` (the arm: IK, planning, self-occlusion) or ``free``
+            (a free-flying camera that reaches every view).
         radius_m, step_deg: view sphere radius [m] and planner step [deg].
         settle: let the spawned object fall to rest in physics before the first view
             (False: the static placement, lowest point on the table).
@@ -56,7 +58,7 @@ class EpisodeConfig:
     noise: bool = True
     scale: float = 1.0
     detector: str = "report"
-    robot: str = "free"
+    robot: str = "panda"
     radius_m: float = 0.5
     step_deg: float = 10.0
     settle: bool = True
@@ -73,8 +75,8 @@ class EpisodeConfig:
             raise ConfigError(f"unknown planner '{self.planner}'; valid: {', '.join(PLANNERS)}")
         if self.detector not in DETECTORS:
             raise ConfigError(f"unknown detector '{self.detector}'; valid: {', '.join(DETECTORS)}")
-        if self.robot != "free":
-            raise ConfigError(f"unknown robot '{self.robot}'; valid: free")
+        if self.robot not in ROBOTS:
+            raise ConfigError(f"unknown robot '{self.robot}'; valid: {', '.join(ROBOTS)}")
 
 
 @dataclass(frozen=True)
@@ -104,6 +106,12 @@ class ViewRecord:
         best_quality_deg: quality of the best such grasp, or None.
         timings_ms: stage durations (render, segment, fuse, grasp, next_view, total).
         planner: the planner's info for the move that followed this view.
+        motion: the move that brought the camera here (GOHOME for view 1): ``fallback``,
+            ``ik_ms``, ``planning_ms``, ``joint_path_rad``, ``camera_path_m``,
+            ``camera_path_deg``, ``execution_s``, ... (see ``robot.panda``).
+        occlusion: how much the robot hid the object in this image: ``robot_pixels``,
+            ``object_pixels``, ``object_pixels_hidden``, ``hidden_fraction``,
+            ``self_filtered_pixels`` (empty for a camera with no body).
     """
 
     view: int
@@ -117,6 +125,8 @@ class ViewRecord:
     best_quality_deg: float | None
     timings_ms: dict[str, float]
     planner: dict[str, Any] = field(default_factory=dict)
+    motion: dict[str, Any] = field(default_factory=dict)
+    occlusion: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -127,7 +137,9 @@ class EpisodeResult:
     ``grasp_verified`` (geometric check on the true mesh) and ``grasp_lifted`` (physics lift
     test) are None until the grasp is checked after the episode (``truth.verify_episode``);
     the explorer never sees them. ``verification`` holds their reasons and numbers, ``settle``
-    the physics settling of the spawned object (empty with ``settle=False``).
+    the physics settling of the spawned object (empty with ``settle=False``). ``motion`` holds
+    the camera motion's totals (moves, unreachable targets, fallbacks, path lengths, planning
+    and execution time), ``occlusion`` how often and how much the arm hid the object.
     """
 
     config: EpisodeConfig
@@ -152,6 +164,8 @@ class EpisodeResult:
     grasp_verified: bool | None = None
     grasp_lifted: bool | None = None
     verification: dict[str, Any] = field(default_factory=dict)
+    motion: dict[str, Any] = field(default_factory=dict)
+    occlusion: dict[str, Any] = field(default_factory=dict)
     #: The fused cloud at the end (in memory; ``write_json`` puts it beside the JSON as
     #: ``<stem>.cloud.npz``: points_world (N, 3) float32, view_ids (N,) int16, normals_world).
     fused: FusedCloud | None = field(default=None, compare=False, repr=False)
@@ -195,6 +209,8 @@ class EpisodeResult:
             "grasp_verified": self.grasp_verified,
             "grasp_lifted": self.grasp_lifted,
             "verification": self.verification,
+            "motion": self.motion,
+            "occlusion": self.occlusion,
             "config": cfg,
             "versions": self.versions,
         }
@@ -233,6 +249,8 @@ class EpisodeResult:
             grasp_verified=data.get("grasp_verified"),
             grasp_lifted=data.get("grasp_lifted"),
             verification=data.get("verification", {}),
+            motion=data.get("motion", {}),
+            occlusion=data.get("occlusion", {}),
         )
 
     def file_name(self) -> str:

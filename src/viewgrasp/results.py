@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import io
 import itertools
 import json
@@ -21,15 +22,48 @@ from collections import Counter
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 from ._errors import ConfigError, ViewgraspError
+
+if TYPE_CHECKING:
+    from .episode import EpisodeResult
 
 #: Columns of ``episodes.csv``, in order (the plotting code reads these names).
 EPISODE_COLUMNS: Final = (
     "object", "pose", "planner", "seed", "status", "success", "views", "stop_reason",
     "grasp_verified", "grasp_lifted", "wall_time_s", "ms_per_view",
 )  # fmt: skip
+
+
+#: Per-episode cost of moving the camera and the arm's occlusion (None for the free camera
+#: where they do not apply): moves that failed, moves that used a fallback view, totals of the
+#: joint path [rad], camera path [m] and [deg on the view sphere], planning (IK included) and
+#: execution time [s], views where the arm hid part of the object, the largest hidden fraction.
+MOTION_COLUMNS: Final = (
+    "unreachable_moves", "fallback_moves", "joint_path_rad", "camera_path_m", "camera_path_deg",
+    "planning_s", "execution_s", "occluded_views", "max_hidden_fraction",
+)  # fmt: skip
+
+
+def motion_columns(episode: EpisodeResult) -> dict[str, float | int | None]:
+    """The ``MOTION_COLUMNS`` of one episode, from its ``motion`` and ``occlusion`` records."""
+    m, occ = episode.motion, episode.occlusion
+    fallbacks = m.get("fallbacks")
+    planning = None
+    if "planning_s" in m:
+        planning = float(m["planning_s"]) + float(m.get("ik_s", 0.0))
+    return {
+        "unreachable_moves": m.get("unreachable"),
+        "fallback_moves": None if fallbacks is None else m["moves"] - fallbacks.get("exact", 0),
+        "joint_path_rad": m.get("joint_path_rad"),
+        "camera_path_m": m.get("camera_path_m"),
+        "camera_path_deg": m.get("camera_path_deg"),
+        "planning_s": planning,
+        "execution_s": m.get("execution_s"),
+        "occluded_views": occ.get("views_occluded"),
+        "max_hidden_fraction": occ.get("max_hidden_fraction"),
+    }
 
 
 class BenchmarkError(ViewgraspError):
@@ -98,6 +132,9 @@ class GroupSummary:
         failures: stop reason -> episodes that ended FAILED with it.
         ms_per_view: mean over episodes of their mean compute time per view [ms].
         verified, lifted: (grasps that passed, grasps checked) on the true mesh, in physics.
+        motion: means over episodes of the ``MOTION_COLUMNS`` that hold numbers (empty for
+            folders without them), plus ``occluded_episodes`` (episodes with a view where the
+            arm hid the object) and ``fallback_episodes``.
     """
 
     planner: str
@@ -113,6 +150,7 @@ class GroupSummary:
     ms_per_view: float | None
     verified: tuple[int, int]
     lifted: tuple[int, int]
+    motion: dict[str, float] = dataclasses.field(default_factory=dict)
 
     @property
     def success_rate(self) -> float | None:
@@ -132,8 +170,21 @@ def _group(planner: str, obj: str, rows: list[dict[str, Any]]) -> GroupSummary:
         mean(wins), statistics.median(wins) if wins else None, dict(sorted(Counter(wins).items())),
         dict(Counter(r["stop_reason"] for r in ok if not r["success"]).most_common()),
         mean(r["ms_per_view"] for r in ok if r["ms_per_view"] is not None),
-        passed("grasp_verified"), passed("grasp_lifted"),
+        passed("grasp_verified"), passed("grasp_lifted"), _motion_means(ok),
     )  # fmt: skip
+
+
+def _motion_means(rows: list[dict[str, Any]]) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for column in MOTION_COLUMNS:
+        values = [float(r[column]) for r in rows if r.get(column) is not None]
+        if values:
+            out[column] = statistics.fmean(values)
+    if "occluded_views" in out:
+        out["occluded_episodes"] = sum(1 for r in rows if (r.get("occluded_views") or 0) > 0)
+    if "fallback_moves" in out:
+        out["fallback_episodes"] = sum(1 for r in rows if (r.get("fallback_moves") or 0) > 0)
+    return out
 
 
 @dataclass(frozen=True)
@@ -158,9 +209,11 @@ def summarize(out_dir: str | os.PathLike[str]) -> Summary:
             f"no benchmark results in '{folder}' (results.sqlite is missing); run"
             f" `viewgrasp benchmark --out {folder}` first"
         )
-    sql = f"SELECT {', '.join(EPISODE_COLUMNS)} FROM episodes WHERE settings_hash LIKE ?"
     try:
         with contextlib.closing(sqlite3.connect(path)) as con:
+            have = {row[1] for row in con.execute("PRAGMA table_info(episodes)")}
+            columns = [*EPISODE_COLUMNS, *(c for c in MOTION_COLUMNS if c in have)]
+            sql = f"SELECT {', '.join(columns)} FROM episodes WHERE settings_hash LIKE ?"
             con.row_factory = sqlite3.Row
             order = " ORDER BY planner, object, pose, seed"
             rows = [dict(r) for r in con.execute(sql + order, [meta.get("settings_hash", "%")])]
@@ -202,14 +255,49 @@ def _cells(g: GroupSummary) -> list[str]:
     ]  # fmt: skip
 
 
-def format_table(summary: Summary) -> str:
-    """The summary as aligned plain text: one row per planner, then one per planner x object."""
-    rows = [list(_HEADER), *(_cells(g) for g in (*summary.planners, *summary.cells))]
-    widths = [max(len(r[i]) for r in rows) for i in range(len(_HEADER))]
+_MOTION_HEADER: Final = (
+    "planner", "object", "episodes", "unreachable", "fallback episodes", "occluded episodes",
+    "max hidden", "joint path (rad)", "camera path (m)", "camera path (deg)", "planning (s)",
+    "execution (s)",
+)  # fmt: skip
+
+
+def _motion_cells(g: GroupSummary) -> list[str]:
+    m = g.motion
+
+    def num(key: str, digits: int = 2) -> str:
+        return "-" if key not in m else f"{m[key]:.{digits}f}"
+
+    def count(key: str) -> str:
+        return "-" if key not in m else f"{int(m[key])}/{g.episodes}"
+
+    return [
+        g.planner, Path(g.object).stem, str(g.episodes), str(g.failures.get("unreachable", 0)),
+        count("fallback_episodes"), count("occluded_episodes"), num("max_hidden_fraction"),
+        num("joint_path_rad"), num("camera_path_m"), num("camera_path_deg", 1), num("planning_s"),
+        num("execution_s"),
+    ]  # fmt: skip
+
+
+def _aligned(header: Sequence[str], body: list[list[str]], planners: int) -> list[str]:
+    rows = [list(header), *body]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
     lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows]
     lines.insert(1, "  ".join("-" * w for w in widths))
-    if summary.cells:
-        lines.insert(2 + len(summary.planners), "")
+    if len(body) > planners:
+        lines.insert(2 + planners, "")
+    return lines
+
+
+def format_table(summary: Summary) -> str:
+    """The summary as aligned plain text: one row per planner, then one per planner x object;
+    then the same rows for the cost of motion and the arm's occlusion (means per episode), when
+    the folder has them."""
+    groups = (*summary.planners, *summary.cells)
+    lines = _aligned(_HEADER, [_cells(g) for g in groups], len(summary.planners))
+    if any(g.motion for g in groups):
+        lines += ["", "motion and occlusion (means per episode; counts of episodes):"]
+        lines += _aligned(_MOTION_HEADER, [_motion_cells(g) for g in groups], len(summary.planners))
     settings = " ".join(f"{k}={v}" for k, v in summary.settings.items())
     return f"benchmark {summary.out_dir}: {settings}\n" + "\n".join(lines) + "\n"
 
@@ -235,19 +323,28 @@ def write_summary(out_dir: str | os.PathLike[str]) -> Summary:
     head = "planner object episodes errors successes success_rate ci95_low ci95_high mean_views"
     head += " median_views ms_per_view verified checked lifted lift_tested"
     head += "".join(f" views_{v}" for v in views) + "".join(f" failed_{r}" for r in reasons)
+    motion_keys = [k for k in (*MOTION_COLUMNS, "occluded_episodes", "fallback_episodes")
+                   if any(k in g.motion for g in groups)]  # fmt: skip
+    head += "".join(f" mean_{k}" if k in MOTION_COLUMNS else f" {k}" for k in motion_keys)
     table = [
         [g.planner, g.object, g.episodes, g.errors, g.successes, g.success_rate, *g.ci95]
         + [g.mean_views, g.median_views, g.ms_per_view, *g.verified, *g.lifted]
         + [g.views_hist.get(v, 0) for v in views]
         + [g.failures.get(r, 0) for r in reasons]
+        + [g.motion.get(k) for k in motion_keys]
         for g in groups
     ]
     md = [f"Benchmark settings: {json.dumps(summary.settings)}", ""]
     md += ["| " + " | ".join(r) + " |" for r in ([*_HEADER], ["---"] * len(_HEADER))]
     md += ["| " + " | ".join(_cells(g)) + " |" for g in groups]
+    if motion_keys:
+        md += ["", "Motion and occlusion (means per episode; counts of episodes):", ""]
+        md += ["| " + " | ".join(r) + " |" for r in (_MOTION_HEADER, ["---"] * len(_MOTION_HEADER))]
+        md += ["| " + " | ".join(_motion_cells(g)) + " |" for g in groups]
     folder = Path(out_dir)
     write_text_atomic(folder / "summary.csv", _csv(head.split(), table))
     write_text_atomic(folder / "summary.md", "\n".join(md) + "\n")
-    episodes = (list(map(r.get, EPISODE_COLUMNS)) for r in summary.rows)
-    write_text_atomic(folder / "episodes.csv", _csv(EPISODE_COLUMNS, episodes))
+    columns = [*EPISODE_COLUMNS, *(c for c in MOTION_COLUMNS if any(c in r for r in summary.rows))]
+    episodes = (list(map(r.get, columns)) for r in summary.rows)
+    write_text_atomic(folder / "episodes.csv", _csv(columns, episodes))
     return summary

@@ -10,6 +10,7 @@ its start and duration.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import time
 import traceback
@@ -29,7 +30,8 @@ from .grasping import Grasp, GraspDetector
 from .objects import OBJECT_XY_WORLD, PlacedObject, place_object, resolve_object
 from .perception import SegmentationConfig, SegmentationResult, segment
 from .planners import ExplorationState, ViewSphere, make_planner
-from .robot import HOME_POSITION_WORLD, CameraMotion, FreeCamera
+from .robot import HOME_POSITION_WORLD, CameraMotion, make_motion
+from .self_filter import SelfFilterConfig, filter_robot_pixels, occlusion_stats
 
 #: Settling outcomes after which the episode goes on (``not_at_rest``: still moving slowly when
 #: the settling time ran out; it is recorded). Others (fell off, fell through, no collision
@@ -87,7 +89,8 @@ def run_episode(
         config: object, pose, planner, limits and seed.
         on_view: called with each view's record as soon as the view is processed.
         camera: the depth camera (RealSense-D435-like, with noise unless ``config.noise`` is off).
-        motion: camera motion (a free-flying camera by default).
+        motion: camera motion instead of ``config.robot``'s (built for the object at rest, and
+            closed at the end, when not given).
         segmentation: segmentation parameters.
         detector: a grasp detector instance instead of ``config.detector``'s.
     """
@@ -99,7 +102,6 @@ def run_episode(
     planner = make_planner(config.planner, sphere=sphere)
     detector = detector or make_detector(config.detector)
     cam = camera or DepthCamera(noise=DepthNoise("d400" if config.noise else "none"))
-    motion = motion or FreeCamera()
     seg_cfg = segmentation or SegmentationConfig()
     rng = np.random.default_rng(config.seed)
     spawned = placed
@@ -114,6 +116,11 @@ def run_episode(
         if settled_ok:
             placed = rested(placed, settled)
     scene = RenderScene([placed.mesh_world])
+    own_motion = motion is None
+    if motion is None:
+        motion = make_motion(
+            config.robot, table=scene.table, obstacles_world=[placed.mesh_world], seed=config.seed
+        )
     rec.record(State.INIT.value, 0, start, settle_info.get("status", "static"))
 
     views: list[ViewRecord] = []
@@ -145,6 +152,12 @@ def run_episode(
             "grasp": None,
         }
         rec.record(State.FAILED.value, len(views), time.perf_counter(), "error")
+    finally:
+        motion_summary = motion.summary()
+        if own_motion:
+            close = getattr(motion, "close", None)
+            if close is not None:
+                close()
     ext = placed.mesh_world.extents
     return EpisodeResult(
         config=config,
@@ -167,6 +180,8 @@ def run_episode(
         wall_time_s=time.perf_counter() - start,
         versions=_versions(),
         settle=settle_info,
+        motion=motion_summary,
+        occlusion=_occlusion_summary(views),
     )
 
 
@@ -190,18 +205,31 @@ def _explore(
 
     t = time.perf_counter()
     spawn_place = np.array([OBJECT_XY_WORLD[0], OBJECT_XY_WORLD[1], 0.0])
-    moved = motion.move_to(look_at(np.array(HOME_POSITION_WORLD), spawn_place))
-    rec.record(State.GOHOME.value, 0, t)
+    home = look_at(np.array(HOME_POSITION_WORLD), spawn_place)
+    moved = motion.move_to(home, look_at_world=spawn_place)
+    rec.record(State.GOHOME.value, 0, t, moved.info.get("fallback", moved.reason))
     if not moved.reached:
         return fail("unreachable", f"home pose not reachable: {moved.reason}")
     T_world_cam = moved.T_world_cam
+    move_info = moved.info
+    filter_cfg = SelfFilterConfig()
     fused = FusedCloud(leaf_m=seg_cfg.voxel_leaf_m)
     visited: list[np.ndarray] = []
     lost = 0
     for view in range(1, config.max_views + 1):
         timings: dict[str, float] = {}
         t = time.perf_counter()
-        frame = cam.render(scene, T_world_cam, rng=rng)
+        body = motion.body_meshes_world()
+        occlusion: dict[str, Any] = {}
+        if body:
+            frame, layers = cam.render_layers(scene, T_world_cam, rng=rng, occluders=body)
+            frame, removed = filter_robot_pixels(frame, layers.robot_depth_m, filter_cfg)
+            occlusion = {
+                **occlusion_stats(layers, cam.intrinsics).to_dict(),
+                "self_filtered_pixels": removed,
+            }
+        else:
+            frame = cam.render(scene, T_world_cam, rng=rng)
         timings["render"] = rec.record(State.GRAB_POINTCLOUD.value, view, t)
         t = time.perf_counter()
         seg = segment(frame, config=seg_cfg, noise=cam.noise, rng=rng)
@@ -242,6 +270,7 @@ def _explore(
             next_ms = rec.record(State.COMPUTE_NEXTACTION.value, view, t)
         info = decision.info if decision is not None else {}
         record = _view_record(view, T_world_cam, seg, fused, grasps, timings, info, next_ms)
+        record = dataclasses.replace(record, motion=move_info, occlusion=occlusion)
         views.append(record)
         if on_view is not None:
             on_view(record)
@@ -251,11 +280,13 @@ def _explore(
         if decision.T_world_cam is None:
             return {**fail("planner_gave_up", decision.reason), "fused": fused}
         t = time.perf_counter()
-        moved = motion.move_to(decision.T_world_cam)
-        rec.record(State.GOTONEXTPOSE.value, view, t, moved.reason)
+        moved = motion.move_to(decision.T_world_cam, look_at_world=decision.look_at_world)
+        note = moved.info.get("fallback", "") if moved.reached else moved.reason
+        rec.record(State.GOTONEXTPOSE.value, view, t, note)
         if not moved.reached:
             return {**fail("unreachable", moved.reason), "fused": fused}
         T_world_cam = moved.T_world_cam
+        move_info = moved.info
     raise AssertionError("unreachable: the loop returns at the view limit")
 
 
@@ -287,6 +318,23 @@ def _view_record(
         timings_ms={k: round(v, 3) for k, v in timings.items()},
         planner=planner_info,
     )
+
+
+def _occlusion_summary(views: list[ViewRecord]) -> dict[str, Any]:
+    """How often and how much the robot hid the object over the episode's views (empty for a
+    camera with no body)."""
+    stats = [v.occlusion for v in views if v.occlusion]
+    if not stats:
+        return {}
+    hidden = [float(s["hidden_fraction"]) for s in stats]
+    return {
+        "views": len(stats),
+        "views_with_robot": sum(1 for s in stats if s["robot_pixels"] > 0),
+        "views_occluded": sum(1 for s in stats if s["object_pixels_hidden"] > 0),
+        "max_hidden_fraction": round(max(hidden), 4),
+        "mean_hidden_fraction": round(float(np.mean(hidden)), 4),
+        "self_filtered_pixels": int(sum(s["self_filtered_pixels"] for s in stats)),
+    }
 
 
 def _versions() -> dict[str, str]:

@@ -87,12 +87,15 @@ class PlannerDecision:
         stages_ms: planner-specific sub-stages and their durations, recorded as states
             (for example ``{"COMPUTE_PCA": 0.4}``).
         info: planner-specific numbers for the episode record (JSON-ready).
+        look_at_world: (3,) the point the next pose looks at (the view-sphere centre), or
+            None; a robot that cannot reach the pose looks for a nearby view of this point.
     """
 
     T_world_cam: FloatArray | None
     reason: str = ""
     stages_ms: dict[str, float] = field(default_factory=dict)
     info: dict[str, Any] = field(default_factory=dict)
+    look_at_world: FloatArray | None = None
 
 
 class Planner(Protocol):

@@ -75,4 +75,6 @@ class FixedPlanner:
         target = self._path[self._next]
         self._next += 1
         info = {"path_index": self._next, "target_world": target.tolist()}
-        return PlannerDecision(look_at(target, self._center), info=info)
+        return PlannerDecision(
+            look_at(target, self._center), info=info, look_at_world=self._center.copy()
+        )

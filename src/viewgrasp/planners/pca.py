@@ -133,7 +133,7 @@ class PcaPlanner:
                 return PlannerDecision(None, "every next view was already visited", stages, info)
         info["target_world"] = target.tolist()
         stages = {"COMPUTE_PCA": (t1 - t0) * 1e3}
-        return PlannerDecision(look_at(target, O), "", stages, info)
+        return PlannerDecision(look_at(target, O), "", stages, info, look_at_world=O)
 
     def _step(self, E: FloatArray, O: FloatArray, m: FloatArray) -> FloatArray:
         """E rotated by one step about v x m through O, on the sphere about O."""
