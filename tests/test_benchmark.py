@@ -380,3 +380,38 @@ def test_ray_backend_on_a_local_instance(tmp_path: Path, baseline: Path) -> None
     expected = {k: v for k, v in _outcomes(baseline).items() if k[1] in (0, 1) and k[2] == "pca"}
     assert _outcomes(out) == expected
     assert sum(g.episodes for g in summary.planners) == 4
+
+
+def test_a_folder_from_before_the_motion_columns_is_migrated_and_summarized(
+    tmp_path: Path, baseline: Path
+) -> None:
+    """A results.sqlite written before MOTION_COLUMNS existed: its rows still summarize (with no
+    motion means), and opening it to resume adds the columns."""
+    folder = tmp_path / "old"
+    folder.mkdir()
+    old_sql = re.sub(r"\s+", " ", _OLD_TABLE_SQL)
+    with contextlib.closing(sqlite3.connect(folder / "results.sqlite")) as con, con:
+        con.execute(old_sql)
+        con.execute(
+            "INSERT INTO episodes (object, pose, planner, seed, settings_hash, status, success,"
+            " views, stop_reason, wall_time_s, ms_per_view, finished_at) VALUES"
+            " ('024_bowl', 0, 'pca', 0, 'h', 'ok', 1, 2, 'grasp_found', 1.0, 20.0, 'now')"
+        )
+    summary = summarize(folder)
+    assert summary.planners[0].successes == 1 and summary.planners[0].motion == {}
+    assert "motion and occlusion" not in format_table(summary)
+    _Store(folder).close()
+    with contextlib.closing(sqlite3.connect(folder / "results.sqlite")) as con:
+        have = {row[1] for row in con.execute("PRAGMA table_info(episodes)")}
+    assert set(MOTION_COLUMNS) <= have
+    # A folder written now has them, and the table shows them.
+    table = format_table(summarize(baseline))
+    assert "motion and occlusion" in table and "joint path (rad)" in table
+
+
+_OLD_TABLE_SQL = """CREATE TABLE episodes (
+    object TEXT NOT NULL, pose INTEGER NOT NULL, planner TEXT NOT NULL, seed INTEGER NOT NULL,
+    settings_hash TEXT NOT NULL, status TEXT NOT NULL, success INTEGER, views INTEGER,
+    stop_reason TEXT, grasp_verified INTEGER, grasp_lifted INTEGER, wall_time_s REAL,
+    ms_per_view REAL, episode_json TEXT, traceback TEXT, finished_at TEXT NOT NULL,
+    PRIMARY KEY (object, pose, planner, seed, settings_hash))"""

@@ -512,7 +512,8 @@ def plot_all(bench_dir: str | os.PathLike[str], *, max_views: int | None = None)
             when that file has it, else the most views in the table).
 
     Returns:
-        the six files written, in the order of ``PLOT_NAMES`` (PNG before SVG).
+        the six files written, in the order of ``PLOT_NAMES`` (PNG before SVG), then
+        ``motion.png`` and ``.svg`` when the folder was run with the arm (``motion_plots``).
     """
     folder = Path(bench_dir)
     rows = read_episodes_csv(folder / "episodes.csv")
@@ -522,4 +523,6 @@ def plot_all(bench_dir: str | os.PathLike[str], *, max_views: int | None = None)
     paths: list[Path] = []
     for name, build in zip(PLOT_NAMES, builders, strict=True):
         paths += save_figure(build(rows, max_views=max_views), folder / "plots" / name)
-    return paths
+    from .motion_plots import plot_motion
+
+    return paths + plot_motion(folder)
