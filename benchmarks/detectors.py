@@ -25,13 +25,13 @@ PLANNERS = ("pca", "fixed")
 DETECTOR_NAMES = ("report", "antipodal")
 
 
-def _episode(job: tuple[str, int, str, int]) -> list[dict[str, Any]]:
+def _episode(job: tuple[str, int, str, int, str]) -> list[dict[str, Any]]:
     from viewgrasp import EpisodeConfig
     from viewgrasp.detectors import make_detector
     from viewgrasp.state_machine import run_episode
     from viewgrasp.truth import verify_episode
 
-    name, pose, planner, seed = job
+    name, pose, planner, seed, robot = job
     clouds = []
 
     class Keep:
@@ -43,7 +43,7 @@ def _episode(job: tuple[str, int, str, int]) -> list[dict[str, Any]]:
             clouds.append(cloud)
             return []
 
-    config = EpisodeConfig(object=name, pose=pose, planner=planner, seed=seed)
+    config = EpisodeConfig(object=name, pose=pose, planner=planner, seed=seed, robot=robot)
     result = run_episode(config, detector=Keep())
     rows = []
     for det_name in DETECTOR_NAMES:
@@ -113,11 +113,15 @@ def main() -> int:
     parser.add_argument("--objects", default=",".join(OBJECTS))
     parser.add_argument("--poses", default="0-9")
     parser.add_argument("--out", default="")
+    parser.add_argument("--robot", default="panda", help="panda or free (panda)")
     args = parser.parse_args()
     lo, _, hi = args.poses.partition("-")
     poses = range(int(lo), int(hi or lo) + 1)
     jobs = [
-        (o, p, pl, args.seed) for o in args.objects.split(",") for p in poses for pl in PLANNERS
+        (o, p, pl, args.seed, args.robot)
+        for o in args.objects.split(",")
+        for p in poses
+        for pl in PLANNERS
     ]
     rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()

@@ -23,6 +23,7 @@ def main() -> int:
     parser.add_argument("--cores", type=int, default=1, help="cores to pin to (1)")
     parser.add_argument("--objects", default="bowl,pitcher,mug,knife,sugar_box")
     parser.add_argument("--detector", default="report", help="grasp detector (report)")
+    parser.add_argument("--robot", default="panda", help="panda or free (panda)")
     args = parser.parse_args()
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(args.cores)
@@ -45,10 +46,11 @@ def main() -> int:
             self.inner.detect(cloud)
             return []
 
-    stages = ("render", "segment", "fuse", "grasp", "next_view", "total")
+    stages = ("render", "segment", "fuse", "grasp", "next_view", "total", "move")
     print(
         f"cores available {os.cpu_count()}, pinned to {args.cores}; views per episode {args.views};"
-        f" detector {args.detector}"
+        f" detector {args.detector}; robot {args.robot} (move: IK + planning of the move that"
+        " reached the view, not in total)"
     )
     header = f"{'object':<10}" + "".join(f"{s:>11}" for s in stages) + f"{'fused pts':>11}"
     print("median ms per view")
@@ -59,12 +61,16 @@ def main() -> int:
         per: dict[str, list[float]] = {s: [] for s in stages}
         fused: list[int] = []
         for pose in (int(p) for p in args.poses.split(",")):
-            config = EpisodeConfig(object=name, pose=pose, planner="pca", max_views=args.views)
+            config = EpisodeConfig(
+                object=name, pose=pose, planner="pca", max_views=args.views, robot=args.robot
+            )
             result = run_episode(config, camera=camera, detector=NeverStop())
             for record in result.view_records:
                 for s in stages:
                     if s in record.timings_ms:
                         per[s].append(record.timings_ms[s])
+                if "ik_ms" in record.motion:
+                    per["move"].append(record.motion["ik_ms"] + record.motion["planning_ms"])
                 fused.append(record.fused_points)
         for s in stages:
             every[s] += per[s]
@@ -72,7 +78,9 @@ def main() -> int:
             f"{statistics.median(per[s]) if per[s] else float('nan'):11.1f}" for s in stages
         )
         print(f"{name:<10}{row}{max(fused):>11}", flush=True)
-    row = "".join(f"{statistics.median(every[s]):11.1f}" for s in stages)
+    row = "".join(
+        f"{statistics.median(every[s]) if every[s] else float('nan'):11.1f}" for s in stages
+    )
     print(f"{'all':<10}{row}")
     compare_variants(camera)
     return 0

@@ -17,6 +17,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Final, Literal
 
@@ -153,6 +154,20 @@ def execution_time_s(path_rad: FloatArray) -> float:
     return total
 
 
+def _validity_checker(model: PandaModel, counter: list[int]) -> Callable[[object], bool]:
+    """OMPL's state validity callback. A closure over the model, not a bound method of the
+    planner: OMPL keeps the callback in C++, where Python's garbage collector cannot see a
+    planner -> setup -> callback -> planner cycle, so it would never be freed (and nanobind
+    reports it as leaked at exit)."""
+
+    def valid(state: object) -> bool:
+        counter[0] += 1
+        q = np.array([state[i] for i in range(NUM_ARM_JOINTS)], dtype=np.float64)  # type: ignore[index]
+        return not model.in_collision(q)
+
+    return valid
+
+
 class JointPlanner:
     """Plans for one ``PandaModel`` (its table and obstacles) with OMPL."""
 
@@ -172,16 +187,16 @@ class JointPlanner:
             bounds.setHigh(i, float(UPPER_LIMITS_RAD[i]))
         self._space.setBounds(bounds)
         self._setup = og.SimpleSetup(self._space)
-        self._setup.setStateValidityChecker(self._valid)
+        self._checks = [0]
+        self._setup.setStateValidityChecker(_validity_checker(model, self._checks))
         self._si = self._setup.getSpaceInformation()
         self._si.setStateValidityCheckingResolution(self.config.checking_resolution)
         self._setup.setPlanner(getattr(og, self.config.planner)(self._si))
-        self.checks = 0
 
-    def _valid(self, state: object) -> bool:
-        self.checks += 1
-        q = np.array([state[i] for i in range(NUM_ARM_JOINTS)], dtype=np.float64)  # type: ignore[index]
-        return not self.model.in_collision(q)
+    @property
+    def checks(self) -> int:
+        """State validity checks OMPL has asked for so far."""
+        return self._checks[0]
 
     def _state(self, q: FloatArray) -> object:
         state = self._space.allocState()
