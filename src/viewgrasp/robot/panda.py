@@ -192,7 +192,12 @@ class PandaCamera:
         cfg = self.config.planning
         budget_s = cfg.attempts * cfg.planning_time_s
         q_start = self.model.q_rad
-        info: dict[str, Any] = {"candidates_tried": 0, "ik_ms": 0.0, "planning_ms": 0.0}
+        info: dict[str, Any] = {
+            "candidates_tried": 0,
+            "ik_ms": 0.0,
+            "planning_ms": 0.0,
+            "planning_attempts": 0,
+        }
         failures: Counter[str] = Counter()
         planned_s = 0.0
         start_blocked = self.model.in_collision(q_start)
@@ -211,6 +216,7 @@ class PandaCamera:
             plan = self.planner.plan(q_start, ik.q_rad, budget_s=budget_s - planned_s)
             planned_s += plan.planning_s
             info["planning_ms"] += plan.planning_s * 1e3
+            info["planning_attempts"] += plan.attempts
             if not plan.ok:
                 failures[f"planning: {plan.status}"] += 1
                 continue
