@@ -259,6 +259,7 @@ class PandaCamera:
             camera_path_m=float(np.sum(np.linalg.norm(steps, axis=1))),
             execution_s=execution_time_s(path),
             waypoints=len(path),
+            q_rad=[round(float(v), 6) for v in path[-1]],
             target_offset_m=float(np.linalg.norm(T_reached[:3, 3] - T_target[:3, 3])),
         )
         if centre is not None:
