@@ -42,7 +42,8 @@ def main() -> None:
     config = EpisodeConfig(object=args.object, pose=args.pose, planner=args.planner, robot="panda")
     result = run_episode(config)
     print(
-        f"{result.object_name} pose {args.pose} {args.planner}: {result.outcome}, {result.views} views"
+        f"{result.object_name} pose {args.pose} {args.planner}: {result.outcome},"
+        f" {result.views} views"
     )
     hidden = [v.occlusion.get("hidden_fraction", 0.0) for v in result.view_records]
     picks = [0, int(np.argmax(hidden))] if max(hidden) > 0 else [0, len(hidden) - 1]
