@@ -360,3 +360,54 @@ def test_free_camera_episode_has_no_occlusion_but_a_camera_path() -> None:
         assert result.motion["camera_path_deg"] == pytest.approx(
             10.0 * (result.views - 1), abs=0.5 * result.views
         )
+
+
+# -- keeping the arm out of the view ----------------------------------------------------------
+BEHIND_BASE = np.array([-0.03, -0.02, 0.487])  # above the base, looking at the object: Fig. 13
+PITCHER_CENTRE = np.array([0.291, -0.014, 0.104])
+
+
+def _hidden_fraction(arm: PandaCamera, pitcher: trimesh.Trimesh, T: np.ndarray) -> float:
+    camera = DepthCamera()
+    _, layers = camera.render_layers(
+        RenderScene([pitcher]), T, rng=np.random.default_rng(0), occluders=arm.body_meshes_world()
+    )
+    return occlusion_stats(layers, camera.intrinsics).hidden_fraction
+
+
+def test_view_blocked_sees_the_forearm_in_the_line_of_sight(
+    checker: PandaModel, pitcher: trimesh.Trimesh
+) -> None:
+    T = look_at(BEHIND_BASE, PITCHER_CENTRE)
+    blocked = checker.solve_ik(T, rng=np.random.default_rng(0))
+    assert blocked.q_rad is not None
+    assert checker.view_blocked(blocked.q_rad, PITCHER_CENTRE)
+    home = checker.solve_ik(
+        look_at(np.array(HOME_POSITION_WORLD), PITCHER_CENTRE), rng=np.random.default_rng(0)
+    )
+    assert home.q_rad is not None
+    assert not checker.view_blocked(home.q_rad, PITCHER_CENTRE)
+
+
+def test_a_blocked_view_is_traded_for_a_clear_one_nearby(pitcher: trimesh.Trimesh) -> None:
+    T = look_at(BEHIND_BASE, PITCHER_CENTRE)
+    outcomes = {}
+    for avoid in (False, True):
+        config = PandaConfig(avoid_blocked_views=avoid)
+        camera = PandaCamera(table=TableSpec(), obstacles_world=[pitcher], config=config)
+        try:
+            result = camera.move_to(T, look_at_world=PITCHER_CENTRE)
+            assert result.reached, result.reason
+            outcomes[avoid] = (result, _hidden_fraction(camera, pitcher, result.T_world_cam))
+        finally:
+            camera.close()
+    taken, hidden = outcomes[False]
+    assert taken.info["fallback"] == "exact" and hidden > 0.3  # the forearm hides the pitcher
+    traded, clear = outcomes[True]
+    assert traded.info["fallback"] != "exact" and traded.info["view_blocked"] is False
+    assert clear < 0.05
+    # Still a view of the same point from the same sphere.
+    radius = np.linalg.norm(BEHIND_BASE - PITCHER_CENTRE)
+    eye = traded.T_world_cam[:3, 3]
+    if traded.info["fallback"] == "sphere":
+        assert np.linalg.norm(eye - PITCHER_CENTRE) == pytest.approx(radius, abs=1e-3)

@@ -19,9 +19,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import trimesh
 
 from . import __version__
-from .camera import DepthCamera, DepthNoise, RenderScene
+from .camera import DepthCamera, DepthNoise, RenderScene, TableSpec
 from .detectors import make_detector
 from .episode import EpisodeConfig, EpisodeResult, StopReason, Transition, ViewRecord
 from .fusion import FusedCloud
@@ -68,6 +69,8 @@ class _Recorder:
 
 
 ViewCallback = Callable[[ViewRecord], None]
+#: ``factory(table, obstacles_world, seed) -> CameraMotion`` (see ``run_episode``).
+MotionFactory = Callable[[TableSpec | None, list[trimesh.Trimesh], int], CameraMotion]
 
 
 def run_episode(
@@ -78,6 +81,7 @@ def run_episode(
     motion: CameraMotion | None = None,
     segmentation: SegmentationConfig | None = None,
     detector: GraspDetector | None = None,
+    motion_factory: MotionFactory | None = None,
 ) -> EpisodeResult:
     """Run one episode of the seed's method and return its record.
 
@@ -93,6 +97,9 @@ def run_episode(
             closed at the end, when not given).
         segmentation: segmentation parameters.
         detector: a grasp detector instance instead of ``config.detector``'s.
+        motion_factory: builds the camera motion for the scene once the object is at rest,
+            ``factory(table, obstacles_world, seed)`` (default: ``make_motion`` for
+            ``config.robot``); the episode closes what it builds.
     """
     rec = _Recorder()
     start = time.perf_counter()
@@ -118,9 +125,15 @@ def run_episode(
     scene = RenderScene([placed.mesh_world])
     own_motion = motion is None
     if motion is None:
-        motion = make_motion(
-            config.robot, table=scene.table, obstacles_world=[placed.mesh_world], seed=config.seed
-        )
+        if motion_factory is not None:
+            motion = motion_factory(scene.table, [placed.mesh_world], config.seed)
+        else:
+            motion = make_motion(
+                config.robot,
+                table=scene.table,
+                obstacles_world=[placed.mesh_world],
+                seed=config.seed,
+            )
     rec.record(State.INIT.value, 0, start, settle_info.get("status", "static"))
 
     views: list[ViewRecord] = []

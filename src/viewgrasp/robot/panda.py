@@ -62,6 +62,9 @@ class PandaConfig:
         sphere_azimuths: viewpoints per ring.
         radius_scales: factors (< 1) of the target's distance tried along its direction.
         min_height_m: lowest fallback viewpoint above the table, [m].
+        avoid_blocked_views: when the arm at a view's IK solution crosses the line of sight
+            to the view's centre (``PandaModel.view_blocked``), go on to the fallback views for
+            one where it does not; the blocked view is used when none is clear.
     """
 
     ik: IKConfig = field(default_factory=IKConfig)
@@ -73,6 +76,7 @@ class PandaConfig:
     sphere_azimuths: int = 8
     radius_scales: tuple[float, ...] = (0.9, 0.8)
     min_height_m: float = 0.10
+    avoid_blocked_views: bool = True
 
     def __post_init__(self) -> None:
         for name in ("roll_steps_deg", "sphere_offsets_deg", "radius_scales"):
@@ -200,27 +204,49 @@ class PandaCamera:
         }
         failures: Counter[str] = Counter()
         planned_s = 0.0
+        check_view = self.config.avoid_blocked_views and centre is not None
         start_blocked = self.model.in_collision(q_start)
         self.model.set_q(q_start)
-        for cand in self._candidates(T_target, centre):
-            if start_blocked or planned_s >= budget_s:
-                break
-            info["candidates_tried"] += 1
-            ik = self.model.solve_ik(
-                cand.T_world_cam, rng=self._rng, seeds_rad=[q_start], config=self.config.ik
-            )
-            info["ik_ms"] += ik.time_ms
-            if ik.q_rad is None:
-                failures["no IK solution" if ik.in_collision == 0 else "IK goal in collision"] += 1
-                continue
-            plan = self.planner.plan(q_start, ik.q_rad, budget_s=budget_s - planned_s)
+        deferred: list[tuple[_Candidate, FloatArray]] = []  # reachable, the arm in the view
+
+        def attempt(cand: _Candidate, q_goal: FloatArray, blocked: bool) -> MotionResult | None:
+            nonlocal planned_s
+            plan = self.planner.plan(q_start, q_goal, budget_s=budget_s - planned_s)
             planned_s += plan.planning_s
             info["planning_ms"] += plan.planning_s * 1e3
             info["planning_attempts"] += plan.attempts
             if not plan.ok:
                 failures[f"planning: {plan.status}"] += 1
-                continue
+                return None
+            if check_view:
+                info["view_blocked"] = blocked
             return self._execute(plan.path_rad, cand, T_target, centre, info, plan.method)
+
+        for cand in self._candidates(T_target, centre):
+            if start_blocked or planned_s >= budget_s:
+                break
+            info["candidates_tried"] += 1
+            ik = self.model.solve_ik(
+                cand.T_world_cam,
+                rng=self._rng,
+                seeds_rad=[q_start],
+                config=self.config.ik,
+            )
+            info["ik_ms"] += ik.time_ms
+            if ik.q_rad is None:
+                failures["no IK solution" if ik.in_collision == 0 else "IK goal in collision"] += 1
+                continue
+            if check_view and centre is not None and self.model.view_blocked(ik.q_rad, centre):
+                failures["the arm in the line of sight"] += 1
+                deferred.append((cand, ik.q_rad))
+                continue
+            if (moved := attempt(cand, ik.q_rad, False)) is not None:
+                return moved
+        for cand, q_goal in deferred:  # no clear view anywhere near: take the nearest one
+            if start_blocked or planned_s >= budget_s:
+                break
+            if (moved := attempt(cand, q_goal, True)) is not None:
+                return moved
         if start_blocked:
             reason = "start state in collision: " + ", ".join(self.model.collisions(q_start))
             self.model.set_q(q_start)

@@ -64,6 +64,8 @@ _URDF: Final = "franka_panda/panda.urdf"
 _HAND_LINK: Final = 8  # panda_hand
 _FINGER_JOINTS: Final = (9, 10)
 _LINK7: Final = 6
+_HAND_LINKS: Final = (7, 8, 9, 10, 11)  # link8, hand, fingers, grasp target
+_FINGERTIP_Z_M: Final = 0.12  # just past the fingertips (0.112 m along the hand z)
 #: Links a hand-mounted camera can see (PyBullet link index; -1 is the base, panda_link0).
 _RENDER_LINKS: Final = (-1, 0, 1, 2, 3, 4, 5, 9, 10)
 
@@ -375,6 +377,33 @@ class PandaModel:
         if link < 0:
             return "panda_link0"
         return str(pybullet.getJointInfo(self._robot, link, **self._c)[12].decode())
+
+    def view_blocked(
+        self, q_rad: FloatArray, look_at_world: npt.ArrayLike, *, radius_m: float = 0.08
+    ) -> bool:
+        """True when the arm's links at ``q_rad`` cross the camera's line of sight to
+        ``look_at_world``: 9 rays (to the point and to 8 points on a circle of ``radius_m``
+        about it, facing the camera) from just past the fingertips, tested against the links'
+        collision shapes (PyBullet ``rayTestBatch``). The hand and fingers do not count (the
+        camera looks past them by construction). Leaves the model at ``q_rad``."""
+        self._set(q_rad)
+        T = self._link_pose(_HAND_LINK)
+        eye, target = T[:3, 3], np.asarray(look_at_world, dtype=np.float64)
+        axis = target - eye
+        distance = float(np.linalg.norm(axis))
+        if distance <= _FINGERTIP_Z_M:
+            return False
+        axis /= distance
+        u = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0.0, 0.0])
+        u /= np.linalg.norm(u)
+        v = np.cross(axis, u)
+        angles = np.linspace(0, 2 * math.pi, 8, endpoint=False)
+        ends = [target] + [target + radius_m * (math.cos(a) * u + math.sin(a) * v) for a in angles]
+        starts = [eye + _FINGERTIP_Z_M * (e - eye) / np.linalg.norm(e - eye) for e in ends]
+        hits = pybullet.rayTestBatch(
+            [list(map(float, p)) for p in starts], [list(map(float, e)) for e in ends], **self._c
+        )
+        return any(h[0] == self._robot and h[1] not in _HAND_LINKS for h in hits)
 
     # -- rendering ----------------------------------------------------------------------------
     def body_meshes_world(self) -> list[trimesh.Trimesh]:
