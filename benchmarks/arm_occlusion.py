@@ -1,12 +1,14 @@
 """Draw what the arm does to the picture: docs/arm_occlusion.png.
 
-Runs one episode with the camera on the Panda (default: the pitcher at pose 5, PCA, seed 0, where
-the arm ends up between the camera and the object, the report's Fig. 13) and redraws two of its
-views from the record (the joint angles of each view are in ``view_records[k].motion.q_rad``):
-the home view and the view where the arm hid the most. Per view: the depth image the camera
-returned; what each pixel is (object seen, object hidden by the arm, arm with a depth return,
-arm too close to return depth, table); and the segmented object cloud after the self filter,
-with the arm's link meshes, seen from the side.
+Runs one episode with the camera on the Panda twice (default: the pitcher at pose 5, PCA, seed
+0), once taking the first IK solution of every planned view and once avoiding views the arm
+blocks (``PandaConfig.avoid_blocked_views``, the default), and redraws from the records (each
+view's joint angles are in ``view_records[k].motion.q_rad``) the home view and, for each run, the
+view where the arm hid the most: with the first IK solution the camera ends up looking down past
+its own forearm, the report's Fig. 13. Per view: the depth image the camera returned; what each
+pixel is (object seen, object hidden by the arm, arm with a depth return, arm too close to return
+depth, table); and the segmented object cloud after the self filter, with the arm's link meshes,
+seen from the side.
 
     python benchmarks/arm_occlusion.py [--object pitcher] [--pose 5] [--planner pca] [--out PNG]
 """
@@ -22,6 +24,7 @@ from matplotlib.figure import Figure
 
 from viewgrasp import DepthCamera, EpisodeConfig, RenderScene
 from viewgrasp.perception import segment
+from viewgrasp.robot.panda import PandaCamera, PandaConfig
 from viewgrasp.robot.panda_model import PandaModel
 from viewgrasp.self_filter import filter_robot_pixels, occlusion_stats
 from viewgrasp.state_machine import run_episode
@@ -40,20 +43,29 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("docs/arm_occlusion.png"))
     args = parser.parse_args()
     config = EpisodeConfig(object=args.object, pose=args.pose, planner=args.planner, robot="panda")
-    result = run_episode(config)
-    print(
-        f"{result.object_name} pose {args.pose} {args.planner}: {result.outcome},"
-        f" {result.views} views"
-    )
-    hidden = [v.occlusion.get("hidden_fraction", 0.0) for v in result.view_records]
-    picks = [0, int(np.argmax(hidden))] if max(hidden) > 0 else [0, len(hidden) - 1]
-    placed = rest_placement(result)
+    runs = {}
+    for avoid in (False, True):
+        panda = PandaConfig(avoid_blocked_views=avoid)
+
+        def factory(table, obstacles, seed, panda=panda):  # type: ignore[no-untyped-def]
+            return PandaCamera(table=table, obstacles_world=obstacles, config=panda, seed=seed)
+
+        runs[avoid] = result = run_episode(config, motion_factory=factory)
+        print(
+            f"{result.object_name} pose {args.pose} {args.planner}, avoid_blocked_views={avoid}:"
+            f" {result.outcome}, {result.views} views"
+        )
+    picks = [("home view", runs[False], 0)]
+    for avoid, label in ((False, "first IK solution"), (True, "avoiding blocked views")):
+        hidden = [v.occlusion.get("hidden_fraction", 0.0) for v in runs[avoid].view_records]
+        picks.append((label, runs[avoid], int(np.argmax(hidden))))
+    placed = rest_placement(runs[False])
     scene = RenderScene([placed.mesh_world])
     model = PandaModel(table=scene.table, obstacles_world=[placed.mesh_world])
     camera = DepthCamera()
     fig = Figure(figsize=(15, 4.4 * len(picks)), layout="constrained")
     grid = fig.subplots(len(picks), 3)
-    for row, index in zip(grid, picks, strict=True):
+    for row, (label, result, index) in zip(grid, picks, strict=True):
         record = result.view_records[index]
         model.set_q(record.motion["q_rad"])
         T = np.array(record.T_world_cam)
@@ -64,8 +76,8 @@ def main() -> None:
         seg = segment(filtered, noise=camera.noise, rng=np.random.default_rng(0))
         depth = np.where(frame.depth_m > 0, frame.depth_m, np.nan)
         image = row[0].imshow(depth, cmap="viridis")
-        fig.colorbar(image, ax=row[0], label="depth [m]", shrink=0.8)
-        row[0].set_title(f"view {record.view}: depth returned (white: none)")
+        fig.colorbar(image, ax=row[0], label="depth returned [m] (white: none)", shrink=0.8)
+        row[0].set_title(f"{label}: view {record.view}")
         robot = layers.robot_depth_m
         nearest = np.minimum(layers.object_depth_m, layers.table_depth_m)
         arm = np.isfinite(robot) & (robot < nearest)
@@ -94,13 +106,13 @@ def main() -> None:
         ax3.set_aspect("equal")
         ax3.set_xlabel("x [m]")
         ax3.set_ylabel("z [m]")
-        ax3.set_title("object cloud after the filter (green), arm (blue), side view")
+        ax3.set_title("cloud after the filter (green), arm (blue)")
         ax3.legend(fontsize=7, loc="upper right")
         for ax in row[:2]:
             ax.set_xticks([])
             ax.set_yticks([])
         print(
-            f"view {record.view}: arm pixels {stats.robot_pixels}, object pixels"
+            f"{label}, view {record.view}: arm pixels {stats.robot_pixels}, object pixels"
             f" {stats.object_pixels}, hidden {stats.object_pixels_hidden}, removed {removed},"
             f" segmented {len(p)}"
         )

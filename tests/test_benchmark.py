@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import trimesh
 
@@ -37,6 +38,7 @@ from viewgrasp.benchmark import (
     parse_objects,
     run_benchmark,
 )
+from viewgrasp.episode import cloud_path
 from viewgrasp.planners import PLANNERS
 from viewgrasp.results import (
     EPISODE_COLUMNS,
@@ -184,6 +186,8 @@ def test_a_grid_stores_one_row_per_key_and_the_summary_matches(baseline: Path) -
         assert (episode.success, episode.views, episode.stop_reason) == (
             bool(r["success"]), r["views"], r["stop_reason"])  # fmt: skip
         assert json.loads(r["episode_json"])["views"] == r["views"]
+        cloud = np.load(cloud_path(baseline / "episodes" / episode.file_name()))
+        assert cloud["points_world"].shape == (episode.view_records[-1].fused_points, 3)
         assert r["ms_per_view"] > 0 and r["wall_time_s"] > 0
     summary = summarize(baseline)
     assert [g.planner for g in summary.planners] == ["pca", "fixed"]

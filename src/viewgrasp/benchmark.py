@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any, Final, Literal, NamedTuple
 
 from ._errors import ConfigError
-from .episode import EpisodeConfig, EpisodeResult
+from .episode import EpisodeConfig, EpisodeResult, cloud_path, write_bytes_atomic
 from .objects import REPORT_OBJECTS, catalogue, resolve_object
 from .planners import PLANNERS
 from .results import (
@@ -228,7 +228,8 @@ def build_grid(
 def run_job(job: dict[str, Any]) -> dict[str, Any]:
     """Run one episode, in any process. ``job``: object, pose, planner, seed and ``settings``
     (``BenchmarkSettings.to_dict``). Returns the key, ``status`` (``ok``/``error``),
-    ``episode_json`` or ``traceback``, and ``wall_time_s``; never raises for a failing episode."""
+    ``episode_json`` and ``cloud_npz`` (the fused cloud file's bytes) or ``traceback``, and
+    ``wall_time_s``; never raises for a failing episode."""
     start = time.perf_counter()
     out: dict[str, Any] = {k: job[k] for k in EpisodeKey._fields}
     try:
@@ -239,6 +240,7 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
         if settings.verify:
             result = truth.verify_episode(result, lift=True)
         out.update(status="ok", episode_json=json.dumps(result.to_dict()), traceback=None)
+        out["cloud_npz"] = result.cloud_npz_bytes()
     except Exception:
         out.update(status="error", episode_json=None, traceback=traceback.format_exc())
     return {**out, "wall_time_s": time.perf_counter() - start}
@@ -388,7 +390,9 @@ def _store_result(store: _Store, folder: Path, result: dict[str, Any], hash: str
     if result["status"] == "ok":
         episode = EpisodeResult.from_dict(json.loads(result["episode_json"]))
         with io_errors(folder):
-            episode.write_json(folder / "episodes")
+            path = episode.write_json(folder / "episodes")
+            if result.get("cloud_npz"):
+                write_bytes_atomic(cloud_path(path), result["cloud_npz"])
         totals = [v.timings_ms.get("total", 0.0) for v in episode.view_records]
         row.update(success=int(episode.success), views=episode.views, ms_per_view=mean(totals))
         row.update(motion_columns(episode))

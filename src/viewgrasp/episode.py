@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import tempfile
@@ -257,18 +258,23 @@ class EpisodeResult:
         """``<object>_pose<k>_<planner>_seed<s>.json`` (see ``episode_file_name``)."""
         return episode_file_name(self.object_name, self.config)
 
+    def cloud_npz_bytes(self) -> bytes | None:
+        """The fused cloud as the bytes of its ``.cloud.npz`` file (None without a cloud)."""
+        if self.fused is None:
+            return None
+        buffer = io.BytesIO()
+        np.savez_compressed(
+            buffer,
+            points_world=self.fused.points_world.astype(np.float32),
+            view_ids=self.fused.view_ids.astype(np.int16),
+            normals_world=self.fused.normals_world.astype(np.float32),
+        )
+        return buffer.getvalue()
+
     def _write_cloud(self, path: Path) -> None:
-        assert self.fused is not None
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".npz")
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(
-                fh,
-                points_world=self.fused.points_world.astype(np.float32),
-                view_ids=self.fused.view_ids.astype(np.int16),
-                normals_world=self.fused.normals_world.astype(np.float32),
-            )
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
+        data = self.cloud_npz_bytes()
+        assert data is not None
+        write_bytes_atomic(path, data)
 
     def write_json(self, out_dir: str | os.PathLike[str]) -> Path:
         """Write atomically (temporary file, then rename) into ``out_dir``; returns the path.
@@ -291,6 +297,15 @@ class EpisodeResult:
                 f"cannot write the episode to '{folder}': {exc.strerror}"
             ) from None
         return path
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (a temporary file beside it, then rename)."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
+    with os.fdopen(fd, "wb") as fh:
+        fh.write(data)
+    os.chmod(tmp, 0o644)
+    os.replace(tmp, path)
 
 
 def cloud_path(episode_json: str | os.PathLike[str]) -> Path:
