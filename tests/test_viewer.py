@@ -27,8 +27,8 @@ from viewgrasp.viewer import (
     sphere_segments,
     write_episode_page,
     write_episode_report,
-    write_episode_snapshot,
 )
+from viewgrasp.viewer_snapshot import write_episode_snapshot
 
 CHROMIUM = Path("/usr/bin/chromium")
 N_CLOUD = 3000
@@ -243,3 +243,30 @@ def test_episode_without_views_mesh_or_grasp(episodes: dict[str, Path], tmp_path
     assert "no views were taken" in page and png.stat().st_size > 20_000
     groups = {lay["group"] for lay in _page_data(page)["layers"]}
     assert groups == {"table", "sphere"}
+
+
+def test_the_arm_is_drawn_at_the_last_view_for_the_panda_only(
+    episodes: dict[str, Path], tmp_path: Path
+) -> None:
+    scene = episode_scene(episodes["cloud"])  # the default robot: the Panda
+    assert scene.arm_vertices is not None and scene.arm_faces is not None
+    assert scene.arm_faces.max() < len(scene.arm_vertices)
+    assert scene.arm_note.startswith(f"Panda arm at view {len(scene.camera_positions)}")
+    # The camera sits on the hand: the nearest arm vertex is a few centimetres from it.
+    last = scene.camera_positions[-1]
+    assert np.min(np.linalg.norm(scene.arm_vertices - last, axis=1)) < 0.06
+    # ... and the base stands at the world origin.
+    assert np.min(np.linalg.norm(scene.arm_vertices, axis=1)) < 0.2
+    page = write_episode_page(episodes["cloud"], tmp_path / "arm.html").read_text()
+    layer = _layer(_page_data(page), "Panda arm")
+    assert layer["group"] == "arm" and len(_floats(layer["positions"])) == len(scene.arm_vertices)
+    assert 'data-group="arm" checked' in page
+    free = run_episode(EpisodeConfig(object="mug", pose=1, max_views=2, robot="free"))
+    free_scene = episode_scene(free.write_json(tmp_path / "free"))
+    assert free_scene.arm_vertices is None and free_scene.arm_note == ""
+    assert (
+        'data-group="arm"'
+        not in write_episode_page(
+            tmp_path / "free" / free.file_name(), tmp_path / "free.html"
+        ).read_text()
+    )

@@ -25,7 +25,6 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from matplotlib.figure import Figure
 
 from ._errors import ViewgraspError
 from .camera import CameraIntrinsics
@@ -37,6 +36,7 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
 _MESH_RGB = (0.82, 0.62, 0.40)
+_ARM_RGB = (0.74, 0.76, 0.80)
 _BOX_EDGES = [(0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5)]
 _BOX_EDGES += [(2, 6), (3, 7)]
 # corners ordered by sign bits (x, y, z) in {-1, 1}: index = 4 * (x > 0) + 2 * (y > 0) + (z > 0)
@@ -129,6 +129,8 @@ class EpisodeScene:
         gripper_boxes: (3, 8, 3) palm, left and right finger corners, or None without a grasp.
         contacts: (2, 3) grasp contacts, or None.
         intrinsics_note: the camera model the frusta use.
+        arm_vertices, arm_faces: the Panda's link meshes at the last view's joint angles, or
+            None (a free camera, or a record without joint angles); ``arm_note`` says which.
     """
 
     result: EpisodeResult
@@ -148,6 +150,9 @@ class EpisodeScene:
     gripper_boxes: FloatArray | None
     contacts: FloatArray | None
     intrinsics_note: str
+    arm_vertices: FloatArray | None = None
+    arm_faces: IntArray | None = None
+    arm_note: str = ""
 
 
 def _load_mesh(result: EpisodeResult, max_faces: int) -> tuple[Any, Any, str]:
@@ -162,6 +167,27 @@ def _load_mesh(result: EpisodeResult, max_faces: int) -> tuple[Any, Any, str]:
     if how == "full":
         return V, F, f"true mesh at the rest pose: {full:,} triangles"
     return V, F, f"true mesh at the rest pose: {full:,} triangles, drawn {len(F):,} ({how})"
+
+
+def _load_arm(result: EpisodeResult) -> tuple[FloatArray | None, IntArray | None, str]:
+    if result.config.robot != "panda" or not result.view_records:
+        return None, None, ""
+    record = result.view_records[-1]
+    q = record.motion.get("q_rad")
+    if q is None:
+        return None, None, "arm not shown: the record has no joint angles"
+    from .robot.panda_model import PandaModel
+
+    model = PandaModel()
+    try:
+        model.set_q(q)
+        meshes = model.body_meshes_world(whole_arm=True)
+    finally:
+        model.close()
+    offsets = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
+    V = np.vstack([m.vertices for m in meshes])
+    F = np.vstack([m.faces + o for m, o in zip(meshes, offsets, strict=True)])
+    return V, F, f"Panda arm at view {record.view} (URDF collision meshes, {len(F):,} triangles)"
 
 
 def _load_cloud(
@@ -243,6 +269,7 @@ def episode_scene(
         boxes = local @ T_world_grasp[:3, :3].T + T_world_grasp[:3, 3]
         contacts = np.array([g["contact_a_world"], g["contact_b_world"]], dtype=np.float64)
     h, w = intr.fov_deg
+    arm_v, arm_f, arm_note = _load_arm(result)
     return EpisodeScene(
         result=result,
         mesh_vertices=mesh_v,
@@ -264,6 +291,9 @@ def episode_scene(
             f"frusta: {intr.width_px}x{intr.height_px} px, fx {intr.fx_px:g} px"
             f" ({h:.0f}° x {w:.0f}°), drawn {frustum_depth_m * 100:g} cm deep"
         ),
+        arm_vertices=arm_v,
+        arm_faces=arm_f,
+        arm_note=arm_note,
     )
 
 
@@ -374,6 +404,11 @@ def _page_data(scene: EpisodeScene) -> dict[str, Any]:
     V, F = scene.mesh_vertices, scene.mesh_faces
     if V is not None and F is not None:
         layers.append(_layer("tris", "object mesh", "mesh", V, rgba=(*_MESH_RGB, 1.0), indices=F))
+    if scene.arm_vertices is not None and scene.arm_faces is not None:
+        layers.append(
+            _layer("tris", "Panda arm", "arm", scene.arm_vertices, rgba=(*_ARM_RGB, 1.0),
+                   indices=scene.arm_faces)
+        )  # fmt: skip
     if scene.cloud_points is not None and scene.cloud_view_ids is not None:
         cols = scene.colors[np.clip(scene.cloud_view_ids, 0, len(scene.colors) - 1)]
         layers.append(
@@ -462,6 +497,8 @@ def episode_page_html(scene: EpisodeScene) -> str:
         ("contacts", "grasp: contacts, closing line", scene.contacts is not None),
         ("table", "table grid and world axes", True),
     ]
+    if scene.arm_vertices is not None:
+        groups.insert(3, ("arm", "Panda arm at the last view", True))
     layers = "".join(
         f'<label><input type="checkbox" data-group="{g}"{" checked" if ok else " disabled"}>'
         f" {html.escape(text)}{'' if ok else ' (none)'}</label>"
@@ -479,6 +516,7 @@ def episode_page_html(scene: EpisodeScene) -> str:
     if not records:
         legend.append('<p class="note">no views were taken</p>')
     notes = [
+        *([scene.arm_note] if scene.arm_note else []),
         scene.mesh_note,
         scene.cloud_note,
         scene.intrinsics_note,
@@ -530,111 +568,8 @@ def write_episode_page(
     return out
 
 
-def episode_snapshot_figure(scene: EpisodeScene) -> Figure:
-    """A matplotlib figure of ``scene``: the whole scene (left) and a close-up (right)."""
-    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
-
-    r = scene.result
-    fig = Figure(figsize=(13.0, 6.2), layout="constrained")
-    title, _ = _header(scene)
-    verdict = {None: "not checked", True: "yes", False: "no"}
-    fig.suptitle(
-        f"{html.unescape(title)}: {r.outcome} after {r.views} view(s);"
-        f" grasp verified: {verdict[r.grasp_verified]}, lifted: {verdict[r.grasp_lifted]}",
-        fontsize=11,
-    )
-    K = len(scene.camera_positions)
-    sphere = sphere_segments(scene.sphere_center, scene.sphere_radius_m)
-    missing = [
-        n for n, v in (("mesh", scene.mesh_vertices), ("cloud", scene.cloud_points)) if v is None
-    ]
-    close = "close-up: true mesh, fused cloud by view, gripper"
-    if missing:
-        close += f" (no {' or '.join(missing)}: see the page's notes)"
-    panels = (("whole scene: cameras and frusta on the view sphere", "all"), (close, "object"))
-    frames = _framing(scene)
-    for i, (name, framing) in enumerate(panels):
-        ax = fig.add_subplot(1, 2, i + 1, projection="3d")
-        if i == 0:
-            ax.add_collection3d(Line3DCollection(sphere, colors="#b8cce4", linewidths=0.4))
-            table = _table_segments(scene.sphere_center, scene.sphere_radius_m + 0.1)
-            ax.add_collection3d(Line3DCollection(table, colors="0.85", linewidths=0.4))
-        if scene.mesh_vertices is not None and scene.mesh_faces is not None:
-            tris = scene.mesh_vertices[scene.mesh_faces]
-            ax.add_collection3d(
-                Poly3DCollection(tris, facecolors=(*_MESH_RGB, 0.3), edgecolors="none")
-            )
-        if scene.cloud_points is not None and scene.cloud_view_ids is not None:
-            p = scene.cloud_points
-            c = scene.colors[np.clip(scene.cloud_view_ids, 0, len(scene.colors) - 1)]
-            ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=c, s=0.6 if i == 0 else 1.5, depthshade=False)
-        if K and i == 0:
-            segs = scene.frusta[:, _FRUSTUM_EDGES].reshape(-1, 2, 3)
-            cols = np.repeat(scene.colors[:K], len(_FRUSTUM_EDGES), axis=0)
-            ax.add_collection3d(Line3DCollection(segs, colors=cols, linewidths=1.0))
-            cp = scene.camera_positions
-            ax.plot(cp[:, 0], cp[:, 1], cp[:, 2], color="0.2", linewidth=1.0)
-            ax.scatter(cp[:, 0], cp[:, 1], cp[:, 2], c=scene.colors[:K], s=18, depthshade=False)
-            for k, q in enumerate(cp, start=1):
-                ax.text(q[0], q[1], q[2] + 0.02, str(k), fontsize=8)
-        if scene.gripper_boxes is not None and scene.contacts is not None:
-            faces = [box[_BOX_QUADS] for box in scene.gripper_boxes]
-            ax.add_collection3d(
-                Poly3DCollection(
-                    np.concatenate(faces),
-                    facecolors=(0.45, 0.47, 0.52, 0.55),
-                    edgecolors=(0.1, 0.1, 0.1, 0.6),
-                    linewidths=0.3,
-                )
-            )
-            q = scene.contacts
-            ax.plot(q[:, 0], q[:, 1], q[:, 2], color="#d62728", linewidth=2.0)
-            ax.scatter(q[:, 0], q[:, 1], q[:, 2], color="#d62728", s=25, depthshade=False)
-        bound = frames[framing]
-        c, rad = np.asarray(bound["center"]), 0.75 * float(bound["radius"])
-        for setter, j in ((ax.set_xlim, 0), (ax.set_ylim, 1), (ax.set_zlim, 2)):
-            setter(c[j] - rad, c[j] + rad)
-        ax.set_box_aspect((1, 1, 1))
-        ax.view_init(elev=22, azim=-65)
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-        ax.set_zlabel("z (m)")
-        ax.tick_params(labelsize=7)
-        ax.set_title(name, fontsize=10)
-    if K:
-        from matplotlib.lines import Line2D
-
-        handles = [
-            Line2D([], [], marker="o", linestyle="", color=scene.colors[k], label=f"view {k + 1}")
-            for k in range(K)
-        ]
-        handles.append(Line2D([], [], color="#d62728", linewidth=2, label="grasp closing line"))
-        fig.legend(
-            handles=handles, loc="outside lower center", ncols=min(len(handles), 11), fontsize=8
-        )
-    return fig
-
-
-def write_episode_snapshot(
-    episode_json: str | os.PathLike[str], out_png: str | os.PathLike[str] | None = None
-) -> Path:
-    """Write a PNG of the same scene (matplotlib 3D: whole scene and a close-up); returns it.
-
-    Args:
-        episode_json: the episode file.
-        out_png: where to write (default: ``<stem>.png`` beside the JSON).
-    """
-    scene = episode_scene(episode_json, max_triangles=5_000, max_points=8_000)
-    out = Path(out_png) if out_png is not None else Path(episode_json).with_suffix(".png")
-    fig = episode_snapshot_figure(scene)
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out, dpi=110)
-    except OSError as exc:
-        raise ViewgraspError(f"cannot write '{out}': {exc.strerror}") from None
-    return out
-
-
 def write_episode_report(episode_json: str | os.PathLike[str]) -> tuple[Path, Path]:
     """The page and the snapshot of an episode, beside its JSON: ``(<stem>.html, <stem>.png)``."""
+    from .viewer_snapshot import write_episode_snapshot
+
     return write_episode_page(episode_json), write_episode_snapshot(episode_json)

@@ -68,6 +68,8 @@ _HAND_LINKS: Final = (7, 8, 9, 10, 11)  # link8, hand, fingers, grasp target
 _FINGERTIP_Z_M: Final = 0.12  # just past the fingertips (0.112 m along the hand z)
 #: Links a hand-mounted camera can see (PyBullet link index; -1 is the base, panda_link0).
 _RENDER_LINKS: Final = (-1, 0, 1, 2, 3, 4, 5, 9, 10)
+#: Every link with a collision mesh (adds ``panda_link7`` and ``panda_hand``), for pictures.
+_ALL_LINKS: Final = (-1, 0, 1, 2, 3, 4, 5, 6, 8, 9, 10)
 
 
 @dataclass(frozen=True)
@@ -118,11 +120,11 @@ class IKResult:
 
 @functools.cache
 def _urdf_collision_meshes() -> dict[int, trimesh.Trimesh]:
-    """Collision meshes of the rendered links in their link frames, keyed by PyBullet index."""
+    """Collision meshes of the links in their link frames, keyed by PyBullet index."""
     root = Path(pybullet_data.getDataPath()) / "franka_panda"
     links = [link for link in ET.parse(root / "panda.urdf").getroot().iter("link")]
     out: dict[int, trimesh.Trimesh] = {}
-    for index in _RENDER_LINKS:
+    for index in _ALL_LINKS:
         element = links[index + 1]  # URDF link order = base, then joint order
         collision = element.find("collision")
         assert collision is not None, element.get("name")
@@ -406,11 +408,15 @@ class PandaModel:
         return any(h[0] == self._robot and h[1] not in _HAND_LINKS for h in hits)
 
     # -- rendering ----------------------------------------------------------------------------
-    def body_meshes_world(self) -> list[trimesh.Trimesh]:
-        """Collision meshes of the links a hand-mounted camera can see, at the current pose."""
+    def body_meshes_world(self, *, whole_arm: bool = False) -> list[trimesh.Trimesh]:
+        """Collision meshes of the links a hand-mounted camera can see, at the current pose
+        (``whole_arm``: every link, the hand included, for pictures)."""
         self._set(self._q)
         meshes = []
+        links = _ALL_LINKS if whole_arm else _RENDER_LINKS
         for link, mesh in _urdf_collision_meshes().items():
+            if link not in links:
+                continue
             T = self._link_pose(link)
             vertices = mesh.vertices @ T[:3, :3].T + T[:3, 3]
             meshes.append(trimesh.Trimesh(vertices, mesh.faces, process=False))
