@@ -50,6 +50,7 @@ def test_unknown_object_suggests_and_points_to_the_catalogue(
         (["--seed", "-1"], ">= 0"),
         (["--scale", "0"], "positive"),
         (["--scale", "inf"], "positive"),
+        (["--robot", "ur5"], "panda"),
     ],
 )
 def test_bad_flags_exit_non_zero_with_a_clear_message(
@@ -135,6 +136,20 @@ def test_run_writes_the_episode_json(capsys: pytest.CaptureFixture[str], tmp_pat
     assert data["config"]["noise"] is False
     assert "outcome" in out
     assert str(path) in out
+    assert data["robot"] == "panda" and "robot panda" in out  # the default
+    assert data["view_records"][0]["motion"]["fallback"] in out.splitlines()[3]
+
+
+def test_run_with_the_free_camera(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    code, out, err = run_cli(
+        ["run", "--object", "bowl", "--max-views", "1", "--robot", "free", "--out", str(tmp_path)],
+        capsys,
+    )
+    assert code == 0, err
+    [path] = tmp_path.glob("*.json")
+    data = json.loads(path.read_text())
+    assert data["robot"] == "free" and data["occlusion"] == {}
+    assert "robot free" in out
 
 
 def test_shell_user_sees_no_traceback_for_an_unknown_object(tmp_path: Path) -> None:
