@@ -18,6 +18,11 @@ budget), the fallbacks are tried in this order, and the first that works is used
 If none works the move fails and the episode ends FAILED(unreachable). Fallbacks 2-3 need the
 point the target looks at (``look_at_world``); without it only the roll is tried. All planning
 calls of one move share one budget, ``attempts`` x ``planning_time_s`` (MoveIt's 3 x 10 s).
+
+A view the arm can reach but would block with its own links (``PandaModel.view_blocked``: a
+link across the line of sight to ``look_at_world``) is set aside like an unreachable one, and
+the fallbacks are searched for a clear view; the first blocked view is taken when none is clear
+(``avoid_blocked_views``; ``benchmarks/self_occlusion.py`` measures what it changes).
 """
 
 from __future__ import annotations
