@@ -194,11 +194,17 @@ def test_infeasible_queries_end_in_a_status_within_the_budget(wall_model: PandaM
     blocked = planner.plan(qa, folded)
     assert blocked.status == "goal_in_collision" and "table" in blocked.detail
     assert planner.plan(folded, qa).status == "start_in_collision"
-    # The wall needs a planned path; 0.1 ms an attempt is too little for RRTConnect to find one.
+    # The wall needs a planned path, in attempts of 0.1 ms. OMPL checks its time between
+    # iterations, so one RRTConnect iteration may still connect the trees (seen in ~1 run of 2):
+    # the attempts stop at the configured number, and a path found is re-checked clean.
     cfg = MotionPlanningConfig(planning_time_s=1e-4, attempts=2, try_direct=False)
     result = JointPlanner(wall_model, cfg).plan(qa, qb, budget_s=10.0)
-    assert result.status == "timeout" and result.attempts == 2
-    assert result.detail.startswith("RRTConnect found no path in attempt")
+    assert 1 <= result.attempts <= 2
+    if result.ok:
+        assert first_collision(wall_model, result.path_rad, FINE_STEP_RAD) is None
+    else:
+        assert result.status == "timeout" and result.attempts == 2
+        assert result.detail == "RRTConnect found no path in attempt 2"
     assert result.planning_s < 5.0  # 0.2 ms of planning, generous slack for the checks around it
     # The straight-line check counts against the budget too: nothing is left for OMPL.
     spent = JointPlanner(wall_model, MotionPlanningConfig(planning_time_s=1e-4, attempts=2))
