@@ -259,6 +259,26 @@ def _raycasting_scene(meshes: Sequence[trimesh.Trimesh]) -> Any:
     return scene
 
 
+def _cast_pixels(
+    scene: Any,
+    T_world_cam: FloatArray,
+    intr: CameraIntrinsics,
+    idx: npt.NDArray[np.intp],
+    nthreads: int,
+    near_m: float = 0.0,
+) -> npt.NDArray[np.float32]:
+    """(K,) float32 camera-z depth, [m], of the rays through the flat pixel indices ``idx`` into
+    an Open3D ``RaycastingScene``, ``inf`` where they miss. With ``near_m`` > 0 the rays start on
+    the plane z = ``near_m``: the direction has camera z = 1, so the depth is near_m + t_hit."""
+    R, eye = T_world_cam[:3, :3], T_world_cam[:3, 3]
+    d_world = _ray_dirs_cam(intr)[idx] @ R.T
+    rays = np.empty((len(idx), 6), dtype=np.float32)
+    rays[:, :3] = eye + near_m * d_world if near_m else eye
+    rays[:, 3:] = d_world
+    t_hit = scene.cast_rays(o3d.core.Tensor(rays), nthreads=nthreads)["t_hit"].numpy()
+    return t_hit + np.float32(near_m) if near_m else t_hit
+
+
 def _cast_occluders(
     occluders: Sequence[trimesh.Trimesh],
     T_world_cam: FloatArray,
@@ -296,15 +316,8 @@ def _cast_occluders(
     idx = np.flatnonzero(mask)
     if len(idx) == 0:
         return empty
-    R, eye = T_world_cam[:3, :3], T_world_cam[:3, 3]
-    d_world = _ray_dirs_cam(intr)[idx] @ R.T
-    rays = np.empty((len(idx), 6), dtype=np.float32)
-    # Rays start on the near plane: the direction has camera z = 1, so t = near_m is that plane
-    # and the depth is near_m + t_hit.
-    rays[:, :3] = eye + near_m * d_world
-    rays[:, 3:] = d_world
-    t_hit = _raycasting_scene(meshes).cast_rays(o3d.core.Tensor(rays), nthreads=nthreads)
-    return idx, t_hit["t_hit"].numpy() + np.float32(near_m)
+    t_hit = _cast_pixels(_raycasting_scene(meshes), T_world_cam, intr, idx, nthreads, near_m)
+    return idx, t_hit
 
 
 @dataclass
@@ -335,14 +348,8 @@ class RenderScene:
     table: TableSpec | None = field(default_factory=TableSpec)
 
     def __post_init__(self) -> None:
-        self._scene = o3d.t.geometry.RaycastingScene()
-        corners = []
-        for mesh in self.meshes_world:
-            tmesh = o3d.t.geometry.TriangleMesh()
-            tmesh.vertex.positions = o3d.core.Tensor(np.asarray(mesh.vertices, dtype=np.float32))
-            tmesh.triangle.indices = o3d.core.Tensor(np.asarray(mesh.faces, dtype=np.int32))
-            self._scene.add_triangles(tmesh)
-            corners.append(_box_corners(mesh.bounds))
+        self._scene = _raycasting_scene(self.meshes_world)
+        corners = [_box_corners(mesh.bounds) for mesh in self.meshes_world]
         self._bbox_corners_world = np.vstack(corners) if corners else np.zeros((0, 3))
 
     def cast_depth(
@@ -358,7 +365,6 @@ class RenderScene:
         self, T_world_cam: FloatArray, intr: CameraIntrinsics, *, nthreads: int
     ) -> _SceneCast:
         """The table's depth image and the meshes' depth inside their pixel window."""
-        dirs_cam = _ray_dirs_cam(intr)
         R, eye = T_world_cam[:3, :3], T_world_cam[:3, 3]
         H, W = intr.height_px, intr.width_px
         depth = np.full((H, W), np.inf, dtype=np.float32)
@@ -387,11 +393,7 @@ class RenderScene:
             np.arange(rows.start, rows.stop)[:, None] * intr.width_px
             + np.arange(cols.start, cols.stop)[None, :]
         ).reshape(-1)
-        d_world = dirs_cam[idx] @ R.T
-        rays = np.empty((len(idx), 6), dtype=np.float32)
-        rays[:, :3] = eye
-        rays[:, 3:] = d_world
-        t_hit = self._scene.cast_rays(o3d.core.Tensor(rays), nthreads=nthreads)["t_hit"].numpy()
+        t_hit = _cast_pixels(self._scene, T_world_cam, intr, idx, nthreads)
         return _SceneCast(depth, idx, t_hit)
 
     def _pixel_window(self, T_world_cam: FloatArray, intr: CameraIntrinsics) -> tuple[slice, slice]:

@@ -109,6 +109,14 @@ def unit(v: npt.ArrayLike, *, eps: float = 1e-12) -> FloatArray:
     return a / n
 
 
+def perpendicular(v: npt.ArrayLike) -> FloatArray:
+    """A unit vector perpendicular to ``v``: ``unit(v x z)``, or ``unit(v x x)`` where ``v`` is
+    within ~26 deg of vertical (so the cross product never comes close to zero)."""
+    a = unit(v)
+    ref = np.array([0.0, 0.0, 1.0]) if abs(a[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    return unit(np.cross(a, ref))
+
+
 def look_at(eye_world: npt.ArrayLike, target_world: npt.ArrayLike) -> FloatArray:
     """``T_world_cam`` of a camera at ``eye_world`` looking at ``target_world``.
 

@@ -24,9 +24,8 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
 from ._errors import ViewgraspError
-from .plots import save_figure
+from .plots import planner_colors, save_figure
 
-_PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd")
 _SHADES = {"exact": 1.0, "fallback": 0.55, "unreachable": 0.2}
 
 
@@ -83,7 +82,7 @@ def motion_figure(rows: Sequence[MotionRow]) -> Figure:
     ax_reach, ax_cost, ax_hide = fig.subplots(1, 3, width_ratios=(1.5, 1, 1))
     planners = list(dict.fromkeys(r.planner for r in rows))
     objects = list(dict.fromkeys(r.object for r in rows))
-    colors = {p: _PALETTE[i % len(_PALETTE)] for i, p in enumerate(planners)}
+    colors = planner_colors(planners)
     width = 0.8 / max(len(planners), 1)
     for i, planner in enumerate(planners):
         x = np.arange(len(objects)) - 0.4 + width * (i + 0.5)

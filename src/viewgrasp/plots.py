@@ -184,7 +184,8 @@ def _unique(values: Iterable[str]) -> list[str]:
     return list(dict.fromkeys(values))
 
 
-def _planner_colors(planners: Sequence[str]) -> dict[str, str]:
+def planner_colors(planners: Sequence[str]) -> dict[str, str]:
+    """One colour per planner, in order, shared by every benchmark plot."""
     return {p: _PALETTE[i % len(_PALETTE)] for i, p in enumerate(planners)}
 
 
@@ -230,7 +231,7 @@ def views_per_pose_figure(rows: Sequence[EpisodeRow], *, max_views: int | None =
     limit = _view_limit(rows, max_views)
     objects, planners = _unique(r.object for r in rows), _unique(r.planner for r in rows)
     poses = sorted({r.pose for r in rows})
-    colors = _planner_colors(planners)
+    colors = planner_colors(planners)
     ncols = min(3, math.ceil(len(objects) / 6))
     nrows = math.ceil(len(objects) / ncols)
     width = max(7.0, 0.55 * len(poses) * max(1, len(planners)) * 0.75 + 1.5) * ncols
@@ -326,7 +327,7 @@ def cumulative_success_figure(
         return _empty_figure("Grasp found by view k")
     limit = _view_limit(rows, max_views)
     planners = _unique(r.planner for r in rows)
-    colors = _planner_colors(planners)
+    colors = planner_colors(planners)
     fig = Figure(figsize=(7.0, 4.5), layout="constrained")
     ax = fig.add_subplot()
     ks = np.arange(0, limit + 1)

@@ -10,7 +10,6 @@ its start and duration.
 
 from __future__ import annotations
 
-import dataclasses
 import enum
 import time
 import traceback
@@ -31,7 +30,7 @@ from .grasping import Grasp, GraspDetector
 from .objects import OBJECT_XY_WORLD, PlacedObject, place_object, resolve_object
 from .perception import SegmentationConfig, SegmentationResult, segment
 from .planners import ExplorationState, ViewSphere, make_planner
-from .robot import HOME_POSITION_WORLD, CameraMotion, make_motion
+from .robot import HOME_POSITION_WORLD, CameraMotion, MotionResult, make_motion
 from .self_filter import SelfFilterConfig, filter_robot_pixels, occlusion_stats
 
 #: Settling outcomes after which the episode goes on (``not_at_rest``: still moving slowly when
@@ -220,7 +219,7 @@ def _explore(
     spawn_place = np.array([OBJECT_XY_WORLD[0], OBJECT_XY_WORLD[1], 0.0])
     home = look_at(np.array(HOME_POSITION_WORLD), spawn_place)
     moved = motion.move_to(home, look_at_world=spawn_place)
-    rec.record(State.GOHOME.value, 0, t, moved.info.get("fallback", moved.reason))
+    rec.record(State.GOHOME.value, 0, t, _move_note(moved))
     if not moved.reached:
         return fail("unreachable", f"home pose not reachable: {moved.reason}")
     T_world_cam = moved.T_world_cam
@@ -282,8 +281,9 @@ def _explore(
                 rec.transitions.append(Transition(name, view, (t - rec.t0) * 1e3, ms))
             next_ms = rec.record(State.COMPUTE_NEXTACTION.value, view, t)
         info = decision.info if decision is not None else {}
-        record = _view_record(view, T_world_cam, seg, fused, grasps, timings, info, next_ms)
-        record = dataclasses.replace(record, motion=move_info, occlusion=occlusion)
+        record = _view_record(
+            view, T_world_cam, seg, fused, grasps, timings, info, next_ms, move_info, occlusion
+        )
         views.append(record)
         if on_view is not None:
             on_view(record)
@@ -294,8 +294,7 @@ def _explore(
             return {**fail("planner_gave_up", decision.reason), "fused": fused}
         t = time.perf_counter()
         moved = motion.move_to(decision.T_world_cam, look_at_world=decision.look_at_world)
-        note = moved.info.get("fallback", "") if moved.reached else moved.reason
-        rec.record(State.GOTONEXTPOSE.value, view, t, note)
+        rec.record(State.GOTONEXTPOSE.value, view, t, _move_note(moved))
         if not moved.reached:
             return {**fail("unreachable", moved.reason), "fused": fused}
         T_world_cam = moved.T_world_cam
@@ -312,6 +311,8 @@ def _view_record(
     timings: dict[str, float],
     planner_info: dict[str, Any],
     next_ms: float | None,
+    motion_info: dict[str, Any],
+    occlusion: dict[str, Any],
 ) -> ViewRecord:
     timings = dict(timings)
     if next_ms is not None:
@@ -330,7 +331,14 @@ def _view_record(
         best_quality_deg=float(grasps[0].quality_deg) if grasps else None,
         timings_ms={k: round(v, 3) for k, v in timings.items()},
         planner=planner_info,
+        motion=motion_info,
+        occlusion=occlusion,
     )
+
+
+def _move_note(moved: MotionResult) -> str:
+    """A move's transition note: the fallback it used, or why it failed."""
+    return str(moved.info.get("fallback", "")) if moved.reached else moved.reason
 
 
 def _occlusion_summary(views: list[ViewRecord]) -> dict[str, Any]:

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import trimesh
 
 from ._errors import ViewgraspError
 from .camera import CameraIntrinsics
@@ -184,9 +185,9 @@ def _load_arm(result: EpisodeResult) -> tuple[FloatArray | None, IntArray | None
         meshes = model.body_meshes_world(whole_arm=True)
     finally:
         model.close()
-    offsets = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
-    V = np.vstack([m.vertices for m in meshes])
-    F = np.vstack([m.faces + o for m, o in zip(meshes, offsets, strict=True)])
+    arm = trimesh.util.concatenate(meshes)
+    assert isinstance(arm, trimesh.Trimesh)
+    V, F = np.asarray(arm.vertices, dtype=np.float64), np.asarray(arm.faces, dtype=np.int64)
     return V, F, f"Panda arm at view {record.view} (URDF collision meshes, {len(F):,} triangles)"
 
 

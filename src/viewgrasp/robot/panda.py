@@ -37,9 +37,9 @@ import numpy as np
 import trimesh
 
 from .._errors import ConfigError
-from .._validate import is_number
+from .._validate import is_number, require
 from ..camera import TableSpec
-from ..geometry import look_at, make_pose, rotate_about_axis, unit
+from ..geometry import look_at, make_pose, perpendicular, rotate_about_axis, unit
 from .base import FloatArray, MotionResult
 from .motion_planning import (
     JointPlanner,
@@ -97,11 +97,11 @@ class PandaConfig:
             raise ConfigError(
                 f"PandaConfig.radius_scales must be in (0, 1), got {self.radius_scales}"
             )
-        count = self.sphere_azimuths
-        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-            raise ConfigError(f"PandaConfig.sphere_azimuths must be an integer >= 1, got {count!r}")
-        if not (is_number(self.min_height_m) and is_number(self.clearance_m)):
-            raise ConfigError("PandaConfig.min_height_m and clearance_m must be finite numbers")
+        require(
+            self,
+            finite=("min_height_m", "clearance_m"),
+            integers=(("sphere_azimuths", 1),),
+        )
 
 
 @dataclass(frozen=True)
@@ -172,9 +172,7 @@ class PandaCamera:
         if radius < 1e-6:
             return
         d = unit(eye - centre)
-        # A direction orthogonal to d to tilt towards, then spun about d for the ring.
-        ref = np.array([0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-        tilt_axis = unit(np.cross(d, ref))
+        tilt_axis = perpendicular(d)  # tilt d about it, then spin about d for the ring
         for offset in cfg.sphere_offsets_deg:
             tilted = rotate_about_axis(
                 d, axis=tilt_axis, angle_rad=math.radians(offset), center=np.zeros(3)

@@ -44,7 +44,7 @@ from .._errors import ConfigError
 from .._pybullet import pybullet
 from .._validate import require
 from ..camera import TableSpec
-from ..geometry import make_pose
+from ..geometry import make_pose, perpendicular
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -396,8 +396,7 @@ class PandaModel:
         if distance <= _FINGERTIP_Z_M:
             return False
         axis /= distance
-        u = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0.0, 0.0])
-        u /= np.linalg.norm(u)
+        u = perpendicular(axis)
         v = np.cross(axis, u)
         angles = np.linspace(0, 2 * math.pi, 8, endpoint=False)
         ends = [target] + [target + radius_m * (math.cos(a) * u + math.sin(a) * v) for a in angles]
