@@ -23,12 +23,13 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
 from viewgrasp import DepthCamera, EpisodeConfig, RenderScene
-from viewgrasp.perception import segment
+from viewgrasp.perception.segmentation import segment
+from viewgrasp.perception.self_filter import filter_robot_pixels
 from viewgrasp.robot.panda import PandaCamera, PandaConfig
 from viewgrasp.robot.panda_model import PandaModel
-from viewgrasp.self_filter import filter_robot_pixels, occlusion_stats
+from viewgrasp.sim.occlusion import occlusion_stats
 from viewgrasp.state_machine import run_episode
-from viewgrasp.truth import rest_placement
+from viewgrasp.truth.verify import rest_placement
 
 CLASSES = ("nothing", "table", "object seen", "object hidden by the arm", "arm (depth)",
            "arm (too close, no depth)")  # fmt: skip

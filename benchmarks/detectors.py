@@ -27,9 +27,9 @@ DETECTOR_NAMES = ("report", "antipodal")
 
 def _episode(job: tuple[str, int, str, int, str]) -> list[dict[str, Any]]:
     from viewgrasp import EpisodeConfig
-    from viewgrasp.detectors import make_detector
+    from viewgrasp.grasp.registry import make_detector
     from viewgrasp.state_machine import run_episode
-    from viewgrasp.truth import verify_episode
+    from viewgrasp.truth.verify import verify_episode
 
     name, pose, planner, seed, robot = job
     clouds = []

@@ -19,10 +19,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from viewgrasp import DepthCamera, FusedCloud, ReportDetector, SegmentationConfig, segment
-from viewgrasp.camera import RenderScene
 from viewgrasp.geometry import look_at
-from viewgrasp.objects import OBJECT_XY_WORLD, place_object, resolve_object
 from viewgrasp.robot import HOME_POSITION_WORLD
+from viewgrasp.sim.objects import place_object, resolve_object
+from viewgrasp.sim.raycast import RenderScene
+from viewgrasp.workspace import OBJECT_XY_WORLD
 
 LEAVES_M = (0.02, 0.01, 0.004)
 

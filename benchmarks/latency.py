@@ -31,7 +31,7 @@ def main() -> int:
         os.sched_setaffinity(0, set(sorted(os.sched_getaffinity(0))[: args.cores]))
 
     from viewgrasp import DepthCamera, EpisodeConfig
-    from viewgrasp.detectors import make_detector
+    from viewgrasp.grasp.registry import make_detector
     from viewgrasp.state_machine import run_episode
 
     class NeverStop:
@@ -103,10 +103,10 @@ def compare_variants(camera) -> None:  # type: ignore[no-untyped-def]
     import numpy as np
 
     from viewgrasp._o3d import o3d
-    from viewgrasp.camera import RenderScene
     from viewgrasp.geometry import look_at
-    from viewgrasp.objects import place_object, resolve_object
-    from viewgrasp.perception import SegmentationConfig, segment
+    from viewgrasp.perception.segmentation import SegmentationConfig, segment
+    from viewgrasp.sim.objects import place_object, resolve_object
+    from viewgrasp.sim.raycast import RenderScene
 
     placed = place_object(resolve_object("pitcher"), 0)
     scene = RenderScene([placed.mesh_world])

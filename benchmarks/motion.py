@@ -26,12 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
-from viewgrasp.camera import TableSpec
 from viewgrasp.geometry import look_at, rotate_about_axis, unit
-from viewgrasp.objects import REPORT_OBJECTS, place_object, resolve_object
 from viewgrasp.robot import HOME_POSITION_WORLD
 from viewgrasp.robot.motion_planning import MotionPlanningConfig
 from viewgrasp.robot.panda import PandaCamera, PandaConfig
+from viewgrasp.sim.objects import REPORT_OBJECTS, place_object, resolve_object
+from viewgrasp.workspace import TableSpec
 
 VARIANTS = {
     "direct-first": PandaConfig(),

@@ -60,7 +60,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    from viewgrasp.objects import REPORT_OBJECTS
+    from viewgrasp.sim.objects import REPORT_OBJECTS
 
     jobs = [
         (o, p, pl, args.seed, clear)

@@ -3,7 +3,7 @@ episodes) run with 1 worker and with 2, episodes per second for each and the spe
 
 Usage: python benchmarks/throughput.py [--workers 1,2] [--max-views 10] [--no-settle]
 
-Each run goes into a fresh temporary folder through ``viewgrasp.benchmark.run_benchmark`` (the
+Each run goes into a fresh temporary folder through ``viewgrasp.bench.grid.run_benchmark`` (the
 same code as ``viewgrasp benchmark``), so the times include starting the worker processes,
 writing the SQLite rows and the episode files, and the summary. Target: the grid in under two
 minutes on a 2-core machine, near-linear speed-up. "cores busy" is the workers' CPU time over the
@@ -22,7 +22,7 @@ import tempfile
 import time
 from typing import Any
 
-from viewgrasp.benchmark import BenchmarkSettings, parse_int_range, parse_objects, run_benchmark
+from viewgrasp.bench.grid import BenchmarkSettings, parse_int_range, parse_objects, run_benchmark
 
 
 def _children_cpu_s() -> float:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from viewgrasp.fusion import FusedCloud
-from viewgrasp.perception import estimate_normals
+from viewgrasp.perception.fusion import FusedCloud
+from viewgrasp.perception.segmentation import estimate_normals
 
 FloatArray = npt.NDArray[np.float64]
 #: The five faces of a box standing on the table (no bottom): (axis, sign).

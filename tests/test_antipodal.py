@@ -14,16 +14,17 @@ from hypothesis import strategies as st
 
 from clouds import box_cloud, fuse_views
 from viewgrasp._errors import ConfigError, ViewgraspError
-from viewgrasp.antipodal import (
+from viewgrasp.geometry import angle_between_deg, quat_wxyz_to_matrix, unit
+from viewgrasp.grasp.antipodal import (
     AntipodalCandidates,
     AntipodalDetector,
     AntipodalDetectorConfig,
-    smooth_normals,
 )
-from viewgrasp.fusion import FusedCloud
-from viewgrasp.geometry import angle_between_deg, quat_wxyz_to_matrix, unit
-from viewgrasp.grasping import MIN_POINTS, Grasp, GraspDetector, GripperSpec, ReportDetector
-from viewgrasp.gripper import gripper_collides
+from viewgrasp.grasp.base import MIN_POINTS, Grasp, GraspDetector
+from viewgrasp.grasp.gripper import GripperSpec, gripper_collides
+from viewgrasp.grasp.report import ReportDetector
+from viewgrasp.grasp.surface import smooth_normals
+from viewgrasp.perception.fusion import FusedCloud
 
 FloatArray = npt.NDArray[np.float64]
 CENTRE_XY = np.array([0.3, 0.0])

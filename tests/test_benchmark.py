@@ -28,7 +28,7 @@ from viewgrasp import (
     resolve_object,
 )
 from viewgrasp._errors import ConfigError
-from viewgrasp.benchmark import (
+from viewgrasp.bench.grid import (
     BenchmarkSettings,
     Progress,
     _Store,
@@ -38,9 +38,7 @@ from viewgrasp.benchmark import (
     parse_objects,
     run_benchmark,
 )
-from viewgrasp.episode import cloud_path
-from viewgrasp.planners import PLANNERS
-from viewgrasp.results import (
+from viewgrasp.bench.results import (
     EPISODE_COLUMNS,
     MOTION_COLUMNS,
     BenchmarkError,
@@ -49,6 +47,8 @@ from viewgrasp.results import (
     summarize,
     wilson_interval,
 )
+from viewgrasp.episode import cloud_path
+from viewgrasp.planners import PLANNERS
 
 SETTINGS = BenchmarkSettings(max_views=3)
 GRID: dict[str, Any] = {
@@ -268,7 +268,7 @@ def test_sigkill_loses_nothing_and_resume_equals_an_uninterrupted_run(
 ) -> None:
     out = tmp_path / "killed"
     code = (
-        "from viewgrasp.benchmark import BenchmarkSettings, run_benchmark\n"
+        "from viewgrasp.bench.grid import BenchmarkSettings, run_benchmark\n"
         f"run_benchmark({str(out)!r}, **{GRID!r}, settings=BenchmarkSettings(max_views=3),"
         " workers=2, quiet=True)\n"
     )

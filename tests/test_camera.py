@@ -10,21 +10,18 @@ import trimesh
 
 from viewgrasp import ConfigError
 from viewgrasp._o3d import o3d
-from viewgrasp.camera import (
-    OCCLUDER_NEAR_PLANE_M,
-    CameraIntrinsics,
-    DepthCamera,
-    DepthFrame,
-    DepthNoise,
-    RenderScene,
-    TableSpec,
-    _box_corners,
-    _cast_occluders,
-    _clipped_box_window,
-    _ray_dirs_cam,
-)
 from viewgrasp.geometry import invert_pose, look_at, make_pose, transform_points
-from viewgrasp.objects import place_object, resolve_object
+from viewgrasp.sensor import CameraIntrinsics, DepthFrame, DepthNoise, ray_dirs_cam
+from viewgrasp.sim.depth_camera import DepthCamera
+from viewgrasp.sim.objects import place_object, resolve_object
+from viewgrasp.sim.raycast import (
+    OCCLUDER_NEAR_PLANE_M,
+    RenderScene,
+    _box_corners,
+    _clipped_box_window,
+    cast_occluders,
+)
+from viewgrasp.workspace import TableSpec
 
 NO_NOISE = DepthNoise("none")
 
@@ -261,7 +258,7 @@ def _render_before_occluders(
     idx = (
         np.arange(rows.start, rows.stop)[:, None] * W + np.arange(cols.start, cols.stop)
     ).reshape(-1)
-    d_world = _ray_dirs_cam(intr)[idx] @ R.T
+    d_world = ray_dirs_cam(intr)[idx] @ R.T
     rays = np.empty((len(idx), 6), dtype=np.float32)
     rays[:, :3] = eye
     rays[:, 3:] = d_world
@@ -346,7 +343,7 @@ def test_occluder_wholly_behind_the_camera_casts_nothing(
     # A big box behind the camera (or reaching only into the ignored slab before the near
     # plane); a naive projection of its corners would cover the whole image.
     behind = box_in_camera_frame(T, (-0.5, -0.5, -0.4), (0.5, 0.5, z_front_m))
-    idx, t_hit = _cast_occluders([behind], T, cam.intrinsics)
+    idx, t_hit = cast_occluders([behind], T, cam.intrinsics)
     assert len(idx) == 0 and len(t_hit) == 0
     frame, layers = cam.render_layers(
         mug_scene, T, rng=np.random.default_rng(3), occluders=[behind]
@@ -380,7 +377,7 @@ def test_occluder_straddling_the_near_plane_renders_where_visible() -> None:
     )
     rays = np.empty((intr.width_px * intr.height_px, 6), dtype=np.float32)
     rays[:, :3] = T[:3, 3]
-    rays[:, 3:] = _ray_dirs_cam(intr) @ T[:3, :3].T
+    rays[:, 3:] = ray_dirs_cam(intr) @ T[:3, :3].T
     full = (
         scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().reshape(layers.robot_depth_m.shape)
     )

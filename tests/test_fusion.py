@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from viewgrasp import ConfigError, FusedCloud
-from viewgrasp.fusion import voxel_keys
+from viewgrasp.perception.fusion import voxel_keys
 
 LEAF = 0.004
 N = 5

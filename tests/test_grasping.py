@@ -15,18 +15,12 @@ from hypothesis import strategies as st
 
 from clouds import box_cloud, face_grid
 from viewgrasp._errors import ConfigError, PerceptionError, ViewgraspError
-from viewgrasp.fusion import FusedCloud
 from viewgrasp.geometry import angle_between_deg, make_pose, quat_wxyz_to_matrix, unit
-from viewgrasp.grasping import (
-    MIN_POINTS,
-    Grasp,
-    GraspDetector,
-    GripperSpec,
-    ReportDetector,
-    ReportDetectorConfig,
-    gripper_collides,
-)
-from viewgrasp.perception import estimate_normals
+from viewgrasp.grasp.base import MIN_POINTS, Grasp, GraspDetector
+from viewgrasp.grasp.gripper import GripperSpec, gripper_collides
+from viewgrasp.grasp.report import ReportDetector, ReportDetectorConfig
+from viewgrasp.perception.fusion import FusedCloud
+from viewgrasp.perception.segmentation import estimate_normals
 
 FloatArray = npt.NDArray[np.float64]
 LEAF = ReportDetectorConfig().leaf_m

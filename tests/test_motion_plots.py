@@ -10,9 +10,9 @@ import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 
 from viewgrasp import ViewgraspError
-from viewgrasp.motion_plots import motion_figure, plot_motion, read_motion_rows
-from viewgrasp.plots import plot_all
-from viewgrasp.results import EPISODE_COLUMNS, MOTION_COLUMNS
+from viewgrasp.bench.results import EPISODE_COLUMNS, MOTION_COLUMNS
+from viewgrasp.viz.motion_plots import motion_figure, plot_motion, read_motion_rows
+from viewgrasp.viz.plot_all import plot_all
 
 COLUMNS = (*EPISODE_COLUMNS, *MOTION_COLUMNS)
 

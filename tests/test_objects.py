@@ -10,9 +10,8 @@ import trimesh
 
 from viewgrasp import ConfigError, MeshError, UnknownObjectError, ViewgraspError
 from viewgrasp.geometry import SPAWN_QUATS_WXYZ, transform_points
-from viewgrasp.objects import (
+from viewgrasp.sim.objects import (
     ALIASES,
-    OBJECT_XY_WORLD,
     REPORT_OBJECTS,
     catalogue,
     load_mesh,
@@ -20,6 +19,7 @@ from viewgrasp.objects import (
     place_object,
     resolve_object,
 )
+from viewgrasp.workspace import OBJECT_XY_WORLD
 
 BOX_EXTENTS = (0.10, 0.04, 0.02)
 

@@ -7,16 +7,18 @@ import pytest
 import trimesh
 
 from viewgrasp import ConfigError
-from viewgrasp.camera import CameraIntrinsics, DepthCamera, DepthFrame, DepthNoise, RenderScene
 from viewgrasp.geometry import look_at
-from viewgrasp.objects import place_object, resolve_object
-from viewgrasp.perception import (
+from viewgrasp.perception.segmentation import (
     SegmentationConfig,
     largest_cluster,
     segment,
     voxel_downsample,
 )
 from viewgrasp.robot import HOME_POSITION_WORLD
+from viewgrasp.sensor import CameraIntrinsics, DepthFrame, DepthNoise
+from viewgrasp.sim.depth_camera import DepthCamera
+from viewgrasp.sim.objects import place_object, resolve_object
+from viewgrasp.sim.raycast import RenderScene
 
 NO_NOISE = DepthNoise("none")
 CUBE_EDGE = 0.05

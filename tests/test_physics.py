@@ -13,18 +13,12 @@ import trimesh
 
 from viewgrasp import ConfigError, MeshError
 from viewgrasp.geometry import make_pose
-from viewgrasp.grasping import Grasp
-from viewgrasp.objects import ObjectSpec, PlacedObject, placed_at, resolve_object
-from viewgrasp.physics import (
-    LiftConfig,
-    LiftResult,
-    PhysicsConfig,
-    collision_shape,
-    collision_shape_path,
-    lift_test,
-    rested,
-    settle,
-)
+from viewgrasp.grasp.base import Grasp
+from viewgrasp.sim.collision_shape import collision_shape, collision_shape_path
+from viewgrasp.sim.objects import ObjectSpec, PlacedObject, placed_at, resolve_object
+from viewgrasp.sim.physics import PhysicsConfig
+from viewgrasp.sim.settle import rested, settle
+from viewgrasp.truth.lift import LiftConfig, LiftResult, lift_test
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from viewgrasp import ConfigError, FixedPlanner, PcaPlanner, ViewSphere, make_planner
-from viewgrasp.fusion import FusedCloud
+from viewgrasp.perception.fusion import FusedCloud
 from viewgrasp.planners import PLANNERS, ExplorationState, PlannerDecision
 from viewgrasp.planners.base import angular_distance_deg
 from viewgrasp.planners.pca import principal_axes

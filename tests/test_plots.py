@@ -10,18 +10,18 @@ import numpy as np
 import pytest
 
 from viewgrasp import ViewgraspError
-from viewgrasp.plots import (
+from viewgrasp.bench.results import EPISODE_COLUMNS
+from viewgrasp.viz.plot_all import plot_all
+from viewgrasp.viz.plots import (
     PLOT_NAMES,
     cumulative_success_figure,
     heatmap_figure,
-    plot_all,
     plot_cumulative_success,
     plot_heatmap,
     plot_views_per_pose,
     read_episodes_csv,
     views_per_pose_figure,
 )
-from viewgrasp.results import EPISODE_COLUMNS
 
 MAX_VIEWS = 6
 

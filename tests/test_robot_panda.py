@@ -16,10 +16,9 @@ import trimesh
 
 from viewgrasp import ConfigError, EpisodeConfig
 from viewgrasp._o3d import o3d
-from viewgrasp.camera import DepthCamera, RenderScene, TableSpec
 from viewgrasp.geometry import angle_between_deg, look_at
-from viewgrasp.objects import place_object, resolve_object
-from viewgrasp.perception import segment
+from viewgrasp.perception.segmentation import segment
+from viewgrasp.perception.self_filter import filter_robot_pixels
 from viewgrasp.robot import HOME_POSITION_WORLD, CameraMotion, make_motion
 from viewgrasp.robot.motion_planning import (
     JointPlanner,
@@ -37,8 +36,12 @@ from viewgrasp.robot.panda_model import (
     IKConfig,
     PandaModel,
 )
-from viewgrasp.self_filter import filter_robot_pixels, occlusion_stats
+from viewgrasp.sim.depth_camera import DepthCamera
+from viewgrasp.sim.objects import place_object, resolve_object
+from viewgrasp.sim.occlusion import occlusion_stats
+from viewgrasp.sim.raycast import RenderScene
 from viewgrasp.state_machine import run_episode
+from viewgrasp.workspace import TableSpec
 
 CENTRE = np.array([0.30, 0.0, 0.12])  # about the pitcher's centroid, [m]
 FINE_STEP_RAD = 0.001

@@ -11,15 +11,13 @@ from scipy.spatial import Delaunay
 
 from viewgrasp import ConfigError
 from viewgrasp._o3d import o3d
-from viewgrasp.camera import CameraIntrinsics, DepthCamera, DepthFrame, DepthNoise, RenderScene
 from viewgrasp.geometry import invert_pose, look_at, transform_points
-from viewgrasp.perception import segment
-from viewgrasp.self_filter import (
-    OcclusionStats,
-    SelfFilterConfig,
-    filter_robot_pixels,
-    occlusion_stats,
-)
+from viewgrasp.perception.segmentation import segment
+from viewgrasp.perception.self_filter import SelfFilterConfig, filter_robot_pixels
+from viewgrasp.sensor import CameraIntrinsics, DepthFrame, DepthNoise
+from viewgrasp.sim.depth_camera import DepthCamera
+from viewgrasp.sim.occlusion import OcclusionStats, occlusion_stats
+from viewgrasp.sim.raycast import RenderScene
 
 NO_NOISE = DepthNoise("none")
 F_PX = 385.0  # the default intrinsics' focal length

@@ -26,10 +26,10 @@ from viewgrasp import (
     ViewRecord,
     read_episode,
 )
-from viewgrasp.detectors import DETECTORS
-from viewgrasp.fusion import FusedCloud
 from viewgrasp.geometry import look_at
-from viewgrasp.grasping import Grasp
+from viewgrasp.grasp.base import Grasp
+from viewgrasp.grasp.registry import DETECTORS
+from viewgrasp.perception.fusion import FusedCloud
 from viewgrasp.robot import HOME_POSITION_WORLD, MotionResult
 from viewgrasp.state_machine import run_episode
 

@@ -73,7 +73,7 @@ def test_verify_without_a_grasp_says_so() -> None:
 
 
 def test_an_object_that_falls_off_ends_as_settle_failed(monkeypatch: pytest.MonkeyPatch) -> None:
-    import viewgrasp.physics as physics
+    import viewgrasp.sim.settle as physics
 
     class FellOff:
         status = "fell_off"

@@ -14,9 +14,9 @@ from hypothesis import strategies as st
 
 from viewgrasp._errors import ConfigError, MeshError
 from viewgrasp.geometry import make_pose, unit
-from viewgrasp.grasping import Grasp
-from viewgrasp.gripper import GripperSpec
-from viewgrasp.verification import (
+from viewgrasp.grasp.base import Grasp
+from viewgrasp.grasp.gripper import GripperSpec
+from viewgrasp.truth.geometric import (
     REASONS,
     GeometricCheck,
     GeometricCheckConfig,
@@ -317,7 +317,7 @@ def test_true_object_sample_is_seeded_and_on_the_surface() -> None:
 
 
 def test_ycb_bowl_checks_without_exceptions() -> None:
-    from viewgrasp.objects import place_object, resolve_object
+    from viewgrasp.sim.objects import place_object, resolve_object
 
     placed = place_object(resolve_object("bowl"), 0)
     truth = TrueObject(placed.mesh_world, num_samples=20_000)

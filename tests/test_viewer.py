@@ -20,15 +20,11 @@ import trimesh
 from viewgrasp import EpisodeConfig, read_episode
 from viewgrasp.episode import cloud_path
 from viewgrasp.state_machine import run_episode
-from viewgrasp.truth import rest_placement
-from viewgrasp.viewer import (
-    decimate_mesh,
-    episode_scene,
-    sphere_segments,
-    write_episode_page,
-    write_episode_report,
-)
-from viewgrasp.viewer_snapshot import write_episode_snapshot
+from viewgrasp.truth.verify import rest_placement
+from viewgrasp.viz.episode_scene import decimate_mesh, episode_scene, sphere_segments
+from viewgrasp.viz.page import write_episode_page
+from viewgrasp.viz.report import write_episode_report
+from viewgrasp.viz.snapshot import write_episode_snapshot
 
 CHROMIUM = Path("/usr/bin/chromium")
 N_CLOUD = 3000

@@ -2,48 +2,32 @@
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
-
 from ._errors import ConfigError as ConfigError
 from ._errors import MeshError as MeshError
 from ._errors import PerceptionError as PerceptionError
 from ._errors import UnknownObjectError as UnknownObjectError
 from ._errors import ViewgraspError as ViewgraspError
-from .antipodal import AntipodalDetector as AntipodalDetector
-from .antipodal import AntipodalDetectorConfig as AntipodalDetectorConfig
-from .camera import CameraIntrinsics as CameraIntrinsics
-from .camera import DepthCamera as DepthCamera
-from .camera import DepthFrame as DepthFrame
-from .camera import DepthNoise as DepthNoise
-from .camera import RenderLayers as RenderLayers
-from .camera import RenderScene as RenderScene
-from .detectors import DETECTORS as DETECTORS
-from .detectors import make_detector as make_detector
+from ._version import __version__ as __version__
 from .episode import EpisodeConfig as EpisodeConfig
 from .episode import EpisodeResult as EpisodeResult
 from .episode import ViewRecord as ViewRecord
 from .episode import read_episode as read_episode
-from .fusion import FusedCloud as FusedCloud
 from .geometry import SPAWN_QUATS_WXYZ as SPAWN_QUATS_WXYZ
 from .geometry import look_at as look_at
 from .geometry import quat_wxyz_to_matrix as quat_wxyz_to_matrix
-from .grasping import Grasp as Grasp
-from .grasping import GraspDetector as GraspDetector
-from .grasping import GripperSpec as GripperSpec
-from .grasping import ReportDetector as ReportDetector
-from .objects import ALIASES as ALIASES
-from .objects import REPORT_OBJECTS as REPORT_OBJECTS
-from .objects import catalogue as catalogue
-from .objects import place_object as place_object
-from .objects import resolve_object as resolve_object
-from .perception import SegmentationConfig as SegmentationConfig
-from .perception import segment as segment
-from .physics import LiftConfig as LiftConfig
-from .physics import LiftResult as LiftResult
-from .physics import PhysicsConfig as PhysicsConfig
-from .physics import SettleResult as SettleResult
-from .physics import lift_test as lift_test
-from .physics import settle as settle
+from .grasp.antipodal import AntipodalDetector as AntipodalDetector
+from .grasp.antipodal import AntipodalDetectorConfig as AntipodalDetectorConfig
+from .grasp.base import Grasp as Grasp
+from .grasp.base import GraspDetector as GraspDetector
+from .grasp.gripper import GripperSpec as GripperSpec
+from .grasp.registry import DETECTORS as DETECTORS
+from .grasp.registry import make_detector as make_detector
+from .grasp.report import ReportDetector as ReportDetector
+from .perception.fusion import FusedCloud as FusedCloud
+from .perception.segmentation import SegmentationConfig as SegmentationConfig
+from .perception.segmentation import segment as segment
+from .perception.self_filter import SelfFilterConfig as SelfFilterConfig
+from .perception.self_filter import filter_robot_pixels as filter_robot_pixels
 from .planners import PLANNERS as PLANNERS
 from .planners import FixedPlanner as FixedPlanner
 from .planners import PcaPlanner as PcaPlanner
@@ -63,16 +47,31 @@ from .robot.panda import PandaConfig as PandaConfig
 from .robot.panda_model import IKConfig as IKConfig
 from .robot.panda_model import IKResult as IKResult
 from .robot.panda_model import PandaModel as PandaModel
-from .self_filter import OcclusionStats as OcclusionStats
-from .self_filter import SelfFilterConfig as SelfFilterConfig
-from .self_filter import filter_robot_pixels as filter_robot_pixels
-from .self_filter import occlusion_stats as occlusion_stats
+from .sensor import CameraIntrinsics as CameraIntrinsics
+from .sensor import DepthFrame as DepthFrame
+from .sensor import DepthNoise as DepthNoise
+from .sim.depth_camera import DepthCamera as DepthCamera
+from .sim.depth_camera import RenderLayers as RenderLayers
+from .sim.objects import ALIASES as ALIASES
+from .sim.objects import REPORT_OBJECTS as REPORT_OBJECTS
+from .sim.objects import catalogue as catalogue
+from .sim.objects import place_object as place_object
+from .sim.objects import resolve_object as resolve_object
+from .sim.occlusion import OcclusionStats as OcclusionStats
+from .sim.occlusion import occlusion_stats as occlusion_stats
+from .sim.physics import PhysicsConfig as PhysicsConfig
+from .sim.raycast import RenderScene as RenderScene
+from .sim.settle import SettleResult as SettleResult
+from .sim.settle import settle as settle
 from .state_machine import run_episode as _run_episode
-from .truth import verify_episode as verify_episode
-from .verification import GeometricCheck as GeometricCheck
-from .verification import GeometricCheckConfig as GeometricCheckConfig
-from .verification import TrueObject as TrueObject
-from .verification import check_grasp as check_grasp
+from .truth.geometric import GeometricCheck as GeometricCheck
+from .truth.geometric import GeometricCheckConfig as GeometricCheckConfig
+from .truth.geometric import TrueObject as TrueObject
+from .truth.geometric import check_grasp as check_grasp
+from .truth.lift import LiftConfig as LiftConfig
+from .truth.lift import LiftResult as LiftResult
+from .truth.lift import lift_test as lift_test
+from .truth.verify import verify_episode as verify_episode
 
 
 def run_episode(

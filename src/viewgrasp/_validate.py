@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from dataclasses import fields
+from typing import Any
 
 import numpy as np
 
@@ -36,3 +38,11 @@ def require(
         v = getattr(obj, name)
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < least:
             raise ConfigError(f"{owner}.{name} must be an integer >= {least}, got {v!r}")
+
+
+def require_float_fields(obj: Any, positive: tuple[str, ...]) -> None:
+    """``ConfigError`` unless float fields are finite, ``positive`` > 0, non-``*_z_m`` >= 0."""
+    names = [f.name for f in fields(obj) if f.type == "float" and f.name not in positive]
+    signed = tuple(n for n in names if n.endswith("_z_m"))
+    rest = tuple(n for n in names if n not in signed)
+    require(obj, positive=positive, nonnegative=rest, finite=signed)

@@ -11,10 +11,10 @@ import sys
 from collections.abc import Callable, Sequence
 
 from ._errors import ViewgraspError
-from .detectors import DETECTORS, QUALITY_UNITS
 from .episode import EpisodeConfig, EpisodeResult, ViewRecord
+from .grasp.registry import DETECTORS, QUALITY_UNITS
 from .planners import PLANNERS
-from .robot.base import ROBOTS
+from .robot.registry import ROBOTS
 
 
 def _int_in(lo: int, hi: int | None, what: str) -> Callable[[str], int]:
@@ -179,7 +179,7 @@ def _print_view(record: ViewRecord) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .objects import resolve_object
+    from .sim.objects import resolve_object
     from .state_machine import run_episode
 
     resolve_object(args.object, scale=args.scale)  # fail before printing anything
@@ -203,7 +203,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     )
     result = run_episode(config, on_view=_print_view)
     if args.verify:
-        from .truth import verify_episode
+        from .truth.verify import verify_episode
 
         result = verify_episode(result)
     path = result.write_json(args.out)
@@ -220,7 +220,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         _print_verification(result)
     print(f"episode written to {path}")
     if args.report:
-        from .viewer import write_episode_report
+        from .viz.report import write_episode_report
 
         html, png = write_episode_report(path)
         print(f"3D view written to {html} and {png}")
@@ -236,8 +236,8 @@ def _print_verification(result: EpisodeResult) -> None:
 
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
-    from . import benchmark as bm
-    from .results import format_table
+    from .bench import grid as bm
+    from .bench.results import format_table
 
     settings = bm.BenchmarkSettings(
         max_views=args.max_views,
@@ -268,7 +268,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
 
 
 def _plots(folder: str) -> None:
-    from .plots import plot_all
+    from .viz.plot_all import plot_all
 
     for path in plot_all(folder):
         if path.suffix == ".png":
@@ -276,7 +276,7 @@ def _plots(folder: str) -> None:
 
 
 def _cmd_summary(args: argparse.Namespace) -> int:
-    from .results import format_table, summarize
+    from .bench.results import format_table, summarize
 
     print(format_table(summarize(args.folder)))
     if args.plots:
@@ -285,7 +285,7 @@ def _cmd_summary(args: argparse.Namespace) -> int:
 
 
 def _cmd_show(args: argparse.Namespace) -> int:
-    from .viewer import write_episode_report
+    from .viz.report import write_episode_report
 
     html, png = write_episode_report(args.episode)
     print(f"3D view written to {html} and {png}")
@@ -294,7 +294,7 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 def _cmd_verify(args: argparse.Namespace) -> int:
     from .episode import read_episode
-    from .truth import verify_episode
+    from .truth.verify import verify_episode
 
     result = verify_episode(read_episode(args.episode), lift=not args.no_lift)
     print(f"episode {args.episode}: {result.outcome} after {result.views} view(s)")
@@ -303,7 +303,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
 
 
 def _cmd_objects(args: argparse.Namespace) -> int:
-    from .objects import ALIASES, catalogue, object_size_m
+    from .sim.objects import ALIASES, catalogue, object_size_m
 
     inverse = {v: k for k, v in ALIASES.items()}
     print(f"{'name':<22} {'alias':<10} {'source':<9} size x, y, z (cm)")

@@ -13,11 +13,11 @@ from typing import Any, Final, Literal
 import numpy as np
 
 from ._errors import ConfigError, ViewgraspError
-from .detectors import DETECTORS
-from .fusion import FusedCloud
 from .geometry import spawn_quat_wxyz
+from .grasp.registry import DETECTORS
+from .perception.fusion import FusedCloud
 from .planners import PLANNERS
-from .robot.base import ROBOTS
+from .robot.registry import ROBOTS
 
 SCHEMA_VERSION: Final = 1
 StopReason = Literal[

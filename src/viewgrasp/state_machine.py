@@ -20,18 +20,22 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from . import __version__
-from .camera import DepthCamera, DepthNoise, RenderScene, TableSpec
-from .detectors import make_detector
+from ._version import __version__
 from .episode import EpisodeConfig, EpisodeResult, StopReason, Transition, ViewRecord
-from .fusion import FusedCloud
 from .geometry import look_at
-from .grasping import Grasp, GraspDetector
-from .objects import OBJECT_XY_WORLD, PlacedObject, place_object, resolve_object
-from .perception import SegmentationConfig, SegmentationResult, segment
+from .grasp.base import Grasp, GraspDetector
+from .grasp.registry import make_detector
+from .perception.fusion import FusedCloud
+from .perception.segmentation import SegmentationConfig, SegmentationResult, segment
+from .perception.self_filter import SelfFilterConfig, filter_robot_pixels
 from .planners import ExplorationState, ViewSphere, make_planner
 from .robot import HOME_POSITION_WORLD, CameraMotion, MotionResult, make_motion
-from .self_filter import SelfFilterConfig, filter_robot_pixels, occlusion_stats
+from .sensor import DepthNoise
+from .sim.depth_camera import DepthCamera
+from .sim.objects import PlacedObject, place_object, resolve_object
+from .sim.occlusion import occlusion_stats
+from .sim.raycast import RenderScene
+from .workspace import OBJECT_XY_WORLD, TableSpec
 
 #: Settling outcomes after which the episode goes on (``not_at_rest``: still moving slowly when
 #: the settling time ran out; it is recorded). Others (fell off, fell through, no collision
@@ -114,7 +118,7 @@ def run_episode(
     settle_info: dict[str, Any] = {}
     settled_ok = True
     if config.settle:
-        from .physics import rested, settle
+        from .sim.settle import rested, settle
 
         settled = settle(placed, seed=config.seed)
         settle_info = settled.to_dict()

@@ -1,36 +1,12 @@
-"""Next-view planners: one module each, one registry, one Protocol (``base.Planner``)."""
+"""Next-view planners: one module each (``pca``, ``fixed``), one Protocol (``base.Planner``),
+one registry (``registry``).
+"""
 
-from __future__ import annotations
-
-from collections.abc import Callable
-from typing import Final
-
-from .._errors import ConfigError
-from .base import ExplorationState, Planner, PlannerDecision, ViewSphere
-from .fixed import FixedPlanner
-from .pca import PcaPlanner
-
-#: Planner name -> factory taking the view sphere. New planners register here.
-PLANNERS: Final[dict[str, Callable[[ViewSphere], Planner]]] = {
-    "pca": lambda sphere: PcaPlanner(sphere=sphere),
-    "fixed": lambda sphere: FixedPlanner(sphere=sphere),
-}
-
-
-def make_planner(name: str, *, sphere: ViewSphere | None = None) -> Planner:
-    """A fresh planner (one per episode) by name."""
-    if name not in PLANNERS:
-        raise ConfigError(f"unknown planner '{name}'; valid: {', '.join(PLANNERS)}")
-    return PLANNERS[name](sphere or ViewSphere())
-
-
-__all__ = [
-    "PLANNERS",
-    "ExplorationState",
-    "FixedPlanner",
-    "PcaPlanner",
-    "Planner",
-    "PlannerDecision",
-    "ViewSphere",
-    "make_planner",
-]
+from .base import ExplorationState as ExplorationState
+from .base import Planner as Planner
+from .base import PlannerDecision as PlannerDecision
+from .base import ViewSphere as ViewSphere
+from .fixed import FixedPlanner as FixedPlanner
+from .pca import PcaPlanner as PcaPlanner
+from .registry import PLANNERS as PLANNERS
+from .registry import make_planner as make_planner

@@ -9,8 +9,8 @@ import numpy as np
 import numpy.typing as npt
 
 from .._errors import ConfigError
-from ..fusion import FusedCloud
 from ..geometry import unit
+from ..perception.fusion import FusedCloud
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -10,23 +10,21 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Final, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 import numpy.typing as npt
 import trimesh
 
-from .._errors import ConfigError
-
 if TYPE_CHECKING:
-    from ..camera import TableSpec
+    pass
+
 
 FloatArray = npt.NDArray[np.float64]
 
+
 #: The seed's home camera position (GOHOME), world frame, [m].
 HOME_POSITION_WORLD = (0.14, 0.0, 0.94)
-#: Valid ``EpisodeConfig.robot`` values.
-ROBOTS: Final = ("panda", "free")
 
 
 @dataclass(frozen=True)
@@ -72,24 +70,3 @@ class CameraMotion(Protocol):
         times), JSON-ready, for the episode record."""
         ...
 
-
-def make_motion(
-    robot: str,
-    *,
-    table: TableSpec | None,
-    obstacles_world: Sequence[trimesh.Trimesh] = (),
-    seed: int = 0,
-) -> CameraMotion:
-    """The camera motion called ``robot`` (``ROBOTS``) for a scene.
-
-    ``obstacles_world`` are the meshes an arm must avoid (ignored by the free camera).
-    """
-    if robot == "free":
-        from .free import FreeCamera
-
-        return FreeCamera()
-    if robot == "panda":
-        from .panda import PandaCamera
-
-        return PandaCamera(table=table, obstacles_world=obstacles_world, seed=seed)
-    raise ConfigError(f"unknown robot '{robot}'; valid: {', '.join(ROBOTS)}")

@@ -38,8 +38,8 @@ import trimesh
 
 from .._errors import ConfigError
 from .._validate import is_number, require
-from ..camera import TableSpec
 from ..geometry import look_at, make_pose, perpendicular, rotate_about_axis, unit
+from ..workspace import TableSpec
 from .base import FloatArray, MotionResult
 from .motion_planning import (
     JointPlanner,

@@ -43,8 +43,8 @@ from scipy.spatial.transform import Rotation
 from .._errors import ConfigError
 from .._pybullet import pybullet
 from .._validate import require
-from ..camera import TableSpec
 from ..geometry import make_pose, perpendicular
+from ..workspace import TableSpec
 
 FloatArray = npt.NDArray[np.float64]
 

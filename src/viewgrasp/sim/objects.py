@@ -18,8 +18,9 @@ import numpy as np
 import numpy.typing as npt
 import trimesh
 
-from ._errors import ConfigError, MeshError, UnknownObjectError
-from .geometry import make_pose, matrix_to_quat_wxyz, quat_wxyz_to_matrix, spawn_quat_wxyz
+from .._errors import ConfigError, MeshError, UnknownObjectError
+from ..geometry import make_pose, matrix_to_quat_wxyz, quat_wxyz_to_matrix, spawn_quat_wxyz
+from ..workspace import OBJECT_XY_WORLD
 
 FloatArray = npt.NDArray[np.float64]
 ObjectSource = Literal["ycb", "pybullet", "file"]
@@ -36,8 +37,6 @@ REPORT_OBJECTS: Final[tuple[str, ...]] = ("bowl", "pitcher", "mug", "knife", "su
 MESH_SUFFIXES: Final[tuple[str, ...]] = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
 #: A mesh larger than this in any direction is most likely in millimetres.
 MAX_EXTENT_M: Final = 1.0
-#: Where the object stands (seed: 0.3 m from the robot base), world frame, [m].
-OBJECT_XY_WORLD: Final = (0.30, 0.0)
 #: Single meshes of pybullet_data: catalogue name -> path relative to the data folder.
 _PYBULLET_MESHES: Final[dict[str, str]] = {
     "pb_mug": "objects/mug.obj",

@@ -16,12 +16,12 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from ._errors import ConfigError
-from ._validate import is_number, require
+from .._errors import ConfigError
+from .._validate import is_number, require
 
 FloatArray = npt.NDArray[np.float64]
 
-_CORNER_SIGNS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+BOX_CORNER_SIGNS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
 
 
 @dataclass(frozen=True)
@@ -164,7 +164,7 @@ def gripper_collides(
     if not 0 < opening_m <= gripper.max_opening_m + 1e-12:
         raise ConfigError(f"opening_m must be in (0, {gripper.max_opening_m}], got {opening_m}")
     centers, halves = gripper.boxes_grasp(opening_m)
-    corners = (centers[:, None, :] + _CORNER_SIGNS[None] * halves[:, None, :]).reshape(-1, 3)
+    corners = (centers[:, None, :] + BOX_CORNER_SIGNS[None] * halves[:, None, :]).reshape(-1, 3)
     if (corners @ T[2, :3] + T[2, 3]).min() < table_z_m + table_clearance_m:
         return "table"
     pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)

@@ -10,8 +10,8 @@ import numpy.typing as npt
 from scipy import sparse
 from scipy.spatial import cKDTree
 
-from ._errors import ConfigError
-from ._validate import is_number
+from .._errors import ConfigError
+from .._validate import is_number
 
 FloatArray = npt.NDArray[np.float64]
 IndexArray = npt.NDArray[np.intp]

@@ -23,8 +23,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from ._errors import ViewgraspError
-from .plots import planner_colors, save_figure
+from .._errors import ViewgraspError
+from .style import planner_colors, save_figure
 
 _SHADES = {"exact": 1.0, "fallback": 0.55, "unreachable": 0.2}
 

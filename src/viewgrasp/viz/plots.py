@@ -16,10 +16,9 @@ be used and inspected on their own.
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,11 +28,10 @@ from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
 
-from ._errors import ViewgraspError
-from .results import EPISODE_COLUMNS
+from .._errors import ViewgraspError
+from ..bench.results import EPISODE_COLUMNS
+from .style import FAILED_GREY, empty_figure, planner_colors, save_figure, unique_in_order
 
-_PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2")
-_FAILED_GREY = "#c8c8c8"
 PLOT_NAMES = ("views_per_pose", "cumulative_success", "heatmap_views")
 
 
@@ -180,15 +178,6 @@ def _cell(rows: Sequence[EpisodeRow]) -> _Cell:
     return _Cell(len(rows), len(views), n_error, float(np.mean(views)), min(views), max(views))
 
 
-def _unique(values: Iterable[str]) -> list[str]:
-    return list(dict.fromkeys(values))
-
-
-def planner_colors(planners: Sequence[str]) -> dict[str, str]:
-    """One colour per planner, in order, shared by every benchmark plot."""
-    return {p: _PALETTE[i % len(_PALETTE)] for i, p in enumerate(planners)}
-
-
 def _view_limit(rows: Sequence[EpisodeRow], max_views: int | None) -> int:
     if max_views is not None:
         if max_views < 1:
@@ -209,15 +198,6 @@ def _seeds_count(rows: Sequence[EpisodeRow]) -> str:
     return f"{n} seed" + ("s" if n != 1 else "")
 
 
-def _empty_figure(what: str) -> Figure:
-    fig = Figure(figsize=(6.0, 3.0), layout="constrained")
-    ax = fig.add_subplot()
-    ax.set_axis_off()
-    ax.set_title(what)
-    ax.text(0.5, 0.5, "no episodes in the table", ha="center", va="center", fontsize=12)
-    return fig
-
-
 def views_per_pose_figure(rows: Sequence[EpisodeRow], *, max_views: int | None = None) -> Figure:
     """The report's Fig. 12: one panel per object, bars per pose and planner.
 
@@ -227,9 +207,10 @@ def views_per_pose_figure(rows: Sequence[EpisodeRow], *, max_views: int | None =
             ``rows``).
     """
     if not rows:
-        return _empty_figure("Views to a grasp per spawn pose")
+        return empty_figure("Views to a grasp per spawn pose")
     limit = _view_limit(rows, max_views)
-    objects, planners = _unique(r.object for r in rows), _unique(r.planner for r in rows)
+    objects = unique_in_order(r.object for r in rows)
+    planners = unique_in_order(r.planner for r in rows)
     poses = sorted({r.pose for r in rows})
     colors = planner_colors(planners)
     ncols = min(3, math.ceil(len(objects) / 6))
@@ -324,9 +305,9 @@ def cumulative_success_figure(
     curve of the same colour shows the share found by view k and verified on the true mesh.
     """
     if not rows:
-        return _empty_figure("Grasp found by view k")
+        return empty_figure("Grasp found by view k")
     limit = _view_limit(rows, max_views)
-    planners = _unique(r.planner for r in rows)
+    planners = unique_in_order(r.planner for r in rows)
     colors = planner_colors(planners)
     fig = Figure(figsize=(7.0, 4.5), layout="constrained")
     ax = fig.add_subplot()
@@ -383,9 +364,10 @@ def heatmap_figure(rows: Sequence[EpisodeRow], *, max_views: int | None = None) 
     table has no such episode.
     """
     if not rows:
-        return _empty_figure("Views to a grasp, object x pose")
+        return empty_figure("Views to a grasp, object x pose")
     limit = _view_limit(rows, max_views)
-    objects, planners = _unique(r.object for r in rows), _unique(r.planner for r in rows)
+    objects = unique_in_order(r.object for r in rows)
+    planners = unique_in_order(r.planner for r in rows)
     poses = sorted({r.pose for r in rows})
     by_key: dict[tuple[str, int, str], list[EpisodeRow]] = {}
     for r in rows:
@@ -443,20 +425,7 @@ def heatmap_figure(rows: Sequence[EpisodeRow], *, max_views: int | None = None) 
 
 
 def _grey_cell(x: float, y: float) -> Rectangle:
-    return Rectangle((x - 0.5, y - 0.5), 1, 1, facecolor=_FAILED_GREY, edgecolor="none")
-
-
-def save_figure(fig: Figure, out_stem: str | os.PathLike[str]) -> list[Path]:
-    """Write ``<out_stem>.png`` (150 dpi) and ``<out_stem>.svg``; returns both paths."""
-    stem = Path(out_stem)
-    try:
-        stem.parent.mkdir(parents=True, exist_ok=True)
-        paths = [stem.with_name(stem.name + ".png"), stem.with_name(stem.name + ".svg")]
-        fig.savefig(paths[0], dpi=150)
-        fig.savefig(paths[1])
-    except OSError as exc:
-        raise ViewgraspError(f"cannot write the plot '{stem}': {exc.strerror}") from None
-    return paths
+    return Rectangle((x - 0.5, y - 0.5), 1, 1, facecolor=FAILED_GREY, edgecolor="none")
 
 
 def plot_views_per_pose(
@@ -494,36 +463,3 @@ def plot_heatmap(
         heatmap_figure(read_episodes_csv(episodes_csv), max_views=max_views), out_stem
     )
 
-
-def _settings_max_views(path: Path) -> int | None:
-    """``settings.max_views`` of a benchmark's ``benchmark.json``, or None when absent."""
-    try:
-        value = json.loads(path.read_text()).get("settings", {}).get("max_views")
-    except (OSError, ValueError, AttributeError):
-        return None
-    return value if isinstance(value, int) and not isinstance(value, bool) and value >= 1 else None
-
-
-def plot_all(bench_dir: str | os.PathLike[str], *, max_views: int | None = None) -> list[Path]:
-    """All three plots of ``bench_dir/episodes.csv`` into ``bench_dir/plots/`` (PNG and SVG).
-
-    Args:
-        bench_dir: a benchmark folder.
-        max_views: the view limit (default: ``settings.max_views`` of ``bench_dir/benchmark.json``
-            when that file has it, else the most views in the table).
-
-    Returns:
-        the six files written, in the order of ``PLOT_NAMES`` (PNG before SVG), then
-        ``motion.png`` and ``.svg`` when the folder was run with the arm (``motion_plots``).
-    """
-    folder = Path(bench_dir)
-    rows = read_episodes_csv(folder / "episodes.csv")
-    if max_views is None:
-        max_views = _settings_max_views(folder / "benchmark.json")
-    builders = (views_per_pose_figure, cumulative_success_figure, heatmap_figure)
-    paths: list[Path] = []
-    for name, build in zip(PLOT_NAMES, builders, strict=True):
-        paths += save_figure(build(rows, max_views=max_views), folder / "plots" / name)
-    from .motion_plots import plot_motion
-
-    return paths + plot_motion(folder)

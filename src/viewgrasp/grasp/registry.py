@@ -1,13 +1,15 @@
-"""The grasp detectors by name: one registry for the state machine, the CLI and the benchmark."""
+"""The grasp detectors by name.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from typing import Final
 
-from ._errors import ConfigError
+from .._errors import ConfigError
 from .antipodal import AntipodalDetector
-from .grasping import GraspDetector, ReportDetector
+from .base import GraspDetector
+from .report import ReportDetector
 
 #: Detector name -> factory. ``report`` is the report's 300 deg rule (the default);
 #: ``antipodal`` the friction-cone detector with smoothed normals and contact patches.
@@ -15,6 +17,7 @@ DETECTORS: Final[dict[str, Callable[[], GraspDetector]]] = {
     "report": ReportDetector,
     "antipodal": AntipodalDetector,
 }
+
 
 #: What ``Grasp.quality_deg`` holds for each detector, for printing.
 QUALITY_UNITS: Final[dict[str, str]] = {"report": "deg", "antipodal": "score 0-1"}
@@ -25,3 +28,4 @@ def make_detector(name: str) -> GraspDetector:
     if name not in DETECTORS:
         raise ConfigError(f"unknown detector '{name}'; valid: {', '.join(DETECTORS)}")
     return DETECTORS[name]()
+

@@ -22,13 +22,13 @@ import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
 
-from ._errors import ConfigError, PerceptionError
-from ._o3d import o3d
-from ._validate import is_number
-from .camera import DepthFrame, DepthNoise, _ray_dirs_cam
+from .._errors import ConfigError, PerceptionError
+from .._o3d import o3d
+from .._validate import is_number
+from ..geometry import transform_points
+from ..sensor import DepthFrame, DepthNoise, ray_dirs_cam
+from ..workspace import OBJECT_XY_WORLD
 from .fusion import voxel_keys
-from .geometry import transform_points
-from .objects import OBJECT_XY_WORLD
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -247,7 +247,7 @@ def segment(
     if len(valid_idx) == 0:
         return result(empty, "no_depth")
     intr, T = frame.intrinsics, frame.T_world_cam
-    dirs_cam = _ray_dirs_cam(intr)
+    dirs_cam = ray_dirs_cam(intr)
     lo, hi = np.asarray(cfg.workspace_min_world), np.asarray(cfg.workspace_max_world)
 
     def to_world(idx: npt.NDArray[np.intp]) -> FloatArray:

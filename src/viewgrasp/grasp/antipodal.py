@@ -59,18 +59,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from ._errors import ConfigError
-from ._validate import is_number, require
-from .fusion import FusedCloud
-from .grasping import (
-    _TABLE_ONLY_FACTOR,
-    MIN_POINTS,
-    Grasp,
-    ReportDetector,
-    ReportDetectorConfig,
-    _downsample,
-)
+from .._errors import ConfigError
+from .._validate import is_number, require
+from ..perception.fusion import FusedCloud
+from .base import MIN_POINTS, TABLE_ONLY_FACTOR, Grasp, downsample_cloud
 from .gripper import GripperSpec
+from .report import ReportDetector, ReportDetectorConfig
 from .surface import pad_patches, smooth_normals
 
 __all__ = [
@@ -320,7 +314,7 @@ class AntipodalDetector:
         pts, vps, nrm = pts[ok], vps[ok], nrm[ok]
         if len(pts) < MIN_POINTS:
             return None
-        down, normals, down_vps, voxel_of = _downsample(pts, nrm, vps, self.config.leaf_m)
+        down, normals, down_vps, voxel_of = downsample_cloud(pts, nrm, vps, self.config.leaf_m)
         if len(down) < MIN_POINTS:
             return None
         smooth = smooth_normals(
@@ -354,7 +348,7 @@ class AntipodalDetector:
         mean_vp = prep.viewpoints.mean(axis=0)
         grasps: list[Grasp] = []
         checked = 0
-        for k in range(min(len(cand), _TABLE_ONLY_FACTOR * cfg.max_candidates)):
+        for k in range(min(len(cand), TABLE_ONLY_FACTOR * cfg.max_candidates)):
             pa, pb = cand.contact_a_world[k], cand.contact_b_world[k]
             width = float(cand.width_m[k])
             opening = min(width + 2.0 * cfg.finger_clearance_m, grip.max_opening_m)

@@ -1,4 +1,4 @@
-"""The PNG snapshot of an episode (matplotlib 3D): the scene of ``viewer.episode_scene``, whole
+"""The PNG snapshot of an episode (matplotlib 3D): the scene of ``viz.episode_scene``, whole
 and close up, for reports and READMEs where the interactive page cannot go."""
 
 from __future__ import annotations
@@ -10,18 +10,18 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from ._errors import ViewgraspError
-from .viewer import (
-    _ARM_RGB,
-    _BOX_QUADS,
-    _FRUSTUM_EDGES,
-    _MESH_RGB,
+from .._errors import ViewgraspError
+from .episode_scene import (
+    ARM_RGB,
+    BOX_QUADS,
+    FRUSTUM_EDGES,
+    MESH_RGB,
     EpisodeScene,
-    _framing,
-    _header,
-    _table_segments,
     episode_scene,
+    framing,
+    header,
     sphere_segments,
+    table_segments,
 )
 
 
@@ -31,7 +31,7 @@ def episode_snapshot_figure(scene: EpisodeScene) -> Figure:
 
     r = scene.result
     fig = Figure(figsize=(13.0, 6.2), layout="constrained")
-    title, _ = _header(scene)
+    title, _ = header(scene)
     verdict = {None: "not checked", True: "yes", False: "no"}
     fig.suptitle(
         f"{html.unescape(title)}: {r.outcome} after {r.views} view(s);"
@@ -47,30 +47,30 @@ def episode_snapshot_figure(scene: EpisodeScene) -> Figure:
     if missing:
         close += f" (no {' or '.join(missing)}: see the page's notes)"
     panels = (("whole scene: cameras and frusta on the view sphere", "all"), (close, "object"))
-    frames = _framing(scene)
-    for i, (name, framing) in enumerate(panels):
+    frames = framing(scene)
+    for i, (name, frame_key) in enumerate(panels):
         ax = fig.add_subplot(1, 2, i + 1, projection="3d")
         if i == 0 and scene.arm_vertices is not None and scene.arm_faces is not None:
             arm = scene.arm_vertices[scene.arm_faces]
             ax.add_collection3d(
-                Poly3DCollection(arm, facecolors=(*_ARM_RGB, 0.35), edgecolors="none")
+                Poly3DCollection(arm, facecolors=(*ARM_RGB, 0.35), edgecolors="none")
             )
         if i == 0:
             ax.add_collection3d(Line3DCollection(sphere, colors="#b8cce4", linewidths=0.4))
-            table = _table_segments(scene.sphere_center, scene.sphere_radius_m + 0.1)
+            table = table_segments(scene.sphere_center, scene.sphere_radius_m + 0.1)
             ax.add_collection3d(Line3DCollection(table, colors="0.85", linewidths=0.4))
         if scene.mesh_vertices is not None and scene.mesh_faces is not None:
             tris = scene.mesh_vertices[scene.mesh_faces]
             ax.add_collection3d(
-                Poly3DCollection(tris, facecolors=(*_MESH_RGB, 0.3), edgecolors="none")
+                Poly3DCollection(tris, facecolors=(*MESH_RGB, 0.3), edgecolors="none")
             )
         if scene.cloud_points is not None and scene.cloud_view_ids is not None:
             p = scene.cloud_points
             c = scene.colors[np.clip(scene.cloud_view_ids, 0, len(scene.colors) - 1)]
             ax.scatter(p[:, 0], p[:, 1], p[:, 2], c=c, s=0.6 if i == 0 else 1.5, depthshade=False)
         if K and i == 0:
-            segs = scene.frusta[:, _FRUSTUM_EDGES].reshape(-1, 2, 3)
-            cols = np.repeat(scene.colors[:K], len(_FRUSTUM_EDGES), axis=0)
+            segs = scene.frusta[:, FRUSTUM_EDGES].reshape(-1, 2, 3)
+            cols = np.repeat(scene.colors[:K], len(FRUSTUM_EDGES), axis=0)
             ax.add_collection3d(Line3DCollection(segs, colors=cols, linewidths=1.0))
             cp = scene.camera_positions
             ax.plot(cp[:, 0], cp[:, 1], cp[:, 2], color="0.2", linewidth=1.0)
@@ -78,7 +78,7 @@ def episode_snapshot_figure(scene: EpisodeScene) -> Figure:
             for k, q in enumerate(cp, start=1):
                 ax.text(q[0], q[1], q[2] + 0.02, str(k), fontsize=8)
         if scene.gripper_boxes is not None and scene.contacts is not None:
-            faces = [box[_BOX_QUADS] for box in scene.gripper_boxes]
+            faces = [box[BOX_QUADS] for box in scene.gripper_boxes]
             ax.add_collection3d(
                 Poly3DCollection(
                     np.concatenate(faces),
@@ -90,7 +90,7 @@ def episode_snapshot_figure(scene: EpisodeScene) -> Figure:
             q = scene.contacts
             ax.plot(q[:, 0], q[:, 1], q[:, 2], color="#d62728", linewidth=2.0)
             ax.scatter(q[:, 0], q[:, 1], q[:, 2], color="#d62728", s=25, depthshade=False)
-        bound = frames[framing]
+        bound = frames[frame_key]
         c, rad = np.asarray(bound["center"]), 0.75 * float(bound["radius"])
         for setter, j in ((ax.set_xlim, 0), (ax.set_ylim, 1), (ax.set_zlim, 2)):
             setter(c[j] - rad, c[j] + rad)
@@ -133,3 +133,4 @@ def write_episode_snapshot(
     except OSError as exc:
         raise ViewgraspError(f"cannot write '{out}': {exc.strerror}") from None
     return out
+

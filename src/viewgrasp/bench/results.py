@@ -24,10 +24,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
 
-from ._errors import ConfigError, ViewgraspError
+from .._errors import ConfigError, ViewgraspError
 
 if TYPE_CHECKING:
-    from .episode import EpisodeResult
+    from ..episode import EpisodeResult
 
 #: Columns of ``episodes.csv``, in order (the plotting code reads these names).
 EPISODE_COLUMNS: Final = (

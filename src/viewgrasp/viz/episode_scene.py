@@ -1,25 +1,13 @@
-"""The episode viewer: one self-contained HTML page (and a PNG snapshot) of an episode.
+"""What there is to draw of one episode, read from its files: mesh, arm, cloud, cameras, grasp.
 
-The page shows, in the world frame: the true object mesh at its rest pose, the fused cloud
-coloured by the view that contributed each point, the camera path on the view sphere with a
-frustum per view, and the chosen grasp as the Panda hand (palm and finger boxes, contacts and
-closing line). It works offline: the renderer (``assets/viewer.js``, WebGL with a canvas-2D
-fallback) and all data are inline; nothing is fetched.
-
-Everything is read back from files: the episode JSON and, when present, the fused cloud beside it
-(``<stem>.cloud.npz``: ``points_world`` (N, 3), ``view_ids`` (N,) 0-based, ``normals_world``).
-Without the cloud file the page says so and shows no cloud.
+Shared by the HTML page (``viz.page``) and the PNG snapshot (``viz.snapshot``).
 """
 
 from __future__ import annotations
 
-import base64
 import html
-import json
 import os
-import re
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -27,24 +15,39 @@ import numpy as np
 import numpy.typing as npt
 import trimesh
 
-from ._errors import ViewgraspError
-from .camera import CameraIntrinsics
-from .detectors import QUALITY_UNITS
-from .episode import EpisodeResult, cloud_path, read_episode
-from .gripper import GripperSpec
+from .._errors import ViewgraspError
+from ..episode import EpisodeResult, cloud_path, read_episode
+from ..grasp.gripper import GripperSpec
+from ..grasp.registry import QUALITY_UNITS
+from ..sensor import CameraIntrinsics
 
 FloatArray = npt.NDArray[np.float64]
+
+
 IntArray = npt.NDArray[np.int64]
 
-_MESH_RGB = (0.82, 0.62, 0.40)
-_ARM_RGB = (0.74, 0.76, 0.80)
-_BOX_EDGES = [(0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5)]
-_BOX_EDGES += [(2, 6), (3, 7)]
+
+MESH_RGB = (0.82, 0.62, 0.40)
+
+
+ARM_RGB = (0.74, 0.76, 0.80)
+
+
+BOX_EDGES = [(0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5)]
+
+
+BOX_EDGES += [(2, 6), (3, 7)]
+
+
 # corners ordered by sign bits (x, y, z) in {-1, 1}: index = 4 * (x > 0) + 2 * (y > 0) + (z > 0)
-_BOX_SIGNS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+BOX_SIGNS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+
+
 # the 12 triangles of a box over those corners
-_BOX_FACES = np.array([int(c) for c in "013032467475045051237276026064157173"]).reshape(-1, 3)
-_BOX_QUADS = np.array([int(c) for c in "013245760154237602641375"]).reshape(-1, 4)
+BOX_FACES = np.array([int(c) for c in "013032467475045051237276026064157173"]).reshape(-1, 3)
+
+
+BOX_QUADS = np.array([int(c) for c in "013245760154237602641375"]).reshape(-1, 4)
 
 
 def view_colors(n: int) -> FloatArray:
@@ -157,7 +160,7 @@ class EpisodeScene:
 
 
 def _load_mesh(result: EpisodeResult, max_faces: int) -> tuple[Any, Any, str]:
-    from .truth import rest_placement
+    from ..truth.verify import rest_placement
 
     try:
         mesh = rest_placement(result).mesh_world
@@ -177,7 +180,7 @@ def _load_arm(result: EpisodeResult) -> tuple[FloatArray | None, IntArray | None
     q = record.motion.get("q_rad")
     if q is None:
         return None, None, "arm not shown: the record has no joint angles"
-    from .robot.panda_model import PandaModel
+    from ..robot.panda_model import PandaModel
 
     model = PandaModel()
     try:
@@ -266,7 +269,7 @@ def episode_scene(
         g = result.grasp
         T_world_grasp = np.asarray(g["T_world_grasp"], dtype=np.float64)
         centers, halves = GripperSpec.panda().boxes_grasp(float(g["opening_m"]))
-        local = centers[:, None, :] + _BOX_SIGNS[None] * halves[:, None, :]
+        local = centers[:, None, :] + BOX_SIGNS[None] * halves[:, None, :]
         boxes = local @ T_world_grasp[:3, :3].T + T_world_grasp[:3, 3]
         contacts = np.array([g["contact_a_world"], g["contact_b_world"]], dtype=np.float64)
     h, w = intr.fov_deg
@@ -317,44 +320,7 @@ def sphere_segments(center: npt.ArrayLike, radius_m: float, *, z_min_m: float = 
     return out[(out[:, :, 2] >= z_min_m - 1e-9).all(axis=1)]
 
 
-def _b64(array: npt.NDArray[Any], dtype: str) -> str:
-    return base64.b64encode(np.ascontiguousarray(array, dtype=dtype).tobytes()).decode("ascii")
-
-
-def _rgb8(colors: FloatArray) -> npt.NDArray[np.uint8]:
-    return np.clip(np.round(np.asarray(colors) * 255), 0, 255).astype(np.uint8)
-
-
-def _layer(
-    kind: str,
-    name: str,
-    group: str,
-    positions: FloatArray,
-    *,
-    rgb: npt.ArrayLike | None = None,
-    rgba: tuple[float, ...] | None = None,
-    indices: IntArray | None = None,
-    size: float = 1.0,
-) -> dict[str, Any]:
-    """One layer of the page: ``points``, ``lines`` (vertex pairs) or ``tris`` (indexed).
-
-    positions (N, 3) or (S, 2, 3) world frame [m]; rgb (3,) or (N, 3) in [0, 1] per vertex;
-    rgba one colour of a triangle layer.
-    """
-    pts = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
-    out: dict[str, Any] = {"name": name, "group": group, "kind": kind, "size": size}
-    out["positions"] = _b64(pts, "<f4")
-    if rgb is not None:
-        cols = np.broadcast_to(np.asarray(rgb, dtype=np.float64), (len(pts), 3))
-        out["colors"] = _b64(_rgb8(cols), "u1")
-    if rgba is not None:
-        out["color"] = list(rgba)
-    if indices is not None:
-        out["indices"] = _b64(indices, "<u4")
-    return out
-
-
-def _table_segments(center: FloatArray, half_m: float, step_m: float = 0.1) -> FloatArray:
+def table_segments(center: FloatArray, half_m: float, step_m: float = 0.1) -> FloatArray:
     lo = np.floor((center[:2] - half_m) / step_m) * step_m
     hi = np.ceil((center[:2] + half_m) / step_m) * step_m
     segs = [[[x, lo[1], 0.0], [x, hi[1], 0.0]] for x in np.arange(lo[0], hi[0] + 1e-9, step_m)]
@@ -371,92 +337,28 @@ def _sphere_bound(points: list[FloatArray | None]) -> dict[str, Any]:
     }
 
 
-def _framing(scene: EpisodeScene) -> dict[str, dict[str, Any]]:
+def framing(scene: EpisodeScene) -> dict[str, dict[str, Any]]:
     """Bounding spheres to frame: the object (mesh, cloud, gripper) and everything."""
     obj: list[FloatArray | None] = [scene.mesh_vertices, scene.cloud_points, scene.gripper_boxes]
     if all(p is None for p in obj):  # nothing of the object to show: a 20 cm box at its place
-        obj = [scene.sphere_center + _BOX_SIGNS * 0.1]
+        obj = [scene.sphere_center + BOX_SIGNS * 0.1]
     cams = scene.camera_positions
     if not len(cams):  # no views: the view sphere instead
-        cams = scene.sphere_center + _BOX_SIGNS * scene.sphere_radius_m
+        cams = scene.sphere_center + BOX_SIGNS * scene.sphere_radius_m
     return {"object": _sphere_bound(obj), "all": _sphere_bound([*obj, cams])}
 
 
-_FRUSTUM_EDGES = [(0, 1), (0, 2), (0, 3), (0, 4), (1, 2), (2, 3), (3, 4), (4, 1)]
-_RED = (0.85, 0.1, 0.1)
+FRUSTUM_EDGES = [(0, 1), (0, 2), (0, 3), (0, 4), (1, 2), (2, 3), (3, 4), (4, 1)]
 
 
-def _page_data(scene: EpisodeScene) -> dict[str, Any]:
-    K = len(scene.camera_positions)
-    table = _table_segments(scene.sphere_center, scene.sphere_radius_m + 0.1)
-    axes = np.array([[0, 0, 0, 0.1, 0, 0], [0, 0, 0, 0, 0.1, 0], [0, 0, 0, 0, 0, 0.1]], float)
-    axes[:, 2::3] += 0.001  # just above the table grid
-    sphere = sphere_segments(scene.sphere_center, scene.sphere_radius_m)
-    layers = [
-        _layer("lines", "table z = 0 (10 cm grid)", "table", table, rgb=np.full(3, 0.82)),
-        _layer("lines", "world axes", "table", axes, rgb=np.repeat(np.eye(3) * 0.85, 2, 0)),
-        _layer("lines", "view sphere", "sphere", sphere, rgb=(0.72, 0.80, 0.90)),
-    ]
-    grey = "#555"
-    labels: list[dict[str, Any]] = [
-        {"text": t, "pos": e, "group": "table", "color": grey}
-        for t, e in (("x", [0.1, 0, 0]), ("y", [0, 0.1, 0]), ("z", [0, 0, 0.1]))
-    ]
-    V, F = scene.mesh_vertices, scene.mesh_faces
-    if V is not None and F is not None:
-        layers.append(_layer("tris", "object mesh", "mesh", V, rgba=(*_MESH_RGB, 1.0), indices=F))
-    if scene.arm_vertices is not None and scene.arm_faces is not None:
-        layers.append(
-            _layer("tris", "Panda arm", "arm", scene.arm_vertices, rgba=(*_ARM_RGB, 1.0),
-                   indices=scene.arm_faces)
-        )  # fmt: skip
-    if scene.cloud_points is not None and scene.cloud_view_ids is not None:
-        cols = scene.colors[np.clip(scene.cloud_view_ids, 0, len(scene.colors) - 1)]
-        layers.append(
-            _layer("points", "fused cloud", "cloud", scene.cloud_points, rgb=cols, size=2.5)
-        )
-    if K:
-        cams = scene.camera_positions
-        segs = scene.frusta[:, _FRUSTUM_EDGES]
-        cols = np.repeat(scene.colors[:K], 2 * len(_FRUSTUM_EDGES), axis=0)
-        path = np.stack([cams[:-1], cams[1:]], axis=1)
-        layers.append(_layer("lines", "frusta", "cameras", segs, rgb=cols))
-        layers.append(_layer("lines", "camera path", "cameras", path, rgb=np.full(3, 0.15)))
-        layers.append(_layer("points", "cameras", "cameras", cams, rgb=scene.colors[:K], size=7))
-        labels += [
-            {"text": str(k), "pos": p.tolist(), "group": "cameras"} for k, p in enumerate(cams, 1)
-        ]
-    if scene.gripper_boxes is not None and scene.contacts is not None:
-        names = ("palm", "left finger", "right finger")
-        shades = ((0.55, 0.58, 0.62), (0.32, 0.34, 0.40), (0.32, 0.34, 0.40))
-        for box, name, rgb in zip(scene.gripper_boxes, names, shades, strict=True):
-            layers.append(
-                _layer("tris", name, "gripper", box, rgba=(*rgb, 1.0), indices=_BOX_FACES)
-            )
-            edges = box[np.array(_BOX_EDGES)]
-            layers.append(_layer("lines", name + " edges", "gripper", edges, rgb=np.full(3, 0.1)))
-        q = scene.contacts
-        layers.append(_layer("lines", "closing line", "contacts", q, rgb=_RED))
-        layers.append(_layer("points", "contacts", "contacts", q, rgb=_RED, size=9))
-        grasp_at = scene.gripper_boxes[0].mean(axis=0).tolist()
-        labels.append({"text": "grasp", "pos": grasp_at, "group": "gripper", "color": "#b3261e"})
-    return {
-        "layers": layers,
-        "labels": labels,
-        "framing": _framing(scene),
-        "initial_view": {"azimuth_deg": -65.0, "elevation_deg": 22.0, "framing": "all"},
-        "mesh_alpha": 0.6,
-    }
-
-
-def _yes_no(value: bool | None, reason: str | None) -> str:
+def yes_no(value: bool | None, reason: str | None) -> str:
     why = f" ({html.escape(reason)})" if reason else ""
     if value is None:
         return f'<span class="na">not checked{why}</span>'
     return f'<span class="{"ok" if value else "bad"}">{"yes" if value else "no"}</span>{why}'
 
 
-def _header(scene: EpisodeScene) -> tuple[str, str]:
+def header(scene: EpisodeScene) -> tuple[str, str]:
     r = scene.result
     esc = html.escape
     cfg = r.config
@@ -474,103 +376,10 @@ def _header(scene: EpisodeScene) -> tuple[str, str]:
             f" {QUALITY_UNITS.get(cfg.detector, '')}"
         )
     ver = r.verification or {}
-    facts.append("verified " + _yes_no(r.grasp_verified, ver.get("verified_reason")))
-    facts.append("lifted " + _yes_no(r.grasp_lifted, ver.get("lifted_reason")))
+    facts.append("verified " + yes_no(r.grasp_verified, ver.get("verified_reason")))
+    facts.append("lifted " + yes_no(r.grasp_lifted, ver.get("lifted_reason")))
     facts.append(f"wall time {r.wall_time_s:.2f} s")
     if not r.success and r.stop_detail:
         facts.append(f"stop: {esc(r.stop_detail.splitlines()[0][:160])}")
     return esc(title), " ".join(f"<span>{f}</span>" for f in facts)
 
-
-def _hex(rgb: FloatArray) -> str:
-    return "#" + "".join(f"{int(v):02x}" for v in _rgb8(rgb))
-
-
-def episode_page_html(scene: EpisodeScene) -> str:
-    """The page of ``scene`` as one HTML string (renderer and data inline)."""
-    title, facts = _header(scene)
-    groups = [
-        ("mesh", "object mesh (true, at rest)", scene.mesh_vertices is not None),
-        ("cloud", "fused cloud", scene.cloud_points is not None),
-        ("cameras", "cameras, frusta and path", len(scene.camera_positions) > 0),
-        ("sphere", f"view sphere (r = {scene.sphere_radius_m:g} m)", True),
-        ("gripper", "grasp: Panda hand (palm, fingers)", scene.gripper_boxes is not None),
-        ("contacts", "grasp: contacts, closing line", scene.contacts is not None),
-        ("table", "table grid and world axes", True),
-    ]
-    if scene.arm_vertices is not None:
-        groups.insert(3, ("arm", "Panda arm at the last view", True))
-    layers = "".join(
-        f'<label><input type="checkbox" data-group="{g}"{" checked" if ok else " disabled"}>'
-        f" {html.escape(text)}{'' if ok else ' (none)'}</label>"
-        for g, text, ok in groups
-    )
-    records = scene.result.view_records
-    legend = []
-    for k, rec in enumerate(records):
-        n = int(scene.cloud_counts[k]) if k < len(scene.cloud_counts) else 0
-        part = f"{n:,} fused" if scene.cloud_points is not None else "no cloud"
-        legend.append(
-            f'<div><span class="sw" style="background:{_hex(scene.colors[k])}"></span>'
-            f"view {rec.view}: {part} ({rec.points_seen:,} seen)</div>"
-        )
-    if not records:
-        legend.append('<p class="note">no views were taken</p>')
-    notes = [
-        *([scene.arm_note] if scene.arm_note else []),
-        scene.mesh_note,
-        scene.cloud_note,
-        scene.intrinsics_note,
-        "world axes at the robot base: x red, y green, z blue, 10 cm; table grid 10 cm",
-        scene.sphere_note,
-    ]
-    data = json.dumps(_page_data(scene), separators=(",", ":")).replace("<", "\\u003c")
-    script = resources.files("viewgrasp").joinpath("assets/viewer.js").read_text("utf-8")
-    template = resources.files("viewgrasp").joinpath("assets/viewer.html").read_text("utf-8")
-    parts = {
-        "TITLE": title,
-        "FACTS": facts,
-        "LAYERS": layers,
-        "LEGEND": "".join(legend),
-        "NOTES": "".join(f'<p class="note">{html.escape(n)}</p>' for n in notes),
-        "DATA": data,
-        "SCRIPT": script,
-    }
-    return re.sub(r"@@([A-Z]+)@@", lambda m: parts[m.group(1)], template)
-
-
-def _write_text(path: Path, text: str) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".tmp-{path.name}")
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise ViewgraspError(f"cannot write '{path}': {exc.strerror}") from None
-
-
-def write_episode_page(
-    episode_json: str | os.PathLike[str],
-    out_html: str | os.PathLike[str] | None = None,
-    *,
-    max_triangles: int = 20_000,
-    max_points: int = 100_000,
-) -> Path:
-    """Write the interactive, offline 3D page of an episode; returns its path.
-
-    Args:
-        episode_json: the episode file (its ``<stem>.cloud.npz`` is used when present).
-        out_html: where to write (default: ``<stem>.html`` beside the JSON).
-        max_triangles, max_points: mesh and cloud budgets of the page.
-    """
-    scene = episode_scene(episode_json, max_triangles=max_triangles, max_points=max_points)
-    out = Path(out_html) if out_html is not None else Path(episode_json).with_suffix(".html")
-    _write_text(out, episode_page_html(scene))
-    return out
-
-
-def write_episode_report(episode_json: str | os.PathLike[str]) -> tuple[Path, Path]:
-    """The page and the snapshot of an episode, beside its JSON: ``(<stem>.html, <stem>.png)``."""
-    from .viewer_snapshot import write_episode_snapshot
-
-    return write_episode_page(episode_json), write_episode_snapshot(episode_json)

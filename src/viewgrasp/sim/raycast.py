@@ -1,7 +1,5 @@
-"""A simulated pinhole depth camera (RealSense-D435-like), rendered by ray casting.
+"""Ray casting of the simulator's scene: the object meshes, the analytic table and the arm's links.
 
-The camera frame follows the optical convention (x right, y down, z forward). Depth images hold
-the camera-z distance in metres, with 0 where there is no return (as a RealSense reports it).
 The object is ray cast with Open3D's ``RaycastingScene``; the table is the plane z = 0 over a
 finite rectangle, intersected in closed form. Only the rays inside the image rectangle of the
 meshes' bounding box are cast: a ray that misses the box cannot hit a mesh, so the image is exact
@@ -22,164 +20,26 @@ unchanged. ``DepthCamera.render_layers`` also returns the noise-free depth of ea
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 import trimesh
 
-from ._errors import ConfigError
-from ._o3d import o3d
-from .geometry import invert_pose, transform_points
+from .._o3d import o3d
+from ..geometry import invert_pose, transform_points
+from ..sensor import CameraIntrinsics, ray_dirs_cam
+from ..workspace import TableSpec
 
 FloatArray = npt.NDArray[np.float64]
-NoiseModel = Literal["d400", "none"]
-
-
-@dataclass(frozen=True)
-class CameraIntrinsics:
-    """Pinhole intrinsics and working range.
-
-    Attributes:
-        width_px, height_px: image size in [px].
-        fx_px, fy_px: focal lengths in [px].
-        cx_px, cy_px: principal point in [px]; rays pass through integer pixel coordinates.
-        min_range_m, max_range_m: depths outside [min, max] give no return, [m].
-    """
-
-    width_px: int = 640
-    height_px: int = 480
-    fx_px: float = 385.0
-    fy_px: float = 385.0
-    cx_px: float = 319.5
-    cy_px: float = 239.5
-    min_range_m: float = 0.175
-    max_range_m: float = 3.0
-
-    def __post_init__(self) -> None:
-        for name in ("width_px", "height_px"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer):
-                raise ConfigError(f"{name} must be a whole number of pixels, got {value!r}")
-        if self.width_px < 2 or self.height_px < 2:
-            raise ConfigError(
-                f"image must be at least 2x2 px, got {self.width_px}x{self.height_px}"
-            )
-        if not (self.fx_px > 0 and self.fy_px > 0):
-            raise ConfigError(f"focal lengths must be > 0 px, got {self.fx_px}, {self.fy_px}")
-        if not 0 <= self.min_range_m < self.max_range_m:
-            raise ConfigError(
-                f"need 0 <= min_range_m < max_range_m, got {self.min_range_m}, {self.max_range_m}"
-            )
-
-    @classmethod
-    def realsense_d435(cls) -> CameraIntrinsics:
-        """Depth stream of a D435 at 640x480: ~80 x 64 deg field of view, 0.175-3 m."""
-        return cls()
-
-    @property
-    def K(self) -> FloatArray:
-        """(3, 3) camera matrix."""
-        return np.array(
-            [[self.fx_px, 0.0, self.cx_px], [0.0, self.fy_px, self.cy_px], [0.0, 0.0, 1.0]]
-        )
-
-    @property
-    def fov_deg(self) -> tuple[float, float]:
-        """Horizontal and vertical field of view in [deg]."""
-        h = 2 * np.degrees(np.arctan2(self.width_px / 2, self.fx_px))
-        v = 2 * np.degrees(np.arctan2(self.height_px / 2, self.fy_px))
-        return (float(h), float(v))
-
-
-@functools.cache
-def _ray_dirs_cam(intr: CameraIntrinsics) -> FloatArray:
-    """(H*W, 3) ray directions with z = 1 (so the ray parameter is the depth), row-major."""
-    u, v = np.meshgrid(np.arange(intr.width_px), np.arange(intr.height_px))
-    dirs = np.stack(
-        [(u - intr.cx_px) / intr.fx_px, (v - intr.cy_px) / intr.fy_px, np.ones(u.shape)], axis=-1
-    ).reshape(-1, 3)
-    dirs.setflags(write=False)
-    return dirs
-
-
-@dataclass(frozen=True)
-class DepthNoise:
-    """Axial depth noise of an active stereo camera (RealSense D400 RMS error model).
-
-    sigma(Z) = Z^2 * subpixel / (f_px * baseline), about 1 mm at 0.5 m with the defaults.
-
-    Attributes:
-        model: ``"d400"`` or ``"none"``.
-        subpixel: stereo matching sub-pixel accuracy [px].
-        baseline_m: stereo baseline [m] (D435: 50 mm).
-    """
-
-    model: NoiseModel = "d400"
-    subpixel: float = 0.08
-    baseline_m: float = 0.050
-
-    def __post_init__(self) -> None:
-        if self.model not in ("d400", "none"):
-            raise ConfigError(f"unknown noise model {self.model!r}; valid: 'd400', 'none'")
-        if not (self.subpixel >= 0 and self.baseline_m > 0):
-            raise ConfigError("noise needs subpixel >= 0 and baseline_m > 0")
-
-    def sigma_m(self, depth_m: npt.ArrayLike, fx_px: float) -> FloatArray:
-        """Standard deviation of the depth error at ``depth_m``, [m] (float32 in, float32 out)."""
-        z = np.asarray(depth_m)
-        if z.dtype.kind != "f":
-            z = z.astype(np.float64)
-        if self.model == "none":
-            return np.zeros_like(z)
-        return z * z * z.dtype.type(self.subpixel / (fx_px * self.baseline_m))
-
-
-@dataclass(frozen=True)
-class TableSpec:
-    """The support plane z = ``z_m`` over an axis-aligned rectangle, world frame, [m]."""
-
-    z_m: float = 0.0
-    x_range_m: tuple[float, float] = (-0.3, 0.9)
-    y_range_m: tuple[float, float] = (-0.6, 0.6)
-
-
-@dataclass(frozen=True)
-class DepthFrame:
-    """One depth image and where it was taken.
-
-    Attributes:
-        depth_m: (H, W) float32 camera-z depth, [m]; 0 (or non-finite) means no return.
-        intrinsics: the camera's intrinsics.
-        T_world_cam: (4, 4) camera pose, optical frame.
-    """
-
-    depth_m: npt.NDArray[np.float32]
-    intrinsics: CameraIntrinsics
-    T_world_cam: FloatArray
-
-    def valid_mask(self) -> npt.NDArray[np.bool_]:
-        """(H, W) True where the pixel has a finite, positive depth."""
-        d = self.depth_m
-        return np.isfinite(d) & (d > 0)
-
-    def points_cam(self) -> FloatArray:
-        """(N, 3) back-projected valid pixels, camera frame, [m]."""
-        mask = self.valid_mask().reshape(-1)
-        dirs = _ray_dirs_cam(self.intrinsics)[mask]
-        return dirs * self.depth_m.reshape(-1)[mask, None].astype(np.float64)
-
-    def points_world(self) -> FloatArray:
-        """(N, 3) back-projected valid pixels, world frame, [m]."""
-        return transform_points(self.T_world_cam, self.points_cam())
 
 
 #: Near clip plane of the occluder cast: camera-frame z, [m]. Occluder geometry closer to the
 #: camera than this is ignored (it lies far inside ``min_range_m`` anyway).
 OCCLUDER_NEAR_PLANE_M = 0.01
+
 
 # The 8 corners of an axis-aligned box are indexed 4 ix + 2 iy + iz; an edge joins two corners
 # that differ in one bit.
@@ -271,7 +131,7 @@ def _cast_pixels(
     an Open3D ``RaycastingScene``, ``inf`` where they miss. With ``near_m`` > 0 the rays start on
     the plane z = ``near_m``: the direction has camera z = 1, so the depth is near_m + t_hit."""
     R, eye = T_world_cam[:3, :3], T_world_cam[:3, 3]
-    d_world = _ray_dirs_cam(intr)[idx] @ R.T
+    d_world = ray_dirs_cam(intr)[idx] @ R.T
     rays = np.empty((len(idx), 6), dtype=np.float32)
     rays[:, :3] = eye + near_m * d_world if near_m else eye
     rays[:, 3:] = d_world
@@ -279,7 +139,7 @@ def _cast_pixels(
     return t_hit + np.float32(near_m) if near_m else t_hit
 
 
-def _cast_occluders(
+def cast_occluders(
     occluders: Sequence[trimesh.Trimesh],
     T_world_cam: FloatArray,
     intr: CameraIntrinsics,
@@ -356,12 +216,12 @@ class RenderScene:
         self, T_world_cam: FloatArray, intr: CameraIntrinsics, *, nthreads: int = 0
     ) -> npt.NDArray[np.float32]:
         """(H, W) float32 noise-free camera-z depth, [m], ``inf`` where nothing is hit."""
-        cast = self._cast(T_world_cam, intr, nthreads=nthreads)
+        cast = self.cast_layers(T_world_cam, intr, nthreads=nthreads)
         flat = cast.depth_m.reshape(-1)  # a view: writes go into depth
         flat[cast.mesh_idx] = np.minimum(flat[cast.mesh_idx], cast.mesh_t_hit)
         return cast.depth_m
 
-    def _cast(
+    def cast_layers(
         self, T_world_cam: FloatArray, intr: CameraIntrinsics, *, nthreads: int
     ) -> _SceneCast:
         """The table's depth image and the meshes' depth inside their pixel window."""
@@ -406,111 +266,3 @@ class RenderScene:
             return full  # the box reaches behind the camera: cast everything
         return _window_of_points_cam(pc, intr)
 
-
-@dataclass(frozen=True)
-class RenderLayers:
-    """Noise-free layers of one render, [m], ``inf`` where nothing: for the self filter and for
-    occlusion statistics (the truth, never given to the explorer).
-
-    Attributes:
-        object_depth_m: (H, W) float32 depth of the scene's meshes alone (no table, no occluders).
-        robot_depth_m: (H, W) float32 depth of the occluder meshes alone (geometry closer than
-            ``OCCLUDER_NEAR_PLANE_M`` ignored).
-        table_depth_m: (H, W) float32 depth of the table alone.
-    """
-
-    object_depth_m: npt.NDArray[np.float32]
-    robot_depth_m: npt.NDArray[np.float32]
-    table_depth_m: npt.NDArray[np.float32]
-
-    def nearest_depth_m(self) -> npt.NDArray[np.float32]:
-        """(H, W) float32 noise-free depth of the nearest surface, before the range check, [m]."""
-        return np.minimum(np.minimum(self.object_depth_m, self.table_depth_m), self.robot_depth_m)
-
-
-@dataclass(frozen=True)
-class DepthCamera:
-    """A depth camera: intrinsics plus noise. ``render`` takes the generator explicitly."""
-
-    intrinsics: CameraIntrinsics = field(default_factory=CameraIntrinsics)
-    noise: DepthNoise = field(default_factory=DepthNoise)
-    nthreads: int = 0
-
-    def render(
-        self,
-        scene: RenderScene,
-        T_world_cam: FloatArray,
-        *,
-        rng: np.random.Generator,
-        occluders: Sequence[trimesh.Trimesh] = (),
-    ) -> DepthFrame:
-        """Ray cast ``scene`` and the ``occluders`` from ``T_world_cam``, add seeded depth noise.
-
-        Args:
-            scene: the object meshes and the table.
-            T_world_cam: (4, 4) camera pose, optical frame.
-            rng: generator of the depth noise.
-            occluders: meshes in front of the scene that move every view (the robot's links),
-                world frame, [m]; with none, the frame is bit-identical to the scene's alone.
-        """
-        return self._render(scene, T_world_cam, rng=rng, occluders=occluders, layers=False)[0]
-
-    def render_layers(
-        self,
-        scene: RenderScene,
-        T_world_cam: FloatArray,
-        *,
-        rng: np.random.Generator,
-        occluders: Sequence[trimesh.Trimesh] = (),
-    ) -> tuple[DepthFrame, RenderLayers]:
-        """``render``, plus the noise-free depth of the object, the occluders and the table.
-
-        The frame equals ``render``'s for the same generator state; the layers cost three (H, W)
-        images more, no extra ray.
-        """
-        frame, layers = self._render(scene, T_world_cam, rng=rng, occluders=occluders, layers=True)
-        assert layers is not None
-        return frame, layers
-
-    def _render(
-        self,
-        scene: RenderScene,
-        T_world_cam: FloatArray,
-        *,
-        rng: np.random.Generator,
-        occluders: Sequence[trimesh.Trimesh],
-        layers: bool,
-    ) -> tuple[DepthFrame, RenderLayers | None]:
-        intr = self.intrinsics
-        T = np.asarray(T_world_cam, dtype=np.float64)
-        cast = scene._cast(T, intr, nthreads=self.nthreads)
-        table = cast.depth_m.copy() if layers else cast.depth_m
-        depth = cast.depth_m
-        flat = depth.reshape(-1)  # a view: writes go into depth
-        flat[cast.mesh_idx] = np.minimum(flat[cast.mesh_idx], cast.mesh_t_hit)
-        robot_idx, robot_t_hit = _cast_occluders(occluders, T, intr, nthreads=self.nthreads)
-        if len(robot_idx):
-            flat[robot_idx] = np.minimum(flat[robot_idx], robot_t_hit)
-        valid = np.isfinite(depth) & (depth >= intr.min_range_m) & (depth <= intr.max_range_m)
-        out = np.zeros(depth.shape, dtype=np.float32)
-        z = depth[valid]
-        if self.noise.model != "none":
-            sigma = self.noise.sigma_m(z, intr.fx_px).astype(np.float32)
-            z = z + rng.standard_normal(z.shape, dtype=np.float32) * sigma
-        out[valid] = z
-        frame = DepthFrame(out, intr, np.array(T_world_cam, dtype=np.float64))
-        if not layers:
-            return frame, None
-
-        def layer(
-            idx: npt.NDArray[np.intp], t_hit: npt.NDArray[np.float32]
-        ) -> npt.NDArray[np.float32]:
-            image = np.full(depth.shape, np.inf, dtype=np.float32)
-            image.reshape(-1)[idx] = t_hit
-            return image
-
-        return frame, RenderLayers(
-            object_depth_m=layer(cast.mesh_idx, cast.mesh_t_hit),
-            robot_depth_m=layer(robot_idx, robot_t_hit),
-            table_depth_m=table,
-        )

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from ._errors import ConfigError
+from .._errors import ConfigError
 
 FloatArray = npt.NDArray[np.float64]
 

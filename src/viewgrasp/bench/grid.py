@@ -34,10 +34,12 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Final, Literal, NamedTuple
 
-from ._errors import ConfigError
-from .episode import EpisodeConfig, EpisodeResult, cloud_path, write_bytes_atomic
-from .objects import REPORT_OBJECTS, catalogue, resolve_object
-from .planners import PLANNERS
+from .._errors import ConfigError
+from ..episode import EpisodeConfig, EpisodeResult, cloud_path, write_bytes_atomic
+from ..planners.registry import PLANNERS
+from ..sim.objects import REPORT_OBJECTS, catalogue, resolve_object
+from ..state_machine import run_episode
+from ..truth.verify import verify_episode
 from .results import (
     EPISODE_COLUMNS,
     MOTION_COLUMNS,
@@ -233,12 +235,10 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
     start = time.perf_counter()
     out: dict[str, Any] = {k: job[k] for k in EpisodeKey._fields}
     try:
-        from . import state_machine, truth
-
         settings = BenchmarkSettings(**job["settings"])
-        result = state_machine.run_episode(settings.episode_config(*EpisodeKey(**out)))
+        result = run_episode(settings.episode_config(*EpisodeKey(**out)))
         if settings.verify:
-            result = truth.verify_episode(result, lift=True)
+            result = verify_episode(result, lift=True)
         out.update(status="ok", episode_json=json.dumps(result.to_dict()), traceback=None)
         out["cloud_npz"] = result.cloud_npz_bytes()
     except Exception:

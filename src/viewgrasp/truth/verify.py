@@ -20,11 +20,11 @@ from typing import Any
 
 import numpy as np
 
-from .episode import EpisodeResult
-from .geometry import make_pose, quat_wxyz_to_matrix
-from .grasping import Grasp
-from .objects import PlacedObject, placed_at, resolve_object
-from .verification import GeometricCheckConfig, TrueObject, check_grasp
+from ..episode import EpisodeResult
+from ..geometry import make_pose, quat_wxyz_to_matrix
+from ..grasp.base import Grasp
+from ..sim.objects import PlacedObject, placed_at, resolve_object
+from .geometric import GeometricCheckConfig, TrueObject, check_grasp
 
 
 @functools.cache
@@ -51,7 +51,7 @@ def verify_episode(result: EpisodeResult, *, lift: bool = True) -> EpisodeResult
         result: a finished episode (fresh, or read back with ``read_episode``).
         lift: also run the physics lift test (about a second of wall time).
     """
-    from .physics import lift_test
+    from .lift import lift_test
 
     if result.grasp is None:
         info: dict[str, Any] = {"verified_reason": "no_grasp", "lifted_reason": "no_grasp"}

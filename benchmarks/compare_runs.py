@@ -1,0 +1,69 @@
+"""Do two benchmark folders hold the same episodes? Views, stop reason and every camera pose.
+
+    .venv/bin/python benchmarks/compare_runs.py BEFORE_DIR AFTER_DIR [--atol-m 0]
+
+Episodes are matched by object, pose, planner and seed (the episode JSONs under ``episodes/``).
+An episode differs when its number of views or its stop reason differ, or when any view's camera
+pose (``view_records[k].T_world_cam``) differs by more than ``--atol-m`` (default 0: bit for bit).
+Prints one line per differing episode and a total; exits 1 when any differ or are missing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def _episodes(folder: Path) -> dict[tuple[str, int, str, int], dict[str, Any]]:
+    found = {}
+    for path in sorted((folder / "episodes").glob("*.json")):
+        doc = json.loads(path.read_text())
+        key = (doc["object"], int(doc["pose_index"]), doc["planner"], int(doc["seed"]))
+        found[key] = doc
+    if not found:
+        raise SystemExit(f"compare_runs: no episode JSON under {folder / 'episodes'}")
+    return found
+
+
+def _difference(a: dict[str, Any], b: dict[str, Any], atol_m: float) -> str | None:
+    """Why two episode documents differ, or None."""
+    if (a["views"], a["stop_reason"]) != (b["views"], b["stop_reason"]):
+        return f"{a['views']} views {a['stop_reason']} -> {b['views']} views {b['stop_reason']}"
+    for va, vb in zip(a["view_records"], b["view_records"], strict=True):
+        Ta, Tb = np.asarray(va["T_world_cam"]), np.asarray(vb["T_world_cam"])
+        err = float(np.max(np.abs(Ta - Tb)))
+        if err > atol_m:
+            return f"view {va['view']}: camera pose differs by {err:.3g}"
+    return None
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("before", type=Path)
+    parser.add_argument("after", type=Path)
+    parser.add_argument("--atol-m", type=float, default=0.0, help="camera pose tolerance")
+    args = parser.parse_args(argv)
+    before, after = _episodes(args.before), _episodes(args.after)
+    bad = 0
+    for key in sorted(before.keys() | after.keys()):
+        name = f"{key[0]} pose {key[1]} {key[2]} seed {key[3]}"
+        if key not in before or key not in after:
+            print(f"{name}: only in {'after' if key not in before else 'before'}")
+            bad += 1
+            continue
+        why = _difference(before[key], after[key], args.atol_m)
+        if why is not None:
+            print(f"{name}: {why}")
+            bad += 1
+    total = len(before.keys() | after.keys())
+    print(f"{bad} of {total} episodes differ (views, stop reason, camera poses)")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,131 @@
+"""The simulated depth camera (RealSense-D435-like): a ray cast of scene and arm, plus noise.
+
+The observed depth is the nearest of scene meshes, table and occluders (the arm's links), so an
+occluder closer than ``min_range_m`` gives no return and hides what lies behind it.
+``DepthCamera.render_layers`` also returns the noise-free depth of each layer (the truth, for the
+self filter's model depth and the occlusion statistics; never given to the explorer).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+import trimesh
+
+from ..sensor import CameraIntrinsics, DepthFrame, DepthNoise
+from .raycast import RenderScene, cast_occluders
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RenderLayers:
+    """Noise-free layers of one render, [m], ``inf`` where nothing: for the self filter and for
+    occlusion statistics (the truth, never given to the explorer).
+
+    Attributes:
+        object_depth_m: (H, W) float32 depth of the scene's meshes alone (no table, no occluders).
+        robot_depth_m: (H, W) float32 depth of the occluder meshes alone (geometry closer than
+            ``OCCLUDER_NEAR_PLANE_M`` ignored).
+        table_depth_m: (H, W) float32 depth of the table alone.
+    """
+
+    object_depth_m: npt.NDArray[np.float32]
+    robot_depth_m: npt.NDArray[np.float32]
+    table_depth_m: npt.NDArray[np.float32]
+
+    def nearest_depth_m(self) -> npt.NDArray[np.float32]:
+        """(H, W) float32 noise-free depth of the nearest surface, before the range check, [m]."""
+        return np.minimum(np.minimum(self.object_depth_m, self.table_depth_m), self.robot_depth_m)
+
+
+@dataclass(frozen=True)
+class DepthCamera:
+    """A depth camera: intrinsics plus noise. ``render`` takes the generator explicitly."""
+
+    intrinsics: CameraIntrinsics = field(default_factory=CameraIntrinsics)
+    noise: DepthNoise = field(default_factory=DepthNoise)
+    nthreads: int = 0
+
+    def render(
+        self,
+        scene: RenderScene,
+        T_world_cam: FloatArray,
+        *,
+        rng: np.random.Generator,
+        occluders: Sequence[trimesh.Trimesh] = (),
+    ) -> DepthFrame:
+        """Ray cast ``scene`` and the ``occluders`` from ``T_world_cam``, add seeded depth noise.
+
+        Args:
+            scene: the object meshes and the table.
+            T_world_cam: (4, 4) camera pose, optical frame.
+            rng: generator of the depth noise.
+            occluders: meshes in front of the scene that move every view (the robot's links),
+                world frame, [m]; with none, the frame is bit-identical to the scene's alone.
+        """
+        return self._render(scene, T_world_cam, rng=rng, occluders=occluders, layers=False)[0]
+
+    def render_layers(
+        self,
+        scene: RenderScene,
+        T_world_cam: FloatArray,
+        *,
+        rng: np.random.Generator,
+        occluders: Sequence[trimesh.Trimesh] = (),
+    ) -> tuple[DepthFrame, RenderLayers]:
+        """``render``, plus the noise-free depth of the object, the occluders and the table.
+
+        The frame equals ``render``'s for the same generator state; the layers cost three (H, W)
+        images more, no extra ray.
+        """
+        frame, layers = self._render(scene, T_world_cam, rng=rng, occluders=occluders, layers=True)
+        assert layers is not None
+        return frame, layers
+
+    def _render(
+        self,
+        scene: RenderScene,
+        T_world_cam: FloatArray,
+        *,
+        rng: np.random.Generator,
+        occluders: Sequence[trimesh.Trimesh],
+        layers: bool,
+    ) -> tuple[DepthFrame, RenderLayers | None]:
+        intr = self.intrinsics
+        T = np.asarray(T_world_cam, dtype=np.float64)
+        cast = scene.cast_layers(T, intr, nthreads=self.nthreads)
+        table = cast.depth_m.copy() if layers else cast.depth_m
+        depth = cast.depth_m
+        flat = depth.reshape(-1)  # a view: writes go into depth
+        flat[cast.mesh_idx] = np.minimum(flat[cast.mesh_idx], cast.mesh_t_hit)
+        robot_idx, robot_t_hit = cast_occluders(occluders, T, intr, nthreads=self.nthreads)
+        if len(robot_idx):
+            flat[robot_idx] = np.minimum(flat[robot_idx], robot_t_hit)
+        valid = np.isfinite(depth) & (depth >= intr.min_range_m) & (depth <= intr.max_range_m)
+        out = np.zeros(depth.shape, dtype=np.float32)
+        z = depth[valid]
+        if self.noise.model != "none":
+            sigma = self.noise.sigma_m(z, intr.fx_px).astype(np.float32)
+            z = z + rng.standard_normal(z.shape, dtype=np.float32) * sigma
+        out[valid] = z
+        frame = DepthFrame(out, intr, np.array(T_world_cam, dtype=np.float64))
+        if not layers:
+            return frame, None
+
+        def layer(
+            idx: npt.NDArray[np.intp], t_hit: npt.NDArray[np.float32]
+        ) -> npt.NDArray[np.float32]:
+            image = np.full(depth.shape, np.inf, dtype=np.float32)
+            image.reshape(-1)[idx] = t_hit
+            return image
+
+        return frame, RenderLayers(
+            object_depth_m=layer(cast.mesh_idx, cast.mesh_t_hit),
+            robot_depth_m=layer(robot_idx, robot_t_hit),
+            table_depth_m=table,
+        )
+

@@ -1,0 +1,234 @@
+"""The lift test of a grasp (after the episode): a free-floating Panda hand closes on the true
+object, lifts it and holds it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pybullet_data
+
+from .._pybullet import pybullet
+from .._validate import require_float_fields
+from ..geometry import invert_pose, make_pose
+from ..grasp.base import Grasp
+from ..grasp.gripper import GripperSpec
+from ..sim.objects import PlacedObject
+from ..sim.physics import (
+    PhysicsConfig,
+    PhysicsWorld,
+    object_collision_shape,
+    pb_quat,
+    physics_world,
+)
+
+FloatArray = npt.NDArray[np.float64]
+
+
+#: Stiffness [N/m] and damping [N s/m] of the finger coupling (see ``_Gripper.step``).
+_MIMIC_N_M, _MIMIC_N_S_M = 1000.0, 10.0
+
+
+@dataclass(frozen=True)
+class LiftConfig:
+    """The lift test (:func:`lift_test`), [m], [s], [N]. Pad mu 1 (panda.urdf) x the object's 0.5
+    = the geometric check's mu; each finger squeezes with the Panda's continuous 70 N."""
+
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    gripper: GripperSpec = field(default_factory=GripperSpec)
+    pregrasp_distance_m: float = 0.10  # back along the approach axis (hand -z)
+    approach_time_s: float = 0.5
+    settle_time_s: float = 0.1  # the object alone on the table before the hand moves
+    finger_force_n: float = 70.0
+    close_speed_m_s: float = 0.1  # each finger
+    max_close_time_s: float = 1.0  # or until both fingers are still for 0.05 s
+    lift_height_m: float = 0.10  # along world +z
+    lift_time_s: float = 0.5
+    hold_time_s: float = 1.0
+    min_rise_m: float = 0.08  # of the object's centre of mass
+    hand_max_force_n: float = 100.0  # of the constraint that moves the hand
+    finger_friction: float = 1.0
+    finger_spinning_friction_m: float = 0.01  # pad patch, [m] (panda.urdf: 0.1)
+    start_clearance_m: float = 0.001  # least pre-grasp distance to the object and the table
+    reach_tolerance_m: float = 0.005  # largest hand position error after closing
+    push_tolerance_m: float = 0.02  # an object moved more than this before the lift was pushed
+
+    def __post_init__(self) -> None:
+        positive = ("approach_time_s", "finger_force_n", "close_speed_m_s", "max_close_time_s")
+        extra = ("lift_time_s", "hand_max_force_n", "reach_tolerance_m")
+        require_float_fields(self, (*positive, *extra))
+
+
+@dataclass(frozen=True)
+class LiftResult:
+    """The outcome of :func:`lift_test`: ``reason`` ``"lifted"``, ``"gripper_starts_in_collision"``,
+    ``"approach_blocked"`` (hand stopped short), ``"pushed_away"``, ``"missed"`` (not both fingers
+    on it), ``"slipped"`` or ``"shape_failed"``; [m], [s]; ``seed`` as passed (nothing random)."""
+
+    lifted: bool
+    reason: str
+    detail: str
+    object_rise_m: float
+    finger_gap_m: float
+    sim_time_s: float
+    wall_time_s: float
+    seed: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready fields."""
+        return asdict(self)
+
+
+class _Gripper:
+    """A free-floating Panda hand (pybullet_data's ``franka_panda`` collision meshes, masses),
+    moved by a fixed constraint; fingers: links 0 (+y) and 1 (-y), q = a pad's distance to y=0."""
+
+    def __init__(
+        self, sim: PhysicsWorld, cfg: LiftConfig, T_world_hand: FloatArray, q_m: float
+    ) -> None:
+        self.sim, self.cfg, c = sim, cfg, sim.c
+        root = Path(pybullet_data.getDataPath()) / "franka_panda/meshes/collision"
+        mesh = {"shapeType": pybullet.GEOM_MESH, **c}
+        hand = pybullet.createCollisionShape(fileName=str(root / "hand.obj"), **mesh)
+        turn = {"collisionFrameOrientation": (0.0, 0.0, 1.0, 0.0)}  # right finger: 180 deg
+        name = str(root / "finger.obj")
+        fingers = [pybullet.createCollisionShape(fileName=name, **mesh, **e) for e in ({}, turn)]
+        p, q = T_world_hand[:3, 3].tolist(), pb_quat(T_world_hand[:3, :3])
+        zero, one, axes = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0], [[0, 1, 0], [0, -1, 0]]
+        links = {"linkMasses": [0.1, 0.1], "linkCollisionShapeIndices": fingers}
+        links |= {"linkVisualShapeIndices": [-1, -1], "linkParentIndices": [0, 0]}
+        links |= {"linkOrientations": [one] * 2, "linkInertialFrameOrientations": [one] * 2}
+        links |= {"linkPositions": [[0.0, 0.0, cfg.gripper.finger_base_z_m]] * 2}
+        links |= {"linkInertialFramePositions": [zero] * 2, "linkJointAxis": axes}
+        links |= {"linkJointTypes": [pybullet.JOINT_PRISMATIC] * 2}
+        self.uid = pybullet.createMultiBody(0.81, hand, -1, p, q, **links, **c)
+        pads = {"lateralFriction": cfg.finger_friction, **c}
+        pads |= {"spinningFriction": cfg.finger_spinning_friction_m}
+        pads |= {"collisionMargin": cfg.physics.collision_margin_m}
+        for link in (-1, 0, 1):
+            pybullet.changeDynamics(self.uid, link, **pads)
+        for link in (0, 1):
+            pybullet.changeDynamics(self.uid, link, localInertiaDiagonal=[1e-5] * 3, **c)
+            pybullet.resetJointState(self.uid, link, q_m, **c)
+        fixed = (-1, -1, -1, pybullet.JOINT_FIXED, zero, zero, p)
+        self.constraint = pybullet.createConstraint(self.uid, *fixed, childFrameOrientation=q, **c)
+        self.move_to(T_world_hand)
+        self.drive(q_m)
+
+    def move_to(self, T_world_hand: FloatArray) -> None:
+        """Pull the hand towards this pose (it follows within a few steps)."""
+        pose = {"jointChildPivot": T_world_hand[:3, 3].tolist()}
+        pose["jointChildFrameOrientation"] = pb_quat(T_world_hand[:3, :3])
+        force = self.cfg.hand_max_force_n
+        pybullet.changeConstraint(self.constraint, **pose, maxForce=force, **self.sim.c)
+
+    def drive(self, q_m: float) -> None:
+        """Both fingers towards ``q_m`` (a position, so that an empty grip stops at 0)."""
+        cfg, mode = self.cfg, pybullet.POSITION_CONTROL
+        motor = {"force": cfg.finger_force_n, "maxVelocity": cfg.close_speed_m_s, **self.sim.c}
+        for link in (0, 1):
+            pybullet.setJointMotorControl2(self.uid, link, mode, targetPosition=q_m, **motor)
+
+    def joints(self) -> tuple[FloatArray, FloatArray]:  # (2,) finger positions, velocities
+        states = pybullet.getJointStates(self.uid, [0, 1], **self.sim.c)
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+
+    def touching(self, other: int) -> bool:  # both fingers
+        return all(pybullet.getContactPoints(self.uid, other, k, -1, **self.sim.c) for k in (0, 1))
+
+    def step(self) -> None:
+        """One step with the fingers coupled (the Panda's share one drive; PyBullet ignores
+        ``<mimic>``): free, a squeezed object drifted 1.5 cm/s and a ``JOINT_GEAR`` gave way
+        (measured), so a damped spring on (q_left - q_right) / 2 pushes both to the middle."""
+        (q0, q1), (v0, v1) = self.joints()
+        push = _MIMIC_N_M * (q0 - q1) / 2.0 + _MIMIC_N_S_M * (v0 - v1) / 2.0
+        force, frame = (-push * self.sim.pose(self.uid)[:3, 1]).tolist(), pybullet.WORLD_FRAME
+        for link in (0, 1):
+            at = pybullet.getLinkState(self.uid, link, **self.sim.c)[0]
+            pybullet.applyExternalForce(self.uid, link, force, at, frame, **self.sim.c)
+        pybullet.stepSimulation(**self.sim.c)
+
+
+def lift_test(
+    placed_rest: PlacedObject, grasp: Grasp, *, seed: int, config: LiftConfig | None = None
+) -> LiftResult:
+    """Lift the object at ``placed_rest.T_world_obj`` with a free-floating Panda gripper: fingers
+    open to ``grasp.opening_m``, the hand starts ``pregrasp_distance_m`` back along its approach
+    (hand -z) from ``grasp.T_world_hand`` (over if in contact), moves in, closes until still,
+    rises ``lift_height_m`` along world +z and holds. Lifted: the hand reached the grasp pose,
+    the centre of mass rose ``min_rise_m``, both fingers touch it or its centre is between them.
+    """
+    start, cfg = time.perf_counter(), config or LiftConfig()
+    dt = cfg.physics.timestep_s
+
+    def result(reason: str, detail: str, rise: float = 0, gap: float = 0, n: int = 0) -> LiftResult:
+        wall, t = time.perf_counter() - start, n * dt
+        return LiftResult(
+            reason == "lifted", reason, detail, float(rise), float(gap), t, wall, seed
+        )
+
+    shape = object_collision_shape(placed_rest, cfg.physics)
+    if isinstance(shape, str):
+        return result("shape_failed", shape)
+    R_hand, p_hand = grasp.T_world_hand[:3, :3], grasp.T_world_hand[:3, 3]
+    p_pre = p_hand - cfg.pregrasp_distance_m * R_hand[:, 2]
+    times = (cfg.settle_time_s, cfg.approach_time_s, cfg.max_close_time_s, cfg.lift_time_s)
+    n_settle, n_approach, n_close, n_lift = (max(1, round(t / dt)) for t in times)
+    n_hold, n_still = round(cfg.hold_time_s / dt), max(1, round(0.05 / dt))
+    with physics_world(cfg.physics) as sim:
+        obj, _ = sim.add_object(shape, np.array(placed_rest.T_world_obj, dtype=np.float64))
+        opening = min(grasp.opening_m, cfg.gripper.max_opening_m)
+        grip = _Gripper(sim, cfg, make_pose(R_hand, p_pre), opening / 2.0)
+        for other, name in ((obj, "object"), (sim.table, "table")):
+            reach = cfg.start_clearance_m + 0.01
+            points = pybullet.getClosestPoints(grip.uid, other, reach, **sim.c)
+            gap = min((float(p[8]) for p in points), default=reach)
+            if gap < cfg.start_clearance_m:
+                detail = f"at the pre-grasp pose the gripper is {gap * 1e3:.1f} mm from the {name}"
+                return result("gripper_starts_in_collision", detail)
+        for _ in range(n_settle):
+            grip.step()
+        com0 = sim.pose(obj)[:3, 3]
+        for i in range(1, n_approach + 1):
+            grip.move_to(make_pose(R_hand, p_pre + i / n_approach * (p_hand - p_pre)))
+            grip.step()
+        grip.drive(0.0)
+        still = i = 0
+        while i < n_close and still < n_still:
+            grip.step()
+            i += 1
+            q, qd = grip.joints()
+            still = still + 1 if np.all(np.abs(qd) < 1e-3) or np.all(q < 1e-4) else 0
+        n = n_settle + n_approach + i + n_lift + n_hold
+        held = grip.touching(obj)
+        pushed = float(np.linalg.norm((sim.pose(obj)[:3, 3] - com0)[:2]))
+        reach_error = float(np.linalg.norm(sim.pose(grip.uid)[:3, 3] - p_hand))
+        for i in range(1, n_lift + n_hold + 1):
+            up = np.array([0.0, 0.0, min(i / n_lift, 1.0) * cfg.lift_height_m])
+            grip.move_to(make_pose(R_hand, p_hand + up))
+            grip.step()
+        q, _ = grip.joints()
+        com = sim.pose(obj)[:3, 3]
+        p = invert_pose(sim.pose(grip.uid)) @ np.append(com, 1.0)
+        g = cfg.gripper
+        in_gap = -q[1] <= p[1] <= q[0] and abs(p[0]) <= g.finger_width_m / 2.0
+        in_gap = in_gap and g.finger_base_z_m <= p[2] <= g.finger_base_z_m + g.finger_length_m
+        between = grip.touching(obj) or bool(in_gap)
+    rise, gap_end = float(com[2] - com0[2]), float(q.sum())
+    detail = f"rise {rise * 1e3:.1f} mm, finger gap {gap_end * 1e3:.1f} mm, object pushed"
+    detail += f" {pushed * 1e3:.1f} mm, hand {reach_error * 1e3:.1f} mm off after closing"
+    if reach_error > cfg.reach_tolerance_m:
+        reason = "approach_blocked"
+    elif rise >= cfg.min_rise_m and between:
+        reason = "lifted"
+    elif not held:
+        reason = "pushed_away" if pushed > cfg.push_tolerance_m else "missed"
+    else:
+        reason = "slipped"
+    return result(reason, detail, rise, gap_end, n)
+

@@ -1,0 +1,49 @@
+"""Colours and file output shared by every benchmark figure.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+from matplotlib.figure import Figure
+
+from .._errors import ViewgraspError
+
+_PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2")
+
+
+FAILED_GREY = "#c8c8c8"
+
+
+def unique_in_order(values: Iterable[str]) -> list[str]:
+    return list(dict.fromkeys(values))
+
+
+def planner_colors(planners: Sequence[str]) -> dict[str, str]:
+    """One colour per planner, in order, shared by every benchmark plot."""
+    return {p: _PALETTE[i % len(_PALETTE)] for i, p in enumerate(planners)}
+
+
+def empty_figure(what: str) -> Figure:
+    fig = Figure(figsize=(6.0, 3.0), layout="constrained")
+    ax = fig.add_subplot()
+    ax.set_axis_off()
+    ax.set_title(what)
+    ax.text(0.5, 0.5, "no episodes in the table", ha="center", va="center", fontsize=12)
+    return fig
+
+
+def save_figure(fig: Figure, out_stem: str | os.PathLike[str]) -> list[Path]:
+    """Write ``<out_stem>.png`` (150 dpi) and ``<out_stem>.svg``; returns both paths."""
+    stem = Path(out_stem)
+    try:
+        stem.parent.mkdir(parents=True, exist_ok=True)
+        paths = [stem.with_name(stem.name + ".png"), stem.with_name(stem.name + ".svg")]
+        fig.savefig(paths[0], dpi=150)
+        fig.savefig(paths[1])
+    except OSError as exc:
+        raise ViewgraspError(f"cannot write the plot '{stem}': {exc.strerror}") from None
+    return paths
+
