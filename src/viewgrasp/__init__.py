@@ -1,8 +1,13 @@
-"""viewgrasp: viewpoint optimization for grasping unknown objects with an eye-in-hand camera."""
+"""viewgrasp: viewpoint optimization for grasping unknown objects with an eye-in-hand camera.
+
+The flat public API. ``Explorer`` is the loop on any depth frames (a real camera's or the
+simulator's); ``run_episode`` is one simulated episode, the simulator feeding an ``Explorer``.
+"""
 
 from __future__ import annotations
 
 from ._errors import ConfigError as ConfigError
+from ._errors import FrameError as FrameError
 from ._errors import MeshError as MeshError
 from ._errors import PerceptionError as PerceptionError
 from ._errors import UnknownObjectError as UnknownObjectError
@@ -12,6 +17,8 @@ from .episode import EpisodeConfig as EpisodeConfig
 from .episode import EpisodeResult as EpisodeResult
 from .episode import ViewRecord as ViewRecord
 from .episode import read_episode as read_episode
+from .explorer import Explorer as Explorer
+from .explorer import ExplorerStep as ExplorerStep
 from .geometry import SPAWN_QUATS_WXYZ as SPAWN_QUATS_WXYZ
 from .geometry import look_at as look_at
 from .geometry import quat_wxyz_to_matrix as quat_wxyz_to_matrix
@@ -28,6 +35,7 @@ from .perception.segmentation import SegmentationConfig as SegmentationConfig
 from .perception.segmentation import segment as segment
 from .perception.self_filter import SelfFilterConfig as SelfFilterConfig
 from .perception.self_filter import filter_robot_pixels as filter_robot_pixels
+from .perception.self_filter import robot_pixel_mask as robot_pixel_mask
 from .planners import PLANNERS as PLANNERS
 from .planners import FixedPlanner as FixedPlanner
 from .planners import PcaPlanner as PcaPlanner

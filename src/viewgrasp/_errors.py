@@ -27,3 +27,7 @@ class MeshError(ViewgraspError):
 
 class PerceptionError(ViewgraspError):
     """A depth image or point cloud cannot be processed (empty, degenerate)."""
+
+
+class FrameError(ViewgraspError, ValueError):
+    """A depth frame, camera matrix or camera pose that cannot be used (shape, unit, not rigid)."""

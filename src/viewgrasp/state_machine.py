@@ -22,13 +22,13 @@ import trimesh
 
 from ._version import __version__
 from .episode import EpisodeConfig, EpisodeResult, StopReason, Transition, ViewRecord
+from .explorer import Explorer, ExplorerStep
 from .geometry import look_at
-from .grasp.base import Grasp, GraspDetector
+from .grasp.base import GraspDetector
 from .grasp.registry import make_detector
-from .perception.fusion import FusedCloud
-from .perception.segmentation import SegmentationConfig, SegmentationResult, segment
-from .perception.self_filter import SelfFilterConfig, filter_robot_pixels
-from .planners import ExplorationState, ViewSphere, make_planner
+from .perception.segmentation import SegmentationConfig
+from .perception.self_filter import SelfFilterConfig, robot_pixel_mask
+from .planners import ViewSphere, make_planner
 from .robot import HOME_POSITION_WORLD, CameraMotion, MotionResult, make_motion
 from .sensor import DepthNoise
 from .sim.depth_camera import DepthCamera
@@ -41,8 +41,6 @@ from .workspace import OBJECT_XY_WORLD, TableSpec
 #: the settling time ran out; it is recorded). Others (fell off, fell through, no collision
 #: shape) end the episode as FAILED(settle_failed).
 SETTLE_USABLE = ("rest", "not_at_rest")
-#: Consecutive views with an empty segmentation after which the object counts as lost.
-MAX_LOST_VIEWS = 2
 
 
 class State(enum.Enum):
@@ -147,19 +145,16 @@ def run_episode(
             detail = f"settling: {settle_info.get('status')}: {settle_info.get('reason', '')}"
             outcome = {"reason": "settle_failed", "detail": detail, "grasp": None}
         else:
-            outcome = _explore(
-                placed,
-                config,
+            explorer = Explorer(
                 planner,
                 detector,
-                cam,
-                motion,
-                seg_cfg,
-                scene,
-                rng,
-                rec,
-                views,
-                on_view,
+                max_views=config.max_views,
+                segmentation=seg_cfg,
+                depth_noise=cam.noise,
+                rng=rng,
+            )
+            outcome = _explore(
+                placed, config, explorer, cam, motion, scene, rng, rec, views, on_view
             )
     except Exception as exc:  # an episode must end in a record, never in a traceback
         outcome = {
@@ -204,17 +199,17 @@ def run_episode(
 def _explore(
     placed: PlacedObject,
     config: EpisodeConfig,
-    planner: Any,
-    detector: GraspDetector,
+    explorer: Explorer,
     cam: DepthCamera,
     motion: CameraMotion,
-    seg_cfg: SegmentationConfig,
     scene: RenderScene,
     rng: np.random.Generator,
     rec: _Recorder,
     views: list[ViewRecord],
     on_view: ViewCallback | None,
 ) -> dict[str, Any]:
+    """The simulator feeding the explorer: render where the camera is, observe, move on."""
+
     def fail(reason: StopReason, detail: str) -> dict[str, Any]:
         rec.record(State.FAILED.value, len(views), time.perf_counter(), reason)
         return {"reason": reason, "detail": detail, "grasp": None}
@@ -229,112 +224,74 @@ def _explore(
     T_world_cam = moved.T_world_cam
     move_info = moved.info
     filter_cfg = SelfFilterConfig()
-    fused = FusedCloud(leaf_m=seg_cfg.voxel_leaf_m)
-    visited: list[np.ndarray] = []
-    lost = 0
+    K = cam.intrinsics.K
     for view in range(1, config.max_views + 1):
-        timings: dict[str, float] = {}
         t = time.perf_counter()
         body = motion.body_meshes_world()
         occlusion: dict[str, Any] = {}
+        robot_mask = None
         if body:
             frame, layers = cam.render_layers(scene, T_world_cam, rng=rng, occluders=body)
-            frame, removed = filter_robot_pixels(frame, layers.robot_depth_m, filter_cfg)
+            # The robot's model depth from its own joint state (exact in simulation).
+            robot_mask = robot_pixel_mask(frame.depth_m, layers.robot_depth_m, filter_cfg)
             occlusion = {
                 **occlusion_stats(layers, cam.intrinsics).to_dict(),
-                "self_filtered_pixels": removed,
+                "self_filtered_pixels": int(np.count_nonzero(robot_mask)),
             }
         else:
             frame = cam.render(scene, T_world_cam, rng=rng)
-        timings["render"] = rec.record(State.GRAB_POINTCLOUD.value, view, t)
-        t = time.perf_counter()
-        seg = segment(frame, config=seg_cfg, noise=cam.noise, rng=rng)
-        timings["segment"] = rec.record(State.SEGMENT.value, view, t, seg.status)
-        t = time.perf_counter()
-        fused = fused.fuse(
-            seg.points_world,
-            normals_world=seg.normals_world,
-            viewpoint_world=T_world_cam[:3, 3],
-            view_id=view - 1,
-        )
-        timings["fuse"] = rec.record(State.FUSE.value, view, t)
-        t = time.perf_counter()
-        grasps = detector.detect(fused) if len(fused) else []
-        timings["grasp"] = rec.record(State.CHECK_GRASPQUALITY.value, view, t, f"{len(grasps)}")
-        visited.append(T_world_cam[:3, 3].copy())
-        lost = lost + 1 if len(seg.points_world) == 0 else 0
-
-        stop: dict[str, Any] | None = None
-        decision = None
-        next_ms: float | None = None
-        if grasps:
-            rec.record(State.DONE.value, view, time.perf_counter())
-            stop = {"reason": "grasp_found", "detail": "", "grasp": grasps[0].to_dict()}
-        elif len(fused) == 0 or lost >= MAX_LOST_VIEWS:
-            what = "never seen" if len(fused) == 0 else f"not seen in the last {lost} views"
-            stop = fail("object_lost", f"object {what} (segmentation: {seg.status})")
-        elif view == config.max_views:
-            stop = fail("view_limit", f"no grasp in {view} views")
-        else:
-            t = time.perf_counter()
-            state = ExplorationState(
-                fused, T_world_cam, np.array(visited[:-1]).reshape(-1, 3), view
+        render_ms = rec.record(State.GRAB_POINTCLOUD.value, view, t)
+        step = explorer.observe(frame.depth_m, K, frame.T_world_cam, robot_mask=robot_mask)
+        for s in step.stages:
+            rec.transitions.append(
+                Transition(s.state, view, (s.start_s - rec.t0) * 1e3, s.duration_ms, s.note)
             )
-            decision = planner.next_view(state)
-            for name, ms in decision.stages_ms.items():
-                rec.transitions.append(Transition(name, view, (t - rec.t0) * 1e3, ms))
-            next_ms = rec.record(State.COMPUTE_NEXTACTION.value, view, t)
-        info = decision.info if decision is not None else {}
-        record = _view_record(
-            view, T_world_cam, seg, fused, grasps, timings, info, next_ms, move_info, occlusion
-        )
+        record = _view_record(T_world_cam, step, render_ms, move_info, occlusion)
         views.append(record)
         if on_view is not None:
             on_view(record)
-        if stop is not None:
-            return {**stop, "fused": fused}
-        assert decision is not None
-        if decision.T_world_cam is None:
-            return {**fail("planner_gave_up", decision.reason), "fused": fused}
+        if step.stop_reason is not None:
+            grasp = step.grasp.to_dict() if step.grasp is not None else None
+            return {
+                "reason": step.stop_reason,
+                "detail": step.stop_detail,
+                "grasp": grasp,
+                "fused": explorer.fused,
+            }
+        assert step.next_T_world_cam is not None
         t = time.perf_counter()
-        moved = motion.move_to(decision.T_world_cam, look_at_world=decision.look_at_world)
+        moved = motion.move_to(step.next_T_world_cam, look_at_world=step.next_look_at_world)
         rec.record(State.GOTONEXTPOSE.value, view, t, _move_note(moved))
         if not moved.reached:
-            return {**fail("unreachable", moved.reason), "fused": fused}
+            return {**fail("unreachable", moved.reason), "fused": explorer.fused}
         T_world_cam = moved.T_world_cam
         move_info = moved.info
-    raise AssertionError("unreachable: the loop returns at the view limit")
+    raise AssertionError("unreachable: the explorer stops at the view limit")
 
 
 def _view_record(
-    view: int,
     T_world_cam: np.ndarray,
-    seg: SegmentationResult,
-    fused: FusedCloud,
-    grasps: list[Grasp],
-    timings: dict[str, float],
-    planner_info: dict[str, Any],
-    next_ms: float | None,
+    step: ExplorerStep,
+    render_ms: float,
     motion_info: dict[str, Any],
     occlusion: dict[str, Any],
 ) -> ViewRecord:
-    timings = dict(timings)
-    if next_ms is not None:
-        timings["next_view"] = next_ms
+    timings = {"render": render_ms, **step.timings_ms}
     timings["total"] = sum(timings.values())
     x, y, z = (float(c) for c in T_world_cam[:3, 3])
+    best = step.grasp
     return ViewRecord(
-        view=view,
+        view=step.view,
         T_world_cam=T_world_cam.tolist(),
         camera_position_world=(x, y, z),
-        points_seen=len(seg.points_world),
-        fused_points=len(fused),
-        segmentation_status=seg.status,
-        pixels_nonfinite=seg.num_pixels_nonfinite,
-        num_grasps=len(grasps),
-        best_quality_deg=float(grasps[0].quality_deg) if grasps else None,
+        points_seen=step.points_seen,
+        fused_points=step.fused_points,
+        segmentation_status=step.segmentation.status,
+        pixels_nonfinite=step.segmentation.num_pixels_nonfinite,
+        num_grasps=len(step.grasps),
+        best_quality_deg=float(best.quality_deg) if best is not None else None,
         timings_ms={k: round(v, 3) for k, v in timings.items()},
-        planner=planner_info,
+        planner=step.planner_info,
         motion=motion_info,
         occlusion=occlusion,
     )

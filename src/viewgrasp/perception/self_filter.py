@@ -42,15 +42,38 @@ class SelfFilterConfig:
         require(self, nonnegative=("padding_m",))
 
 
+def robot_pixel_mask(
+    depth_m: npt.ArrayLike,
+    robot_depth_m: npt.ArrayLike,
+    config: SelfFilterConfig | None = None,
+) -> npt.NDArray[np.bool_]:
+    """(H, W) True on the robot's pixels: a return (finite, > 0) at or behind the model surface.
+
+    This mask is what ``Explorer.observe(..., robot_mask=)`` takes.
+
+    Args:
+        depth_m: (H, W) observed depth image, [m]; 0 or non-finite = no return.
+        robot_depth_m: (H, W) model depth of the robot from the same camera pose, [m], ``inf``
+            (or NaN) where the robot is absent.
+        config: the padding (defaults when None).
+    """
+    cfg = config or SelfFilterConfig()
+    depth, model = np.asarray(depth_m), np.asarray(robot_depth_m)
+    if model.shape != depth.shape:
+        raise ConfigError(
+            f"robot_depth_m has shape {model.shape}, the frame's depth image {depth.shape}"
+        )
+    with np.errstate(invalid="ignore"):  # NaN in the model: no robot there
+        return np.isfinite(depth) & (depth > 0) & (depth >= model - cfg.padding_m)
+
+
 def filter_robot_pixels(
     frame: DepthFrame,
     robot_depth_m: npt.ArrayLike,
     config: SelfFilterConfig | None = None,
 ) -> tuple[DepthFrame, int]:
-    """A copy of ``frame`` with the robot's pixels set to 0 (no return), and how many there were.
-
-    A pixel is a robot pixel when it has a return (finite, > 0) and its observed depth is
-    ``>= robot_depth_m - padding_m``. The frame is not modified.
+    """A copy of ``frame`` with the robot's pixels (``robot_pixel_mask``) set to 0 (no return),
+    and how many there were. The frame is not modified.
 
     Args:
         frame: the observed depth image.
@@ -61,18 +84,10 @@ def filter_robot_pixels(
     Returns:
         The filtered frame (its own depth and pose arrays) and the number of pixels removed.
     """
-    cfg = config or SelfFilterConfig()
-    model = np.asarray(robot_depth_m)
-    if model.shape != frame.depth_m.shape:
-        raise ConfigError(
-            f"robot_depth_m has shape {model.shape}, the frame's depth image {frame.depth_m.shape}"
-        )
-    with np.errstate(invalid="ignore"):  # NaN in the model: no robot there
-        robot = frame.valid_mask() & (frame.depth_m >= model - cfg.padding_m)
+    robot = robot_pixel_mask(frame.depth_m, robot_depth_m, config)
     depth = np.array(frame.depth_m, copy=True)
     depth[robot] = 0.0
     filtered = dataclasses.replace(
         frame, depth_m=depth, T_world_cam=np.array(frame.T_world_cam, copy=True)
     )
     return filtered, int(np.count_nonzero(robot))
-

@@ -1,0 +1,399 @@
+"""The explorer: the loop without the simulator. Depth frames in, a grasp or the next view out.
+
+``Explorer`` holds the fused cloud, the planner, the grasp detector and the stop rule, and sees
+only what a real robot gives it: a depth image in metres, the camera's intrinsics, the camera's
+pose and, optionally, the mask of the robot's own pixels (its self filter)::
+
+    explorer = viewgrasp.Explorer(planner="fixed", detector="antipodal")
+    step = explorer.observe(depth_m, K, T_world_cam)        # one call per frame
+    if step.stop_reason is None:
+        move_the_camera_to(step.next_T_world_cam)           # the lab's controller does this
+    elif step.grasp is not None:
+        grasp_with(step.grasp.T_world_hand, step.grasp.width_m)
+
+The simulated episode (``state_machine.run_episode``) is the simulator feeding this class its
+frames, so a simulated run and a run on a real camera share one code path. This module and the
+packages it imports (``perception``, ``grasp``, ``planners``) never import the simulator or the
+truth checks: the import contract in ``pyproject.toml`` (``make test``) fails if they do.
+
+Stop rule (the report's state machine): a grasp found -> ``grasp_found``; nothing segmented in
+the first view, or in ``MAX_LOST_VIEWS`` views in a row -> ``object_lost``; the view limit
+reached -> ``view_limit``; the planner has no next view -> ``planner_gave_up``. Reachability is
+the robot's business: a lab whose arm cannot reach ``next_T_world_cam`` ends the episode (or
+sends another pose near ``next_look_at_world``) itself.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Final, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from ._errors import ConfigError, FrameError
+from ._validate import is_number
+from .grasp.base import Grasp, GraspDetector
+from .grasp.registry import make_detector
+from .perception.fusion import FusedCloud
+from .perception.segmentation import SegmentationConfig, SegmentationResult, segment
+from .planners.base import ExplorationState, Planner, ViewSphere
+from .planners.registry import make_planner
+from .sensor import CameraIntrinsics, DepthFrame, DepthNoise
+
+FloatArray = npt.NDArray[np.float64]
+ExplorerStopReason = Literal["grasp_found", "object_lost", "view_limit", "planner_gave_up"]
+
+#: Consecutive views with an empty segmentation after which the object counts as lost.
+MAX_LOST_VIEWS: Final = 2
+#: A float depth image whose median return exceeds this many "metres" is in another unit: no
+#: depth camera of this kind sees 20 m (a D435 is specified to 10 m), while an image in
+#: millimetres has its median in the hundreds.
+MAX_PLAUSIBLE_MEDIAN_DEPTH_M: Final = 20.0
+#: Largest deviation of a pose's rotation from orthonormal (``|R^T R - I|``, det = +1) accepted.
+RIGID_TOLERANCE: Final = 1e-6
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One stage of the explorer's work on a frame, for the episode's state record.
+
+    Attributes:
+        state: state name (``SEGMENT``, ``FUSE``, ``CHECK_GRASPQUALITY``, a planner's own stage
+            such as ``COMPUTE_PCA``, ``COMPUTE_NEXTACTION``, ``DONE``, ``FAILED``).
+        start_s: ``time.perf_counter()`` when it began, [s].
+        duration_ms: how long it took, [ms].
+        note: a short note (segmentation status, number of grasps, stop reason).
+    """
+
+    state: str
+    start_s: float
+    duration_ms: float
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class ExplorerStep:
+    """What the explorer made of one frame.
+
+    Attributes:
+        view: 1-based number of this frame.
+        grasps: grasps the detector accepted on the fused cloud, best first (may be empty).
+        stop_reason: None while the explorer wants another view; else why it stopped.
+        stop_detail: a sentence on the stop (empty while going on).
+        next_T_world_cam: (4, 4) the next camera pose (optical frame), or None when stopped.
+        next_look_at_world: (3,) the point that pose looks at (a robot that cannot reach the pose
+            may look for a nearby view of it), or None.
+        points_seen: object points segmented in this frame (after the voxel grid).
+        fused_points: points in the fused cloud after this frame.
+        segmentation: the segmentation of this frame (status, counts, plane, timings).
+        robot_pixels: pixels the robot mask removed.
+        timings_ms: ``segment``, ``fuse``, ``grasp`` and (when planned) ``next_view``, [ms].
+        planner_info: the planner's numbers for the move after this frame (JSON-ready).
+        stages: the stages of this frame in order, with their times (for state records).
+    """
+
+    view: int
+    grasps: tuple[Grasp, ...]
+    stop_reason: ExplorerStopReason | None
+    stop_detail: str
+    next_T_world_cam: FloatArray | None  # noqa: N815 (frames in names: T_world_cam)
+    next_look_at_world: FloatArray | None
+    points_seen: int
+    fused_points: int
+    segmentation: SegmentationResult
+    robot_pixels: int
+    timings_ms: dict[str, float]
+    planner_info: dict[str, Any] = field(default_factory=dict)
+    stages: tuple[Stage, ...] = ()
+
+    @property
+    def grasp(self) -> Grasp | None:
+        """The best grasp, or None."""
+        return self.grasps[0] if self.grasps else None
+
+    @property
+    def stopped(self) -> bool:
+        """True when the explorer wants no more frames."""
+        return self.stop_reason is not None
+
+
+def _float_depth(depth: npt.NDArray[Any], depth_scale: float | None) -> npt.NDArray[np.float32]:
+    """The (H, W) image as float32 metres, or a ``FrameError`` saying how to convert it."""
+    if depth.ndim != 2 or depth.shape[0] < 2 or depth.shape[1] < 2:
+        raise FrameError(f"depth image must be a 2-D (H, W) array, got shape {depth.shape}")
+    kind = depth.dtype.kind
+    if kind not in "fiu":
+        raise FrameError(f"depth image must hold numbers, got dtype {depth.dtype}")
+    if depth_scale is not None:
+        if not (is_number(depth_scale) and depth_scale > 0):
+            raise FrameError(
+                f"depth_scale must be a number > 0 (metres per unit), got {depth_scale!r}"
+            )
+        return (depth.astype(np.float64) * float(depth_scale)).astype(np.float32)
+    if kind in "iu":
+        raise FrameError(
+            f"depth image is {depth.dtype}, not metres: a RealSense 16UC1 image is in millimetres"
+            " (its depth unit); pass depth_scale=0.001 (metres per unit) or a float32 image in"
+            " metres"
+        )
+    sample = depth[::7, ::7]
+    with np.errstate(invalid="ignore"):
+        returns = sample[np.isfinite(sample) & (sample > 0)]
+    if len(returns) and float(np.median(returns)) > MAX_PLAUSIBLE_MEDIAN_DEPTH_M:
+        raise FrameError(
+            f"depth image has a median return of {float(np.median(returns)):.0f} 'metres', more"
+            f" than any depth camera sees ({MAX_PLAUSIBLE_MEDIAN_DEPTH_M:.0f} m): it is in another"
+            " unit; pass depth_scale (for millimetres 0.001) or convert it to metres"
+        )
+    return depth if depth.dtype == np.float32 else depth.astype(np.float32)
+
+
+def intrinsics_from_K(K: npt.ArrayLike, width_px: int, height_px: int) -> CameraIntrinsics:
+    """``CameraIntrinsics`` of a 3x3 pinhole camera matrix for a (height, width) image.
+
+    Raises:
+        FrameError: K is not a finite 3x3 matrix with positive focal lengths, no skew and the
+            last row (0, 0, 1).
+    """
+    K_arr = np.asarray(K, dtype=np.float64)
+    if K_arr.shape != (3, 3) or not np.all(np.isfinite(K_arr)):
+        raise FrameError(f"K must be a finite 3x3 camera matrix, got shape {K_arr.shape}")
+    fx, fy, cx, cy = K_arr[0, 0], K_arr[1, 1], K_arr[0, 2], K_arr[1, 2]
+    if not (fx > 0 and fy > 0):
+        raise FrameError(f"K's focal lengths must be > 0 px, got fx = {fx}, fy = {fy}")
+    if K_arr[0, 1] != 0 or K_arr[1, 0] != 0 or not np.array_equal(K_arr[2], [0.0, 0.0, 1.0]):
+        raise FrameError(
+            f"K must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew), got {K_arr.tolist()}"
+        )
+    # The range limits are the sensor's business: a pixel with a return counts, whatever depth.
+    return CameraIntrinsics(
+        width_px=width_px,
+        height_px=height_px,
+        fx_px=float(fx),
+        fy_px=float(fy),
+        cx_px=float(cx),
+        cy_px=float(cy),
+        min_range_m=0.0,
+        max_range_m=float("inf"),
+    )
+
+
+def rigid_pose(T_world_cam: npt.ArrayLike) -> FloatArray:
+    """A (4, 4) float64 copy of a rigid pose, or a ``FrameError`` saying what is wrong."""
+    T = np.array(T_world_cam, dtype=np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise FrameError(f"T_world_cam must be a finite 4x4 matrix, got shape {T.shape}")
+    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=RIGID_TOLERANCE, rtol=0):
+        raise FrameError(f"T_world_cam's last row must be (0, 0, 0, 1), got {T[3].tolist()}")
+    R = T[:3, :3]
+    err = float(np.max(np.abs(R.T @ R - np.eye(3))))
+    if err > RIGID_TOLERANCE or np.linalg.det(R) < 0:
+        raise FrameError(
+            "T_world_cam is not rigid: its rotation must be orthonormal with det +1"
+            f" (|R^T R - I| = {err:.2g}, det = {np.linalg.det(R):.4f})"
+        )
+    return T
+
+
+class Explorer:
+    """Next-best-view exploration on depth frames, from any source.
+
+    Args:
+        planner: planner name (``viewgrasp.PLANNERS``) or a ``Planner`` instance (one per
+            exploration: planners keep state).
+        detector: grasp detector name (``viewgrasp.DETECTORS``) or a ``GraspDetector``.
+        max_views: frames allowed before the explorer stops with ``view_limit`` (report: 10).
+        sphere: the view sphere planners move on (radius 0.5 m, 10 deg steps by default);
+            ignored when ``planner`` is an instance.
+        workspace_min_world, workspace_max_world: corners of the pass-through box that holds
+            the object and a patch of its table, world frame, [m] (default: 0.7 x 0.7 m about
+            (0.30, 0) m, z from -0.05 to 0.60 m); override ``segmentation``'s box.
+        segmentation: segmentation parameters (voxel leaf, table plane, clustering).
+        depth_noise: the sensor's depth-noise model; it sets the width of the table band
+            (default: RealSense D400).
+        rng: generator of the table plane's RANSAC sample; a seed or None for seed 0 (the
+            simulated episode passes its own generator so that one seed drives the episode).
+    """
+
+    def __init__(
+        self,
+        planner: str | Planner = "pca",
+        detector: str | GraspDetector = "report",
+        *,
+        max_views: int = 10,
+        sphere: ViewSphere | None = None,
+        workspace_min_world: tuple[float, float, float] | None = None,
+        workspace_max_world: tuple[float, float, float] | None = None,
+        segmentation: SegmentationConfig | None = None,
+        depth_noise: DepthNoise | None = None,
+        rng: np.random.Generator | int | None = None,
+    ) -> None:
+        if isinstance(max_views, bool) or not isinstance(max_views, int) or max_views < 1:
+            raise ConfigError(f"max_views must be an integer >= 1, got {max_views!r}")
+        self.planner: Planner = (
+            make_planner(planner, sphere=sphere) if isinstance(planner, str) else planner
+        )
+        self.detector: GraspDetector = (
+            make_detector(detector) if isinstance(detector, str) else detector
+        )
+        seg = segmentation or SegmentationConfig()
+        if workspace_min_world is not None or workspace_max_world is not None:
+            seg = SegmentationConfig(
+                **{
+                    **seg.__dict__,
+                    "workspace_min_world": tuple(workspace_min_world or seg.workspace_min_world),
+                    "workspace_max_world": tuple(workspace_max_world or seg.workspace_max_world),
+                }
+            )
+        self.segmentation = seg
+        self.depth_noise = depth_noise or DepthNoise()
+        self.max_views = max_views
+        if isinstance(rng, np.random.Generator):
+            self._rng = rng
+        elif rng is None or (isinstance(rng, int) and not isinstance(rng, bool) and rng >= 0):
+            self._rng = np.random.default_rng(0 if rng is None else rng)
+        else:
+            raise ConfigError(f"rng must be a numpy Generator or a seed >= 0, got {rng!r}")
+        self.fused = FusedCloud(leaf_m=seg.voxel_leaf_m)
+        self._visited: list[FloatArray] = []
+        self._lost = 0
+        self.stop_reason: ExplorerStopReason | None = None
+
+    @property
+    def views(self) -> int:
+        """Frames observed so far."""
+        return len(self._visited)
+
+    @property
+    def visited_world(self) -> FloatArray:
+        """(K, 3) camera positions of the frames so far, oldest first, world frame, [m]."""
+        return np.array(self._visited).reshape(-1, 3)
+
+    def observe(
+        self,
+        depth_m: npt.ArrayLike,
+        K: npt.ArrayLike,
+        T_world_cam: npt.ArrayLike,
+        robot_mask: npt.ArrayLike | None = None,
+        *,
+        depth_scale: float | None = None,
+    ) -> ExplorerStep:
+        """Take one frame: segment it, fuse it, look for a grasp, and decide the next view.
+
+        Args:
+            depth_m: (H, W) float image in metres, camera-z depth; 0 or NaN = no return. An
+                integer image (a RealSense 16UC1 in millimetres) needs ``depth_scale``.
+            K: (3, 3) camera matrix [[fx, 0, cx], [0, fy, cy], [0, 0, 1]], [px].
+            T_world_cam: (4, 4) pose of the camera's optical frame (x right, y down, z forward)
+                in the world frame (z up, the table top at the workspace's floor), [m].
+            robot_mask: (H, W) bool, True on the robot's own pixels (from its self filter);
+                they count as no return.
+            depth_scale: metres per unit of ``depth_m`` (0.001 for millimetres).
+
+        Raises:
+            FrameError: a frame of the wrong shape, unit or type, a bad K or a non-rigid pose
+                (nothing is fused; the explorer's state is unchanged).
+            ViewgraspError: a frame after the explorer stopped.
+        """
+        if self.stop_reason is not None:
+            raise FrameError(
+                f"the explorer stopped ({self.stop_reason}) after {self.views} frames;"
+                " make a new Explorer for a new object"
+            )
+        depth = _float_depth(np.asarray(depth_m), depth_scale)
+        H, W = depth.shape
+        intr = intrinsics_from_K(K, W, H)
+        T = rigid_pose(T_world_cam)
+        robot = 0
+        if robot_mask is not None:
+            mask = np.asarray(robot_mask)
+            if mask.shape != depth.shape or mask.dtype != np.bool_:
+                raise FrameError(
+                    f"robot_mask must be a bool array of the depth image's shape {depth.shape},"
+                    f" got {mask.dtype} {mask.shape}"
+                )
+            robot = int(np.count_nonzero(mask))
+            if robot:
+                depth = np.array(depth, copy=True)
+                depth[mask] = 0.0
+        return self._step(DepthFrame(depth, intr, T), robot)
+
+    def _step(self, frame: DepthFrame, robot_pixels: int) -> ExplorerStep:
+        view = self.views + 1
+        stages: list[Stage] = []
+        timings: dict[str, float] = {}
+
+        def stage(state: str, start: float, note: str = "") -> float:
+            ms = (time.perf_counter() - start) * 1e3
+            stages.append(Stage(state, start, ms, note))
+            return ms
+
+        T = frame.T_world_cam
+        t = time.perf_counter()
+        seg = segment(frame, config=self.segmentation, noise=self.depth_noise, rng=self._rng)
+        timings["segment"] = stage("SEGMENT", t, seg.status)
+        t = time.perf_counter()
+        self.fused = self.fused.fuse(
+            seg.points_world,
+            normals_world=seg.normals_world,
+            viewpoint_world=T[:3, 3],
+            view_id=view - 1,
+        )
+        timings["fuse"] = stage("FUSE", t)
+        t = time.perf_counter()
+        grasps = tuple(self.detector.detect(self.fused)) if len(self.fused) else ()
+        timings["grasp"] = stage("CHECK_GRASPQUALITY", t, f"{len(grasps)}")
+        self._visited.append(T[:3, 3].copy())
+        self._lost = self._lost + 1 if len(seg.points_world) == 0 else 0
+
+        reason: ExplorerStopReason | None = None
+        detail = ""
+        next_T = look_at = None
+        info: dict[str, Any] = {}
+        if grasps:
+            stage("DONE", time.perf_counter())
+            reason = "grasp_found"
+        elif len(self.fused) == 0 or self._lost >= MAX_LOST_VIEWS:
+            what = (
+                "never seen" if len(self.fused) == 0 else f"not seen in the last {self._lost} views"
+            )
+            reason, detail = "object_lost", f"object {what} (segmentation: {seg.status})"
+            stage("FAILED", time.perf_counter(), reason)
+        elif view == self.max_views:
+            reason, detail = "view_limit", f"no grasp in {view} views"
+            stage("FAILED", time.perf_counter(), reason)
+        else:
+            t = time.perf_counter()
+            state = ExplorationState(self.fused, T, self.visited_world[:-1], view)
+            decision = self.planner.next_view(state)
+            planned_ms = (time.perf_counter() - t) * 1e3
+            for name, ms in decision.stages_ms.items():
+                stages.append(Stage(name, t, ms))
+            stages.append(Stage("COMPUTE_NEXTACTION", t, planned_ms))
+            timings["next_view"] = planned_ms
+            info = decision.info
+            if decision.T_world_cam is None:
+                reason, detail = "planner_gave_up", decision.reason
+                stage("FAILED", time.perf_counter(), reason)
+            else:
+                next_T = np.array(decision.T_world_cam, dtype=np.float64)
+                if decision.look_at_world is not None:
+                    look_at = np.array(decision.look_at_world, dtype=np.float64)
+        self.stop_reason = reason
+        return ExplorerStep(
+            view=view,
+            grasps=grasps,
+            stop_reason=reason,
+            stop_detail=detail,
+            next_T_world_cam=next_T,
+            next_look_at_world=look_at,
+            points_seen=len(seg.points_world),
+            fused_points=len(self.fused),
+            segmentation=seg,
+            robot_pixels=robot_pixels,
+            timings_ms=timings,
+            planner_info=info,
+            stages=tuple(stages),
+        )

@@ -1,0 +1,188 @@
+"""The Explorer on frames that the simulator did not render: a box on a table drawn with numpy,
+written to disk as a RealSense-style 16-bit PNG in millimetres and read back."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+import pytest
+from PIL import Image
+
+import viewgrasp
+from viewgrasp import EpisodeConfig, Explorer, FrameError
+from viewgrasp.explorer import ExplorerStep
+from viewgrasp.geometry import look_at
+from viewgrasp.state_machine import run_episode
+
+K = np.array([[385.0, 0.0, 319.5], [0.0, 385.0, 239.5], [0.0, 0.0, 1.0]])
+W, H = 640, 480
+BOX_LO = np.array([0.275, -0.015, 0.0])  # a 5 x 3 x 12 cm box standing on the table
+BOX_HI = np.array([0.325, 0.015, 0.12])
+HOME = look_at(np.array([0.14, 0.0, 0.94]), np.array([0.30, 0.0, 0.0]))
+
+
+def render_box_mm(
+    T_world_cam: npt.NDArray[np.float64],
+) -> tuple[npt.NDArray[np.uint16], npt.NDArray[np.bool_]]:
+    """(H, W) uint16 depth in millimetres of the box and a 1.2 x 1.2 m table, by slab tests, and
+    the (H, W) mask of the pixels that see the box.
+
+    Camera-z depth: each ray is R (u', v', 1), so its parameter at a hit is the depth. No
+    viewgrasp code is used: this stands in for a frame from a real camera.
+    """
+    u, v = np.meshgrid(np.arange(W), np.arange(H))
+    d_cam = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones(u.shape)], -1)
+    d = d_cam.reshape(-1, 3) @ T_world_cam[:3, :3].T
+    eye = T_world_cam[:3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_table = -eye[2] / d[:, 2]
+        hit = eye + t_table[:, None] * d
+        on_table = (t_table > 0) & (np.abs(hit[:, 0] - 0.3) < 0.6) & (np.abs(hit[:, 1]) < 0.6)
+        t_table = np.where(on_table, t_table, np.inf)
+        t0 = (BOX_LO - eye) / d
+        t1 = (BOX_HI - eye) / d
+    t_near = np.nanmax(np.minimum(t0, t1), axis=1)
+    t_far = np.nanmin(np.maximum(t0, t1), axis=1)
+    t_box = np.where((t_near <= t_far) & (t_near > 0), t_near, np.inf)
+    t = np.minimum(t_table, t_box).reshape(H, W)
+    t[(t < 0.175) | (t > 3.0)] = 0.0  # the D435's range; no return is 0
+    on_box = (t_box < t_table).reshape(H, W)
+    return np.round(np.where(np.isfinite(t), t, 0.0) * 1000.0).astype(np.uint16), on_box
+
+
+def write_png(path: Path, depth_mm: npt.NDArray[np.uint16]) -> Path:
+    Image.fromarray(depth_mm).save(path)  # 16-bit greyscale, as RealSense tools save depth
+    return path
+
+
+def read_png(path: Path) -> npt.NDArray[np.uint16]:
+    return np.asarray(Image.open(path), dtype=np.uint16)
+
+
+def box_distance_m(points: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """Distance of points to the box's surface, [m]."""
+    c, half = (BOX_LO + BOX_HI) / 2, (BOX_HI - BOX_LO) / 2
+    q = np.abs(points - c) - half
+    outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
+    inside = np.minimum(np.max(q, axis=1), 0.0)
+    return np.asarray(outside + np.abs(inside))
+
+
+@pytest.fixture(scope="module")
+def home_png(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_png(tmp_path_factory.mktemp("frames") / "home.png", render_box_mm(HOME)[0])
+
+
+def test_a_frame_read_from_disk_is_segmented_on_the_box(home_png: Path) -> None:
+    depth_mm = read_png(home_png)
+    assert depth_mm.dtype == np.uint16 and depth_mm.shape == (H, W)
+    explorer = Explorer(planner="fixed", detector="antipodal")
+    step = explorer.observe(depth_mm, K, HOME, depth_scale=0.001)
+    assert isinstance(step, ExplorerStep) and step.view == 1
+    assert step.segmentation.status == "ok" and step.points_seen > 100
+    # Every fused point lies on the box (1 mm depth quantisation, 4 mm voxels): the table is gone.
+    assert np.max(box_distance_m(explorer.fused.points_world)) < 0.004
+    assert step.fused_points == len(explorer.fused)
+
+
+def test_frames_outside_the_simulator_follow_the_planner(home_png: Path, tmp_path: Path) -> None:
+    explorer = Explorer(planner="fixed", detector="antipodal")
+    step = explorer.observe(read_png(home_png), K, HOME, depth_scale=0.001)
+    views = 1
+    while step.stop_reason is None:
+        T = step.next_T_world_cam
+        assert T is not None and T.shape == (4, 4)
+        np.testing.assert_allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-9)
+        # The next view looks at the object: its optical axis passes through the box's bounding
+        # sphere, and the box is in the next image.
+        to_box = (BOX_LO + BOX_HI) / 2 - T[:3, 3]
+        miss = np.linalg.norm(np.cross(T[:3, 2], to_box))
+        assert miss < np.linalg.norm(BOX_HI - BOX_LO) / 2
+        frame = write_png(tmp_path / f"view{views + 1}.png", render_box_mm(T)[0])
+        step = explorer.observe(read_png(frame), K, T, depth_scale=0.001)
+        assert step.points_seen > 50
+        views += 1
+    assert explorer.views == views == step.view
+    assert step.stop_reason in ("grasp_found", "planner_gave_up")
+    if step.grasp is not None:
+        # A grasp across the box: its width is the box's 3 or 5 cm side, and both contacts on it.
+        contacts = np.array([step.grasp.contact_a_world, step.grasp.contact_b_world])
+        assert np.max(box_distance_m(contacts)) < 0.005
+        assert min(abs(step.grasp.width_m - 0.03), abs(step.grasp.width_m - 0.05)) < 0.006
+
+
+def test_the_robot_mask_counts_as_no_return(home_png: Path) -> None:
+    depth_mm, box_pixels = render_box_mm(HOME)
+    assert np.count_nonzero(box_pixels) > 300
+    explorer = Explorer(planner="fixed")
+    step = explorer.observe(depth_mm, K, HOME, robot_mask=box_pixels, depth_scale=0.001)
+    assert step.robot_pixels == np.count_nonzero(box_pixels)
+    assert step.points_seen == 0 and step.stop_reason == "object_lost"
+
+
+def test_float_metres_and_millimetres_with_scale_agree(home_png: Path) -> None:
+    depth_mm = read_png(home_png)
+    a = Explorer(planner="fixed").observe(depth_mm, K, HOME, depth_scale=0.001)
+    b = Explorer(planner="fixed").observe(depth_mm.astype(np.float32) / 1000, K, HOME)
+    assert a.points_seen == b.points_seen and a.fused_points == b.fused_points
+
+
+def test_bad_frames_are_refused_with_what_is_valid(home_png: Path) -> None:
+    depth_mm = read_png(home_png)
+    explorer = Explorer()
+    with pytest.raises(FrameError, match=r"depth_scale=0\.001"):
+        explorer.observe(depth_mm, K, HOME)  # uint16 millimetres without a scale
+    with pytest.raises(FrameError, match="another unit"):
+        explorer.observe(depth_mm.astype(np.float32), K, HOME)  # float millimetres
+    with pytest.raises(FrameError, match=r"2-D \(H, W\)"):
+        explorer.observe(np.zeros((H, W, 3), np.float32), K, HOME)
+    with pytest.raises(FrameError, match="focal lengths must be > 0"):
+        explorer.observe(np.zeros((H, W), np.float32), np.diag([-1.0, 385.0, 1.0]), HOME)
+    with pytest.raises(FrameError, match="3x3"):
+        explorer.observe(np.zeros((H, W), np.float32), np.eye(4), HOME)
+    scaled = HOME.copy()
+    scaled[:3, :3] *= 1.01
+    with pytest.raises(FrameError, match="not rigid"):
+        explorer.observe(np.zeros((H, W), np.float32), K, scaled)
+    mirrored = HOME @ np.diag([-1.0, 1.0, 1.0, 1.0])
+    with pytest.raises(FrameError, match="det"):
+        explorer.observe(np.zeros((H, W), np.float32), K, mirrored)
+    with pytest.raises(FrameError, match="robot_mask"):
+        explorer.observe(np.zeros((H, W), np.float32), K, HOME, robot_mask=np.zeros((2, 2), bool))
+    with pytest.raises(FrameError, match="depth_scale must be"):
+        explorer.observe(depth_mm, K, HOME, depth_scale=-1.0)
+    assert explorer.views == 0  # nothing was fused by a refused frame
+
+
+def test_empty_and_nan_frames_end_as_object_lost_not_an_exception() -> None:
+    for image in (np.zeros((H, W), np.float32), np.full((H, W), np.nan, np.float32)):
+        explorer = Explorer()
+        step = explorer.observe(image, K, HOME)
+        assert step.stop_reason == "object_lost" and step.next_T_world_cam is None
+        with pytest.raises(FrameError, match="stopped"):
+            explorer.observe(image, K, HOME)
+
+
+def test_bad_options_are_config_errors() -> None:
+    with pytest.raises(viewgrasp.ConfigError, match="max_views"):
+        Explorer(max_views=0)
+    with pytest.raises(viewgrasp.ConfigError, match="unknown planner"):
+        Explorer(planner="nope")
+    with pytest.raises(viewgrasp.ConfigError, match="workspace box"):
+        Explorer(workspace_min_world=(1.0, 1.0, 1.0), workspace_max_world=(0.0, 0.0, 0.0))
+
+
+def test_the_simulated_episode_runs_through_the_explorer(monkeypatch: pytest.MonkeyPatch) -> None:
+    seen: list[int] = []
+    original = Explorer.observe
+
+    def spy(self: Explorer, *args: object, **kwargs: object) -> ExplorerStep:
+        step = original(self, *args, **kwargs)  # type: ignore[arg-type]
+        seen.append(step.view)
+        return step
+
+    monkeypatch.setattr(Explorer, "observe", spy)
+    result = run_episode(EpisodeConfig(object="mug", pose=1, max_views=3, robot="free"))
+    assert seen == list(range(1, result.views + 1)) and result.views >= 1
