@@ -13,7 +13,6 @@ import dataclasses
 import io
 import itertools
 import json
-import math
 import os
 import sqlite3
 import statistics
@@ -23,6 +22,8 @@ from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
+
+from scipy.stats import binomtest
 
 from .._errors import ConfigError, ViewgraspError
 
@@ -101,17 +102,17 @@ def read_meta(folder: Path) -> dict[str, Any]:
         raise BenchmarkError(f"cannot read '{path}': {exc}") from None
 
 
-def wilson_interval(successes: int, n: int, *, z: float = 1.959963984540054) -> tuple[float, float]:
-    """The Wilson score interval of a success rate (default 95 %); (0, 1) when ``n`` is 0.
+def wilson_interval(successes: int, n: int, *, confidence: float = 0.95) -> tuple[float, float]:
+    """The Wilson score interval of a success rate (SciPy's ``binomtest``); (0, 1) when ``n`` is 0.
     ``wilson_interval(8, 10)`` is about (0.490, 0.943)."""
     if not 0 <= successes <= n:
         raise ConfigError(f"need 0 <= successes <= n, got {successes} of {n}")
+    if not 0 < confidence < 1:
+        raise ConfigError(f"confidence must be in (0, 1), got {confidence}")
     if n == 0:
         return (0.0, 1.0)
-    p, z2 = successes / n, z * z
-    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
-    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    ci = binomtest(successes, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return (float(ci.low), float(ci.high))
 
 
 def mean(values: Iterable[float]) -> float | None:

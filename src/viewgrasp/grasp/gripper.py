@@ -8,10 +8,7 @@ the collision meshes of ``pybullet_data``'s ``franka_panda/panda.urdf``.
 
 from __future__ import annotations
 
-import functools
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
@@ -21,12 +18,18 @@ from .._validate import is_number, require
 
 FloatArray = npt.NDArray[np.float64]
 
+#: Signs of the 8 corners of a box about its centre, indexed 4 ix + 2 iy + iz.
 BOX_CORNER_SIGNS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
 
 
 @dataclass(frozen=True)
 class GripperSpec:
     """Sizes of a parallel-jaw gripper as boxes in its hand frame, [m]. Defaults: Panda.
+
+    The defaults are the one source of the Panda's dimensions, to 0.1 mm: the finger boxes are
+    the bounds of ``meshes/collision/finger.obj``; the finger joint origin, its 0-0.04 m limit
+    (per finger) and the grasp target come from ``panda.urdf``; the palm box is the bounds of
+    ``hand.obj`` made symmetric about the hand z axis (it covers it).
 
     Attributes:
         max_opening_m: largest distance between the finger pads.
@@ -70,46 +73,10 @@ class GripperSpec:
             )
 
     @classmethod
-    @functools.cache
     def panda(cls) -> GripperSpec:
-        """The Franka Panda hand, measured from pybullet_data's ``franka_panda`` files.
-
-        Finger boxes are the bounds of ``meshes/collision/finger.obj``; the finger joint origin,
-        its 0-0.04 m limit (per finger) and the grasp target come from ``panda.urdf``; the palm
-        box is the bounds of ``hand.obj`` made symmetric about the hand z axis (it covers it).
-        """
-        import pybullet_data
-        import trimesh
-
-        root = Path(pybullet_data.getDataPath()) / "franka_panda"
-        urdf = ET.parse(root / "panda.urdf").getroot()
-
-        def joint(name: str, child: str) -> ET.Element:
-            found = urdf.find(f"joint[@name='{name}']/{child}")
-            if found is None:  # pragma: no cover - the file ships with pybullet
-                raise ConfigError(f"joint {name!r} has no <{child}> in {root / 'panda.urdf'}")
-            return found
-
-        def origin_z(name: str) -> float:
-            return float(joint(name, "origin").get("xyz", "0 0 0").split()[2])
-
-        upper = float(joint("panda_finger_joint1", "limit").get("upper", "0.04"))
-        lo_f, hi_f = trimesh.load(root / "meshes/collision/finger.obj", force="mesh").bounds
-        lo_h, hi_h = trimesh.load(root / "meshes/collision/hand.obj", force="mesh").bounds
-        return cls(
-            max_opening_m=2.0 * upper,
-            finger_width_m=float(hi_f[0] - lo_f[0]),
-            finger_thickness_m=float(hi_f[1]),
-            finger_length_m=float(hi_f[2]),
-            finger_base_z_m=origin_z("panda_finger_joint1"),
-            palm_half_extents_m=(
-                float(max(-lo_h[0], hi_h[0])),
-                float(max(-lo_h[1], hi_h[1])),
-                float(hi_h[2] - lo_h[2]) / 2.0,
-            ),
-            palm_center_z_m=float(hi_h[2] + lo_h[2]) / 2.0,
-            grasp_target_z_m=origin_z("panda_grasptarget_hand"),
-        )
+        """The Franka Panda hand: the defaults (``tests/test_gripper.py`` checks them against
+        the collision meshes and joints of pybullet_data's ``franka_panda`` files)."""
+        return cls()
 
     def boxes_grasp(self, opening_m: float) -> tuple[FloatArray, FloatArray]:
         """Palm, left and right finger boxes at ``opening_m``, in the grasp frame.
@@ -164,10 +131,16 @@ def gripper_collides(
     if not 0 < opening_m <= gripper.max_opening_m + 1e-12:
         raise ConfigError(f"opening_m must be in (0, {gripper.max_opening_m}], got {opening_m}")
     centers, halves = gripper.boxes_grasp(opening_m)
-    corners = (centers[:, None, :] + BOX_CORNER_SIGNS[None] * halves[:, None, :]).reshape(-1, 3)
+    corners = box_corners(centers, halves)
     if (corners @ T[2, :3] + T[2, 3]).min() < table_z_m + table_clearance_m:
         return "table"
     pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
     if _any_point_in_boxes((pts - T[:3, 3]) @ T[:3, :3], centers, halves):
         return "cloud"
     return None
+
+
+def box_corners(centers: FloatArray, halves: FloatArray) -> FloatArray:
+    """(8 B, 3) corners of B axis-aligned boxes given by (B, 3) centres and half extents, box by
+    box, corners in ``BOX_CORNER_SIGNS`` order (frame of the inputs)."""
+    return (centers[:, None, :] + BOX_CORNER_SIGNS[None] * halves[:, None, :]).reshape(-1, 3)

@@ -28,9 +28,9 @@ from ..geometry import make_pose
 from ..perception.fusion import FusedCloud, normal_bins, voxel_keys
 from .base import MIN_POINTS, TABLE_ONLY_FACTOR, Grasp, downsample_cloud
 from .gripper import (
-    BOX_CORNER_SIGNS,
     GripperSpec,
     _any_point_in_boxes,
+    box_corners,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -51,9 +51,6 @@ class ReportDetectorConfig:
     Attributes:
         leaf_m: voxel edge of the grasp cloud. The seed uses 0.01 m; 0.005 m keeps a 2 cm knife
             handle at 3-4 voxels across, so its two sides get distinct points and normals.
-        normal_radius_m: neighbourhood radius of the normals: 2 leaves, so the two sides of a
-            1.5 cm handle do not share a neighbourhood (3 leaves made the knife handle flat).
-        normal_max_nn: at most this many neighbours per normal.
         quality_threshold_deg: the seed's 300 deg; quality is at most 360.
         min_width_m: contacts closer than this are not a grasp. 0: the two faces of a thin wall
             (told apart by their normals) can be pinched, as a bowl's rim is.
@@ -74,8 +71,6 @@ class ReportDetectorConfig:
     """
 
     leaf_m: float = 0.005
-    normal_radius_m: float = 0.01
-    normal_max_nn: int = 20
     quality_threshold_deg: float = 300.0
     min_width_m: float = 0.0
     width_margin_m: float = 0.002
@@ -91,7 +86,7 @@ class ReportDetectorConfig:
     def __post_init__(self) -> None:
         require(
             self,
-            positive=("leaf_m", "normal_radius_m", "candidate_cell_m"),
+            positive=("leaf_m", "candidate_cell_m"),
             nonnegative=(
                 "min_width_m",
                 "width_margin_m",
@@ -100,8 +95,7 @@ class ReportDetectorConfig:
             ),
             finite=("table_z_m",),
             integers=(
-                *(("normal_max_nn", 3), ("max_candidates", 1)),
-                *(("max_grasps", 1), ("num_approaches", 1)),
+                *(("max_candidates", 1), ("max_grasps", 1), ("num_approaches", 1)),
             ),
         )
         if not (is_number(self.thin_max_view_angle_deg) and 0 < self.thin_max_view_angle_deg <= 90):
@@ -346,7 +340,7 @@ class ReportDetector:
         zs = self.approaches(y, mid - mean_viewpoint_world)
         xs = _cross(y, zs)
         centers, halves = self.gripper.boxes_grasp(opening_m)
-        corners = (centers[:, None, :] + BOX_CORNER_SIGNS[None] * halves[:, None, :]).reshape(-1, 3)
+        corners = box_corners(centers, halves)
         # World z of every corner for every approach; row 2 of R is (x_z, y_z, z_z).
         corner_z = np.outer(xs[:, 2], corners[:, 0]) + np.outer(zs[:, 2], corners[:, 2])
         corner_z += mid[2] + y[2] * corners[:, 1]

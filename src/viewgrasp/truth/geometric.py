@@ -36,7 +36,7 @@ from .._errors import ConfigError, MeshError
 from .._o3d import o3d
 from .._validate import require
 from ..grasp.base import Grasp
-from ..grasp.gripper import BOX_CORNER_SIGNS, GripperSpec
+from ..grasp.gripper import GripperSpec, box_corners
 
 __all__ = ["REASONS", "CheckReason", "GeometricCheck", "GeometricCheckConfig", "TrueObject"]
 __all__ += ["check_grasp"]
@@ -371,7 +371,7 @@ def check_grasp(
 
     # 4. Collisions of the palm and finger boxes, table first (as gripper_collides).
     centers, halves = grip.boxes_grasp(grasp.opening_m)
-    corners = (centers[:, None, :] + BOX_CORNER_SIGNS[None] * halves[:, None, :]).reshape(-1, 3)
+    corners = box_corners(centers, halves)
     rec["lowest_box_z_m"] = float((corners @ R[2] + T[2, 3]).min())
     if rec["lowest_box_z_m"] < cfg.table_z_m + cfg.table_clearance_m:
         return done("collides_with_table")
