@@ -1,4 +1,5 @@
-"""camera.py: intrinsics, ray-cast depth on known geometry, the D400 noise model."""
+"""sensor.py, sim/raycast.py, sim/depth_camera.py: intrinsics, ray-cast depth on known geometry,
+the D400 noise model."""
 
 from __future__ import annotations
 

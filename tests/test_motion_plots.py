@@ -1,4 +1,4 @@
-"""motion_plots.py: the arm's panel figure, from episodes.csv only."""
+"""viz/motion_plots.py: the arm's panel figure, from episodes.csv only."""
 
 from __future__ import annotations
 

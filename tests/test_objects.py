@@ -1,4 +1,4 @@
-"""objects.py: catalogue, name resolution, mesh loading checks, placement on the table."""
+"""sim/objects.py: catalogue, name resolution, mesh loading checks, placement on the table."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""self_filter.py: removing the arm's pixels from a depth frame, and how much the arm hides."""
+"""perception/self_filter.py and sim/occlusion.py: the arm's pixels out of a depth frame, and
+how much the arm hides."""
 
 from __future__ import annotations
 

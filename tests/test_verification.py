@@ -1,4 +1,4 @@
-"""verification.py: the geometric check of a grasp against the true mesh, on exact boxes."""
+"""truth/geometric.py: the geometric check of a grasp against the true mesh, on exact boxes."""
 
 from __future__ import annotations
 

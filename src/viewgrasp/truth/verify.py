@@ -29,7 +29,7 @@ from .geometric import GeometricCheckConfig, TrueObject, check_grasp
 
 @functools.cache
 def _geometric_config() -> GeometricCheckConfig:
-    """The default check settings, built once (they read the gripper from pybullet_data)."""
+    """The default check settings, built once."""
     return GeometricCheckConfig()
 
 
