@@ -1,10 +1,13 @@
-"""Synthetic clouds on known geometry for the detector tests (boxes and plates on the table)."""
+"""Known geometry for the tests: synthetic clouds (boxes and plates on the table) for the
+detectors, and grasps built by hand for the truth checks and the lift test."""
 
 from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
 
+from viewgrasp.geometry import make_pose
+from viewgrasp.grasp.base import Grasp
 from viewgrasp.perception.fusion import FusedCloud
 from viewgrasp.perception.segmentation import estimate_normals
 
@@ -74,3 +77,22 @@ def box_cloud(
                 normals = estimate_normals(pts, viewpoint, radius_m=0.01, max_nn=20)
         views.append((pts, normals, viewpoint))
     return fuse_views(views)
+
+
+def hand_grasp(
+    center: tuple[float, float, float],
+    closing: tuple[float, float, float],
+    *,
+    approach: tuple[float, float, float] = (0.0, 0.0, -1.0),
+    width: float = 0.05,
+    opening: float = 0.07,
+    origin: tuple[float, float, float] | None = None,
+) -> Grasp:
+    """A grasp built by hand per gripper.py: y = ``closing`` (unit), z = ``approach`` (unit,
+    default from above), x = y x z. Contacts ``width / 2`` either side of ``center`` along y,
+    with outward normals -y at a and +y at b (a flat squeeze, quality 360 deg). The pose's
+    origin is ``center`` unless ``origin`` moves it off the contacts' midpoint."""
+    y, z, c = (np.array(v, dtype=float) for v in (closing, approach, center))
+    T = make_pose(np.column_stack([np.cross(y, z), y, z]), c if origin is None else origin)
+    a, b = c - y * width / 2.0, c + y * width / 2.0
+    return Grasp(a, b, -y, y, width, 360.0, T, opening)

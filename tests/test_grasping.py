@@ -1,4 +1,5 @@
-"""grasping.py: the seed's antipodal rule, the gripper box model and its collision checks."""
+"""grasp/report.py and grasp/gripper.py: the seed's antipodal rule, the gripper box model and its
+collision checks (the Panda's dimensions against its URDF: tests/test_gripper.py)."""
 
 from __future__ import annotations
 
@@ -172,6 +173,88 @@ def test_detector_satisfies_the_protocol() -> None:
     assert detector.name == "report"
 
 
+# --- the candidate rule at its boundaries ---------------------------------------------------
+#
+# quality = angle(n_a, n_b) + the worse alignment of a normal with the closing line (folded to
+# [90, 180]); a pair counts at >= 300 deg. Hand-made pairs sit on voxel centres, one per voxel.
+
+
+def voxel_center(i: int, j: int, k: int) -> FloatArray:
+    """The centre of voxel (i, j, k) of the detector's leaf grid, [m]."""
+    return (np.array([i, j, k], dtype=float) + 0.5) * LEAF
+
+
+def turned_from_x(deg: float) -> FloatArray:
+    """The unit vector +x turned ``deg`` towards +z."""
+    r = math.radians(deg)
+    return np.array([math.cos(r), 0.0, math.sin(r)])
+
+
+@pytest.mark.parametrize("tilted", ["a", "b"])
+@pytest.mark.parametrize(("tilt_deg", "accepted"), [(29.5, True), (30.5, False)])
+def test_candidate_quality_threshold_is_300_deg(
+    tilted: str, tilt_deg: float, accepted: bool
+) -> None:
+    """Two points 4 cm apart along x; one normal on the line, the other tilted by t: the angle
+    between the normals is 180 - t and the worse alignment 180 - t, so quality = 360 - 2t:
+    301 deg at t = 29.5 (a grasp region), 299 deg at t = 30.5 (not one)."""
+    a, b = voxel_center(60, 0, 10), voxel_center(68, 0, 10)
+    n_a, n_b = -turned_from_x(0.0), turned_from_x(0.0)
+    if tilted == "a":
+        n_a = -turned_from_x(tilt_deg)
+    else:
+        n_b = turned_from_x(tilt_deg)
+    quality = 360.0 - 2.0 * tilt_deg
+    points, normals = np.array([b, a]), np.array([n_b, n_a])
+    found_a, found_b, found_q = ReportDetector().candidates(points, normals)
+    if accepted:
+        assert sorted([*found_a, *found_b]) == [0, 1]
+        d = points[found_b[0]] - points[found_a[0]]  # oriented: the normals face away along d
+        assert normals[found_a[0]] @ d < 0 < normals[found_b[0]] @ d
+        np.testing.assert_allclose(found_q, [quality], atol=1e-9)
+    else:
+        assert len(found_a) == len(found_b) == len(found_q) == 0
+    # The pair is found either way: a threshold just under its quality accepts it.
+    lower = ReportDetector(ReportDetectorConfig(quality_threshold_deg=quality - 0.5))
+    np.testing.assert_allclose(lower.candidates(points, normals)[2], [quality], atol=1e-9)
+
+
+@pytest.mark.parametrize(("off_deg", "accepted"), [(35.0, True), (39.0, True), (41.0, False)])
+def test_thin_pair_takes_its_closing_line_from_the_normals(off_deg: float, accepted: bool) -> None:
+    """The report's rule as written, for pairs closer than a leaf (the two faces of a thin
+    wall): the closing line is n_b - n_a, the bisector of the normals, so with normals g deg off
+    anti-parallel each is g / 2 off the line and quality = (180 - g) + (180 - g / 2) =
+    360 - 1.5 g, which passes up to g = 40 deg: 35 deg off (307.5) and 39 deg off (301.5) are
+    accepted, 41 deg off (298.5) is not. The same normals on points 4 cm apart, one normal on
+    the line, score 360 - 2 g and fail from g = 30 deg. Accepting 35 deg off anti-parallel is a
+    known weakness of this rule (a later issue will fix it); this test pins the rule as written.
+    """
+    a = voxel_center(60, 0, 10)
+    b = a + np.array([0.001, 0.0, 0.0])  # 1 mm: the same voxel, the opposite normal bin
+    normals = np.array([-turned_from_x(0.0), turned_from_x(off_deg)])
+    face_on = np.array([a + 0.5 * normals[0], b + 0.5 * normals[1]])  # each face seen head-on
+    detector = ReportDetector()
+    found_a, found_b, quality = detector.candidates(np.array([a, b]), normals, face_on)
+    if accepted:
+        assert sorted([*found_a, *found_b]) == [0, 1]
+        np.testing.assert_allclose(quality, [360.0 - 1.5 * off_deg], atol=1e-9)
+    else:
+        assert len(quality) == 0
+    # The thin branch needs each face seen from its own side: not without viewpoints, not from
+    # one camera above both (90 deg from each normal, more than thin_max_view_angle_deg).
+    assert len(detector.candidates(np.array([a, b]), normals)[2]) == 0
+    above = np.tile(a + np.array([0.0, 0.0, 0.5]), (2, 1))
+    assert len(detector.candidates(np.array([a, b]), normals, above)[2]) == 0
+    # The same normals 4 cm apart: the closing line is b - a, along n_a; quality 360 - 2 g.
+    far = np.array([a, a + np.array([0.04, 0.0, 0.0])])
+    far_views = far + 0.5 * normals
+    assert len(detector.candidates(far, normals, far_views)[2]) == 0
+    lower = ReportDetector(ReportDetectorConfig(quality_threshold_deg=270.0))
+    np.testing.assert_allclose(
+        lower.candidates(far, normals, far_views)[2], [360.0 - 2.0 * off_deg], atol=1e-9
+    )
+
+
 # --- approaches ---------------------------------------------------------------------------
 
 unit_vectors = st.tuples(*[st.floats(-1, 1)] * 3).filter(lambda v: np.linalg.norm(v) > 0.1)
@@ -273,27 +356,6 @@ def test_detected_poses_agree_with_gripper_collides(box5: FusedCloud) -> None:
 # --- GripperSpec ----------------------------------------------------------------------------
 
 
-def test_panda_spec_matches_the_meshes() -> None:
-    spec = GripperSpec.panda()
-    assert spec is GripperSpec.panda()  # cached
-    expected = {
-        "max_opening_m": 0.08,
-        "finger_width_m": 0.021,
-        "finger_thickness_m": 0.0264,
-        "finger_length_m": 0.0538,
-        "finger_base_z_m": 0.0584,
-        "palm_center_z_m": (0.066 - 0.026) / 2,
-        "grasp_target_z_m": 0.105,
-    }
-    for name, value in expected.items():
-        assert getattr(spec, name) == pytest.approx(value, abs=1e-3), name
-    np.testing.assert_allclose(spec.palm_half_extents_m, (0.0316, 0.104, 0.046), atol=1e-3)
-    # The defaults are the same hand.
-    default = GripperSpec()
-    for name in expected:
-        assert getattr(default, name) == pytest.approx(getattr(spec, name), abs=1e-3)
-
-
 def test_finger_boxes_follow_the_opening() -> None:
     g = GripperSpec()
     centers, halves = g.boxes_grasp(0.05)
@@ -326,7 +388,6 @@ def test_bad_gripper_spec_raises(kwargs: dict) -> None:
     "kwargs",
     [
         {"leaf_m": 0.0},
-        {"normal_radius_m": -0.01},
         {"quality_threshold_deg": 400.0},
         {"quality_threshold_deg": 0.0},
         {"min_width_m": math.nan},
@@ -334,7 +395,6 @@ def test_bad_gripper_spec_raises(kwargs: dict) -> None:
         {"table_z_m": math.inf},
         {"max_candidates": 0},
         {"num_approaches": 1.5},
-        {"normal_max_nn": 2},
         {"max_grasps": True},
     ],
 )

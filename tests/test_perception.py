@@ -1,15 +1,18 @@
-"""perception.py: segmenting an object from one depth frame, voxel grid, clustering."""
+"""perception/segmentation.py: segmenting an object from one depth frame, voxel grid, clustering."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
 import trimesh
 
 from viewgrasp import ConfigError
-from viewgrasp.geometry import look_at
+from viewgrasp.geometry import look_at, make_pose
 from viewgrasp.perception.segmentation import (
     SegmentationConfig,
+    fit_table_plane,
     largest_cluster,
     segment,
     voxel_downsample,
@@ -192,6 +195,76 @@ def test_knife_from_home_with_noise() -> None:
     # The 21 cm knife is seen along most of its length.
     span = np.ptp(seg.points_world, axis=0)
     assert span[0] > 0.15
+
+
+# --- a tilted table -------------------------------------------------------------------------------
+
+
+def tilted_table_frame(
+    tilt_deg: float, noise: DepthNoise = NO_NOISE
+) -> tuple[DepthFrame, np.ndarray]:
+    """A home view of a 1 x 1 m slab whose top is the plane through (0.3, 0, 0)
+    turned ``tilt_deg`` about y, with a 5 cm cube standing on it at that point (no z = 0
+    table). Returns the frame and T_world_top (z = the top's normal)."""
+    c, s = math.cos(math.radians(tilt_deg)), math.sin(math.radians(tilt_deg))
+    T = make_pose(np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]), [0.3, 0.0, 0.0])
+    slab = trimesh.creation.box(extents=(1.0, 1.0, 0.01))
+    slab.apply_translation([0.0, 0.0, -0.005])
+    cube = trimesh.creation.box(extents=(CUBE_EDGE,) * 3)
+    cube.apply_translation([0.0, 0.0, CUBE_EDGE / 2])
+    for mesh in (slab, cube):
+        mesh.apply_transform(T)
+    frame = DepthCamera(noise=noise).render(
+        RenderScene([slab, cube], table=None),
+        look_at(HOME_POSITION_WORLD, (0.3, 0.0, 0.0)),
+        rng=np.random.default_rng(0),
+    )
+    return frame, T
+
+
+def plane_tilt_error_deg(plane: tuple[float, float, float, float], normal: np.ndarray) -> float:
+    return math.degrees(math.acos(min(1.0, abs(float(np.dot(plane[:3], normal))))))
+
+
+@pytest.mark.parametrize("noise", ["none", "d400"])
+def test_a_table_tilted_10_deg_is_fitted_and_the_cube_segmented(noise: str) -> None:
+    model = DepthNoise(noise)  # type: ignore[arg-type]
+    frame, T = tilted_table_frame(10.0, model)
+    plane = fit_table_plane(frame.points_world(), SegmentationConfig(), np.random.default_rng(0))
+    assert plane is not None
+    assert plane_tilt_error_deg(plane, T[:3, 2]) < 0.5
+    assert plane[2] > 0  # the normal points up
+    assert abs(float(np.dot(plane[:3], T[:3, 3])) + plane[3]) < 1e-3  # through (0.3, 0, 0)
+    seg = segment(frame, noise=model, rng=np.random.default_rng(0))
+    assert seg.status == "ok" and seg.num_clusters == 1
+    assert seg.plane_world is not None
+    assert plane_tilt_error_deg(seg.plane_world, T[:3, 2]) < 0.5
+    assert seg.num_table > 0.9 * seg.num_pixels_valid
+    # What is left is the cube, in the tilted table's frame: a voxel edge (4 mm) of slack, plus
+    # 3 sigma of the depth noise at the ~0.95 m range (3.8 mm).
+    local = (seg.points_world - T[:3, 3]) @ T[:3, :3]
+    half, tol = CUBE_EDGE / 2, 0.004 + 3 * float(model.sigma_m(0.95, 385.0))
+    assert np.all(np.abs(local[:, :2]) <= half + tol)
+    assert np.all((local[:, 2] > 0.002) & (local[:, 2] <= CUBE_EDGE + tol))
+    assert np.any(local[:, 2] > CUBE_EDGE - 0.002)  # its top face is there
+
+
+def test_a_plane_tilted_30_deg_is_not_the_table() -> None:
+    frame, T = tilted_table_frame(30.0)
+    points = frame.points_world()
+    # 30 deg is more than max_plane_tilt_deg (20): no table, though the plane is found ...
+    assert fit_table_plane(points, SegmentationConfig(), np.random.default_rng(0)) is None
+    wider = SegmentationConfig(max_plane_tilt_deg=35.0)
+    plane = fit_table_plane(points, wider, np.random.default_rng(0))
+    assert plane is not None and plane_tilt_error_deg(plane, T[:3, 2]) < 0.5
+    # ... so segment removes nothing as table, and the slab joins the cube in one big cluster.
+    seg = segment(frame, noise=NO_NOISE, rng=np.random.default_rng(0))
+    assert seg.plane_world is None
+    assert seg.num_table == 0
+    assert seg.status == "ok" and seg.num_clusters == 1
+    local = (seg.points_world - T[:3, 3]) @ T[:3, :3]
+    assert np.ptp(local[:, 0]) > 0.3 and np.ptp(local[:, 1]) > 0.3  # far wider than the cube
+    assert np.mean(np.abs(local[:, 2]) < 0.002) > 0.9  # mostly the slab's top
 
 
 # --- voxel grid and clustering -------------------------------------------------------------------

@@ -1,19 +1,21 @@
-"""physics.py: V-HACD cache, settling, the lift test, and recorded failures on bad input."""
+"""sim/collision_shape.py, sim/settle.py, truth/lift.py: V-HACD cache, settling, the lift test, and
+recorded failures on bad input."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
 
+from clouds import hand_grasp
 from viewgrasp import ConfigError, MeshError
 from viewgrasp.geometry import make_pose
-from viewgrasp.grasp.base import Grasp
 from viewgrasp.sim.collision_shape import collision_shape, collision_shape_path
 from viewgrasp.sim.objects import ObjectSpec, PlacedObject, placed_at, resolve_object
 from viewgrasp.sim.physics import PhysicsConfig
@@ -49,22 +51,6 @@ def _box(
 def _rot_x(deg: float) -> np.ndarray:
     c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _grasp(
-    center: tuple[float, float, float],
-    closing: tuple[float, float, float],
-    *,
-    approach: tuple[float, float, float] = (0.0, 0.0, -1.0),
-    width: float = 0.05,
-    opening: float = 0.07,
-) -> Grasp:
-    """A grasp built by hand per gripper.py: y = closing axis, z = approach (default: from
-    above), x = y x z, origin at the contacts' midpoint."""
-    y, z, c = (np.array(v, dtype=float) for v in (closing, approach, center))
-    T = make_pose(np.column_stack([np.cross(y, z), y, z]), c)
-    a, b = c - y * width / 2.0, c + y * width / 2.0
-    return Grasp(a, b, -y, y, width, 360.0, T, opening)
 
 
 @pytest.fixture(scope="module")
@@ -115,7 +101,7 @@ def test_grasp_across_two_faces_lifts_and_repeats(
 ) -> None:
     # Contacts on the +-x faces, closing along x, from above. They sit 2.5 cm under the top
     # face: at mid-height (5 cm down) the palm, 3.9 cm above the grasp target, hits the top.
-    grasp = _grasp((0.3, 0.0, 0.075), (1.0, 0.0, 0.0))
+    grasp = hand_grasp((0.3, 0.0, 0.075), (1.0, 0.0, 0.0))
     result = lift_test(standing_box, grasp, seed=0, config=lift_config)
     assert result.lifted, result.detail
     assert result.reason == "lifted"
@@ -130,7 +116,7 @@ def test_grasp_across_two_faces_lifts_and_repeats(
 def test_palm_on_the_top_face_blocks_the_approach(
     standing_box: PlacedObject, lift_config: LiftConfig
 ) -> None:
-    grasp = _grasp((0.3, 0.0, 0.05), (1.0, 0.0, 0.0))  # mid-height: the palm reaches the top
+    grasp = hand_grasp((0.3, 0.0, 0.05), (1.0, 0.0, 0.0))  # mid-height: the palm reaches the top
     result = lift_test(standing_box, grasp, seed=0, config=lift_config)
     assert (result.lifted, result.reason) == (False, "approach_blocked"), result.detail
 
@@ -140,7 +126,7 @@ def test_gripper_starting_inside_the_box_is_recorded(
 ) -> None:
     # A 30 cm tall box grasped at its middle from above: 10 cm back, palm and fingers are in it.
     tall = _box(tmp_path_factory, (0.05, 0.05, 0.30), make_pose(np.eye(3), [0.3, 0.0, 0.15]))
-    grasp = _grasp((0.3, 0.0, 0.15), (1.0, 0.0, 0.0), opening=0.03)
+    grasp = hand_grasp((0.3, 0.0, 0.15), (1.0, 0.0, 0.0), opening=0.03)
     result = lift_test(tall, grasp, seed=0, config=lift_config)
     assert (result.lifted, result.reason) == (False, "gripper_starts_in_collision")
     assert "object" in result.detail
@@ -150,7 +136,7 @@ def test_gripper_starting_inside_the_box_is_recorded(
 def test_gripper_starting_in_the_table_is_recorded(
     standing_box: PlacedObject, lift_config: LiftConfig
 ) -> None:
-    grasp = _grasp((0.3, 0.0, 0.10), (1.0, 0.0, 0.0), approach=(0.0, 0.0, 1.0))  # from below
+    grasp = hand_grasp((0.3, 0.0, 0.10), (1.0, 0.0, 0.0), approach=(0.0, 0.0, 1.0))  # from below
     result = lift_test(standing_box, grasp, seed=0, config=lift_config)
     assert (result.lifted, result.reason) == (False, "gripper_starts_in_collision")
     assert "table" in result.detail
@@ -159,11 +145,89 @@ def test_gripper_starting_in_the_table_is_recorded(
 def test_grasp_in_the_air_beside_the_object_misses(
     standing_box: PlacedObject, lift_config: LiftConfig
 ) -> None:
-    grasp = _grasp((0.3, 0.2, 0.05), (1.0, 0.0, 0.0))
+    grasp = hand_grasp((0.3, 0.2, 0.05), (1.0, 0.0, 0.0))
     result = lift_test(standing_box, grasp, seed=0, config=lift_config)
     assert (result.lifted, result.reason) == (False, "missed"), result.detail
     assert abs(result.object_rise_m) < 1e-3
     assert result.finger_gap_m < 0.002  # closed on nothing
+
+
+#: The squeeze of ``test_grasp_across_two_faces_lifts_and_repeats``, which lifts the 0.1 kg box.
+SQUEEZE = ((0.3, 0.0, 0.075), (1.0, 0.0, 0.0))
+
+
+def _detail_mm(result: LiftResult, label: str) -> float:
+    """A length [mm] of the lift result's detail: ``"object pushed"`` or ``"hand"`` (off)."""
+    found = re.search(rf"{label} (-?[0-9.]+) mm", result.detail)
+    assert found, result.detail
+    return float(found.group(1))
+
+
+@pytest.mark.parametrize(
+    ("physics_change", "lift_change"),
+    [
+        # 15 kg (147 N): more than the 2 x 70 N squeeze can hold even at pad-object mu 1.
+        ({"density_kg_m3": 60_000.0, "max_mass_kg": 15.0}, {}),
+        # 0.5 N per finger: at most 2 x 0.5 N x mu 0.5 (pad 1 x object 0.5) = 0.5 N of
+        # friction for a box of 0.98 N.
+        ({}, {"finger_force_n": 0.5}),
+    ],
+    ids=["too_heavy", "too_weak_a_squeeze"],
+)
+def test_a_grasp_that_cannot_hold_the_weight_slips(
+    standing_box: PlacedObject,
+    lift_config: LiftConfig,
+    physics_change: dict[str, float],
+    lift_change: dict[str, float],
+) -> None:
+    """The lifting squeeze, with the object too heavy or the squeeze too weak: both fingers
+    touch the box after closing (so it is no miss), but it stays on the table."""
+    physics = dataclasses.replace(lift_config.physics, **physics_change)
+    config = dataclasses.replace(lift_config, physics=physics, **lift_change)
+    result = lift_test(standing_box, hand_grasp(*SQUEEZE), seed=0, config=config)
+    assert (result.lifted, result.reason) == (False, "slipped"), result.detail
+    assert abs(result.object_rise_m) < 0.005  # the box never left the table
+    # The hand reached the grasp pose (not approach_blocked) and did not push the box.
+    assert _detail_mm(result, "hand") < 1.0
+    assert _detail_mm(result, "object pushed") < 2.0
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="src bug: lift._Gripper sets the pads' lateralFriction in one changeDynamics call"
+    " with collisionMargin; PyBullet 3.2.7 then writes it to the hand's base link (-1), so the"
+    " fingers keep Bullet's default mu 0.5 whatever LiftConfig.finger_friction is",
+)
+def test_frictionless_pads_do_not_lift_the_box(
+    standing_box: PlacedObject, lift_config: LiftConfig
+) -> None:
+    """With pad mu 0 the pad-object mu (Bullet multiplies them) is 0: nothing holds the box.
+
+    Today it lifts exactly as with mu 1. (With the pads' friction applied -- one
+    changeDynamics call without collisionMargin, then one with it -- the box squirts out
+    sideways, ``pushed_away``; at pad mu 0.002-0.005 it ``slipped``: so only "not lifted" is
+    asserted.)"""
+    config = dataclasses.replace(lift_config, finger_friction=0.0)
+    result = lift_test(standing_box, hand_grasp(*SQUEEZE), seed=0, config=config)
+    assert not result.lifted, result.detail
+    assert result.object_rise_m < 0.01
+
+
+def test_a_finger_that_hits_the_side_pushes_the_object_away(
+    standing_box: PlacedObject, lift_config: LiftConfig
+) -> None:
+    """A side grasp (approach along +x, closing along y, 4 cm up) centred 4.5 cm beside the
+    box's centre line: the +y finger (y in [-0.010, 0.016]) is in front of the box's -x face
+    (y in [-0.025, 0.025]) and, moving 10 cm in, shoves the box along +x until the fingertip
+    stops 7 mm past the grasp target, at x = 0.307: 3.2 cm past the face's x = 0.275."""
+    grasp = hand_grasp((0.3, -0.045, 0.04), (0.0, 1.0, 0.0), approach=(1.0, 0.0, 0.0))
+    result = lift_test(standing_box, grasp, seed=0, config=lift_config)
+    assert (result.lifted, result.reason) == (False, "pushed_away"), result.detail
+    # More than push_tolerance_m (2 cm): about the fingertip's 3.2 cm.
+    assert 25.0 < _detail_mm(result, "object pushed") < 40.0
+    assert _detail_mm(result, "hand") < 1.0  # the box gave way: the hand got there
+    assert abs(result.object_rise_m) < 0.005
+    assert result.finger_gap_m < 0.002  # the fingers closed on nothing
 
 
 def _flat_square() -> PlacedObject:
@@ -183,7 +247,9 @@ def test_flat_mesh_gives_recorded_failures(physics: PhysicsConfig, lift_config: 
     assert "flat" in result.reason
     assert np.array_equal(result.T_world_obj_rest, flat.T_world_obj)
     json.dumps(result.to_dict())
-    lift = lift_test(flat, _grasp((0.3, 0.0, 0.01), (1.0, 0.0, 0.0)), seed=0, config=lift_config)
+    lift = lift_test(
+        flat, hand_grasp((0.3, 0.0, 0.01), (1.0, 0.0, 0.0)), seed=0, config=lift_config
+    )
     assert (lift.lifted, lift.reason) == (False, "shape_failed")
 
 

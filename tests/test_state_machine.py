@@ -32,6 +32,8 @@ from viewgrasp.grasp.registry import DETECTORS
 from viewgrasp.perception.fusion import FusedCloud
 from viewgrasp.robot import HOME_POSITION_WORLD, MotionResult
 from viewgrasp.state_machine import run_episode
+from viewgrasp.truth.geometric import TrueObject
+from viewgrasp.truth.verify import rest_placement
 
 SEED_STATES = ("INIT", "GOHOME", "GRAB_POINTCLOUD", "SEGMENT", "FUSE", "CHECK_GRASPQUALITY")
 STOP_REASONS = {"grasp_found", "view_limit", "object_lost", "planner_gave_up", "unreachable"}
@@ -213,13 +215,42 @@ def assert_grasp_fields(grasp: dict) -> None:
     assert len(grasp["quat_wxyz"]) == 4
 
 
-def test_a_successful_episode_records_its_grasp(episodes: list[EpisodeResult]) -> None:
-    done = [r for r in episodes if r.success]
-    if not done:
-        pytest.skip("no episode of this module found a grasp (see the grasping tests)")
-    for result in done:
-        assert result.stop_reason == "grasp_found"
-        assert_grasp_fields(result.grasp)  # type: ignore[arg-type]
+@pytest.fixture(scope="module")
+def mug() -> EpisodeResult:
+    """The mug upright: the report detector finds a grasp from the home view (report grid)."""
+    return run_episode(EpisodeConfig(object="mug", pose=0, max_views=3))
+
+
+def test_a_successful_episode_records_its_grasp(
+    mug: EpisodeResult, episodes: list[EpisodeResult]
+) -> None:
+    assert_well_formed(mug)
+    assert mug.outcome == "DONE", mug.stop_detail
+    assert mug.stop_reason == "grasp_found" and mug.stop_detail == ""
+    # Found from home: one view, no planning, and the grasp check is the last state before DONE.
+    assert mug.views == 1
+    states = [t.state for t in mug.transitions]
+    assert states[-2:] == ["CHECK_GRASPQUALITY", "DONE"]
+    assert "COMPUTE_PCA" not in states and "GOTONEXTPOSE" not in states
+    assert mug.grasp is not None
+    assert_grasp_fields(mug.grasp)
+    grasp = Grasp.from_dict(mug.grasp)  # a valid grasp: unit normals, a rotation
+    np.testing.assert_allclose(
+        grasp.T_world_grasp[:3, 3], (grasp.contact_a_world + grasp.contact_b_world) / 2, atol=1e-9
+    )
+    # It is one of the detector's grasps on the episode's fused cloud, which the record counts.
+    assert mug.fused is not None and len(mug.fused) == mug.view_records[-1].fused_points
+    found = DETECTORS[mug.config.detector]().detect(mug.fused)
+    assert len(found) == mug.view_records[-1].num_grasps >= 1
+    assert any(g.to_dict() == grasp.to_dict() for g in found)
+    # Its contacts are on the true mug at its rest pose, within the check's 6 mm tolerance.
+    truth = TrueObject(rest_placement(mug).mesh_world)
+    assert truth.surface_distance_m([grasp.contact_a_world, grasp.contact_b_world]).max() < 0.006
+    # The other episodes of this module that succeed record their grasps the same way.
+    for result in episodes:
+        if result.success:
+            assert result.stop_reason == "grasp_found"
+            assert_grasp_fields(result.grasp)  # type: ignore[arg-type]
 
 
 def test_read_episode_round_trips(tmp_path: Path, episodes: list[EpisodeResult]) -> None:

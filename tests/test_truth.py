@@ -1,16 +1,25 @@
-"""Grasp truth after an episode: settling in the state machine, verify_episode, the CLI."""
+"""Grasp truth after an episode: settling in the state machine, verify_episode, the CLI, and
+the geometric check and lift of grasps built by hand on a box, with known answers."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
+import trimesh
 
+from clouds import hand_grasp
 from viewgrasp import EpisodeConfig, read_episode, verify_episode
 from viewgrasp.cli import main
+from viewgrasp.geometry import make_pose
+from viewgrasp.grasp.base import Grasp
+from viewgrasp.sim.objects import PlacedObject, placed_at, resolve_object
 from viewgrasp.state_machine import run_episode
+from viewgrasp.truth.geometric import REASONS, TrueObject, check_grasp
 
 
 @pytest.fixture(scope="module")
@@ -121,3 +130,159 @@ def test_cli_verify_of_a_missing_file_is_a_clear_error(
     assert main(["verify", str(tmp_path / "nope.json")]) == 2
     err = capsys.readouterr().err
     assert "cannot read episode file" in err and "Traceback" not in err
+
+
+# --- known answers on a 5 x 5 x 10 cm box -------------------------------------------------------
+#
+# The box stands on the table at (0.3, 0): x and y in 0.3 +- 0.025 / 0 +- 0.025, z in [0, 0.1].
+# Grasps come from ``clouds.hand_grasp``: contacts width / 2 either side of the centre along the
+# closing axis y, outward normals -y and +y, approach z (from above unless said otherwise).
+# Panda boxes (GripperSpec.panda): the fingertips reach 7.2 mm past the grasp target, the palm
+# starts 3.9 cm behind it.
+
+BOX_CENTER = (0.3, 0.0, 0.05)
+#: An antipodal squeeze across the box, 2.5 cm under its top (lower, the palm meets the top).
+SQUEEZE = ((0.3, 0.0, 0.075), (1.0, 0.0, 0.0))
+
+
+@pytest.fixture(scope="module")
+def box_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("meshes") / "box_5x5x10cm.stl"
+    trimesh.creation.box(extents=(0.05, 0.05, 0.10)).export(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def box(box_path: Path) -> PlacedObject:
+    return placed_at(resolve_object(str(box_path)), 0, make_pose(np.eye(3), BOX_CENTER))
+
+
+@pytest.fixture(scope="module")
+def box_truth(box: PlacedObject) -> TrueObject:
+    return TrueObject(box.mesh_world)
+
+
+def test_squeeze_across_the_box_passes_every_check(box_truth: TrueObject) -> None:
+    check = check_grasp(hand_grasp(*SQUEEZE), box_truth)
+    assert (check.ok, check.reason) == (True, "ok")
+    assert check.contact_distance_a_m < 1e-6 and check.contact_distance_b_m < 1e-6
+    assert check.cone_angle_a_deg == pytest.approx(0.0, abs=1e-3)
+    assert check.cone_angle_b_deg == pytest.approx(0.0, abs=1e-3)
+    assert check.true_width_m == pytest.approx(0.05, abs=1e-5)
+    assert check.lowest_box_z_m == pytest.approx(0.075 - 0.0072, abs=2e-4)  # the fingertips
+    assert (check.colliding_points, check.embedded_boxes) == (0, 0)
+
+
+# (name, grasp, expected reason): each breaks exactly one test of check_grasp.
+FAILING_GRASPS = [
+    # 7 cm apart across the 5 cm box: both contacts 1 cm off the faces (tolerance 6 mm).
+    (
+        "contacts_in_the_air",
+        hand_grasp(*SQUEEZE, width=0.07, opening=0.08),
+        "contact_off_surface",
+    ),
+    # Both contacts on the +x face (y = -+0.015), closing along that face: the true normal +x
+    # is 90 deg from each finger's push, outside the 26.6 deg cone.
+    (
+        "closing_along_a_face",
+        hand_grasp((0.325, 0.0, 0.05), (0.0, 1.0, 0.0), approach=(1.0, 0.0, 0.0), width=0.03),
+        "outside_friction_cone",
+    ),
+    # Top and bottom faces, along the 10 cm height: antipodal, but 10 cm > the 8 cm opening.
+    (
+        "along_the_10cm_height",
+        hand_grasp(
+            (0.3, 0.0, 0.05), (0.0, 0.0, 1.0), approach=(1.0, 0.0, 0.0), width=0.10, opening=0.08
+        ),
+        "too_wide",
+    ),
+    # The squeeze with the fingers opened 9 cm: wider than the Panda opens.
+    ("opening_beyond_the_gripper", hand_grasp(*SQUEEZE, opening=0.09), "too_wide"),
+    # The squeeze's contacts with the pose moved 6 cm aside: its closing line passes the box.
+    (
+        "pose_beside_its_contacts",
+        hand_grasp(*SQUEEZE, origin=(0.3, 0.06, 0.075)),
+        "misses_object",
+    ),
+    # The squeeze 5 mm above the table: the fingertips (7.2 mm past the target) are in it.
+    (
+        "fingertips_in_the_table",
+        hand_grasp((0.3, 0.0, 0.005), (1.0, 0.0, 0.0)),
+        "collides_with_table",
+    ),
+    # The squeeze at mid-height: the palm (3.9 cm behind the target) reaches into the top face.
+    ("palm_in_the_top_face", hand_grasp((0.3, 0.0, 0.05), (1.0, 0.0, 0.0)), "collides_with_object"),
+]
+
+
+@pytest.mark.parametrize(
+    ("name", "grasp", "reason"), FAILING_GRASPS, ids=[c[0] for c in FAILING_GRASPS]
+)
+def test_bad_grasps_fail_with_their_reason(
+    box_truth: TrueObject, name: str, grasp: Grasp, reason: str
+) -> None:
+    check = check_grasp(grasp, box_truth)
+    assert (check.ok, check.reason) == (False, reason), check
+    # The tests run in order and stop at the first failure: later numbers are not measured.
+    later = {
+        "contact_off_surface": ("cone_angle_a_deg", "true_width_m", "lowest_box_z_m"),
+        "outside_friction_cone": ("true_width_m", "lowest_box_z_m"),
+        "too_wide": ("lowest_box_z_m", "colliding_points"),
+        "misses_object": ("lowest_box_z_m", "colliding_points"),
+        "collides_with_table": ("colliding_points", "embedded_boxes"),
+        "collides_with_object": (),
+    }[reason]
+    assert all(getattr(check, k) is None for k in later), check
+    if name == "contacts_in_the_air":
+        assert check.contact_distance_a_m == pytest.approx(0.01, abs=1e-5)
+        assert check.contact_distance_b_m == pytest.approx(0.01, abs=1e-5)
+    elif name == "closing_along_a_face":
+        assert check.cone_angle_a_deg == pytest.approx(90.0, abs=1e-3)
+        assert check.cone_angle_b_deg == pytest.approx(90.0, abs=1e-3)
+    elif name == "along_the_10cm_height":
+        assert check.true_width_m == pytest.approx(0.10, abs=1e-5)
+    elif name == "opening_beyond_the_gripper":
+        assert check.true_width_m == pytest.approx(0.05, abs=1e-5)  # the box itself fits
+    elif name == "pose_beside_its_contacts":
+        assert check.true_width_m == 0.0
+    elif name == "fingertips_in_the_table":
+        assert check.lowest_box_z_m == pytest.approx(0.005 - 0.0072, abs=2e-4)
+    elif name == "palm_in_the_top_face":
+        assert check.lowest_box_z_m is not None and check.lowest_box_z_m > 0.0
+        assert check.colliding_points is not None and check.colliding_points > 100
+
+
+def test_the_failing_grasps_cover_every_reason() -> None:
+    assert {"ok"} | {reason for _, _, reason in FAILING_GRASPS} == set(REASONS)
+
+
+def _box_record(mug_episode: Any, box_path: Path, grasp: Grasp) -> Any:
+    """The mug episode's record made into one of the box standing at BOX_CENTER with ``grasp``:
+    verify_episode rebuilds everything from the object, scale, rest pose and grasp."""
+    config = dataclasses.replace(mug_episode.config, object=str(box_path), scale=1.0)
+    return dataclasses.replace(
+        mug_episode,
+        config=config,
+        rest_quat_wxyz=(1.0, 0.0, 0.0, 0.0),
+        rest_position_world=BOX_CENTER,
+        grasp=grasp.to_dict(),
+    )
+
+
+def test_verify_episode_verifies_and_lifts_the_squeeze(mug_episode: Any, box_path: Path) -> None:
+    checked = verify_episode(_box_record(mug_episode, box_path, hand_grasp(*SQUEEZE)))
+    assert (checked.grasp_verified, checked.grasp_lifted) == (True, True)
+    v = checked.verification
+    assert (v["verified_reason"], v["lifted_reason"]) == ("ok", "lifted"), v["lift"]["detail"]
+    assert v["geometric"]["true_width_m"] == pytest.approx(0.05, abs=1e-5)
+    assert v["lift"]["object_rise_m"] >= 0.08  # LiftConfig.min_rise_m
+    assert 0.045 < v["lift"]["finger_gap_m"] < 0.056  # the fingers hold the 5 cm box
+
+
+def test_verify_episode_gives_the_geometric_reason(mug_episode: Any, box_path: Path) -> None:
+    grasp = hand_grasp(*SQUEEZE, width=0.07, opening=0.08)  # contacts 1 cm off the faces
+    checked = verify_episode(_box_record(mug_episode, box_path, grasp), lift=False)
+    assert (checked.grasp_verified, checked.grasp_lifted) == (False, None)
+    v = checked.verification
+    assert (v["verified_reason"], v["lifted_reason"]) == ("contact_off_surface", "not_run")
+    assert v["geometric"]["contact_distance_a_m"] == pytest.approx(0.01, abs=1e-5)
