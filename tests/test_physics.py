@@ -192,21 +192,15 @@ def test_a_grasp_that_cannot_hold_the_weight_slips(
     assert _detail_mm(result, "object pushed") < 2.0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="src bug: lift._Gripper sets the pads' lateralFriction in one changeDynamics call"
-    " with collisionMargin; PyBullet 3.2.7 then writes it to the hand's base link (-1), so the"
-    " fingers keep Bullet's default mu 0.5 whatever LiftConfig.finger_friction is",
-)
 def test_frictionless_pads_do_not_lift_the_box(
     standing_box: PlacedObject, lift_config: LiftConfig
 ) -> None:
     """With pad mu 0 the pad-object mu (Bullet multiplies them) is 0: nothing holds the box.
 
-    Today it lifts exactly as with mu 1. (With the pads' friction applied -- one
-    changeDynamics call without collisionMargin, then one with it -- the box squirts out
-    sideways, ``pushed_away``; at pad mu 0.002-0.005 it ``slipped``: so only "not lifted" is
-    asserted.)"""
+    Before the pads' friction reached the fingers (it was set in one changeDynamics call with
+    collisionMargin, which PyBullet applies to the base link) it lifted exactly as with mu 1.
+    Now the box squirts out sideways (``pushed_away``; at pad mu 0.002-0.005 it ``slipped``), so
+    only "not lifted" is asserted."""
     config = dataclasses.replace(lift_config, finger_friction=0.0)
     result = lift_test(standing_box, hand_grasp(*SQUEEZE), seed=0, config=config)
     assert not result.lifted, result.detail

@@ -55,7 +55,7 @@ class LiftConfig:
     finger_friction: float = 1.0
     finger_spinning_friction_m: float = 0.01  # pad patch, [m] (panda.urdf: 0.1)
     start_clearance_m: float = 0.001  # least pre-grasp distance to the object and the table
-    reach_tolerance_m: float = 0.005  # largest hand position error after closing
+    reach_tolerance_m: float = 0.005  # largest hand position error after the approach
     push_tolerance_m: float = 0.02  # an object moved more than this before the lift was pushed
 
     def __post_init__(self) -> None:
@@ -109,9 +109,14 @@ class _Gripper:
         self.uid = pybullet.createMultiBody(0.81, hand, -1, p, q, **links, **c)
         pads = {"lateralFriction": cfg.finger_friction, **c}
         pads |= {"spinningFriction": cfg.finger_spinning_friction_m}
-        pads |= {"collisionMargin": cfg.physics.collision_margin_m}
         for link in (-1, 0, 1):
+            # Two calls: PyBullet 3.2.7 writes a link's friction to the base (link -1) when
+            # collisionMargin comes in the same call (measured with getDynamicsInfo), so the
+            # fingers kept Bullet's default mu 0.5 whatever finger_friction said.
             pybullet.changeDynamics(self.uid, link, **pads)
+            pybullet.changeDynamics(
+                self.uid, link, collisionMargin=cfg.physics.collision_margin_m, **c
+            )
         for link in (0, 1):
             pybullet.changeDynamics(self.uid, link, localInertiaDiagonal=[1e-5] * 3, **c)
             pybullet.resetJointState(self.uid, link, q_m, **c)
@@ -197,6 +202,11 @@ def lift_test(
         for i in range(1, n_approach + 1):
             grip.move_to(make_pose(R_hand, p_pre + i / n_approach * (p_hand - p_pre)))
             grip.step()
+        for _ in range(n_still):  # the hand lags its moving target by a few mm: let it arrive
+            grip.step()
+        # Blocked or not is decided before the fingers close: once they grip, the hand's
+        # constraint can drag the object along to the target and hide a palm on its top.
+        reach_error = float(np.linalg.norm(sim.pose(grip.uid)[:3, 3] - p_hand))
         grip.drive(0.0)
         still = i = 0
         while i < n_close and still < n_still:
@@ -204,10 +214,9 @@ def lift_test(
             i += 1
             q, qd = grip.joints()
             still = still + 1 if np.all(np.abs(qd) < 1e-3) or np.all(q < 1e-4) else 0
-        n = n_settle + n_approach + i + n_lift + n_hold
+        n = n_settle + n_approach + n_still + i + n_lift + n_hold
         held = grip.touching(obj)
         pushed = float(np.linalg.norm((sim.pose(obj)[:3, 3] - com0)[:2]))
-        reach_error = float(np.linalg.norm(sim.pose(grip.uid)[:3, 3] - p_hand))
         for i in range(1, n_lift + n_hold + 1):
             up = np.array([0.0, 0.0, min(i / n_lift, 1.0) * cfg.lift_height_m])
             grip.move_to(make_pose(R_hand, p_hand + up))
@@ -221,7 +230,7 @@ def lift_test(
         between = grip.touching(obj) or bool(in_gap)
     rise, gap_end = float(com[2] - com0[2]), float(q.sum())
     detail = f"rise {rise * 1e3:.1f} mm, finger gap {gap_end * 1e3:.1f} mm, object pushed"
-    detail += f" {pushed * 1e3:.1f} mm, hand {reach_error * 1e3:.1f} mm off after closing"
+    detail += f" {pushed * 1e3:.1f} mm, hand {reach_error * 1e3:.1f} mm off after the approach"
     if reach_error > cfg.reach_tolerance_m:
         reason = "approach_blocked"
     elif rise >= cfg.min_rise_m and between:
