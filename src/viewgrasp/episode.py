@@ -113,6 +113,9 @@ class ViewRecord:
         occlusion: how much the robot hid the object in this image: ``robot_pixels``,
             ``object_pixels``, ``object_pixels_hidden``, ``hidden_fraction``,
             ``self_filtered_pixels`` (empty for a camera with no body).
+        volume: the explorer's map after this view: voxels ``unknown`` / ``free`` /
+            ``occupied``, ``frames``, ``points_outside`` (empty in records written before the
+            map existed).
     """
 
     view: int
@@ -128,6 +131,7 @@ class ViewRecord:
     planner: dict[str, Any] = field(default_factory=dict)
     motion: dict[str, Any] = field(default_factory=dict)
     occlusion: dict[str, Any] = field(default_factory=dict)
+    volume: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -38,6 +38,7 @@ from .grasp.base import Grasp, GraspDetector
 from .grasp.registry import make_detector
 from .perception.fusion import FusedCloud
 from .perception.segmentation import SegmentationConfig, SegmentationResult, segment
+from .perception.volume import VolumeMap, VolumeMapConfig
 from .planners.base import ExplorationState, Planner, ViewSphere
 from .planners.registry import make_planner
 from .sensor import CameraIntrinsics, DepthFrame, DepthNoise
@@ -89,7 +90,11 @@ class ExplorerStep:
         fused_points: points in the fused cloud after this frame.
         segmentation: the segmentation of this frame (status, counts, plane, timings).
         robot_pixels: pixels the robot mask removed.
-        timings_ms: ``segment``, ``fuse``, ``grasp`` and (when planned) ``next_view``, [ms].
+        volume: the map after this frame: voxels ``unknown`` / ``free`` / ``occupied``,
+            ``frames`` integrated, and ``points_outside`` (fused points outside the map's cube);
+            empty before the object was first seen.
+        timings_ms: ``segment``, ``fuse``, ``map``, ``grasp`` and (when planned) ``next_view``,
+            [ms].
         planner_info: the planner's numbers for the move after this frame (JSON-ready).
         stages: the stages of this frame in order, with their times (for state records).
     """
@@ -104,6 +109,7 @@ class ExplorerStep:
     fused_points: int
     segmentation: SegmentationResult
     robot_pixels: int
+    volume: dict[str, int]
     timings_ms: dict[str, float]
     planner_info: dict[str, Any] = field(default_factory=dict)
     stages: tuple[Stage, ...] = ()
@@ -213,6 +219,8 @@ class Explorer:
         segmentation: segmentation parameters (voxel leaf, table plane, clustering).
         depth_noise: the sensor's depth-noise model; it sets the width of the table band
             (default: RealSense D400).
+        volume: the map's cube and resolution (``perception.volume``); the map is placed on
+            the first frame that shows the object and every frame is integrated into it.
         rng: generator of the table plane's RANSAC sample; a seed or None for seed 0 (the
             simulated episode passes its own generator so that one seed drives the episode).
     """
@@ -228,6 +236,7 @@ class Explorer:
         workspace_max_world: tuple[float, float, float] | None = None,
         segmentation: SegmentationConfig | None = None,
         depth_noise: DepthNoise | None = None,
+        volume: VolumeMapConfig | None = None,
         rng: np.random.Generator | int | None = None,
     ) -> None:
         if isinstance(max_views, bool) or not isinstance(max_views, int) or max_views < 1:
@@ -257,6 +266,8 @@ class Explorer:
         else:
             raise ConfigError(f"rng must be a numpy Generator or a seed >= 0, got {rng!r}")
         self.fused = FusedCloud(leaf_m=seg.voxel_leaf_m)
+        self.volume_config = volume or VolumeMapConfig()
+        self.volume: VolumeMap | None = None
         self._visited: list[FloatArray] = []
         self._lost = 0
         self.stop_reason: ExplorerStopReason | None = None
@@ -343,7 +354,15 @@ class Explorer:
         )
         timings["fuse"] = stage("FUSE", t)
         t = time.perf_counter()
-        grasps = tuple(self.detector.detect(self.fused)) if len(self.fused) else ()
+        if self.volume is None and len(seg.points_world):
+            self.volume = VolumeMap.from_points(
+                seg.points_world, self.volume_config, plane_world=seg.plane_world
+            )
+        if self.volume is not None:
+            self.volume.integrate(frame.depth_m, frame.intrinsics, T)
+            timings["map"] = stage("INTEGRATE_MAP", t)
+        t = time.perf_counter()
+        grasps = tuple(self.detector.detect(self.fused, self.volume)) if len(self.fused) else ()
         timings["grasp"] = stage("CHECK_GRASPQUALITY", t, f"{len(grasps)}")
         self._visited.append(T[:3, 3].copy())
         self._lost = self._lost + 1 if len(seg.points_world) == 0 else 0
@@ -366,7 +385,7 @@ class Explorer:
             stage("FAILED", time.perf_counter(), reason)
         else:
             t = time.perf_counter()
-            state = ExplorationState(self.fused, T, self.visited_world[:-1], view)
+            state = ExplorationState(self.fused, T, self.visited_world[:-1], view, self.volume)
             decision = self.planner.next_view(state)
             planned_ms = (time.perf_counter() - t) * 1e3
             for name, ms in decision.stages_ms.items():
@@ -382,6 +401,13 @@ class Explorer:
                 if decision.look_at_world is not None:
                     look_at = np.array(decision.look_at_world, dtype=np.float64)
         self.stop_reason = reason
+        volume_info: dict[str, int] = {}
+        if self.volume is not None:
+            volume_info = {
+                "frames": self.volume.frames,
+                **self.volume.counts(),
+                "points_outside": self.volume.points_outside(self.fused.points_world),
+            }
         return ExplorerStep(
             view=view,
             grasps=grasps,
@@ -393,6 +419,7 @@ class Explorer:
             fused_points=len(self.fused),
             segmentation=seg,
             robot_pixels=robot_pixels,
+            volume=volume_info,
             timings_ms=timings,
             planner_info=info,
             stages=tuple(stages),

@@ -294,6 +294,7 @@ def _view_record(
         planner=step.planner_info,
         motion=motion_info,
         occlusion=occlusion,
+        volume=step.volume,
     )
 
 

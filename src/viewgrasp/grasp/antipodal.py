@@ -53,6 +53,7 @@ an unseen far side shows no patch and gives no grasp, which is the point of the 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -62,10 +63,12 @@ import numpy.typing as npt
 from .._errors import ConfigError
 from .._validate import is_number, require
 from ..perception.fusion import FusedCloud
+from ..perception.volume import VolumeMap
 from .base import MIN_POINTS, TABLE_ONLY_FACTOR, Grasp, downsample_cloud
 from .gripper import GripperSpec
 from .report import ReportDetector, ReportDetectorConfig
 from .surface import pad_patches, smooth_normals
+from .swept_volume import SweptVolume, SweptVolumeConfig, check_in_map
 
 __all__ = [
     "AntipodalCandidates",
@@ -158,6 +161,8 @@ class AntipodalDetectorConfig:
     table_z_m: float = 0.0
     table_clearance_m: float = 0.002
     thin_max_view_angle_deg: float = 70.0
+    use_map: bool = True
+    swept: SweptVolumeConfig = field(default_factory=SweptVolumeConfig)
 
     def __post_init__(self) -> None:
         require(
@@ -335,10 +340,13 @@ class AntipodalDetector:
         prep = self._prepare(cloud)
         return _empty_candidates() if prep is None else self._evaluate(prep)
 
-    def detect(self, cloud: FusedCloud) -> list[Grasp]:
+    def detect(self, cloud: FusedCloud, volume: VolumeMap | None = None) -> list[Grasp]:
         """Collision-free grasps on the fused cloud, best quality first (see the module doc).
 
-        Non-finite points are dropped; fewer than ``MIN_POINTS`` points give ``[]``.
+        With a map (``volume``, and ``config.use_map``) a pose must also pass
+        :func:`~viewgrasp.grasp.swept_volume.check_in_map`: the hand's swept volume free in
+        the map, the contacts on observed surface with no air behind them. Non-finite points
+        are dropped; fewer than ``MIN_POINTS`` points give ``[]``.
         """
         prep = self._prepare(cloud)
         if prep is None:
@@ -348,11 +356,17 @@ class AntipodalDetector:
         mean_vp = prep.viewpoints.mean(axis=0)
         grasps: list[Grasp] = []
         checked = 0
+        gate = None
+        if volume is not None and cfg.use_map:
+            states = volume.states()
+            swept = _swept_volume(grip, cfg.swept, volume.voxel_m)
+            gate = functools.partial(_map_ok, volume, states, swept, cfg.table_z_m)
         for k in range(min(len(cand), TABLE_ONLY_FACTOR * cfg.max_candidates)):
             pa, pb = cand.contact_a_world[k], cand.contact_b_world[k]
             width = float(cand.width_m[k])
             opening = min(width + 2.0 * cfg.finger_clearance_m, grip.max_opening_m)
-            T, screened = self._report._first_clear_pose(
+            accept = None if gate is None else functools.partial(gate, pa, pb, width, opening)
+            T, screened = self._report.first_clear_pose(
                 pa,
                 pb,
                 cand.closing_world[k],
@@ -361,6 +375,7 @@ class AntipodalDetector:
                 prep.down,
                 prep.points,
                 prep.voxel_of,
+                accept,
             )
             checked += screened
             if T is not None:
@@ -404,7 +419,7 @@ class AntipodalDetector:
         )[1]
         order = np.argsort(-upper, kind="stable")
         a, b, axis = a[order], b[order], axis[order]
-        spread = self._report._spread(down, a, b)[: cfg.max_patch_candidates]
+        spread = self._report.spread(down, a, b)[: cfg.max_patch_candidates]
         return a[spread], b[spread], axis[spread]
 
     def _quality(
@@ -504,3 +519,34 @@ def _line_distance(point: FloatArray, on_line: FloatArray, direction: FloatArray
     rel = point - on_line
     along = np.einsum("ij,ij->i", rel, direction)
     return np.linalg.norm(rel - along[:, None] * direction, axis=1)
+
+
+@functools.lru_cache(maxsize=8)
+def _swept_volume(gripper: GripperSpec, config: SweptVolumeConfig, voxel_m: float) -> SweptVolume:
+    """The swept-volume samples for one gripper, setting and voxel size (built once)."""
+    return SweptVolume(gripper, config, voxel_m)
+
+
+def _map_ok(
+    volume: VolumeMap,
+    states: npt.NDArray[np.int8],
+    swept: SweptVolume,
+    table_z_m: float,
+    contact_a_world: FloatArray,
+    contact_b_world: FloatArray,
+    width_m: float,
+    opening_m: float,
+    T_world_grasp: FloatArray,
+) -> bool:
+    reason = check_in_map(
+        T_world_grasp,
+        contact_a_world,
+        contact_b_world,
+        width_m,
+        opening_m,
+        volume,
+        states,
+        swept,
+        table_z_m=table_z_m,
+    )
+    return reason == "ok"

@@ -13,6 +13,7 @@ from .._errors import ConfigError
 from .._validate import is_number
 from ..geometry import make_pose, matrix_to_quat_wxyz
 from ..perception.fusion import FusedCloud, normal_bins, voxel_keys
+from ..perception.volume import VolumeMap
 
 FloatArray = npt.NDArray[np.float64]
 IndexArray = npt.NDArray[np.intp]
@@ -106,15 +107,21 @@ class Grasp:
 
 @runtime_checkable
 class GraspDetector(Protocol):
-    """Finds grasps on a fused cloud; the state machine and benchmark use only this."""
+    """Finds grasps on a fused cloud (and, for detectors that ask it, the map of what has and
+    has not been seen); the explorer and the benchmark use only this."""
 
     @property
     def name(self) -> str:
         """Short name recorded in the episode."""
         ...
 
-    def detect(self, cloud: FusedCloud) -> list[Grasp]:
-        """Collision-free grasps, best first; ``[]`` when there is none or too few points."""
+    def detect(self, cloud: FusedCloud, volume: VolumeMap | None = None) -> list[Grasp]:
+        """Collision-free grasps, best first; ``[]`` when there is none or too few points.
+
+        Args:
+            cloud: the fused object cloud so far.
+            volume: the map of observed surface, free and unknown space (None: no map yet).
+        """
         ...
 
 

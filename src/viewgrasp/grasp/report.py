@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,6 +27,7 @@ from .._errors import ConfigError
 from .._validate import is_number, require
 from ..geometry import make_pose
 from ..perception.fusion import FusedCloud, normal_bins, voxel_keys
+from ..perception.volume import VolumeMap
 from .base import MIN_POINTS, TABLE_ONLY_FACTOR, Grasp, downsample_cloud
 from .gripper import (
     GripperSpec,
@@ -243,7 +245,7 @@ class ReportDetector:
         best = np.argsort(-quality, kind="stable")
         return a[best], b[best], quality[best]
 
-    def _spread(self, points_world: FloatArray, a: IndexArray, b: IndexArray) -> IndexArray:
+    def spread(self, points_world: FloatArray, a: IndexArray, b: IndexArray) -> IndexArray:
         """Positions (ascending) of the first pair per midpoint cell and closing-axis bin."""
         axis = points_world[b] - points_world[a]
         axis /= np.linalg.norm(axis, axis=1, keepdims=True)
@@ -271,10 +273,12 @@ class ReportDetector:
         cos, sin = _approach_turns(self.config.num_approaches)
         return cos[:, None] * z0 + sin[:, None] * _cross(y, z0)
 
-    def detect(self, cloud: FusedCloud) -> list[Grasp]:
+    def detect(self, cloud: FusedCloud, volume: VolumeMap | None = None) -> list[Grasp]:
         """Collision-free grasps on the fused cloud, best quality first (see the class doc).
 
-        Non-finite points are dropped; fewer than ``MIN_POINTS`` points give ``[]``.
+        Non-finite points are dropped; fewer than ``MIN_POINTS`` points give ``[]``. The map
+        ``volume`` is not used: this is the report's rule as written, which checks collisions
+        against the points seen so far only.
         """
         cfg, grip = self.config, self.gripper
         pts = np.asarray(cloud.points_world, dtype=np.float64).reshape(-1, 3)
@@ -290,7 +294,7 @@ class ReportDetector:
         if len(down) < MIN_POINTS:
             return []
         a_idx, b_idx, quality = self.candidates(down, normals, down_vps)
-        tried = self._spread(down, a_idx, b_idx)[: TABLE_ONLY_FACTOR * cfg.max_candidates]
+        tried = self.spread(down, a_idx, b_idx)[: TABLE_ONLY_FACTOR * cfg.max_candidates]
         mean_vp = vps.mean(axis=0)
         grasps: list[Grasp] = []
         checked = 0
@@ -298,7 +302,7 @@ class ReportDetector:
             width = float(np.linalg.norm(down[b] - down[a]))
             opening = min(width + 2.0 * cfg.finger_clearance_m, grip.max_opening_m)
             closing = down[b] - down[a] if width >= cfg.leaf_m else normals[b] - normals[a]
-            T, screened = self._first_clear_pose(
+            T, screened = self.first_clear_pose(
                 down[a],
                 down[b],
                 closing / np.linalg.norm(closing),
@@ -316,7 +320,7 @@ class ReportDetector:
                 break
         return grasps
 
-    def _first_clear_pose(
+    def first_clear_pose(
         self,
         pa: FloatArray,
         pb: FloatArray,
@@ -326,9 +330,11 @@ class ReportDetector:
         centroids_world: FloatArray,
         points_world: FloatArray,
         voxel_of: IndexArray,
+        accept: Callable[[FloatArray], bool] | None = None,
     ) -> tuple[FloatArray | None, bool]:
-        """The first ``T_world_grasp`` among the ordered approaches that collides with nothing,
-        and whether any approach cleared the table (so the cloud had to be checked).
+        """The first ``T_world_grasp`` among the ordered approaches that collides with nothing
+        (and that ``accept`` takes, when given), and whether any approach cleared the table (so
+        the cloud had to be checked).
 
         Exact against every point of ``points_world`` (N, 3), but fast: a point lies within
         ``leaf_m * sqrt(3)`` of its voxel's centroid (``centroids_world[voxel_of]``), so only the
@@ -366,10 +372,12 @@ class ReportDetector:
             near = np.zeros(len(q), dtype=bool)
             for c, g in zip(c32, grown, strict=True):
                 near |= np.all(np.abs(q - c) <= g, axis=1)
-            if not near.any():
-                return make_pose(R, mid), True
-            close = points_world[near[voxel_of]] - mid
-            if not _any_point_in_boxes(close @ R, centers, halves):
-                return make_pose(R, mid), True
+            if near.any():
+                close = points_world[near[voxel_of]] - mid
+                if _any_point_in_boxes(close @ R, centers, halves):
+                    continue
+            pose = make_pose(R, mid)
+            if accept is None or accept(pose):
+                return pose, True
         return None, True
 

@@ -11,6 +11,7 @@ import numpy.typing as npt
 from .._errors import ConfigError
 from ..geometry import unit
 from ..perception.fusion import FusedCloud
+from ..perception.volume import VolumeMap
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -69,12 +70,15 @@ class ExplorationState:
         T_world_cam: (4, 4) current camera pose.
         visited_world: (K, 3) camera positions of all views so far, oldest first, [m].
         view_index: number of views taken so far (1 after the home view).
+        volume: the map of observed surface, free and unknown space about the object (None
+            before the object was first seen).
     """
 
     fused: FusedCloud
     T_world_cam: FloatArray
     visited_world: FloatArray
     view_index: int
+    volume: VolumeMap | None = None
 
 
 @dataclass(frozen=True)

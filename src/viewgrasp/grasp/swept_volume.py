@@ -1,0 +1,173 @@
+"""Does the map let the hand through? The volume a grasp sweeps, tested against a ``VolumeMap``.
+
+A grasp is executed as the lift test and a real Panda do it: the open hand starts
+``pregrasp_distance_m`` back along its approach (hand -z), moves in to the grasp pose, and the
+fingers close from ``opening_m`` onto the contacts. Everything that moves must pass through space
+the camera has seen to be empty:
+
+- **approach**: the palm and both open fingers, swept from the pre-grasp pose to the grasp pose
+  (each box stretched along -z by the pre-grasp distance);
+- **closing**: the gap each finger pad crosses, from its open position in to
+  ``contact_margin_m`` short of its contact;
+- **contacts**: behind each contact, along the closing line into the object, the first
+  ``contact_margin_m`` must not be free space (the contact is on the near face of something, and
+  the width is the object's thickness there, not two stray points with air between them).
+
+Observed surface and unknown space both count against the swept volume: a finger may not go
+where the camera has not looked. ``max_unknown_fraction`` of the sample points may be unknown
+(not occupied) as a tolerance for single missed voxels at silhouettes; 0 is the strict rule.
+Points outside the map's cube count as free (the cube holds the object; a contact outside it
+fails the contact test). Samples are spaced one voxel apart on the fingers and the closing gaps,
+and ``palm_spacing_voxels`` voxels apart on the palm, whose box is large.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Final, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from .._errors import ConfigError
+from .._validate import require
+from ..perception.volume import FREE, OCCUPIED, UNKNOWN, VolumeMap
+from .gripper import GripperSpec
+
+FloatArray = npt.NDArray[np.float64]
+MapReason = Literal[
+    "ok", "contact_not_on_surface", "air_behind_contact", "approach_blocked", "approach_unknown"
+]
+MAP_REASONS: Final = (
+    "ok",
+    "contact_not_on_surface",
+    "air_behind_contact",
+    "approach_blocked",
+    "approach_unknown",
+)
+
+
+@dataclass(frozen=True)
+class SweptVolumeConfig:
+    """How a grasp is tested against the map ([m]; see the module doc).
+
+    Attributes:
+        pregrasp_distance_m: how far back along the approach the open hand starts.
+        contact_margin_m: the closing gap stops this short of each contact, and this much behind
+            each contact must not be free (about a voxel and the depth noise).
+        max_unknown_fraction: share of the swept samples that may be unknown, in [0, 1].
+        palm_spacing_voxels: sample spacing on the palm, in voxels (>= 1).
+    """
+
+    pregrasp_distance_m: float = 0.10
+    contact_margin_m: float = 0.007
+    max_unknown_fraction: float = 0.0
+    palm_spacing_voxels: float = 2.0
+
+    def __post_init__(self) -> None:
+        require(
+            self,
+            positive=("contact_margin_m",),
+            nonnegative=("pregrasp_distance_m", "max_unknown_fraction"),
+        )
+        if self.max_unknown_fraction > 1:
+            raise ConfigError(
+                f"SweptVolumeConfig.max_unknown_fraction must be in [0, 1], got"
+                f" {self.max_unknown_fraction}"
+            )
+        require(self, positive=("palm_spacing_voxels",))
+
+
+def _grid_in_box(lo: FloatArray, hi: FloatArray, spacing_m: float) -> FloatArray:
+    """(K, 3) points of a grid with at most ``spacing_m`` between neighbours, corners included."""
+    axes = []
+    for a, b in zip(lo, hi, strict=True):
+        n = max(2, math.ceil((b - a) / spacing_m) + 1)
+        axes.append(np.linspace(a, b, n))
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+class SweptVolume:
+    """Sample points of the swept volume of a gripper, in the grasp frame, cached by opening."""
+
+    def __init__(self, gripper: GripperSpec, config: SweptVolumeConfig, voxel_m: float) -> None:
+        self.gripper, self.config, self.voxel_m = gripper, config, voxel_m
+        self._cache: dict[tuple[int, int], tuple[FloatArray, FloatArray]] = {}
+
+    def samples(self, width_m: float, opening_m: float) -> tuple[FloatArray, FloatArray]:
+        """(approach samples, closing-gap samples), each (K, 3) in the grasp frame."""
+        key = (round(width_m / 1e-3), round(opening_m / 1e-3))  # 1 mm bins
+        if key not in self._cache:
+            self._cache[key] = self._build(key[0] * 1e-3, key[1] * 1e-3)
+        return self._cache[key]
+
+    def _build(self, width_m: float, opening_m: float) -> tuple[FloatArray, FloatArray]:
+        cfg, v = self.config, self.voxel_m
+        centers, halves = self.gripper.boxes_grasp(opening_m)
+        back = np.array([0.0, 0.0, cfg.pregrasp_distance_m])
+        swept = []
+        for k, (c, h) in enumerate(zip(centers, halves, strict=True)):
+            spacing = v * (cfg.palm_spacing_voxels if k == 0 else 1.0)
+            swept.append(_grid_in_box(c - h - back, c + h, spacing))
+        gaps = []
+        inner, outer = width_m / 2.0 + cfg.contact_margin_m, opening_m / 2.0
+        if outer > inner:
+            fx = self.gripper.finger_width_m / 2.0
+            z0 = self.gripper.finger_base_z_m - self.gripper.grasp_target_z_m
+            z1 = z0 + self.gripper.finger_length_m
+            for sign in (1.0, -1.0):
+                lo = np.array([-fx, min(sign * inner, sign * outer), z0])
+                hi = np.array([fx, max(sign * inner, sign * outer), z1])
+                gaps.append(_grid_in_box(lo, hi, v))
+        gap = np.vstack(gaps) if gaps else np.zeros((0, 3))
+        return np.vstack(swept), gap
+
+
+def check_in_map(
+    T_world_grasp: FloatArray,
+    contact_a_world: FloatArray,
+    contact_b_world: FloatArray,
+    width_m: float,
+    opening_m: float,
+    volume: VolumeMap,
+    states: npt.NDArray[np.int8],
+    swept: SweptVolume,
+    *,
+    table_z_m: float | None = None,
+) -> MapReason:
+    """Why the map rejects this grasp, or ``"ok"`` (the tests of the module doc, in order).
+
+    Args:
+        T_world_grasp: (4, 4) grasp pose (y closing, z approach, origin between the contacts).
+        contact_a_world, contact_b_world: (3,) the contacts; the object lies between them.
+        width_m, opening_m: contact distance and the fingers' opening before closing, [m].
+        volume, states: the map and its ``states()``.
+        swept: the gripper's swept-volume samples.
+        table_z_m: samples less than 1.5 voxels above this height are left to the detector's
+            own table test (the table's surface voxels are occupied in the map).
+    """
+    cfg, v = swept.config, volume.voxel_m
+    R, t = T_world_grasp[:3, :3], T_world_grasp[:3, 3]
+    a = np.asarray(contact_a_world, dtype=np.float64)
+    b = np.asarray(contact_b_world, dtype=np.float64)
+    inward = b - a
+    inward /= max(float(np.linalg.norm(inward)), 1e-12)
+    # On observed surface: the contact's voxel, or the one half a voxel behind it, is occupied.
+    for c, d in ((a, inward), (b, -inward)):
+        if not np.any(volume.query(np.vstack([c, c + 0.5 * v * d]), states) == OCCUPIED):
+            return "contact_not_on_surface"
+    steps = (0.5 * cfg.contact_margin_m, cfg.contact_margin_m)
+    behind = np.vstack([a + s * inward for s in steps] + [b - s * inward for s in steps])
+    if np.any(volume.query(behind, states) == FREE):
+        return "air_behind_contact"
+    approach, gap = swept.samples(width_m, opening_m)
+    moving = np.vstack([approach, gap]) @ R.T + t
+    if table_z_m is not None:
+        moving = moving[moving[:, 2] >= table_z_m + 1.5 * v]
+    state = volume.query(moving, states)
+    if np.any(state == OCCUPIED):
+        return "approach_blocked"
+    if np.count_nonzero(state == UNKNOWN) > cfg.max_unknown_fraction * len(state):
+        return "approach_unknown"
+    return "ok"

@@ -1,0 +1,249 @@
+"""A map of the object's region that tells observed surface, free space and unknown space apart.
+
+Every depth frame is integrated, with its camera pose, into a truncated signed distance field
+(TSDF) with weights over a cube about the object, as active_grasp (Breyer et al. 2022) and vgn
+do. A voxel the camera has never seen has weight 0 (**unknown**); a seen voxel whose signed
+distance puts it more than ``free_margin_voxels`` voxels in front of the observed surface is
+**free**; every other seen voxel is at or just behind the surface (**occupied**). Voxels more
+than ``sdf_trunc_m`` behind a seen surface are never updated, so they stay unknown: the far side
+of an object is unknown until a camera looks at it. Pixels with no return (0 or non-finite:
+too close, too far, NaN, and the robot's own pixels, which the self filter sets to 0) carve
+nothing.
+
+Implementation: Open3D's ``UniformTSDFVolume``. Measured on one core for a 640x480 image
+(``benchmarks/latency.py`` has the per-view numbers): 40^3 voxels 1.1 ms, 60^3 2.6 ms,
+80^3 6.0 ms to integrate, and 0.2 / 1.5 / 4.1 ms to read the (tsdf, weight) grid back;
+``VoxelBlockGrid`` at 5 mm took ~10 ms and pyoctomap's ``insertPointCloud`` ~100 ms for 20k
+points. The default, 64^3 voxels over a 0.4 m cube (6.25 mm, as fine as the fusion's 4 mm leaf
+allows at that cost), keeps integration and read-back near 4 ms. A numpy projection of every
+voxel was slower than Open3D's loop, so Open3D it is.
+
+The cube is placed once, at the first frame that shows the object: centred on the segmented
+points' bounding box in x and y, its floor ``floor_margin_m`` below the table under them (or
+below their lowest point, if lower or if no table plane was fitted). What the
+map cannot hold is reported, not hidden: ``points_outside`` counts fused points that lie outside
+the cube (an object larger than the cube, or one that moved).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Final
+
+import numpy as np
+import numpy.typing as npt
+
+from .._errors import ConfigError, PerceptionError
+from .._o3d import o3d
+from .._validate import require
+from ..sensor import CameraIntrinsics
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Voxel states of ``VolumeMap.states`` and ``VolumeMap.query``.
+UNKNOWN: Final = 0
+FREE: Final = 1
+OCCUPIED: Final = 2
+#: ``query`` of a point outside the cube.
+OUTSIDE: Final = -1
+
+
+@dataclass(frozen=True)
+class VolumeMapConfig:
+    """The map's cube and how a voxel's state is read from the TSDF.
+
+    Attributes:
+        side_m: edge of the cube, [m] (objects up to ~0.3 m fit with a margin).
+        resolution: voxels along each edge (edge / resolution = voxel size).
+        sdf_trunc_m: truncation distance of the TSDF, [m]: voxels farther than this behind an
+            observed surface are not updated (they stay unknown).
+        free_margin_voxels: a seen voxel is free when the observed surface lies more than this
+            many voxels behind it; closer ones are occupied (the surface and just behind it).
+        floor_margin_m: the cube's floor lies this far below the first frame's lowest object
+            point, [m], so that the object's foot and the table next to it are inside.
+        max_depth_m: depth returns beyond this are not integrated, [m].
+    """
+
+    side_m: float = 0.40
+    resolution: int = 64
+    sdf_trunc_m: float = 0.02
+    free_margin_voxels: float = 1.0
+    floor_margin_m: float = 0.03
+    max_depth_m: float = 3.0
+
+    def __post_init__(self) -> None:
+        require(
+            self,
+            positive=("side_m", "sdf_trunc_m", "max_depth_m"),
+            nonnegative=("free_margin_voxels", "floor_margin_m"),
+            integers=(("resolution", 8),),
+        )
+        if self.resolution > 256:
+            raise ConfigError(
+                f"VolumeMapConfig.resolution must be <= 256 (memory), got {self.resolution}"
+            )
+
+    @property
+    def voxel_m(self) -> float:
+        """Voxel edge, [m]."""
+        return self.side_m / self.resolution
+
+
+class VolumeMap:
+    """The TSDF of one object's region (see the module doc). Use ``from_points`` to place it.
+
+    Args:
+        origin_world: (3,) the cube's corner with the smallest x, y, z, world frame, [m].
+        config: size, resolution and thresholds.
+    """
+
+    def __init__(self, origin_world: npt.ArrayLike, config: VolumeMapConfig | None = None) -> None:
+        self.config = config or VolumeMapConfig()
+        origin = np.array(origin_world, dtype=np.float64).reshape(-1)
+        if origin.shape != (3,) or not np.all(np.isfinite(origin)):
+            raise PerceptionError(f"map origin must be 3 finite numbers, got {origin_world!r}")
+        self.origin_world = origin
+        cfg = self.config
+        integration = o3d.pipelines.integration
+        self._volume = integration.UniformTSDFVolume(
+            length=cfg.side_m,
+            resolution=cfg.resolution,
+            sdf_trunc=cfg.sdf_trunc_m,
+            color_type=integration.TSDFVolumeColorType.NoColor,
+            origin=origin.reshape(3, 1),
+        )
+        self._grid: npt.NDArray[np.float32] | None = None  # (R, R, R, 2) tsdf, weight
+        self._states: npt.NDArray[np.int8] | None = None
+        self.frames = 0
+
+    @classmethod
+    def from_points(
+        cls,
+        points_world: npt.ArrayLike,
+        config: VolumeMapConfig | None = None,
+        *,
+        plane_world: tuple[float, float, float, float] | None = None,
+    ) -> VolumeMap:
+        """A map whose cube holds the (N, 3) object points of a first frame (see module doc).
+
+        Args:
+            points_world: (N, 3) segmented object points, world frame, [m].
+            config: size and resolution.
+            plane_world: the table plane (a, b, c, d) the segmentation fitted, when it did: the
+                floor then goes ``floor_margin_m`` below the lower of the table under the
+                points' centre and their lowest point (a first view from above may not see the
+                object's foot).
+
+        Raises:
+            PerceptionError: no finite point to place the cube on.
+        """
+        cfg = config or VolumeMapConfig()
+        pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        if len(pts) == 0:
+            raise PerceptionError("cannot place the map: no object point seen yet")
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        centre_xy = (lo[:2] + hi[:2]) / 2.0
+        floor = float(lo[2])
+        if plane_world is not None and abs(plane_world[2]) > 1e-6:
+            a, b, c, d = plane_world
+            floor = min(floor, -(a * centre_xy[0] + b * centre_xy[1] + d) / c)
+        origin = np.array([*(centre_xy - cfg.side_m / 2.0), floor - cfg.floor_margin_m])
+        return cls(origin, cfg)
+
+    @property
+    def voxel_m(self) -> float:
+        return self.config.voxel_m
+
+    def integrate(
+        self,
+        depth_m: npt.NDArray[np.float32],
+        intrinsics: CameraIntrinsics,
+        T_world_cam: FloatArray,
+    ) -> None:
+        """Fuse one (H, W) depth image [m] (0 or non-finite = no return: carves nothing) taken
+        from ``T_world_cam`` (optical frame) into the map."""
+        depth = np.where(np.isfinite(depth_m) & (depth_m > 0), depth_m, 0.0).astype(np.float32)
+        intr = intrinsics
+        if depth.shape != (intr.height_px, intr.width_px):
+            raise PerceptionError(
+                f"depth image {depth.shape} does not match the intrinsics' "
+                f"{intr.height_px}x{intr.width_px}"
+            )
+        pinhole = o3d.camera.PinholeCameraIntrinsic(
+            intr.width_px, intr.height_px, intr.fx_px, intr.fy_px, intr.cx_px, intr.cy_px
+        )
+        rgbd = o3d.geometry.RGBDImage.create_from_color_and_depth(
+            o3d.geometry.Image(np.zeros((*depth.shape, 3), dtype=np.uint8)),
+            o3d.geometry.Image(depth),
+            depth_scale=1.0,
+            depth_trunc=self.config.max_depth_m,
+            convert_rgb_to_intensity=False,
+        )
+        T_cam_world = np.linalg.inv(np.asarray(T_world_cam, dtype=np.float64))
+        self._volume.integrate(rgbd, pinhole, T_cam_world)
+        self._grid = self._states = None
+        self.frames += 1
+
+    def _tsdf_weight(self) -> npt.NDArray[np.float32]:
+        """(R, R, R, 2) tsdf in [-1, 1] and weight, indexed [ix, iy, iz]."""
+        if self._grid is None:
+            R = self.config.resolution
+            flat = np.asarray(self._volume.extract_volume_tsdf(), dtype=np.float32)
+            # Open3D 0.20 orders voxels z fastest (index z + y R + x R^2; checked on a box).
+            self._grid = flat.reshape(R, R, R, 2)
+        return self._grid
+
+    def states(self) -> npt.NDArray[np.int8]:
+        """(R, R, R) int8 ``UNKNOWN`` / ``FREE`` / ``OCCUPIED`` per voxel, indexed [ix, iy, iz]
+        (computed once per frame; do not modify it)."""
+        if self._states is not None:
+            return self._states
+        grid = self._tsdf_weight()
+        tsdf, weight = grid[..., 0], grid[..., 1]
+        free_at = self.config.free_margin_voxels * self.voxel_m / self.config.sdf_trunc_m
+        out = np.full(tsdf.shape, UNKNOWN, dtype=np.int8)
+        seen = weight > 0
+        out[seen & (tsdf > free_at)] = FREE
+        out[seen & (tsdf <= free_at)] = OCCUPIED
+        out.setflags(write=False)
+        self._states = out
+        return out
+
+    def voxel_index(
+        self, points_world: npt.ArrayLike
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.bool_]]:
+        """(N, 3) voxel indices of (N, 3) world points and (N,) whether each is inside the cube."""
+        pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
+        idx = np.floor((pts - self.origin_world) / self.voxel_m).astype(np.int64)
+        inside = np.all((idx >= 0) & (idx < self.config.resolution), axis=1)
+        return idx, inside
+
+    def query(
+        self, points_world: npt.ArrayLike, states: npt.NDArray[np.int8] | None = None
+    ) -> npt.NDArray[np.int8]:
+        """(N,) state of the voxel holding each world point; ``OUTSIDE`` beyond the cube.
+
+        Args:
+            points_world: (N, 3) world frame, [m].
+            states: ``states()`` when the caller already has it (it is cached per frame anyway).
+        """
+        grid = self.states() if states is None else states
+        idx, inside = self.voxel_index(points_world)
+        out = np.full(len(idx), OUTSIDE, dtype=np.int8)
+        i = idx[inside]
+        out[inside] = grid[i[:, 0], i[:, 1], i[:, 2]]
+        return out
+
+    def counts(self) -> dict[str, int]:
+        """Voxels per state (JSON-ready)."""
+        grid = self.states()
+        return {
+            "unknown": int(np.count_nonzero(grid == UNKNOWN)),
+            "free": int(np.count_nonzero(grid == FREE)),
+            "occupied": int(np.count_nonzero(grid == OCCUPIED)),
+        }
+
+    def points_outside(self, points_world: npt.ArrayLike) -> int:
+        """How many of the (N, 3) points lie outside the cube."""
+        return int(np.count_nonzero(~self.voxel_index(points_world)[1]))
