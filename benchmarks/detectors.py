@@ -1,13 +1,16 @@
-"""The two grasp detectors on the same views: how soon they find a grasp, and how often it holds.
+"""The grasp detectors on the same views: how soon they find a grasp, and how often it holds.
 
-Usage: python benchmarks/detectors.py [--workers 2] [--seed 0] [--objects ...] [--out FILE.md]
+Usage: python benchmarks/detectors.py [--workers 2] [--seed 0] [--objects report|ycb-other|...]
+    [--planners pca,fixed] [--poses 0-9] [--out FILE.md]
 
-For each of the report's objects, spawn poses and planners, one episode is run that never stops
-at a grasp (PCA: 10 views; fixed: home + 4), keeping the fused cloud after every view. Each
-detector is then run on those same clouds: the first view where it finds a grasp is its "views to
-a grasp", and that grasp is checked on the true mesh (geometric) and lifted in physics. Precision
-is the share of found grasps that verify and lift. The explorer's path does not depend on the
-detector here, so both see exactly the same views.
+For each object, spawn pose and planner, one episode is run that never stops at a grasp (PCA: 10
+views; fixed: home + 4), keeping the fused cloud and the map after every view. Each detector is
+then run on those same clouds and maps: the first view where it finds a grasp is its "views to a
+grasp", and that grasp is checked on the true mesh (geometric) and lifted in physics. A grasp
+*holds* when it verifies and lifts; precision is the share of found grasps that hold. The
+explorer's path does not depend on the detector here, so all see exactly the same views.
+Detectors: ``report`` (the report's rule), ``antipodal`` (friction cone, pads, and the map) and
+``antipodal-nomap`` (the same without the map: collisions against the points seen only).
 """
 
 from __future__ import annotations
@@ -20,14 +23,20 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
-OBJECTS = ("bowl", "pitcher", "mug", "knife", "sugar_box")
-PLANNERS = ("pca", "fixed")
-DETECTOR_NAMES = ("report", "antipodal")
+DETECTOR_NAMES = ("report", "antipodal", "antipodal-nomap")
+
+
+def _make_detector(name: str) -> Any:
+    from viewgrasp import AntipodalDetector, AntipodalDetectorConfig
+    from viewgrasp.grasp.registry import make_detector
+
+    if name == "antipodal-nomap":
+        return AntipodalDetector(AntipodalDetectorConfig(use_map=False))
+    return make_detector(name)
 
 
 def _episode(job: tuple[str, int, str, int, str]) -> list[dict[str, Any]]:
     from viewgrasp import EpisodeConfig
-    from viewgrasp.grasp.registry import make_detector
     from viewgrasp.state_machine import run_episode
     from viewgrasp.truth.verify import verify_episode
 
@@ -39,15 +48,15 @@ def _episode(job: tuple[str, int, str, int, str]) -> list[dict[str, Any]]:
 
         name = "keep"
 
-        def detect(self, cloud):  # type: ignore[no-untyped-def]
-            clouds.append(cloud)
+        def detect(self, cloud, volume=None):  # type: ignore[no-untyped-def]
+            clouds.append((cloud, volume))
             return []
 
     config = EpisodeConfig(object=name, pose=pose, planner=planner, seed=seed, robot=robot)
     result = run_episode(config, detector=Keep())
     rows = []
     for det_name in DETECTOR_NAMES:
-        detector = make_detector(det_name)
+        detector = _make_detector(det_name)
         row: dict[str, Any] = {
             "object": name,
             "pose": pose,
@@ -60,8 +69,8 @@ def _episode(job: tuple[str, int, str, int, str]) -> list[dict[str, Any]]:
             "lifted_reason": "",
         }
         t = time.perf_counter()
-        for view, cloud in enumerate(clouds, 1):
-            grasps = detector.detect(cloud)
+        for view, (cloud, volume) in enumerate(clouds, 1):
+            grasps = detector.detect(cloud, volume)
             if grasps:
                 found = dataclasses.replace(result, grasp=grasps[0].to_dict(), views=view)
                 checked = verify_episode(found)
@@ -80,28 +89,34 @@ def _episode(job: tuple[str, int, str, int, str]) -> list[dict[str, Any]]:
     return rows
 
 
-def _share(rows: list[dict[str, Any]], key: str) -> str:
-    found = [r for r in rows if r["views"] is not None]
-    if not found:
-        return "-"
-    return f"{sum(bool(r[key]) for r in found)}/{len(found)}"
+def _holds(row: dict[str, Any]) -> bool:
+    return bool(row["verified"]) and bool(row["lifted"])
 
 
 def summary(rows: list[dict[str, Any]]) -> str:
     lines = [
-        "| detector | planner | grasp found | mean views | verified | lifted | both |",
-        "|---|---|---|---|---|---|---|",
+        "| detector | planner | grasp found | holds (verified and lifted)"
+        " | precision (holds / found) | mean views when found | mean views to a hold"
+        " | verified | lifted |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
+    planners = list(dict.fromkeys(r["planner"] for r in rows))
     for det in DETECTOR_NAMES:
-        for planner in PLANNERS:
+        for planner in planners:
             sel = [r for r in rows if r["detector"] == det and r["planner"] == planner]
+            if not sel:
+                continue
             found = [r for r in sel if r["views"] is not None]
+            held = [r for r in found if _holds(r)]
             views = statistics.mean(r["views"] for r in found) if found else float("nan")
-            both = sum(bool(r["verified"]) and bool(r["lifted"]) for r in found)
+            to_hold = statistics.mean(r["views"] for r in held) if held else float("nan")
+            precision = f"{100 * len(held) / len(found):.0f} %" if found else "-"
+            verified = sum(bool(r["verified"]) for r in found)
+            lifted = sum(bool(r["lifted"]) for r in found)
             lines.append(
-                f"| {det} | {planner} | {len(found)}/{len(sel)} | {views:.2f} | "
-                f"{_share(sel, 'verified')} | {_share(sel, 'lifted')} | "
-                f"{both}/{len(found) if found else 0} |"
+                f"| {det} | {planner} | {len(found)}/{len(sel)} | {len(held)}/{len(sel)}"
+                f" ({100 * len(held) / len(sel):.0f} %) | {precision} | {views:.2f} |"
+                f" {to_hold:.2f} | {verified}/{len(found)} | {lifted}/{len(found)} |"
             )
     return "\n".join(lines)
 
@@ -110,18 +125,21 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--objects", default=",".join(OBJECTS))
+    parser.add_argument("--objects", default="report", help="report, ycb-other, ycb or names")
+    parser.add_argument("--planners", default="pca,fixed")
     parser.add_argument("--poses", default="0-9")
     parser.add_argument("--out", default="")
     parser.add_argument("--robot", default="panda", help="panda or free (panda)")
     args = parser.parse_args()
     lo, _, hi = args.poses.partition("-")
     poses = range(int(lo), int(hi or lo) + 1)
+    from viewgrasp.bench.grid import parse_objects
+
     jobs = [
         (o, p, pl, args.seed, args.robot)
-        for o in args.objects.split(",")
+        for o in parse_objects(args.objects)
         for p in poses
-        for pl in PLANNERS
+        for pl in args.planners.split(",")
     ]
     rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()

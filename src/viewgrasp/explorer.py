@@ -17,7 +17,8 @@ packages it imports (``perception``, ``grasp``, ``planners``) never import the s
 truth checks: the import contract in ``pyproject.toml`` (``make test``) fails if they do.
 
 Stop rule (the report's state machine): a grasp found -> ``grasp_found``; nothing segmented in
-the first view, or in ``MAX_LOST_VIEWS`` views in a row -> ``object_lost``; the view limit
+the first view, or in ``MAX_LOST_VIEWS`` views in a row, or most of the cloud outside the map's
+cube (an object larger than the cube, or one that moved) -> ``object_lost``; the view limit
 reached -> ``view_limit``; the planner has no next view -> ``planner_gave_up``. Reachability is
 the robot's business: a lab whose arm cannot reach ``next_T_world_cam`` ends the episode (or
 sends another pose near ``next_look_at_world``) itself.
@@ -25,6 +26,7 @@ sends another pose near ``next_look_at_world``) itself.
 
 from __future__ import annotations
 
+import inspect
 import time
 from dataclasses import dataclass, field
 from typing import Any, Final, Literal
@@ -156,6 +158,18 @@ def _float_depth(depth: npt.NDArray[Any], depth_scale: float | None) -> npt.NDAr
     return depth if depth.dtype == np.float32 else depth.astype(np.float32)
 
 
+def _takes_map(detector: GraspDetector) -> bool:
+    """Whether ``detector.detect`` takes the map: detectors written before it existed take the
+    cloud alone, and keep working."""
+    try:
+        params = inspect.signature(detector.detect).parameters.values()
+    except (TypeError, ValueError):
+        return True
+    if any(p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD) for p in params):
+        return True
+    return len(list(params)) >= 2
+
+
 def intrinsics_from_K(K: npt.ArrayLike, width_px: int, height_px: int) -> CameraIntrinsics:
     """``CameraIntrinsics`` of a 3x3 pinhole camera matrix for a (height, width) image.
 
@@ -247,6 +261,7 @@ class Explorer:
         self.detector: GraspDetector = (
             make_detector(detector) if isinstance(detector, str) else detector
         )
+        self._detector_takes_map = _takes_map(self.detector)
         seg = segmentation or SegmentationConfig()
         if workspace_min_world is not None or workspace_max_world is not None:
             seg = SegmentationConfig(
@@ -358,11 +373,20 @@ class Explorer:
             self.volume = VolumeMap.from_points(
                 seg.points_world, self.volume_config, plane_world=seg.plane_world
             )
+        grid = None
         if self.volume is not None:
             self.volume.integrate(frame.depth_m, frame.intrinsics, T)
+            grid = self.volume.grid()
             timings["map"] = stage("INTEGRATE_MAP", t)
         t = time.perf_counter()
-        grasps = tuple(self.detector.detect(self.fused, self.volume)) if len(self.fused) else ()
+        grasps: tuple[Grasp, ...] = ()
+        if len(self.fused):
+            found = (
+                self.detector.detect(self.fused, grid)
+                if self._detector_takes_map
+                else self.detector.detect(self.fused)
+            )
+            grasps = tuple(found)
         timings["grasp"] = stage("CHECK_GRASPQUALITY", t, f"{len(grasps)}")
         self._visited.append(T[:3, 3].copy())
         self._lost = self._lost + 1 if len(seg.points_world) == 0 else 0
@@ -374,6 +398,15 @@ class Explorer:
         if grasps:
             stage("DONE", time.perf_counter())
             reason = "grasp_found"
+        elif grid is not None and grid.points_outside(self.fused.points_world) > 0.5 * len(
+            self.fused
+        ):
+            outside = grid.points_outside(self.fused.points_world)
+            reason, detail = "object_lost", (
+                f"the object left the map: {outside} of {len(self.fused)} fused points lie"
+                f" outside its {self.volume_config.side_m:.2f} m cube (VolumeMapConfig.side_m)"
+            )
+            stage("FAILED", time.perf_counter(), reason)
         elif len(self.fused) == 0 or self._lost >= MAX_LOST_VIEWS:
             what = (
                 "never seen" if len(self.fused) == 0 else f"not seen in the last {self._lost} views"
@@ -385,7 +418,7 @@ class Explorer:
             stage("FAILED", time.perf_counter(), reason)
         else:
             t = time.perf_counter()
-            state = ExplorationState(self.fused, T, self.visited_world[:-1], view, self.volume)
+            state = ExplorationState(self.fused, T, self.visited_world[:-1], view, grid)
             decision = self.planner.next_view(state)
             planned_ms = (time.perf_counter() - t) * 1e3
             for name, ms in decision.stages_ms.items():
@@ -402,11 +435,11 @@ class Explorer:
                     look_at = np.array(decision.look_at_world, dtype=np.float64)
         self.stop_reason = reason
         volume_info: dict[str, int] = {}
-        if self.volume is not None:
+        if grid is not None:
             volume_info = {
-                "frames": self.volume.frames,
-                **self.volume.counts(),
-                "points_outside": self.volume.points_outside(self.fused.points_world),
+                "frames": grid.frames,
+                **grid.counts(),
+                "points_outside": grid.points_outside(self.fused.points_world),
             }
         return ExplorerStep(
             view=view,

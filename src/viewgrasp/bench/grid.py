@@ -123,14 +123,21 @@ def canonical_object(name: str) -> str:
 
 
 def parse_objects(text: str) -> tuple[str, ...]:
-    """Objects from ``"report"`` (the report's five), ``"ycb"`` (every YCB catalogue entry) or
-    ``"NAME,NAME,..."`` (names, aliases, mesh paths; may be mixed with the two sets)."""
-    valid = "'report', 'ycb', or catalogue names or mesh paths (see `viewgrasp objects`)"
+    """Objects from ``"report"`` (the report's five), ``"ycb"`` (every YCB catalogue entry),
+    ``"ycb-other"`` (the YCB entries other than the report's five: objects no constant was
+    tuned on) or ``"NAME,NAME,..."`` (names, aliases, mesh paths; may be mixed with the sets)."""
+    valid = (
+        "'report', 'ycb', 'ycb-other', or catalogue names or mesh paths (see `viewgrasp objects`)"
+    )
     out: list[str] = []
     for token in _split(text, f"empty object list {text!r}; valid: {valid}"):
-        if token in ("report", "ycb"):
+        if token in ("report", "ycb", "ycb-other"):
+            report = [canonical_object(n) for n in REPORT_OBJECTS]
             ycb = [n for n, spec in catalogue().items() if spec.source == "ycb"]
-            out.extend(map(canonical_object, REPORT_OBJECTS) if token == "report" else ycb)
+            if token == "report":
+                out.extend(report)
+            else:
+                out.extend(n for n in ycb if token == "ycb" or n not in report)
         else:
             out.append(canonical_object(token))
     return tuple(dict.fromkeys(out))

@@ -63,7 +63,7 @@ import numpy.typing as npt
 from .._errors import ConfigError
 from .._validate import is_number, require
 from ..perception.fusion import FusedCloud
-from ..perception.volume import VolumeMap
+from ..perception.volume import VoxelGrid
 from .base import MIN_POINTS, TABLE_ONLY_FACTOR, Grasp, downsample_cloud
 from .gripper import GripperSpec
 from .report import ReportDetector, ReportDetectorConfig
@@ -340,7 +340,7 @@ class AntipodalDetector:
         prep = self._prepare(cloud)
         return _empty_candidates() if prep is None else self._evaluate(prep)
 
-    def detect(self, cloud: FusedCloud, volume: VolumeMap | None = None) -> list[Grasp]:
+    def detect(self, cloud: FusedCloud, volume: VoxelGrid | None = None) -> list[Grasp]:
         """Collision-free grasps on the fused cloud, best quality first (see the module doc).
 
         With a map (``volume``, and ``config.use_map``) a pose must also pass
@@ -358,9 +358,8 @@ class AntipodalDetector:
         checked = 0
         gate = None
         if volume is not None and cfg.use_map:
-            states = volume.states()
             swept = _swept_volume(grip, cfg.swept, volume.voxel_m)
-            gate = functools.partial(_map_ok, volume, states, swept, cfg.table_z_m)
+            gate = functools.partial(_map_ok, volume, swept, cfg.table_z_m)
         for k in range(min(len(cand), TABLE_ONLY_FACTOR * cfg.max_candidates)):
             pa, pb = cand.contact_a_world[k], cand.contact_b_world[k]
             width = float(cand.width_m[k])
@@ -528,8 +527,7 @@ def _swept_volume(gripper: GripperSpec, config: SweptVolumeConfig, voxel_m: floa
 
 
 def _map_ok(
-    volume: VolumeMap,
-    states: npt.NDArray[np.int8],
+    volume: VoxelGrid,
     swept: SweptVolume,
     table_z_m: float,
     contact_a_world: FloatArray,
@@ -545,7 +543,6 @@ def _map_ok(
         width_m,
         opening_m,
         volume,
-        states,
         swept,
         table_z_m=table_z_m,
     )

@@ -13,7 +13,7 @@ from .._errors import ConfigError
 from .._validate import is_number
 from ..geometry import make_pose, matrix_to_quat_wxyz
 from ..perception.fusion import FusedCloud, normal_bins, voxel_keys
-from ..perception.volume import VolumeMap
+from ..perception.volume import VoxelGrid
 
 FloatArray = npt.NDArray[np.float64]
 IndexArray = npt.NDArray[np.intp]
@@ -115,7 +115,7 @@ class GraspDetector(Protocol):
         """Short name recorded in the episode."""
         ...
 
-    def detect(self, cloud: FusedCloud, volume: VolumeMap | None = None) -> list[Grasp]:
+    def detect(self, cloud: FusedCloud, volume: VoxelGrid | None = None) -> list[Grasp]:
         """Collision-free grasps, best first; ``[]`` when there is none or too few points.
 
         Args:

@@ -27,7 +27,7 @@ from .._errors import ConfigError
 from .._validate import is_number, require
 from ..geometry import make_pose
 from ..perception.fusion import FusedCloud, normal_bins, voxel_keys
-from ..perception.volume import VolumeMap
+from ..perception.volume import VoxelGrid
 from .base import MIN_POINTS, TABLE_ONLY_FACTOR, Grasp, downsample_cloud
 from .gripper import (
     GripperSpec,
@@ -273,7 +273,7 @@ class ReportDetector:
         cos, sin = _approach_turns(self.config.num_approaches)
         return cos[:, None] * z0 + sin[:, None] * _cross(y, z0)
 
-    def detect(self, cloud: FusedCloud, volume: VolumeMap | None = None) -> list[Grasp]:
+    def detect(self, cloud: FusedCloud, volume: VoxelGrid | None = None) -> list[Grasp]:
         """Collision-free grasps on the fused cloud, best quality first (see the class doc).
 
         Non-finite points are dropped; fewer than ``MIN_POINTS`` points give ``[]``. The map

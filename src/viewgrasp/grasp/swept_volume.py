@@ -1,4 +1,4 @@
-"""Does the map let the hand through? The volume a grasp sweeps, tested against a ``VolumeMap``.
+"""Does the map let the hand through? The volume a grasp sweeps, tested against a ``VoxelGrid``.
 
 A grasp is executed as the lift test and a real Panda do it: the open hand starts
 ``pregrasp_distance_m`` back along its approach (hand -z), moves in to the grasp pose, and the
@@ -32,7 +32,7 @@ import numpy.typing as npt
 
 from .._errors import ConfigError
 from .._validate import require
-from ..perception.volume import FREE, OCCUPIED, UNKNOWN, VolumeMap
+from ..perception.volume import FREE, OCCUPIED, UNKNOWN, VoxelGrid
 from .gripper import GripperSpec
 
 FloatArray = npt.NDArray[np.float64]
@@ -130,8 +130,7 @@ def check_in_map(
     contact_b_world: FloatArray,
     width_m: float,
     opening_m: float,
-    volume: VolumeMap,
-    states: npt.NDArray[np.int8],
+    volume: VoxelGrid,
     swept: SweptVolume,
     *,
     table_z_m: float | None = None,
@@ -142,7 +141,7 @@ def check_in_map(
         T_world_grasp: (4, 4) grasp pose (y closing, z approach, origin between the contacts).
         contact_a_world, contact_b_world: (3,) the contacts; the object lies between them.
         width_m, opening_m: contact distance and the fingers' opening before closing, [m].
-        volume, states: the map and its ``states()``.
+        volume: the map's voxel states.
         swept: the gripper's swept-volume samples.
         table_z_m: samples less than 1.5 voxels above this height are left to the detector's
             own table test (the table's surface voxels are occupied in the map).
@@ -155,17 +154,17 @@ def check_in_map(
     inward /= max(float(np.linalg.norm(inward)), 1e-12)
     # On observed surface: the contact's voxel, or the one half a voxel behind it, is occupied.
     for c, d in ((a, inward), (b, -inward)):
-        if not np.any(volume.query(np.vstack([c, c + 0.5 * v * d]), states) == OCCUPIED):
+        if not np.any(volume.query(np.vstack([c, c + 0.5 * v * d])) == OCCUPIED):
             return "contact_not_on_surface"
     steps = (0.5 * cfg.contact_margin_m, cfg.contact_margin_m)
     behind = np.vstack([a + s * inward for s in steps] + [b - s * inward for s in steps])
-    if np.any(volume.query(behind, states) == FREE):
+    if np.any(volume.query(behind) == FREE):
         return "air_behind_contact"
     approach, gap = swept.samples(width_m, opening_m)
     moving = np.vstack([approach, gap]) @ R.T + t
     if table_z_m is not None:
         moving = moving[moving[:, 2] >= table_z_m + 1.5 * v]
-    state = volume.query(moving, states)
+    state = volume.query(moving)
     if np.any(state == OCCUPIED):
         return "approach_blocked"
     if np.count_nonzero(state == UNKNOWN) > cfg.max_unknown_fraction * len(state):

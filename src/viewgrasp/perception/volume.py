@@ -28,7 +28,7 @@ the cube (an object larger than the cube, or one that moved).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
 import numpy.typing as npt
@@ -112,8 +112,9 @@ class VolumeMap:
             color_type=integration.TSDFVolumeColorType.NoColor,
             origin=origin.reshape(3, 1),
         )
-        self._grid: npt.NDArray[np.float32] | None = None  # (R, R, R, 2) tsdf, weight
-        self._states: npt.NDArray[np.int8] | None = None
+        self._snapshot: VoxelGrid | None = None
+        self._color: Any = None
+        self._color_shape: tuple[int, ...] = ()
         self.frames = 0
 
     @classmethod
@@ -173,8 +174,13 @@ class VolumeMap:
         pinhole = o3d.camera.PinholeCameraIntrinsic(
             intr.width_px, intr.height_px, intr.fx_px, intr.fy_px, intr.cx_px, intr.cy_px
         )
+        if self._color is None or self._color_shape != depth.shape:
+            # The TSDF has no colour, but Open3D's legacy API wants an RGBD image: one black
+            # image, reused.
+            self._color = o3d.geometry.Image(np.zeros((*depth.shape, 3), dtype=np.uint8))
+            self._color_shape = depth.shape
         rgbd = o3d.geometry.RGBDImage.create_from_color_and_depth(
-            o3d.geometry.Image(np.zeros((*depth.shape, 3), dtype=np.uint8)),
+            self._color,
             o3d.geometry.Image(depth),
             depth_scale=1.0,
             depth_trunc=self.config.max_depth_m,
@@ -182,33 +188,63 @@ class VolumeMap:
         )
         T_cam_world = np.linalg.inv(np.asarray(T_world_cam, dtype=np.float64))
         self._volume.integrate(rgbd, pinhole, T_cam_world)
-        self._grid = self._states = None
+        self._snapshot = None
         self.frames += 1
 
     def _tsdf_weight(self) -> npt.NDArray[np.float32]:
         """(R, R, R, 2) tsdf in [-1, 1] and weight, indexed [ix, iy, iz]."""
-        if self._grid is None:
-            R = self.config.resolution
-            flat = np.asarray(self._volume.extract_volume_tsdf(), dtype=np.float32)
-            # Open3D 0.20 orders voxels z fastest (index z + y R + x R^2; checked on a box).
-            self._grid = flat.reshape(R, R, R, 2)
-        return self._grid
+        R = self.config.resolution
+        flat = np.asarray(self._volume.extract_volume_tsdf(), dtype=np.float32)
+        # Open3D 0.20 orders voxels z fastest (index z + y R + x R^2; checked on a box).
+        return flat.reshape(R, R, R, 2)
 
-    def states(self) -> npt.NDArray[np.int8]:
-        """(R, R, R) int8 ``UNKNOWN`` / ``FREE`` / ``OCCUPIED`` per voxel, indexed [ix, iy, iz]
-        (computed once per frame; do not modify it)."""
-        if self._states is not None:
-            return self._states
-        grid = self._tsdf_weight()
-        tsdf, weight = grid[..., 0], grid[..., 1]
-        free_at = self.config.free_margin_voxels * self.voxel_m / self.config.sdf_trunc_m
-        out = np.full(tsdf.shape, UNKNOWN, dtype=np.int8)
-        seen = weight > 0
-        out[seen & (tsdf > free_at)] = FREE
-        out[seen & (tsdf <= free_at)] = OCCUPIED
-        out.setflags(write=False)
-        self._states = out
-        return out
+    def grid(self) -> VoxelGrid:
+        """The voxel states now, as an immutable snapshot (read back once per frame)."""
+        if self._snapshot is None:
+            grid = self._tsdf_weight()
+            tsdf, weight = grid[..., 0], grid[..., 1]
+            free_at = self.config.free_margin_voxels * self.voxel_m / self.config.sdf_trunc_m
+            states = np.full(tsdf.shape, UNKNOWN, dtype=np.int8)
+            seen = weight > 0
+            states[seen & (tsdf > free_at)] = FREE
+            states[seen & (tsdf <= free_at)] = OCCUPIED
+            self._snapshot = VoxelGrid(self.origin_world, self.voxel_m, states, self.frames)
+        return self._snapshot
+
+
+@dataclass(frozen=True, eq=False)
+class VoxelGrid:
+    """The map's voxel states at one moment: what detectors and planners receive.
+
+    Attributes:
+        origin_world: (3,) the cube's lowest corner, world frame, [m].
+        voxel_m: voxel edge, [m].
+        states: (R, R, R) int8 ``UNKNOWN`` / ``FREE`` / ``OCCUPIED``, indexed [ix, iy, iz]
+            (read-only).
+        frames: depth frames integrated so far.
+    """
+
+    origin_world: FloatArray
+    voxel_m: float
+    states: npt.NDArray[np.int8]
+    frames: int = 0
+
+    def __post_init__(self) -> None:
+        origin = np.array(self.origin_world, dtype=np.float64).reshape(-1)
+        states = np.array(self.states, dtype=np.int8)
+        if origin.shape != (3,) or states.ndim != 3 or not self.voxel_m > 0:
+            raise PerceptionError(
+                "VoxelGrid needs a (3,) origin, a voxel size > 0 and an (R, R, R) state array,"
+                f" got {origin.shape}, {self.voxel_m}, {states.shape}"
+            )
+        origin.setflags(write=False)
+        states.setflags(write=False)
+        object.__setattr__(self, "origin_world", origin)
+        object.__setattr__(self, "states", states)
+
+    @property
+    def resolution(self) -> int:
+        return int(self.states.shape[0])
 
     def voxel_index(
         self, points_world: npt.ArrayLike
@@ -216,34 +252,29 @@ class VolumeMap:
         """(N, 3) voxel indices of (N, 3) world points and (N,) whether each is inside the cube."""
         pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
         idx = np.floor((pts - self.origin_world) / self.voxel_m).astype(np.int64)
-        inside = np.all((idx >= 0) & (idx < self.config.resolution), axis=1)
+        inside = np.all((idx >= 0) & (idx < np.array(self.states.shape)), axis=1)
         return idx, inside
 
-    def query(
-        self, points_world: npt.ArrayLike, states: npt.NDArray[np.int8] | None = None
-    ) -> npt.NDArray[np.int8]:
-        """(N,) state of the voxel holding each world point; ``OUTSIDE`` beyond the cube.
-
-        Args:
-            points_world: (N, 3) world frame, [m].
-            states: ``states()`` when the caller already has it (it is cached per frame anyway).
-        """
-        grid = self.states() if states is None else states
+    def query(self, points_world: npt.ArrayLike) -> npt.NDArray[np.int8]:
+        """(N,) state of the voxel holding each (N, 3) world point; ``OUTSIDE`` beyond the cube."""
         idx, inside = self.voxel_index(points_world)
         out = np.full(len(idx), OUTSIDE, dtype=np.int8)
         i = idx[inside]
-        out[inside] = grid[i[:, 0], i[:, 1], i[:, 2]]
+        out[inside] = self.states[i[:, 0], i[:, 1], i[:, 2]]
         return out
 
     def counts(self) -> dict[str, int]:
         """Voxels per state (JSON-ready)."""
-        grid = self.states()
         return {
-            "unknown": int(np.count_nonzero(grid == UNKNOWN)),
-            "free": int(np.count_nonzero(grid == FREE)),
-            "occupied": int(np.count_nonzero(grid == OCCUPIED)),
+            "unknown": int(np.count_nonzero(self.states == UNKNOWN)),
+            "free": int(np.count_nonzero(self.states == FREE)),
+            "occupied": int(np.count_nonzero(self.states == OCCUPIED)),
         }
 
     def points_outside(self, points_world: npt.ArrayLike) -> int:
         """How many of the (N, 3) points lie outside the cube."""
         return int(np.count_nonzero(~self.voxel_index(points_world)[1]))
+
+    def centers_world(self, mask: npt.NDArray[np.bool_]) -> FloatArray:
+        """(K, 3) centres of the voxels where the (R, R, R) ``mask`` is True, world frame."""
+        return self.origin_world + (np.argwhere(mask) + 0.5) * self.voxel_m

@@ -11,7 +11,7 @@ import numpy.typing as npt
 from .._errors import ConfigError
 from ..geometry import unit
 from ..perception.fusion import FusedCloud
-from ..perception.volume import VolumeMap
+from ..perception.volume import VoxelGrid
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -78,7 +78,7 @@ class ExplorationState:
     T_world_cam: FloatArray
     visited_world: FloatArray
     view_index: int
-    volume: VolumeMap | None = None
+    volume: VoxelGrid | None = None
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,167 @@
+"""perception/volume.py and grasp/swept_volume.py: the map of seen and unseen space, and grasps
+tested against it, on a numpy box whose answers are known."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from frames import BOX_HI, BOX_LO, HOME, H, K, W, render_box_mm
+from viewgrasp import Explorer, PerceptionError
+from viewgrasp.explorer import intrinsics_from_K
+from viewgrasp.geometry import look_at, make_pose
+from viewgrasp.grasp.gripper import GripperSpec
+from viewgrasp.grasp.swept_volume import SweptVolume, SweptVolumeConfig, check_in_map
+from viewgrasp.perception.volume import (
+    FREE,
+    OCCUPIED,
+    OUTSIDE,
+    UNKNOWN,
+    VolumeMap,
+    VolumeMapConfig,
+    VoxelGrid,
+)
+
+INTR = intrinsics_from_K(K, W, H)
+CENTRE = (BOX_LO + BOX_HI) / 2
+SIDE_A = look_at(np.array([0.3, -0.45, 0.35]), CENTRE)  # sees the box's -y face (5 x 12 cm)
+SIDE_B = look_at(np.array([0.3, 0.45, 0.35]), CENTRE)  # sees its +y face
+
+
+def metres(T: np.ndarray) -> np.ndarray:
+    return render_box_mm(T)[0].astype(np.float32) / 1000.0
+
+
+def box_map(*views: np.ndarray) -> VolumeMap:
+    volume = VolumeMap.from_points(np.vstack([BOX_LO, BOX_HI]), plane_world=(0.0, 0.0, 1.0, 0.0))
+    for T in views:
+        volume.integrate(metres(T), INTR, T)
+    return volume
+
+
+def test_in_front_of_a_seen_surface_is_free_and_behind_it_unknown() -> None:
+    grid = box_map(HOME).grid()
+    top = BOX_HI[2]
+    above, on, inside = [0.3, 0.0, top + 0.03], [0.3, 0.0, top - 0.002], [0.3, 0.0, top - 0.06]
+    assert grid.query([above, on, inside]).tolist() == [FREE, OCCUPIED, UNKNOWN]
+    # Under the table, out of any camera's sight: unknown; beyond the cube: outside.
+    assert grid.query([[0.3, 0.15, -0.025], [0.3, 0.0, 0.9]]).tolist() == [UNKNOWN, OUTSIDE]
+    assert grid.frames == 1
+
+
+def test_a_second_view_reveals_what_the_first_left_unknown() -> None:
+    # 1 cm in front of the box's -y face at mid-height; the home camera looks past it onto
+    # the table, so it is free already, but the voxel just inside that face is unknown until a
+    # camera sees the face.
+    inside_face = [0.3, -0.015 + 0.003, 0.06]
+    assert box_map(HOME).grid().query([inside_face])[0] == UNKNOWN
+    assert box_map(HOME, SIDE_A).grid().query([inside_face])[0] == OCCUPIED
+
+
+def test_pixels_with_no_return_carve_nothing() -> None:
+    volume = box_map()
+    volume.integrate(np.zeros((H, W), np.float32), INTR, HOME)
+    volume.integrate(np.full((H, W), np.nan, np.float32), INTR, HOME)
+    counts = volume.grid().counts()
+    assert counts["free"] == 0 and counts["occupied"] == 0 and volume.frames == 2
+    # A hole in the image (a masked robot, a missing return) leaves its rays unknown.
+    depth = metres(HOME)
+    hole = np.zeros((H, W), bool)
+    hole[200:280, 280:360] = True
+    depth[hole] = 0.0
+    holed = box_map()
+    holed.integrate(depth, INTR, HOME)
+    full = box_map(HOME).grid()
+    free_lost = (full.states == FREE) & (holed.grid().states == UNKNOWN)
+    assert np.count_nonzero(free_lost) > 100  # the voxels those rays would have carved
+    assert np.count_nonzero((holed.grid().states == FREE) & (full.states != FREE)) == 0
+
+
+def test_the_snapshot_is_immutable_and_checks_its_input() -> None:
+    grid = box_map(HOME).grid()
+    with pytest.raises(ValueError):
+        grid.states[0, 0, 0] = FREE
+    with pytest.raises(PerceptionError, match="VoxelGrid needs"):
+        VoxelGrid(np.zeros(2), 0.01, np.zeros((4, 4, 4), np.int8))
+    with pytest.raises(PerceptionError, match="no object point"):
+        VolumeMap.from_points(np.full((3, 3), np.nan))
+    with pytest.raises(viewgrasp_config_error()):
+        VolumeMapConfig(resolution=4)
+
+
+def viewgrasp_config_error() -> type[Exception]:
+    from viewgrasp import ConfigError
+
+    return ConfigError
+
+
+def squeeze_across_y(z: float = 0.09) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A grasp closing across the box's 3 cm (y) from above: pose, contacts."""
+    R = np.column_stack([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])  # x, y, z=down
+    a, b = np.array([0.3, 0.015, z]), np.array([0.3, -0.015, z])
+    return make_pose(R, (a + b) / 2), a, b
+
+
+@pytest.fixture(scope="module")
+def swept() -> SweptVolume:
+    return SweptVolume(GripperSpec.panda(), SweptVolumeConfig(), VolumeMapConfig().voxel_m)
+
+
+def test_a_finger_through_never_seen_space_is_rejected(swept: SweptVolume) -> None:
+    T, a, b = squeeze_across_y()
+    # From home the box's +-y faces are barely seen: the fingers would pass unknown space.
+    one = box_map(HOME).grid()
+    assert check_in_map(T, a, b, 0.03, 0.05, one, swept, table_z_m=0.0) != "ok"
+    # Both faces seen: the same grasp passes.
+    both = box_map(HOME, SIDE_A, SIDE_B).grid()
+    assert check_in_map(T, a, b, 0.03, 0.05, both, swept, table_z_m=0.0) == "ok"
+    # ... unless no unknown voxel at all may be crossed and the fingers reach into the
+    # unseen foot of the box: lowered 7 cm, the palm hits the box top.
+    low, la, lb = squeeze_across_y(z=0.02)
+    assert check_in_map(low, la, lb, 0.03, 0.05, both, swept, table_z_m=0.0) == (
+        "approach_blocked"
+    )
+
+
+def test_contacts_in_air_or_off_the_surface_are_rejected(swept: SweptVolume) -> None:
+    both = box_map(HOME, SIDE_A, SIDE_B).grid()
+    T, a, b = squeeze_across_y()
+    # Contacts 1 cm outside the faces, in seen free space: not on the surface.
+    out_a, out_b = a + np.array([0.0, 0.01, 0.0]), b - np.array([0.0, 0.01, 0.0])
+    assert check_in_map(T, out_a, out_b, 0.05, 0.07, both, swept) == "contact_not_on_surface"
+
+
+def test_one_view_of_the_box_gives_no_thin_grasp_and_two_sides_give_its_3_cm() -> None:
+    explorer = Explorer(planner="fixed", detector="antipodal")
+    step = explorer.observe(metres(HOME), K, HOME)
+    assert step.grasp is None or step.grasp.width_m > 0.025
+    assert step.volume["frames"] == 1 and step.volume["points_outside"] == 0
+    for T in (SIDE_A, SIDE_B):
+        if step.stop_reason is None:
+            step = explorer.observe(metres(T), K, T)
+    assert step.grasp is not None, step.stop_reason
+    assert step.grasp.width_m == pytest.approx(0.03, abs=0.003)
+
+
+def test_the_issue_box_in_simulation_no_thin_grasp_and_one_that_holds(tmp_path: Path) -> None:
+    """A 5 x 3 x 12 cm box at pose 0, the fixed path: without the map the antipodal detector
+    stops at the home view on a 3.6 mm pair (collisions against the points seen only, so the
+    unseen half of the box counts as free); with it, the episode goes on until a grasp across
+    the box is clear in the map, and that grasp holds on the true box."""
+    from viewgrasp import AntipodalDetector, AntipodalDetectorConfig, EpisodeConfig, verify_episode
+    from viewgrasp.state_machine import run_episode
+
+    mesh = tmp_path / "box.stl"
+    trimesh.creation.box((0.05, 0.03, 0.12)).export(mesh)
+    config = EpisodeConfig(object=str(mesh), pose=0, planner="fixed", detector="antipodal")
+    nomap = AntipodalDetector(AntipodalDetectorConfig(use_map=False))
+    blind = run_episode(config, detector=nomap)
+    assert blind.views == 1 and blind.grasp is not None and blind.grasp["width_m"] < 0.01
+    result = verify_episode(run_episode(config))
+    assert result.success and result.views > 1
+    assert result.grasp is not None and result.grasp["width_m"] > 0.025
+    assert result.grasp_verified and result.grasp_lifted, result.verification
+    assert all(v.volume["points_outside"] == 0 for v in result.view_records)
