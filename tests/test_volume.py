@@ -98,11 +98,13 @@ def viewgrasp_config_error() -> type[Exception]:
     return ConfigError
 
 
-def squeeze_across_y(z: float = 0.09) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A grasp closing across the box's 3 cm (y) from above: pose, contacts."""
-    R = np.column_stack([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])  # x, y, z=down
-    a, b = np.array([0.3, 0.015, z]), np.array([0.3, -0.015, z])
-    return make_pose(R, (a + b) / 2), a, b
+def squeeze_across_x(z: float = 0.09) -> np.ndarray:
+    """The grasp pose closing across the box's 5 cm (x) from above, contacts at height z."""
+    R = np.column_stack([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # x, y, z=down
+    return make_pose(R, [0.3, 0.0, z])
+
+
+FAR_SIDE = look_at(np.array([0.75, 0.0, 0.35]), CENTRE)  # sees the +x face, away from home
 
 
 @pytest.fixture(scope="module")
@@ -111,27 +113,19 @@ def swept() -> SweptVolume:
 
 
 def test_a_finger_through_never_seen_space_is_rejected(swept: SweptVolume) -> None:
-    T, a, b = squeeze_across_y()
-    # From home the box's +-y faces are barely seen: the fingers would pass unknown space.
+    T = squeeze_across_x()
+    # From home (x = 0.14 m) the box hides the space beyond its +x face: the +x finger would
+    # go where no camera has looked (unknown, or in the band a TSDF marks behind the top face
+    # along the camera's rays).
     one = box_map(HOME).grid()
-    assert check_in_map(T, a, b, 0.03, 0.05, one, swept, table_z_m=0.0) != "ok"
-    # Both faces seen: the same grasp passes.
-    both = box_map(HOME, SIDE_A, SIDE_B).grid()
-    assert check_in_map(T, a, b, 0.03, 0.05, both, swept, table_z_m=0.0) == "ok"
-    # ... unless no unknown voxel at all may be crossed and the fingers reach into the
-    # unseen foot of the box: lowered 7 cm, the palm hits the box top.
-    low, la, lb = squeeze_across_y(z=0.02)
-    assert check_in_map(low, la, lb, 0.03, 0.05, both, swept, table_z_m=0.0) == (
-        "approach_blocked"
-    )
-
-
-def test_contacts_in_air_or_off_the_surface_are_rejected(swept: SweptVolume) -> None:
-    both = box_map(HOME, SIDE_A, SIDE_B).grid()
-    T, a, b = squeeze_across_y()
-    # Contacts 1 cm outside the faces, in seen free space: not on the surface.
-    out_a, out_b = a + np.array([0.0, 0.01, 0.0]), b - np.array([0.0, 0.01, 0.0])
-    assert check_in_map(T, out_a, out_b, 0.05, 0.07, both, swept) == "contact_not_on_surface"
+    reason = check_in_map(T, 0.05, 0.07, one, swept, table_z_m=0.0)
+    assert reason in ("approach_unknown", "approach_blocked")
+    # Seen from beyond it too, the same grasp passes.
+    both = box_map(HOME, FAR_SIDE).grid()
+    assert check_in_map(T, 0.05, 0.07, both, swept, table_z_m=0.0) == "ok"
+    # Lowered to 2 cm above the table, the palm reaches the box's top: blocked.
+    low = squeeze_across_x(z=0.02)
+    assert check_in_map(low, 0.05, 0.07, both, swept, table_z_m=0.0) == "approach_blocked"
 
 
 def test_one_view_of_the_box_gives_no_thin_grasp_and_two_sides_give_its_3_cm() -> None:

@@ -344,9 +344,9 @@ class AntipodalDetector:
         """Collision-free grasps on the fused cloud, best quality first (see the module doc).
 
         With a map (``volume``, and ``config.use_map``) a pose must also pass
-        :func:`~viewgrasp.grasp.swept_volume.check_in_map`: the hand's swept volume free in
-        the map, the contacts on observed surface with no air behind them. Non-finite points
-        are dropped; fewer than ``MIN_POINTS`` points give ``[]``.
+        :func:`~viewgrasp.grasp.swept_volume.check_in_map`: the volume the hand sweeps on its
+        approach and closing seen and free in the map. Non-finite points are dropped; fewer
+        than ``MIN_POINTS`` points give ``[]``.
         """
         prep = self._prepare(cloud)
         if prep is None:
@@ -364,7 +364,7 @@ class AntipodalDetector:
             pa, pb = cand.contact_a_world[k], cand.contact_b_world[k]
             width = float(cand.width_m[k])
             opening = min(width + 2.0 * cfg.finger_clearance_m, grip.max_opening_m)
-            accept = None if gate is None else functools.partial(gate, pa, pb, width, opening)
+            accept = None if gate is None else functools.partial(gate, width, opening)
             T, screened = self._report.first_clear_pose(
                 pa,
                 pb,
@@ -530,16 +530,12 @@ def _map_ok(
     volume: VoxelGrid,
     swept: SweptVolume,
     table_z_m: float,
-    contact_a_world: FloatArray,
-    contact_b_world: FloatArray,
     width_m: float,
     opening_m: float,
     T_world_grasp: FloatArray,
 ) -> bool:
     reason = check_in_map(
         T_world_grasp,
-        contact_a_world,
-        contact_b_world,
         width_m,
         opening_m,
         volume,

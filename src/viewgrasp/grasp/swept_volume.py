@@ -8,17 +8,29 @@ the camera has seen to be empty:
 - **approach**: the palm and both open fingers, swept from the pre-grasp pose to the grasp pose
   (each box stretched along -z by the pre-grasp distance);
 - **closing**: the gap each finger pad crosses, from its open position in to
-  ``contact_margin_m`` short of its contact;
-- **contacts**: behind each contact, along the closing line into the object, the first
-  ``contact_margin_m`` must not be free space (the contact is on the near face of something, and
-  the width is the object's thickness there, not two stray points with air between them).
+  ``gap_start_m`` short of its contact.
 
-Observed surface and unknown space both count against the swept volume: a finger may not go
-where the camera has not looked. ``max_unknown_fraction`` of the sample points may be unknown
-(not occupied) as a tolerance for single missed voxels at silhouettes; 0 is the strict rule.
-Points outside the map's cube count as free (the cube holds the object; a contact outside it
-fails the contact test). Samples are spaced one voxel apart on the fingers and the closing gaps,
-and ``palm_spacing_voxels`` voxels apart on the palm, whose box is large.
+That the contacts lie on the seen surface with support across the pads, and that the width is
+the object's thickness there, the detector checks on the fused cloud (its pad patches), which
+holds the surface to the sensor's noise. The map is not asked about them: its signed distance is
+projective (measured along each camera ray, as every TSDF fused from depth images), so near a
+surface seen at a grazing angle it reads several mm off, and a 2 mm wall (a cup's rim) lies
+inside one voxel. Measured on YCB objects the detector found pads on, such contact tests
+rejected most grasps for those reasons. What the map adds is the space the hand moves through,
+which the cloud cannot tell: a finger on the far side of a box seen from one side is in space
+never seen, so the thin pair across a box edge that the cloud alone accepts fails here.
+
+The tests read the map's signed distance between voxel centres (``VoxelGrid.sdf_at``,
+trilinear), not only the state of the voxel a point falls in: the fingers open 1 cm wider than
+the object on each side, less than two 6.25 mm voxels, so a voxel-state test alone would call
+the finger's own clearance occupied. A swept sample is **blocked** where the distance to the
+observed surface is below ``clearance_m`` (or it lies behind the surface), and **unknown** where
+its voxel was never seen: observed surface and unknown space both count against the swept
+volume, so a finger may not go where the camera has not looked. ``max_unknown_fraction`` of the
+samples may be unknown, a tolerance for single missed voxels at silhouettes; 0 is the strict
+rule. Points outside the map's cube count as free (the cube holds the object; a contact outside
+it fails the contact test). Samples are spaced one voxel apart on the fingers and the closing
+gaps, and ``palm_spacing_voxels`` voxels apart on the palm, whose box is large.
 """
 
 from __future__ import annotations
@@ -32,20 +44,12 @@ import numpy.typing as npt
 
 from .._errors import ConfigError
 from .._validate import require
-from ..perception.volume import FREE, OCCUPIED, UNKNOWN, VoxelGrid
+from ..perception.volume import VoxelGrid
 from .gripper import GripperSpec
 
 FloatArray = npt.NDArray[np.float64]
-MapReason = Literal[
-    "ok", "contact_not_on_surface", "air_behind_contact", "approach_blocked", "approach_unknown"
-]
-MAP_REASONS: Final = (
-    "ok",
-    "contact_not_on_surface",
-    "air_behind_contact",
-    "approach_blocked",
-    "approach_unknown",
-)
+MapReason = Literal["ok", "approach_blocked", "approach_unknown"]
+MAP_REASONS: Final = ("ok", "approach_blocked", "approach_unknown")
 
 
 @dataclass(frozen=True)
@@ -54,22 +58,24 @@ class SweptVolumeConfig:
 
     Attributes:
         pregrasp_distance_m: how far back along the approach the open hand starts.
-        contact_margin_m: the closing gap stops this short of each contact, and this much behind
-            each contact must not be free (about a voxel and the depth noise).
+        gap_start_m: the closing gap is tested from the open finger in to this far from the
+            contact.
+        clearance_m: a swept sample closer than this to the observed surface is blocked.
         max_unknown_fraction: share of the swept samples that may be unknown, in [0, 1].
-        palm_spacing_voxels: sample spacing on the palm, in voxels (>= 1).
+        palm_spacing_voxels: sample spacing on the palm, in voxels (> 0).
     """
 
     pregrasp_distance_m: float = 0.10
-    contact_margin_m: float = 0.007
+    gap_start_m: float = 0.006
+    clearance_m: float = 0.001
     max_unknown_fraction: float = 0.0
     palm_spacing_voxels: float = 2.0
 
     def __post_init__(self) -> None:
         require(
             self,
-            positive=("contact_margin_m",),
-            nonnegative=("pregrasp_distance_m", "max_unknown_fraction"),
+            positive=("gap_start_m",),
+            nonnegative=("pregrasp_distance_m", "max_unknown_fraction", "clearance_m"),
         )
         if self.max_unknown_fraction > 1:
             raise ConfigError(
@@ -111,7 +117,7 @@ class SweptVolume:
             spacing = v * (cfg.palm_spacing_voxels if k == 0 else 1.0)
             swept.append(_grid_in_box(c - h - back, c + h, spacing))
         gaps = []
-        inner, outer = width_m / 2.0 + cfg.contact_margin_m, opening_m / 2.0
+        inner, outer = width_m / 2.0 + cfg.gap_start_m, opening_m / 2.0
         if outer > inner:
             fx = self.gripper.finger_width_m / 2.0
             z0 = self.gripper.finger_base_z_m - self.gripper.grasp_target_z_m
@@ -126,8 +132,6 @@ class SweptVolume:
 
 def check_in_map(
     T_world_grasp: FloatArray,
-    contact_a_world: FloatArray,
-    contact_b_world: FloatArray,
     width_m: float,
     opening_m: float,
     volume: VoxelGrid,
@@ -135,38 +139,26 @@ def check_in_map(
     *,
     table_z_m: float | None = None,
 ) -> MapReason:
-    """Why the map rejects this grasp, or ``"ok"`` (the tests of the module doc, in order).
+    """Why the map rejects this grasp's swept volume, or ``"ok"`` (see the module doc).
 
     Args:
         T_world_grasp: (4, 4) grasp pose (y closing, z approach, origin between the contacts).
-        contact_a_world, contact_b_world: (3,) the contacts; the object lies between them.
         width_m, opening_m: contact distance and the fingers' opening before closing, [m].
         volume: the map's voxel states.
         swept: the gripper's swept-volume samples.
-        table_z_m: samples less than 1.5 voxels above this height are left to the detector's
-            own table test (the table's surface voxels are occupied in the map).
+        table_z_m: samples less than ``2 clearance_m`` above this height are left to the
+            detector's own table test (the map sees the table as a surface too).
     """
-    cfg, v = swept.config, volume.voxel_m
+    cfg = swept.config
     R, t = T_world_grasp[:3, :3], T_world_grasp[:3, 3]
-    a = np.asarray(contact_a_world, dtype=np.float64)
-    b = np.asarray(contact_b_world, dtype=np.float64)
-    inward = b - a
-    inward /= max(float(np.linalg.norm(inward)), 1e-12)
-    # On observed surface: the contact's voxel, or the one half a voxel behind it, is occupied.
-    for c, d in ((a, inward), (b, -inward)):
-        if not np.any(volume.query(np.vstack([c, c + 0.5 * v * d])) == OCCUPIED):
-            return "contact_not_on_surface"
-    steps = (0.5 * cfg.contact_margin_m, cfg.contact_margin_m)
-    behind = np.vstack([a + s * inward for s in steps] + [b - s * inward for s in steps])
-    if np.any(volume.query(behind) == FREE):
-        return "air_behind_contact"
     approach, gap = swept.samples(width_m, opening_m)
     moving = np.vstack([approach, gap]) @ R.T + t
     if table_z_m is not None:
-        moving = moving[moving[:, 2] >= table_z_m + 1.5 * v]
-    state = volume.query(moving)
-    if np.any(state == OCCUPIED):
+        moving = moving[moving[:, 2] >= table_z_m + 2.0 * cfg.clearance_m]
+    sdf = volume.sdf_at(moving)
+    unknown = np.isnan(sdf)
+    if np.any(sdf[~unknown] < cfg.clearance_m):
         return "approach_blocked"
-    if np.count_nonzero(state == UNKNOWN) > cfg.max_unknown_fraction * len(state):
+    if np.count_nonzero(unknown) > cfg.max_unknown_fraction * len(sdf):
         return "approach_unknown"
     return "ok"

@@ -27,7 +27,7 @@ the cube (an object larger than the cube, or one that moved).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Final
 
 import numpy as np
@@ -199,48 +199,60 @@ class VolumeMap:
         return flat.reshape(R, R, R, 2)
 
     def grid(self) -> VoxelGrid:
-        """The voxel states now, as an immutable snapshot (read back once per frame)."""
+        """The map now, as an immutable snapshot (read back once per frame)."""
         if self._snapshot is None:
             grid = self._tsdf_weight()
-            tsdf, weight = grid[..., 0], grid[..., 1]
-            free_at = self.config.free_margin_voxels * self.voxel_m / self.config.sdf_trunc_m
-            states = np.full(tsdf.shape, UNKNOWN, dtype=np.int8)
-            seen = weight > 0
-            states[seen & (tsdf > free_at)] = FREE
-            states[seen & (tsdf <= free_at)] = OCCUPIED
-            self._snapshot = VoxelGrid(self.origin_world, self.voxel_m, states, self.frames)
+            sdf_m = np.where(grid[..., 1] > 0, grid[..., 0] * self.config.sdf_trunc_m, np.nan)
+            self._snapshot = VoxelGrid(
+                self.origin_world,
+                self.voxel_m,
+                sdf_m.astype(np.float32),
+                free_margin_m=self.config.free_margin_voxels * self.voxel_m,
+                frames=self.frames,
+            )
         return self._snapshot
 
 
 @dataclass(frozen=True, eq=False)
 class VoxelGrid:
-    """The map's voxel states at one moment: what detectors and planners receive.
+    """The map at one moment: what detectors and planners receive.
 
     Attributes:
         origin_world: (3,) the cube's lowest corner, world frame, [m].
         voxel_m: voxel edge, [m].
-        states: (R, R, R) int8 ``UNKNOWN`` / ``FREE`` / ``OCCUPIED``, indexed [ix, iy, iz]
-            (read-only).
+        sdf_m: (R, R, R) float32 signed distance from each voxel centre to the observed surface,
+            [m], positive in front of it, clipped to +-``sdf_trunc_m``; NaN where unseen;
+            indexed [ix, iy, iz] (read-only).
+        free_margin_m: a seen voxel with ``sdf_m`` above this is ``FREE``, else ``OCCUPIED``.
         frames: depth frames integrated so far.
     """
 
     origin_world: FloatArray
     voxel_m: float
-    states: npt.NDArray[np.int8]
+    sdf_m: npt.NDArray[np.float32]
+    free_margin_m: float = 0.0
     frames: int = 0
 
     def __post_init__(self) -> None:
         origin = np.array(self.origin_world, dtype=np.float64).reshape(-1)
-        states = np.array(self.states, dtype=np.int8)
-        if origin.shape != (3,) or states.ndim != 3 or not self.voxel_m > 0:
+        sdf = np.array(self.sdf_m, dtype=np.float32)
+        if origin.shape != (3,) or sdf.ndim != 3 or not self.voxel_m > 0:
             raise PerceptionError(
-                "VoxelGrid needs a (3,) origin, a voxel size > 0 and an (R, R, R) state array,"
-                f" got {origin.shape}, {self.voxel_m}, {states.shape}"
+                "VoxelGrid needs a (3,) origin, a voxel size > 0 and an (R, R, R) distance array,"
+                f" got {origin.shape}, {self.voxel_m}, {sdf.shape}"
             )
-        origin.setflags(write=False)
-        states.setflags(write=False)
+        states = np.full(sdf.shape, UNKNOWN, dtype=np.int8)
+        with np.errstate(invalid="ignore"):
+            states[sdf > self.free_margin_m] = FREE
+            states[sdf <= self.free_margin_m] = OCCUPIED
+        for array in (origin, sdf, states):
+            array.setflags(write=False)
         object.__setattr__(self, "origin_world", origin)
+        object.__setattr__(self, "sdf_m", sdf)
         object.__setattr__(self, "states", states)
+
+    #: (R, R, R) int8 ``UNKNOWN`` / ``FREE`` / ``OCCUPIED`` per voxel (read-only).
+    states: npt.NDArray[np.int8] = field(init=False, repr=False)
 
     @property
     def resolution(self) -> int:
@@ -261,6 +273,42 @@ class VoxelGrid:
         out = np.full(len(idx), OUTSIDE, dtype=np.int8)
         i = idx[inside]
         out[inside] = self.states[i[:, 0], i[:, 1], i[:, 2]]
+        return out
+
+    def sdf_at(self, points_world: npt.ArrayLike) -> FloatArray:
+        """(N,) signed distance to the observed surface at (N, 3) world points, [m], trilinear
+        between the seen voxel centres around each point; NaN where the point's own voxel is
+        unseen (unknown space), ``+inf`` outside the cube (the cube holds the object)."""
+        pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
+        idx, inside = self.voxel_index(pts)
+        out = np.full(len(pts), np.inf)
+        if not np.any(inside):
+            return out
+        sdf, R = self.sdf_m, np.array(self.sdf_m.shape)
+        p = pts[inside]
+        own = idx[inside]
+        seen = ~np.isnan(sdf[own[:, 0], own[:, 1], own[:, 2]])
+        # Corners: the 8 voxel centres around p; f: p's fraction between them.
+        g = (p - self.origin_world) / self.voxel_m - 0.5
+        lo = np.floor(g).astype(np.int64)
+        f = g - lo
+        total = np.zeros(len(p))
+        weight = np.zeros(len(p))
+        for dx in (0, 1):
+            for dy in (0, 1):
+                for dz in (0, 1):
+                    c = np.clip(lo + np.array([dx, dy, dz]), 0, R - 1)
+                    w = (
+                        (f[:, 0] if dx else 1 - f[:, 0])
+                        * (f[:, 1] if dy else 1 - f[:, 1])
+                        * (f[:, 2] if dz else 1 - f[:, 2])
+                    )
+                    v = sdf[c[:, 0], c[:, 1], c[:, 2]].astype(np.float64)
+                    ok = ~np.isnan(v)
+                    total[ok] += w[ok] * v[ok]
+                    weight[ok] += w[ok]
+        value = np.where(seen & (weight > 0), total / np.maximum(weight, 1e-12), np.nan)
+        out[inside] = value
         return out
 
     def counts(self) -> dict[str, int]:
