@@ -419,3 +419,33 @@ _OLD_TABLE_SQL = """CREATE TABLE episodes (
     stop_reason TEXT, grasp_verified INTEGER, grasp_lifted INTEGER, wall_time_s REAL,
     ms_per_view REAL, episode_json TEXT, traceback TEXT, finished_at TEXT NOT NULL,
     PRIMARY KEY (object, pose, planner, seed, settings_hash))"""
+
+
+def test_holds_and_precision_count_grasps_that_verified_and_lifted() -> None:
+    from viewgrasp.bench.results import _group
+
+    def row(success: bool, views: int, verified: bool | None, lifted: bool | None) -> dict:
+        reason = "grasp_found" if success else "view_limit"
+        return {
+            "status": "ok",
+            "success": success,
+            "views": views,
+            "stop_reason": reason,
+            "grasp_verified": verified,
+            "grasp_lifted": lifted,
+            "ms_per_view": 10.0,
+        }
+
+    rows = [
+        row(True, 2, True, True),
+        row(True, 4, True, True),
+        row(True, 1, True, False),  # found, verified, dropped in the lift: not a hold
+        row(True, 3, False, True),  # lifted, but not on the true mesh: not a hold
+        row(False, 10, None, None),
+    ]
+    g = _group("fixed", "all", rows, verified_run=True)
+    assert (g.successes, g.holds, g.episodes) == (4, 2, 5)
+    assert g.precision == pytest.approx(0.5)
+    assert g.mean_views_to_hold == pytest.approx(3.0)
+    unchecked = _group("fixed", "all", rows, verified_run=False)
+    assert unchecked.holds is None and unchecked.precision is None

@@ -133,6 +133,8 @@ class GroupSummary:
         failures: stop reason -> episodes that ended FAILED with it.
         ms_per_view: mean over episodes of their mean compute time per view [ms].
         verified, lifted: (grasps that passed, grasps checked) on the true mesh, in physics.
+        holds: episodes whose grasp both verified and lifted (the headline number; None when
+            the grasps were not checked); ``mean_views_to_hold`` their mean views.
         motion: means over episodes of the ``MOTION_COLUMNS`` that hold numbers (empty for
             folders without them), plus ``occluded_episodes`` (episodes with a view where the
             arm hid the object) and ``fallback_episodes``.
@@ -152,13 +154,26 @@ class GroupSummary:
     verified: tuple[int, int]
     lifted: tuple[int, int]
     motion: dict[str, float] = dataclasses.field(default_factory=dict)
+    holds: int | None = None
+    mean_views_to_hold: float | None = None
 
     @property
     def success_rate(self) -> float | None:
         return self.successes / self.episodes if self.episodes else None
 
+    @property
+    def precision(self) -> float | None:
+        """Holding grasps among the grasps found: how often the stop decision was right."""
+        if self.holds is None or not self.successes:
+            return None
+        return self.holds / self.successes
 
-def _group(planner: str, obj: str, rows: list[dict[str, Any]]) -> GroupSummary:
+
+def _group(
+    planner: str, obj: str, rows: list[dict[str, Any]], *, verified_run: bool = False
+) -> GroupSummary:
+    """One group's summary; ``verified_run``: the grasps were checked (``--verify``), so the
+    holding rate is known."""
     ok = [r for r in rows if r["status"] == "ok"]
     wins = [int(r["views"]) for r in ok if r["success"]]
 
@@ -166,12 +181,16 @@ def _group(planner: str, obj: str, rows: list[dict[str, Any]]) -> GroupSummary:
         checked = [int(r[column]) for r in ok if r[column] is not None]
         return (sum(checked), len(checked))
 
+    held = [
+        int(r["views"]) for r in ok if r["success"] and r["grasp_verified"] and r["grasp_lifted"]
+    ]
     return GroupSummary(
         planner, obj, len(ok), len(rows) - len(ok), len(wins), wilson_interval(len(wins), len(ok)),
         mean(wins), statistics.median(wins) if wins else None, dict(sorted(Counter(wins).items())),
         dict(Counter(r["stop_reason"] for r in ok if not r["success"]).most_common()),
         mean(r["ms_per_view"] for r in ok if r["ms_per_view"] is not None),
         passed("grasp_verified"), passed("grasp_lifted"), _motion_means(ok),
+        len(held) if verified_run else None, mean(held),
     )  # fmt: skip
 
 
@@ -227,9 +246,13 @@ def summarize(out_dir: str | os.PathLike[str]) -> Summary:
         return sorted({r[column] for r in rows}, key=lambda v: (rank.get(v, len(rank)), v))
 
     planners, objects = ordered("planner"), ordered("object")
-    by_planner = [_group(p, "all", [r for r in rows if r["planner"] == p]) for p in planners]
+    verified_run = bool(meta.get("settings", {}).get("verify", False))
+    by_planner = [
+        _group(p, "all", [r for r in rows if r["planner"] == p], verified_run=verified_run)
+        for p in planners
+    ]
     cells = [
-        _group(p, o, sel)
+        _group(p, o, sel, verified_run=verified_run)
         for p, o in itertools.product(planners, objects)
         if (sel := [r for r in rows if r["planner"] == p and r["object"] == o])
     ]
@@ -237,8 +260,9 @@ def summarize(out_dir: str | os.PathLike[str]) -> Summary:
 
 
 _HEADER: Final = (
-    "planner", "object", "episodes", "success", "95% CI", "mean views", "median views",
-    "views (n:count)", "failures", "ms/view", "verified", "lifted", "errors",
+    "planner", "object", "episodes", "holds (95% CI)", "precision", "views to hold",
+    "grasp found", "95% CI", "mean views", "median views", "views (n:count)", "failures",
+    "ms/view", "verified", "lifted", "errors",
 )  # fmt: skip
 
 
@@ -247,8 +271,14 @@ def _cells(g: GroupSummary) -> list[str]:
         return "-" if value is None else f"{value:.{digits}f}"
 
     rate = "-" if g.success_rate is None else f"{g.successes}/{g.episodes} ({g.success_rate:.0%})"
+    holds = "-"
+    if g.holds is not None and g.episodes:
+        lo, hi = wilson_interval(g.holds, g.episodes)
+        holds = f"{g.holds}/{g.episodes} ({g.holds / g.episodes:.0%}, {lo:.2f}-{hi:.2f})"
+    precision = "-" if g.precision is None else f"{g.precision:.0%}"
     return [
-        g.planner, Path(g.object).stem, str(g.episodes), rate,
+        g.planner, Path(g.object).stem, str(g.episodes), holds, precision,
+        num(g.mean_views_to_hold), rate,
         f"{g.ci95[0]:.2f}-{g.ci95[1]:.2f}", num(g.mean_views), num(g.median_views, 1),
         " ".join(f"{v}:{c}" for v, c in g.views_hist.items()) or "-",
         ", ".join(f"{k} {c}" for k, c in g.failures.items()) or "-", num(g.ms_per_view, 1),
