@@ -119,6 +119,9 @@ def test_cli_verify_and_run_verify(tmp_path: Path, capsys: pytest.CaptureFixture
     (path,) = tmp_path.glob("*.json")
     data = json.loads(path.read_text())
     assert isinstance(data["grasp_verified"], bool) and isinstance(data["grasp_lifted"], bool)
+    held = data["grasp_verified"] and data["grasp_lifted"]
+    assert ("holds: yes, after" in out) == held
+    assert ("holds: no (the stop was wrong:" in out) == (not held)
     assert main(["verify", str(path), "--no-lift"]) == 0
     out = capsys.readouterr().out
     assert "grasp lifted in physics: - (not_run)" in out

@@ -233,6 +233,13 @@ def _print_verification(result: EpisodeResult) -> None:
     lifted = {True: "yes", False: "no", None: "-"}[result.grasp_lifted]
     print(f"grasp verified on the true mesh: {verified} ({v.get('verified_reason', '-')})")
     print(f"grasp lifted in physics: {lifted} ({v.get('lifted_reason', '-')})")
+    if result.grasp is None:
+        print(f"holds: no (no grasp: {result.outcome})")
+    elif result.grasp_verified and result.grasp_lifted:
+        print(f"holds: yes, after {result.views} view(s)")
+    else:
+        why = v.get("verified_reason") if not result.grasp_verified else v.get("lifted_reason")
+        print(f"holds: no (the stop was wrong: {why})")
 
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
