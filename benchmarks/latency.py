@@ -4,7 +4,8 @@ Usage: python benchmarks/latency.py [--poses 0,4] [--views 10] [--cores 1]
 
 Runs PCA episodes that never stop at a grasp (the detector runs and its answer is discarded), so
 every episode fuses the full number of views, and prints the median time per view of each stage
-(render, segment, fuse, grasp check, next view) and of the total, per object and overall.
+(render, segment, fuse, map integration, grasp check, next view) and of the total, per object
+and overall.
 Pinning to one core uses ``os.sched_setaffinity`` and single-threaded Open3D ray casting.
 """
 
@@ -42,11 +43,13 @@ def main() -> int:
         def __init__(self) -> None:
             self.inner = make_detector(args.detector)
 
-        def detect(self, cloud):  # type: ignore[no-untyped-def]
-            self.inner.detect(cloud)
+        def detect(self, cloud, volume=None):  # type: ignore[no-untyped-def]
+            self.inner.detect(cloud, volume)
             return []
 
-    stages = ("render", "segment", "fuse", "grasp", "next_view", "total", "move")
+    stages = (
+        *("render", "segment", "fuse", "map", "grasp", "map+grasp", "next_view", "total", "move"),
+    )
     print(
         f"cores available {os.cpu_count()}, pinned to {args.cores}; views per episode {args.views};"
         f" detector {args.detector}; robot {args.robot} (move: IK + planning of the move that"
@@ -69,6 +72,8 @@ def main() -> int:
                 for s in stages:
                     if s in record.timings_ms:
                         per[s].append(record.timings_ms[s])
+                if "map" in record.timings_ms and "grasp" in record.timings_ms:
+                    per["map+grasp"].append(record.timings_ms["map"] + record.timings_ms["grasp"])
                 if "ik_ms" in record.motion:
                     per["move"].append(record.motion["ik_ms"] + record.motion["planning_ms"])
                 fused.append(record.fused_points)
