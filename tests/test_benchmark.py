@@ -240,14 +240,14 @@ def test_other_settings_are_refused_naming_them(tmp_path: Path) -> None:
     out = tmp_path / "bench"
     one = {**GRID, "objects": ("mug",), "poses": (0,), "planners": ("pca",)}
     run_benchmark(out, **one, settings=SETTINGS, workers=1, quiet=True)
-    other = BenchmarkSettings(max_views=2, detector="antipodal")
+    other = BenchmarkSettings(max_views=2, detector="report")
     for resume in (False, True):
         with pytest.raises(BenchmarkError) as info:
             run_benchmark(out, **one, settings=other, workers=1, resume=resume, quiet=True)
         message = str(info.value)
         assert "other settings" in message and str(out) in message
         assert "max_views: 3 there, 2 asked" in message
-        assert "detector: 'report' there, 'antipodal' asked" in message
+        assert "detector: 'antipodal' there, 'report' asked" in message
         assert "settle" not in message
     assert len(_rows(out)) == 1
 

@@ -205,11 +205,13 @@ def test_json_has_every_field_of_the_design(tmp_path: Path, episodes: list[Episo
 def assert_grasp_fields(grasp: dict) -> None:
     a, b = np.array(grasp["contact_a_world"]), np.array(grasp["contact_b_world"])
     assert a.shape == b.shape == (3,)
-    assert grasp["width_m"] == pytest.approx(np.linalg.norm(b - a), abs=1e-9)
-    assert 0 < grasp["width_m"] <= 0.08
-    assert 0 <= grasp["quality_deg"] <= 360
     T = np.array(grasp["T_world_grasp"])
     assert T.shape == (4, 4)
+    # The width is measured along the closing axis (hand y); a thin pair takes that axis from
+    # its normals, so it need not be the contacts' distance.
+    assert grasp["width_m"] == pytest.approx(abs((b - a) @ T[:3, 1]), abs=1e-9)
+    assert 0 < grasp["width_m"] <= 0.08
+    assert 0 <= grasp["quality_deg"] <= 360
     np.testing.assert_allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-9)
     np.testing.assert_allclose(grasp["position_world"], T[:3, 3])
     assert len(grasp["quat_wxyz"]) == 4
@@ -218,7 +220,9 @@ def assert_grasp_fields(grasp: dict) -> None:
 @pytest.fixture(scope="module")
 def mug() -> EpisodeResult:
     """The mug upright: the report detector finds a grasp from the home view (report grid)."""
-    return run_episode(EpisodeConfig(object="mug", pose=0, max_views=3))
+    # The report's rule: it takes the mug upright from the home view (a record to check; whether
+    # the grasp holds is the truth tests' business).
+    return run_episode(EpisodeConfig(object="mug", pose=0, max_views=3, detector="report"))
 
 
 def test_a_successful_episode_records_its_grasp(

@@ -25,7 +25,7 @@ from viewgrasp.truth.geometric import REASONS, TrueObject, check_grasp
 @pytest.fixture(scope="module")
 def mug_episode() -> Any:
     # The mug upright is graspable from the home view (1 view) in the report grid.
-    return run_episode(EpisodeConfig(object="mug", pose=0, max_views=3))
+    return run_episode(EpisodeConfig(object="mug", pose=0, max_views=3, detector="report"))
 
 
 def test_episode_settles_by_default_and_records_it(mug_episode: Any) -> None:
@@ -108,6 +108,8 @@ def test_cli_verify_and_run_verify(tmp_path: Path, capsys: pytest.CaptureFixture
             "0",
             "--max-views",
             "2",
+            "--detector",
+            "report",
             "--verify",
             "--out",
             str(tmp_path),

@@ -27,6 +27,7 @@ from .grasp.antipodal import AntipodalDetectorConfig as AntipodalDetectorConfig
 from .grasp.base import Grasp as Grasp
 from .grasp.base import GraspDetector as GraspDetector
 from .grasp.gripper import GripperSpec as GripperSpec
+from .grasp.registry import DEFAULT_DETECTOR as DEFAULT_DETECTOR
 from .grasp.registry import DETECTORS as DETECTORS
 from .grasp.registry import make_detector as make_detector
 from .grasp.report import ReportDetector as ReportDetector
@@ -91,7 +92,7 @@ def run_episode(
     seed: int = 0,
     noise: bool = True,
     scale: float = 1.0,
-    detector: str = "report",
+    detector: str = DEFAULT_DETECTOR,
     settle: bool = True,
     robot: str = "panda",
     verify: bool = False,

@@ -12,7 +12,7 @@ from collections.abc import Callable, Sequence
 
 from ._errors import ViewgraspError
 from .episode import EpisodeConfig, EpisodeResult, ViewRecord
-from .grasp.registry import DETECTORS, QUALITY_UNITS
+from .grasp.registry import DEFAULT_DETECTOR, DETECTORS, QUALITY_UNITS
 from .planners import PLANNERS
 from .robot.registry import ROBOTS
 
@@ -67,7 +67,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--scale", type=_positive_float, default=1.0, help="mesh scale to metres")
     run.add_argument("--no-noise", action="store_true", help="switch the depth noise off")
     run.add_argument(
-        "--detector", choices=sorted(DETECTORS), default="report", help="grasp detector (report)"
+        "--detector",
+        choices=sorted(DETECTORS),
+        default=DEFAULT_DETECTOR,
+        help=f"grasp detector ({DEFAULT_DETECTOR}; report: the report's 300 deg rule)",
     )
     run.add_argument(
         "--no-settle",
@@ -97,7 +100,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--seeds", default="0", help="seeds, e.g. 0-4 (0)")
     bench.add_argument("--max-views", type=_positive_int, default=10, help="view limit (10)")
     bench.add_argument(
-        "--detector", choices=sorted(DETECTORS), default="report", help="grasp detector (report)"
+        "--detector",
+        choices=sorted(DETECTORS),
+        default=DEFAULT_DETECTOR,
+        help=f"grasp detector ({DEFAULT_DETECTOR}; report: the report's 300 deg rule)",
     )
     bench.add_argument("--no-settle", action="store_true", help="static placement, no physics")
     bench.add_argument(

@@ -14,7 +14,7 @@ import numpy as np
 
 from ._errors import ConfigError, ViewgraspError
 from .geometry import spawn_quat_wxyz
-from .grasp.registry import DETECTORS
+from .grasp.registry import DEFAULT_DETECTOR, DETECTORS
 from .perception.fusion import FusedCloud
 from .planners import PLANNERS
 from .robot.registry import ROBOTS
@@ -43,7 +43,8 @@ class EpisodeConfig:
         seed: seeds the depth noise and RANSAC; seed 0 is a seed.
         noise: add the D400 depth noise.
         scale: mesh scale factor to metres (0.001 for a mesh in millimetres).
-        detector: grasp detector name.
+        detector: grasp detector name (default: the antipodal detector with the map, whose
+            grasps hold; ``report`` for the report's rule).
         robot: camera motion: ``panda`` (the arm: IK, planning, self-occlusion) or ``free``
             (a free-flying camera that reaches every view).
         radius_m, step_deg: view sphere radius [m] and planner step [deg].
@@ -58,7 +59,7 @@ class EpisodeConfig:
     seed: int = 0
     noise: bool = True
     scale: float = 1.0
-    detector: str = "report"
+    detector: str = DEFAULT_DETECTOR
     robot: str = "panda"
     radius_m: float = 0.5
     step_deg: float = 10.0

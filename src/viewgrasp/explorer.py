@@ -37,7 +37,7 @@ import numpy.typing as npt
 from ._errors import ConfigError, FrameError
 from ._validate import is_number
 from .grasp.base import Grasp, GraspDetector
-from .grasp.registry import make_detector
+from .grasp.registry import DEFAULT_DETECTOR, make_detector
 from .perception.fusion import FusedCloud
 from .perception.segmentation import SegmentationConfig, SegmentationResult, segment
 from .perception.volume import VolumeMap, VolumeMapConfig
@@ -242,7 +242,7 @@ class Explorer:
     def __init__(
         self,
         planner: str | Planner = "pca",
-        detector: str | GraspDetector = "report",
+        detector: str | GraspDetector = DEFAULT_DETECTOR,
         *,
         max_views: int = 10,
         sphere: ViewSphere | None = None,

@@ -159,7 +159,7 @@ class BenchmarkSettings:
     """
 
     max_views: int = 10
-    detector: str = "report"
+    detector: str = str(_EPISODE_DEFAULTS["detector"])
     settle: bool = True
     noise: bool = True
     verify: bool = False

@@ -20,6 +20,9 @@ DETECTORS: Final[dict[str, Callable[[], GraspDetector]]] = {
 
 
 #: What ``Grasp.quality_deg`` holds for each detector, for printing.
+#: The detector of ``run``, ``benchmark`` and ``Explorer`` when none is named: the one whose
+#: grasps hold (README, "Grasp truth"); ``report`` is the report's rule as written.
+DEFAULT_DETECTOR: Final = "antipodal"
 QUALITY_UNITS: Final[dict[str, str]] = {"report": "deg", "antipodal": "score 0-1"}
 
 
