@@ -43,7 +43,9 @@ def main() -> None:
     parser.add_argument("--planner", default="pca")
     parser.add_argument("--out", type=Path, default=Path("docs/arm_occlusion.png"))
     args = parser.parse_args()
-    config = EpisodeConfig(object=args.object, pose=args.pose, planner=args.planner, robot="panda")
+    config = EpisodeConfig(
+        object=args.object, pose=args.pose, planner=args.planner, robot="panda", detector="report"
+    )
     runs = {}
     for avoid in (False, True):
         panda = PandaConfig(avoid_blocked_views=avoid)

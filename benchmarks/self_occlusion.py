@@ -1,6 +1,7 @@
 """Does choosing the elbow keep the arm out of the picture? Two variants, same grid, one run.
 
-The report's grid (5 objects x 10 poses x 2 planners, seed 0) with the camera on the Panda,
+The report's grid (5 objects x 10 poses x 2 planners, seed 0, the report's detector) with the
+camera on the Panda,
 run twice: the move takes the first collision-free IK solution of the planned view; or, when
 the arm at that solution crosses the line of sight to the view's centre, it goes on to the
 fallback views for one where it does not (``avoid_blocked_views``, the default). Keeping the
@@ -38,7 +39,9 @@ def _episode(job: tuple[str, int, str, int, bool]) -> dict[str, Any]:
         return PandaCamera(table=table, obstacles_world=obstacles, config=config, seed=seed)
 
     result = run_episode(
-        EpisodeConfig(object=name, pose=pose, planner=planner, seed=seed, robot="panda"),
+        EpisodeConfig(
+            object=name, pose=pose, planner=planner, seed=seed, robot="panda", detector="report"
+        ),
         motion_factory=factory,
     )
     hidden = [v.occlusion.get("hidden_fraction", 0.0) for v in result.view_records]

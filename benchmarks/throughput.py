@@ -36,9 +36,12 @@ def main() -> int:
     parser.add_argument("--workers", default="1,2", help="worker counts to compare (1,2)")
     parser.add_argument("--max-views", type=int, default=10)
     parser.add_argument("--no-settle", action="store_true")
+    parser.add_argument("--detector", default="report", help="grasp detector (report)")
     args = parser.parse_args()
     counts = parse_int_range(args.workers, name="--workers", minimum=1)
-    settings = BenchmarkSettings(max_views=args.max_views, settle=not args.no_settle)
+    settings = BenchmarkSettings(
+        max_views=args.max_views, settle=not args.no_settle, detector=args.detector
+    )
     grid: dict[str, Any] = {
         "objects": parse_objects("report"),
         "poses": tuple(range(10)),
