@@ -109,11 +109,11 @@ class AntipodalDetectorConfig:
             against 60 / 25 with (0.35, 0.6), 62 / 24 with (0.25, 0.5) and 68 / 23 for the
             report's rule; re-check once the lift test is settled.
         max_patch_depth_std_m: largest depth spread (std along the closing line) of a patch.
-        min_width_m: contacts closer than this along the closing line are not a grasp. 3 mm is
-            three sigmas of the D400's depth noise at 0.5 m: a thinner "wall" cannot be told
-            from one surface seen twice, and the thin-pair branch (closing line from the two
-            normals) then pinches nothing, as the 0.7 mm pair on the mug's rim that failed the
-            true mesh did. Real rims of 3 mm and more stay graspable.
+        min_width_m: contacts closer than this along the closing line are not a grasp (0: thin
+            walls can be pinched). 3 mm (three noise sigmas) was measured: on 216 YCB episodes
+            it changed one outcome, on the report's objects it lost every bowl rim grasp that
+            held (26 to 14 holding grasps in 100 episodes), so thin pairs stay, judged by the
+            map and the pads.
         width_margin_m: contacts must be at most ``max_opening - width_margin_m`` apart.
         width_score_span_m: the width term rises from 0 at the widest allowed grasp to 1 at this
             much narrower.
@@ -147,7 +147,7 @@ class AntipodalDetectorConfig:
     min_pad_coverage: float = 0.5
     min_patch_in_cone: float = 0.8
     max_patch_depth_std_m: float = 0.003
-    min_width_m: float = 0.003
+    min_width_m: float = 0.0
     width_margin_m: float = 0.002
     width_score_span_m: float = 0.02
     centre_scale_m: float = 0.05
