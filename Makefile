@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/viewgrasp run --object pitcher --pose 4 --planner pca --verify --out runs/demo
+	$(BIN)/viewgrasp run --object 003_cracker_box --pose 4 --planner fixed --verify --out runs/demo
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -4,7 +4,8 @@
   planner, one panel per object; an object/pose a planner never solved is a hatched bar at the
   view limit marked "F" ("E" when every episode of it raised).
 - ``plot_cumulative_success``: share of episodes with a grasp found by view k, one curve per
-  planner (dotted: found and verified on the true mesh, when the CSV has that column filled).
+  planner (dotted: the grasp holds, verified on the true mesh and lifted, when the CSV has those
+  columns filled).
 - ``plot_heatmap``: views to a grasp per object x pose, one panel per planner, failures marked.
 
 Several seeds of one object/pose/planner are averaged: bars and cells show the mean views over
@@ -302,7 +303,8 @@ def cumulative_success_figure(
     """Share of episodes with a grasp found by view k, one curve per planner.
 
     Error episodes count as not found. When ``grasp_verified`` is filled for a planner, a dotted
-    curve of the same colour shows the share found by view k and verified on the true mesh.
+    curve of the same colour shows the share whose grasp, found by view k, holds (verified on
+    the true mesh and lifted).
     """
     if not rows:
         return empty_figure("Grasp found by view k")
@@ -328,7 +330,8 @@ def cumulative_success_figure(
         ax.plot(ks[1:], share[1:], "o", color=colors[planner], markersize=3)
         checked = [r for r in group if r.grasp_verified is not None]
         if checked:
-            ver = np.array([r.views for r in group if r.found and r.grasp_verified], dtype=int)
+            held = [r for r in group if r.found and r.grasp_verified and r.grasp_lifted]
+            ver = np.array([r.views for r in held], dtype=int)
             vshare = [100.0 * np.sum(ver <= k) / len(group) for k in ks]
             ax.step(
                 ks,
@@ -337,7 +340,7 @@ def cumulative_success_figure(
                 color=colors[planner],
                 linestyle=":",
                 linewidth=1.6,
-                label=f"{planner}: found and verified on the true mesh ({len(ver)})",
+                label=f"{planner}: holds: verified on the true mesh and lifted ({len(ver)})",
             )
     ax.set_xlim(0, limit + 0.2)
     ax.set_ylim(0, 102)
