@@ -159,3 +159,30 @@ def test_the_issue_box_in_simulation_no_thin_grasp_and_one_that_holds(tmp_path: 
     assert result.grasp is not None and result.grasp["width_m"] > 0.025
     assert result.grasp_verified and result.grasp_lifted, result.verification
     assert all(v.volume["points_outside"] == 0 for v in result.view_records)
+
+
+def test_sdf_between_voxel_centres_is_trilinear_and_unknown_stays_unknown() -> None:
+    # A plane at x = 0.1 m: the signed distance of a voxel centre at x is 0.1 - x (in front of
+    # the plane, x < 0.1, positive). Trilinear interpolation of a linear field is exact.
+    R, v = 16, 0.01
+    centres_x = (np.arange(R) + 0.5) * v
+    sdf = np.broadcast_to((0.1 - centres_x)[:, None, None], (R, R, R)).astype(np.float32).copy()
+    sdf[:, :, R // 2 :] = np.nan  # the upper half never seen
+    grid = VoxelGrid(np.zeros(3), v, sdf)
+    pts = np.array([[0.0537, 0.05, 0.03], [0.0912, 0.031, 0.02], [0.05, 0.05, 0.12]])
+    got = grid.sdf_at(pts)
+    np.testing.assert_allclose(got[:2], 0.1 - pts[:2, 0], atol=1e-6)
+    assert np.isnan(got[2])  # its own voxel is unseen
+    assert grid.sdf_at([[0.5, 0.0, 0.0]])[0] == np.inf  # outside the cube
+    assert grid.query([[0.0537, 0.05, 0.03], [0.15, 0.05, 0.03]]).tolist() == [FREE, OCCUPIED]
+
+
+def test_an_object_that_leaves_the_map_stops_the_explorer_with_the_reason() -> None:
+    # A cube too small for the box (0.08 m): most of the fused cloud falls outside it.
+    explorer = Explorer(planner="fixed", volume=VolumeMapConfig(side_m=0.08, resolution=16))
+    step = explorer.observe(metres(HOME), K, HOME)
+    if step.stop_reason is None:
+        step = explorer.observe(metres(SIDE_A), K, SIDE_A)
+    assert step.stop_reason == "object_lost"
+    assert "left the map" in step.stop_detail and "VolumeMapConfig.side_m" in step.stop_detail
+    assert step.volume["points_outside"] > 0.5 * step.fused_points
