@@ -129,6 +129,7 @@ def main() -> int:
     parser.add_argument("--planners", default="pca,fixed")
     parser.add_argument("--poses", default="0-9")
     parser.add_argument("--out", default="")
+    parser.add_argument("--rows", default="", help="write one CSV row per episode and detector")
     parser.add_argument("--robot", default="panda", help="panda or free (panda)")
     args = parser.parse_args()
     lo, _, hi = args.poses.partition("-")
@@ -170,6 +171,14 @@ def main() -> int:
     if args.out:
         with open(args.out, "w") as fh:
             fh.write(text + "\n")
+    if args.rows:
+        import csv
+
+        keys = ("object", "pose", "planner", "detector", "views", "verified", "lifted")
+        with open(args.rows, "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(keys)
+            writer.writerows([[r[k] for k in keys] for r in rows])
     return 0
 
 

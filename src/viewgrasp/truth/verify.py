@@ -28,7 +28,7 @@ from .geometric import GeometricCheckConfig, TrueObject, check_grasp
 
 
 @functools.cache
-def _geometric_config() -> GeometricCheckConfig:
+def default_geometric_config() -> GeometricCheckConfig:
     """The default check settings, built once."""
     return GeometricCheckConfig()
 
@@ -63,7 +63,7 @@ def verify_episode(result: EpisodeResult, *, lift: bool = True) -> EpisodeResult
     t0 = time.perf_counter()
     truth = TrueObject(placed.mesh_world, seed=result.config.seed)
     t1 = time.perf_counter()
-    check = check_grasp(grasp, truth, config=_geometric_config())
+    check = check_grasp(grasp, truth, config=default_geometric_config())
     info = {
         "verified_reason": check.reason,
         "geometric": check.to_dict(),

@@ -1,0 +1,176 @@
+"""A feasibility bound: does a holding grasp exist at all for this gripper, object and rest pose?
+
+The explorer sees only what its views show; this bound is allowed to cheat. The object is
+settled as in an episode, then seen from the whole upper view sphere (a free camera at
+``radius_m`` about the true object's centre: the top, and rings at ``elevations_deg`` with
+``azimuths`` views each), every frame fused into the cloud and the map as the explorer would.
+The default detector then runs on that complete observation, and each of its best grasps is
+checked by the referee (the geometric check on the true mesh and the lift test). The pose is
+**feasible** when one of them holds. An infeasible pose is one no planner could solve with this
+detector and gripper (the object too wide for the 8 cm opening, too flat on the table, too
+small), so holding success is reported over all episodes and over feasible ones.
+
+It is a bound for the detector, not for the planner: the camera reaches every view (no arm), and
+a detector that misses a grasp on the complete observation would miss it in an episode too.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .._validate import require
+from ..explorer import Explorer
+from ..geometry import look_at
+from ..grasp.base import GraspDetector
+from ..grasp.registry import DEFAULT_DETECTOR, make_detector
+from ..planners.base import ExplorationState, PlannerDecision
+from ..sim.depth_camera import DepthCamera
+from ..sim.objects import place_object, resolve_object
+from ..sim.raycast import RenderScene
+from ..sim.settle import rested, settle
+from .geometric import TrueObject, check_grasp
+from .lift import lift_test
+from .verify import default_geometric_config
+
+
+@dataclass(frozen=True)
+class FeasibilityConfig:
+    """Where the complete observation is taken from, and how many grasps are checked.
+
+    Attributes:
+        radius_m: view-sphere radius about the true object's centre, [m].
+        elevations_deg: ring elevations above the horizontal, [deg] (plus one view from above).
+        azimuths: views per ring.
+        max_grasps_checked: the detector's best grasps checked by the referee.
+    """
+
+    radius_m: float = 0.5
+    elevations_deg: tuple[float, ...] = (25.0, 50.0, 75.0)
+    azimuths: int = 8
+    max_grasps_checked: int = 5
+
+    def __post_init__(self) -> None:
+        require(
+            self, positive=("radius_m",), integers=(("azimuths", 1), ("max_grasps_checked", 1))
+        )
+
+
+@dataclass(frozen=True)
+class FeasibilityResult:
+    """One object and pose: ``feasible`` when one of the ``checked`` grasps ``holding`` held.
+
+    Attributes:
+        object, pose, seed: what was checked.
+        feasible: a checked grasp verified on the true mesh and lifted.
+        views: frames of the complete observation; ``fused_points`` in its cloud.
+        checked: grasps the referee checked; ``holding`` how many of them held.
+        reasons: per checked grasp, ``verified_reason/lifted_reason``.
+        settle_status: the settling's outcome (no check when the object did not come to rest).
+        wall_time_s: [s].
+    """
+
+    object: str
+    pose: int
+    seed: int
+    feasible: bool
+    views: int
+    fused_points: int
+    checked: int
+    holding: int
+    reasons: tuple[str, ...] = ()
+    settle_status: str = ""
+    wall_time_s: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["reasons"] = list(self.reasons)
+        return out
+
+
+def view_poses(center_world: np.ndarray, config: FeasibilityConfig) -> list[np.ndarray]:
+    """(4, 4) camera poses of the complete observation: above, then each ring, looking at the
+    centre; none below 5 cm above the table."""
+    c = np.asarray(center_world, dtype=np.float64)
+    poses = [look_at(c + np.array([1e-3, 0.0, config.radius_m]), c)]
+    for elevation in config.elevations_deg:
+        e = np.radians(elevation)
+        for k in range(config.azimuths):
+            a = 2 * np.pi * k / config.azimuths
+            ring = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+            eye = c + config.radius_m * ring
+            if eye[2] >= 0.05:
+                poses.append(look_at(eye, c))
+    return poses
+
+
+def check_feasible(
+    object_name: str,
+    pose: int,
+    *,
+    seed: int = 0,
+    config: FeasibilityConfig | None = None,
+    detector: GraspDetector | None = None,
+) -> FeasibilityResult:
+    """The feasibility bound of one object and spawn pose (see the module doc)."""
+    start = time.perf_counter()
+    cfg = config or FeasibilityConfig()
+    spec = resolve_object(object_name, scale=1.0)
+    placed = place_object(spec, pose)
+    settled = settle(placed, seed=seed)
+    if settled.status not in ("rest", "not_at_rest"):
+        return FeasibilityResult(
+            spec.name, pose, seed, False, 0, 0, 0, 0, (), settled.status,
+            time.perf_counter() - start,
+        )  # fmt: skip
+    placed = rested(placed, settled)
+    scene, camera = RenderScene([placed.mesh_world]), DepthCamera()
+    rng = np.random.default_rng(seed)
+    explorer = Explorer(
+        planner=_Stay(), detector=_Collect(), max_views=10_000, depth_noise=camera.noise, rng=rng
+    )
+    center = placed.mesh_world.bounding_box.centroid
+    poses = view_poses(center, cfg)
+    for T in poses:
+        frame = camera.render(scene, T, rng=rng)
+        explorer.observe(frame.depth_m, camera.intrinsics.K, frame.T_world_cam)
+        if explorer.stop_reason is not None:
+            break
+    grid = explorer.volume.grid() if explorer.volume is not None else None
+    chosen = detector or make_detector(DEFAULT_DETECTOR)
+    grasps = chosen.detect(explorer.fused, grid)[: cfg.max_grasps_checked]
+    truth = TrueObject(placed.mesh_world, seed=seed)
+    reasons, holding = [], 0
+    for grasp in grasps:
+        check = check_grasp(grasp, truth, config=default_geometric_config())
+        lifted = lift_test(placed, grasp, seed=seed)
+        holding += int(check.ok and lifted.lifted)
+        reasons.append(f"{check.reason}/{lifted.reason}")
+        if check.ok and lifted.lifted:
+            break
+    return FeasibilityResult(
+        spec.name, pose, seed, holding > 0, explorer.views, len(explorer.fused), len(reasons),
+        holding, tuple(reasons), settled.status, time.perf_counter() - start,
+    )  # fmt: skip
+
+
+class _Collect:
+    """A detector that finds nothing, so the explorer fuses every view of the observation."""
+
+    name = "collect"
+
+    def detect(self, cloud: Any, volume: Any = None) -> list[Any]:
+        return []
+
+
+class _Stay:
+    """A planner that never gives up (the views come from ``view_poses``, not from it)."""
+
+    name = "stay"
+
+    def next_view(self, state: ExplorationState) -> PlannerDecision:
+        return PlannerDecision(state.T_world_cam)
