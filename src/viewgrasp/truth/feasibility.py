@@ -25,8 +25,9 @@ import numpy as np
 from .._validate import require
 from ..explorer import Explorer
 from ..geometry import look_at
+from ..grasp.antipodal import AntipodalDetector, AntipodalDetectorConfig
 from ..grasp.base import GraspDetector
-from ..grasp.registry import DEFAULT_DETECTOR, make_detector
+from ..grasp.registry import DEFAULT_DETECTOR
 from ..planners.base import ExplorationState, PlannerDecision
 from ..sim.depth_camera import DepthCamera
 from ..sim.objects import place_object, resolve_object
@@ -45,13 +46,15 @@ class FeasibilityConfig:
         radius_m: view-sphere radius about the true object's centre, [m].
         elevations_deg: ring elevations above the horizontal, [deg] (plus one view from above).
         azimuths: views per ring.
-        max_grasps_checked: the detector's best grasps checked by the referee.
+        max_grasps_checked: the detector's best grasps checked by the referee; the default
+            detector is asked for this many (its own limit is 5 per view, which made the bound
+            miss poses where an episode's grasp held: 52 of 730 with 5).
     """
 
     radius_m: float = 0.5
     elevations_deg: tuple[float, ...] = (25.0, 50.0, 75.0)
     azimuths: int = 8
-    max_grasps_checked: int = 5
+    max_grasps_checked: int = 20
 
     def __post_init__(self) -> None:
         require(
@@ -141,7 +144,7 @@ def check_feasible(
         if explorer.stop_reason is not None:
             break
     grid = explorer.volume.grid() if explorer.volume is not None else None
-    chosen = detector or make_detector(DEFAULT_DETECTOR)
+    chosen = detector or _default_detector(cfg.max_grasps_checked)
     grasps = chosen.detect(explorer.fused, grid)[: cfg.max_grasps_checked]
     truth = TrueObject(placed.mesh_world, seed=seed)
     reasons, holding = [], 0
@@ -174,3 +177,14 @@ class _Stay:
 
     def next_view(self, state: ExplorationState) -> PlannerDecision:
         return PlannerDecision(state.T_world_cam)
+
+
+def _default_detector(max_grasps: int) -> GraspDetector:
+    """The default detector with room for ``max_grasps`` grasps (and candidates to match)."""
+    assert DEFAULT_DETECTOR == "antipodal", "the bound is written for the antipodal detector"
+    base = AntipodalDetectorConfig()
+    return AntipodalDetector(
+        AntipodalDetectorConfig(
+            max_grasps=max_grasps, max_candidates=max(base.max_candidates, 4 * max_grasps)
+        )
+    )
