@@ -1,7 +1,7 @@
 """The feasibility bound per object and pose: does a holding grasp exist for this gripper at all?
 
     .venv/bin/python benchmarks/feasibility.py [--objects ycb-other] [--poses 0-9] [--seed 0]
-        [--workers 2] [--out feasible.csv] [--detectors-rows ROWS.csv]
+        [--workers 2] [--out runs/feasible.csv] [--detectors-rows ROWS.csv]
 
 Each object is settled at each spawn pose and seen from the whole upper view sphere (25 views,
 free camera, ``viewgrasp.truth.feasibility``); the default detector's best grasps on that
@@ -35,7 +35,7 @@ def main() -> int:
     parser.add_argument("--poses", default="0-9")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--out", default="feasible.csv")
+    parser.add_argument("--out", default="runs/feasible.csv")
     parser.add_argument("--detectors-rows", default="")
     args = parser.parse_args()
     from viewgrasp.bench.grid import parse_int_range, parse_objects
@@ -53,6 +53,9 @@ def main() -> int:
                 file=sys.stderr,
                 flush=True,
             )
+    from pathlib import Path
+
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     with open(args.out, "w", newline="") as fh:
         keys = ("object", "pose", "seed", "feasible", "views", "fused_points", "checked",
                 "holding", "settle_status", "wall_time_s")  # fmt: skip
