@@ -391,6 +391,8 @@ class Explorer:
         self._visited.append(T[:3, 3].copy())
         self._lost = self._lost + 1 if len(seg.points_world) == 0 else 0
 
+        # Fused points outside the map's cube: recorded every view, and a stop when most are.
+        outside = grid.points_outside(self.fused.points_world) if grid is not None else 0
         reason: ExplorerStopReason | None = None
         detail = ""
         next_T = look_at = None
@@ -398,10 +400,7 @@ class Explorer:
         if grasps:
             stage("DONE", time.perf_counter())
             reason = "grasp_found"
-        elif grid is not None and grid.points_outside(self.fused.points_world) > 0.5 * len(
-            self.fused
-        ):
-            outside = grid.points_outside(self.fused.points_world)
+        elif outside > 0.5 * len(self.fused):
             reason, detail = "object_lost", (
                 f"the object left the map: {outside} of {len(self.fused)} fused points lie"
                 f" outside its {self.volume_config.side_m:.2f} m cube (VolumeMapConfig.side_m)"
@@ -439,7 +438,7 @@ class Explorer:
             volume_info = {
                 "frames": grid.frames,
                 **grid.counts(),
-                "points_outside": grid.points_outside(self.fused.points_world),
+                "points_outside": outside,
             }
         return ExplorerStep(
             view=view,

@@ -32,7 +32,7 @@ from .planners import ViewSphere, make_planner
 from .robot import HOME_POSITION_WORLD, CameraMotion, MotionResult, make_motion
 from .sensor import DepthNoise
 from .sim.depth_camera import DepthCamera
-from .sim.objects import PlacedObject, place_object, resolve_object
+from .sim.objects import place_object, resolve_object
 from .sim.occlusion import occlusion_stats
 from .sim.raycast import RenderScene
 from .workspace import OBJECT_XY_WORLD, TableSpec
@@ -154,7 +154,7 @@ def run_episode(
                 rng=rng,
             )
             outcome = _explore(
-                placed, config, explorer, cam, motion, scene, rng, rec, views, on_view
+                config, explorer, cam, motion, scene, rng, rec, views, on_view
             )
     except Exception as exc:  # an episode must end in a record, never in a traceback
         outcome = {
@@ -197,7 +197,6 @@ def run_episode(
 
 
 def _explore(
-    placed: PlacedObject,
     config: EpisodeConfig,
     explorer: Explorer,
     cam: DepthCamera,

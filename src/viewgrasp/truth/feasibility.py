@@ -17,7 +17,7 @@ a detector that misses a grasp on the complete observation would miss it in an e
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -87,7 +87,6 @@ class FeasibilityResult:
     reasons: tuple[str, ...] = ()
     settle_status: str = ""
     wall_time_s: float = 0.0
-    extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
