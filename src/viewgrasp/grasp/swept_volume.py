@@ -95,7 +95,8 @@ def _grid_in_box(lo: FloatArray, hi: FloatArray, spacing_m: float) -> FloatArray
 
 
 class SweptVolume:
-    """Sample points of the swept volume of a gripper, in the grasp frame, cached by opening."""
+    """Sample points of the swept volume of a gripper, in the grasp frame, cached by width and
+    opening in 1 mm bins (the samples of a bin are built at its rounded width and opening)."""
 
     def __init__(self, gripper: GripperSpec, config: SweptVolumeConfig, voxel_m: float) -> None:
         self.gripper, self.config, self.voxel_m = gripper, config, voxel_m
