@@ -515,11 +515,82 @@ def test_heuristic3d_takes_the_20_degree_compass_move_that_sees_most_finger_spac
     assert scores[COMPASS.index(tuple(decision.info["move"]))] == max(scores)
 
 
+# --- grasp_driven ---------------------------------------------------------------------------
+
+
+def _box_seen_from_plus_x_and_above():  # type: ignore[no-untyped-def]
+    """The map of ``_box_seen_from_plus_x``'s box once its top (z = 0.10) was seen too: free
+    above it and in front of the +x face, a 2 cm band behind both, unknown elsewhere."""
+    from viewgrasp.perception.volume import VoxelGrid
+
+    res, side = 64, 0.4
+    origin = np.array([0.1, -0.2, 0.0])
+    voxel = side / res
+    centers = origin + (np.indices((res, res, res)).reshape(3, -1).T + 0.5) * voxel
+    x, y, z = centers.T
+    sdf = np.full(len(centers), np.nan, dtype=np.float32)
+    free = (x > 0.33) | (z > 0.10)
+    sdf[free] = 0.02
+    box = (np.abs(y) <= 0.03) & (x <= 0.33) & (x > 0.27) & (z <= 0.10)
+    front, top = box & (x > 0.31), box & (z > 0.08)
+    sdf[front] = x[front] - 0.33
+    sdf[top] = z[top] - 0.10
+    return VoxelGrid(origin, voxel, sdf.reshape(res, res, res))
+
+
+def test_grasp_driven_looks_at_the_unknown_space_its_candidates_need() -> None:
+    import dataclasses
+
+    from viewgrasp.planners import GraspDrivenPlanner
+
+    points, _ = _box_seen_from_plus_x()
+    grid = _box_seen_from_plus_x_and_above()
+    eye = np.array([0.8, 0.0, 0.1])  # the camera that saw the +x face
+    # Where the far finger of a grasp closing along x would go: behind the box, unknown.
+    ys, zs = np.meshgrid(np.arange(-0.02, 0.021, 0.01), np.arange(0.03, 0.071, 0.01))
+    far = np.column_stack([np.full(ys.size, 0.26), ys.ravel(), zs.ravel()])
+    state = dataclasses.replace(make_state(points, eye, [eye]), volume=grid, uncertain_world=far)
+    decision = GraspDrivenPlanner().next_view(state)
+    assert decision.T_world_cam is not None, decision.reason
+    assert decision.info["gain_kind"] == "grasp"
+    assert decision.info["uncertain_voxels"] == len(far)
+    gains = decision.info["gains"]
+    # From over the seen faces (azimuth 0) every ray passes behind the seen top: nothing.
+    # From the -x half (azimuth 135-225) the rays come through unknown space: all of them.
+    for ring in (gains[:8], gains[8:]):
+        assert ring[0] == 0
+        assert min(ring[3:6]) == len(far)
+    target = decision.T_world_cam[:3, 3]
+    center = (points.min(axis=0) + points.max(axis=0)) / 2.0
+    azimuth = np.degrees(np.arctan2(target[1] - center[1], target[0] - center[0]))
+    assert abs(azimuth) >= 90.0 - 1e-6 and target[2] >= MIN_HEIGHT
+
+
+def test_grasp_driven_falls_back_to_the_rear_side_gain() -> None:
+    import dataclasses
+
+    from viewgrasp.planners import GraspDrivenPlanner, InfoGainPlanner
+
+    points, grid = _box_seen_from_plus_x()
+    eye = np.array([0.8, 0.0, 0.1])
+    state = dataclasses.replace(make_state(points, eye, [eye]), volume=grid)
+    ours = GraspDrivenPlanner().next_view(state)
+    theirs = InfoGainPlanner().next_view(state)
+    assert ours.info["gain_kind"] == "rear_side"
+    assert ours.info["gains"] == theirs.info["gains"]
+    assert ours.T_world_cam is not None and theirs.T_world_cam is not None
+    np.testing.assert_allclose(ours.T_world_cam, theirs.T_world_cam)
+    # Uncertain space no view can reach (inside the seen band) also falls back.
+    hidden = dataclasses.replace(state, uncertain_world=np.array([[0.325, 0.0, 0.05]]))
+    assert GraspDrivenPlanner().next_view(hidden).info["gain_kind"] == "rear_side"
+
+
 # --- registry and view sphere --------------------------------------------------------------------
 
 
 def test_make_planner_by_name() -> None:
     names = {"pca", "fixed", "random", "info_gain", "info_gain_nocost", "heuristic3d"}
+    names |= {"grasp_driven"}
     assert set(PLANNERS) >= names
     assert isinstance(make_planner("pca"), PcaPlanner)
     assert isinstance(make_planner("fixed"), FixedPlanner)

@@ -188,3 +188,26 @@ def test_an_object_that_leaves_the_map_stops_the_explorer_with_the_reason() -> N
     assert step.stop_reason == "object_lost"
     assert "left the map" in step.stop_detail and "VolumeMapConfig.side_m" in step.stop_detail
     assert step.volume["points_outside"] > 0.5 * step.fused_points
+
+
+def test_the_uncertain_space_of_the_box_seen_from_above() -> None:
+    """After the home view only the top is seen: the detector's leading candidates need the
+    unknown space under it, which ``uncertain_space`` returns (all unknown voxels, below the
+    top, on the box's footprint); seeing both long sides shrinks it."""
+    from viewgrasp import AntipodalDetector
+
+    explorer = Explorer(planner="grasp_driven", detector="antipodal")
+    step = explorer.observe(metres(HOME), K, HOME)
+    assert step.stop_reason is None and step.grasp is None
+    grid = box_map(HOME).grid()
+    uncertain = AntipodalDetector().uncertain_space(explorer.fused, grid)
+    assert len(uncertain) > 20
+    assert np.all(grid.query(uncertain) == UNKNOWN)
+    assert np.all(uncertain[:, 2] < BOX_HI[2])
+    assert np.all((uncertain[:, :2] > BOX_LO[:2] - 0.01) & (uncertain[:, :2] < BOX_HI[:2] + 0.01))
+    both = box_map(HOME, SIDE_A, SIDE_B).grid()
+    assert len(AntipodalDetector().uncertain_space(explorer.fused, both)) < len(uncertain)
+    assert AntipodalDetector().uncertain_space(explorer.fused, None).shape == (0, 3)
+    # The explorer asked the detector for the planner and timed it.
+    assert "GRASP_UNCERTAINTY" in [s.state for s in step.stages]
+    assert step.planner_info["gain_kind"] == "grasp"

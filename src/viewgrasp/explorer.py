@@ -36,7 +36,7 @@ import numpy.typing as npt
 
 from ._errors import ConfigError, FrameError
 from ._validate import is_number
-from .grasp.base import Grasp, GraspDetector
+from .grasp.base import Grasp, GraspDetector, UncertainSpace
 from .grasp.registry import DEFAULT_DETECTOR, make_detector
 from .perception.fusion import FusedCloud
 from .perception.segmentation import SegmentationConfig, SegmentationResult, segment
@@ -421,7 +421,15 @@ class Explorer:
             stage("FAILED", time.perf_counter(), reason)
         else:
             t = time.perf_counter()
-            state = ExplorationState(self.fused, T, self.visited_world[:-1], view, grid)
+            uncertain = None
+            if getattr(self.planner, "wants_uncertain_space", False) and isinstance(
+                self.detector, UncertainSpace
+            ):
+                uncertain = self.detector.uncertain_space(self.fused, grid)
+                stages.append(Stage("GRASP_UNCERTAINTY", t, (time.perf_counter() - t) * 1e3))
+            state = ExplorationState(
+                self.fused, T, self.visited_world[:-1], view, grid, uncertain_world=uncertain
+            )
             decision = self.planner.next_view(state)
             planned_ms = (time.perf_counter() - t) * 1e3
             for name, ms in decision.stages_ms.items():

@@ -64,13 +64,13 @@ import numpy.typing as npt
 
 from .._errors import ConfigError
 from .._validate import is_number, require
-from ..perception.fusion import FusedCloud
+from ..perception.fusion import FusedCloud, voxel_keys
 from ..perception.volume import VoxelGrid
 from .base import MIN_POINTS, TABLE_ONLY_FACTOR, Grasp, downsample_cloud
 from .gripper import GripperSpec
 from .report import ReportDetector, ReportDetectorConfig
 from .surface import pad_patches, smooth_normals
-from .swept_volume import SweptVolume, SweptVolumeConfig, check_in_map
+from .swept_volume import SweptVolume, SweptVolumeConfig, check_in_map, unknown_in_swept
 
 __all__ = [
     "AntipodalCandidates",
@@ -411,6 +411,78 @@ class AntipodalDetector:
             if len(grasps) >= cfg.max_grasps or checked >= cfg.max_candidates:
                 break
         return grasps
+
+    def uncertain_space(
+        self,
+        cloud: FusedCloud,
+        volume: VoxelGrid | None,
+        *,
+        max_pairs: int = 8,
+        max_lines: int = 16,
+    ) -> FloatArray:
+        """(K, 3) centres of the unknown map voxels that would confirm or reject the leading
+        candidate grasps once seen, world frame [m] (the ``grasp_driven`` planner looks there).
+
+        - **Pairs**: the ``max_pairs`` best pairs whose smoothed normals pass the cone test
+          (before the patch test, so a pair whose far pad is barely seen counts), each posed as
+          ``detect`` poses it (the first approach clear of the seen points) at the first
+          approach the map does not reject on observed surface: the unknown samples of its
+          swept volume.
+        - **Lines**: a seen point whose far contact has not been seen yet gives no pair. So the
+          ``max_lines`` seen points (one per ``candidate_cell_m`` cell) whose inward normal line
+          passes nearest the cloud's centroid add the unknown voxels on that line within the
+          widest opening, where the far contact of a grasp closing along it would be.
+
+        Empty without a map.
+        """
+        prep = None if volume is None else self._prepare(cloud)
+        if prep is None or volume is None:
+            return np.zeros((0, 3))
+        cfg, grip = self.config, self.gripper
+        a, b, y = self._pairs(prep)
+        swept = _swept_volume(grip, cfg.swept, volume.voxel_m)
+        mean_vp = prep.viewpoints.mean(axis=0)
+        found: list[FloatArray] = [self._unseen_lines(prep, volume, max_lines)]
+        for k in range(min(len(a), max_pairs)):
+            pa, pb = prep.down[a[k]], prep.down[b[k]]
+            width = float(np.linalg.norm(pb - pa))
+            opening = min(width + 2.0 * cfg.finger_clearance_m, grip.max_opening_m)
+
+            def keep(T: FloatArray, width: float = width, opening: float = opening) -> bool:
+                unknown = unknown_in_swept(
+                    T, width, opening, volume, swept, table_z_m=cfg.table_z_m
+                )
+                if unknown is not None:
+                    found.append(unknown)
+                return unknown is not None
+
+            self._report.first_clear_pose(
+                pa, pb, y[k], opening, mean_vp, prep.down, prep.points, prep.voxel_of, keep
+            )
+        idx, inside = volume.voxel_index(np.vstack(found))
+        cells = np.unique(idx[inside], axis=0)
+        return np.asarray(volume.origin_world + (cells + 0.5) * volume.voxel_m)
+
+    def _unseen_lines(self, prep: _Prepared, volume: VoxelGrid, count: int) -> FloatArray:
+        """(K, 3) unknown samples, one voxel apart, on the inward normal lines of up to
+        ``count`` seen points (``uncertain_space``'s lines)."""
+        cfg = self.config
+        inward = -prep.smooth
+        offset = _line_distance(prep.points.mean(axis=0), prep.down, inward)
+        order = np.argsort(offset, kind="stable")
+        _, first = np.unique(voxel_keys(prep.down[order], cfg.candidate_cell_m), return_index=True)
+        order = order[np.sort(first)]
+        max_width = self.gripper.max_opening_m - cfg.width_margin_m
+        t = np.arange(1, int(max_width / volume.voxel_m) + 1) * volume.voxel_m
+        out: list[FloatArray] = [np.zeros((0, 3))]
+        for i in order:
+            if len(out) > count:
+                break
+            line = prep.down[i] + t[:, None] * inward[i]
+            unknown = np.isnan(volume.sdf_at(line))
+            if unknown.any():
+                out.append(line[unknown])
+        return np.vstack(out)
 
     def _pairs(self, prep: _Prepared) -> tuple[IndexArray, IndexArray, FloatArray]:
         """Pairs whose smoothed contact normals are in the cone, one per cell and axis bin, at

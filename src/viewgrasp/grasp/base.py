@@ -125,6 +125,18 @@ class GraspDetector(Protocol):
         ...
 
 
+@runtime_checkable
+class UncertainSpace(Protocol):
+    """A detector that can say where its leading candidates are still undecided (the
+    ``grasp_driven`` planner asks it; detectors without it leave that planner to its
+    fallback gain)."""
+
+    def uncertain_space(self, cloud: FusedCloud, volume: VoxelGrid | None) -> FloatArray:
+        """(K, 3) world points in unknown space that would confirm or reject the detector's
+        leading candidate grasps once seen, [m]; (0, 3) when there are none."""
+        ...
+
+
 #: Pairs whose every approach hits the table are cheap to reject and do not count towards
 #: ``max_candidates``; at most this many times ``max_candidates`` pairs are looked at in all.
 TABLE_ONLY_FACTOR = 10

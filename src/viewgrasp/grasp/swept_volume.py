@@ -150,16 +150,48 @@ def check_in_map(
         table_z_m: samples less than ``2 clearance_m`` above this height are left to the
             detector's own table test (the map sees the table as a surface too).
     """
-    cfg = swept.config
+    _, sdf = _swept_sdf(T_world_grasp, width_m, opening_m, volume, swept, table_z_m)
+    unknown = np.isnan(sdf)
+    if np.any(sdf[~unknown] < swept.config.clearance_m):
+        return "approach_blocked"
+    if np.count_nonzero(unknown) > swept.config.max_unknown_fraction * len(sdf):
+        return "approach_unknown"
+    return "ok"
+
+
+def unknown_in_swept(
+    T_world_grasp: FloatArray,
+    width_m: float,
+    opening_m: float,
+    volume: VoxelGrid,
+    swept: SweptVolume,
+    *,
+    table_z_m: float | None = None,
+) -> FloatArray | None:
+    """(K, 3) swept samples of this grasp in unknown space, world frame [m] (what a view
+    would have to show before the map can decide the grasp), or None when the map already
+    rejects it on observed surface (``approach_blocked``). Arguments as for
+    :func:`check_in_map`."""
+    moving, sdf = _swept_sdf(T_world_grasp, width_m, opening_m, volume, swept, table_z_m)
+    unknown = np.isnan(sdf)
+    if np.any(sdf[~unknown] < swept.config.clearance_m):
+        return None
+    return moving[unknown]
+
+
+def _swept_sdf(
+    T_world_grasp: FloatArray,
+    width_m: float,
+    opening_m: float,
+    volume: VoxelGrid,
+    swept: SweptVolume,
+    table_z_m: float | None,
+) -> tuple[FloatArray, FloatArray]:
+    """(K, 3) swept samples in the world frame (those near the table left out) and (K,) the
+    map's signed distance at each."""
     R, t = T_world_grasp[:3, :3], T_world_grasp[:3, 3]
     approach, gap = swept.samples(width_m, opening_m)
     moving = np.vstack([approach, gap]) @ R.T + t
     if table_z_m is not None:
-        moving = moving[moving[:, 2] >= table_z_m + 2.0 * cfg.clearance_m]
-    sdf = volume.sdf_at(moving)
-    unknown = np.isnan(sdf)
-    if np.any(sdf[~unknown] < cfg.clearance_m):
-        return "approach_blocked"
-    if np.count_nonzero(unknown) > cfg.max_unknown_fraction * len(sdf):
-        return "approach_unknown"
-    return "ok"
+        moving = moving[moving[:, 2] >= table_z_m + 2.0 * swept.config.clearance_m]
+    return moving, volume.sdf_at(moving)

@@ -1,5 +1,5 @@
 """Next-view planners: one module each (``pca``, ``fixed``, ``random_view``, ``info_gain``,
-``heuristic3d``), one Protocol (``base.Planner``), one registry (``registry``).
+``heuristic3d``, ``grasp_driven``), one Protocol (``base.Planner``), one registry (``registry``).
 """
 
 from .base import ExplorationState as ExplorationState
@@ -7,6 +7,7 @@ from .base import Planner as Planner
 from .base import PlannerDecision as PlannerDecision
 from .base import ViewSphere as ViewSphere
 from .fixed import FixedPlanner as FixedPlanner
+from .grasp_driven import GraspDrivenPlanner as GraspDrivenPlanner
 from .heuristic3d import Heuristic3DPlanner as Heuristic3DPlanner
 from .info_gain import InfoGainPlanner as InfoGainPlanner
 from .pca import PcaPlanner as PcaPlanner

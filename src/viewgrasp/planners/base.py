@@ -72,6 +72,9 @@ class ExplorationState:
         view_index: number of views taken so far (1 after the home view).
         volume: the map of observed surface, free and unknown space about the object (None
             before the object was first seen).
+        uncertain_world: (K, 3) unknown-space points inside the swept volumes of the
+            detector's leading candidate grasps, [m], for planners that set
+            ``wants_uncertain_space`` (None otherwise, or when the detector cannot tell).
     """
 
     fused: FusedCloud
@@ -79,6 +82,7 @@ class ExplorationState:
     visited_world: FloatArray
     view_index: int
     volume: VoxelGrid | None = None
+    uncertain_world: FloatArray | None = None
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import itertools
 import time
 from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 import numpy as np
 import numpy.typing as npt
@@ -158,13 +159,7 @@ class InfoGainPlanner:
             return PlannerDecision(None, "every candidate view was taken or is too low")
         views = views[keep]
         poses = [look_at(v, center) for v in views]
-        gains = np.array(
-            [
-                rear_side_gain(state.volume, T, self.intrinsics, lo, hi, downsample=self.downsample)
-                for T in poses
-            ],
-            dtype=np.float64,
-        )
+        gains, extra = self.gains(state, poses, lo, hi)
         costs = np.linalg.norm(views - state.T_world_cam[:3, 3], axis=1)
         utility = gains / max(gains.sum(), 1e-12) - self.cost_weight * costs / max(
             costs.sum(), 1e-12
@@ -172,6 +167,7 @@ class InfoGainPlanner:
         k = int(np.argmax(utility))
         ms = (time.perf_counter() - t0) * 1e3
         info = {
+            **extra,
             "candidates": len(views),
             "gain": int(gains[k]),
             "gains": [int(g) for g in gains],
@@ -179,5 +175,24 @@ class InfoGainPlanner:
             "target_world": views[k].tolist(),
         }
         return PlannerDecision(
-            poses[k], stages_ms={"COMPUTE_INFO_GAIN": ms}, info=info, look_at_world=center
+            poses[k], stages_ms={self.stage_name: ms}, info=info, look_at_world=center
         )
+
+    #: The state the decision's compute time is recorded under.
+    stage_name: ClassVar[str] = "COMPUTE_INFO_GAIN"
+
+    def gains(
+        self,
+        state: ExplorationState,
+        poses: list[FloatArray],
+        box_min_world: FloatArray,
+        box_max_world: FloatArray,
+    ) -> tuple[FloatArray, dict[str, Any]]:
+        """(K,) gain of each candidate pose and what kind of gain it is (for the record)."""
+        assert state.volume is not None
+        volume, intr, n = state.volume, self.intrinsics, self.downsample
+        gains = [
+            rear_side_gain(volume, T, intr, box_min_world, box_max_world, downsample=n)
+            for T in poses
+        ]
+        return np.array(gains, dtype=np.float64), {"gain_kind": "rear_side"}

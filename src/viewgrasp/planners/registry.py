@@ -8,6 +8,7 @@ from typing import Final
 from .._errors import ConfigError
 from .base import Planner, ViewSphere
 from .fixed import FixedPlanner
+from .grasp_driven import GraspDrivenPlanner
 from .heuristic3d import Heuristic3DPlanner
 from .info_gain import InfoGainPlanner
 from .pca import PcaPlanner
@@ -21,6 +22,7 @@ PLANNERS: Final[dict[str, Callable[[ViewSphere, int], Planner]]] = {
     "random": lambda sphere, seed: RandomPlanner(sphere=sphere, seed=seed),
     "info_gain": lambda sphere, seed: InfoGainPlanner(sphere=sphere),
     "heuristic3d": lambda sphere, seed: Heuristic3DPlanner(sphere=sphere),
+    "grasp_driven": lambda sphere, seed: GraspDrivenPlanner(sphere=sphere),
     # active_grasp's released code: constant motion cost.
     "info_gain_nocost": lambda sphere, seed: InfoGainPlanner(
         sphere=sphere, cost_weight=0.0, name="info_gain_nocost"
