@@ -18,7 +18,7 @@ import sqlite3
 import statistics
 import tempfile
 from collections import Counter
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
@@ -212,7 +212,7 @@ class GroupSummary:
         return self.holds / self.successes
 
 
-def _holds(row: dict[str, Any]) -> bool:
+def holds_row(row: Mapping[str, Any]) -> bool:
     """The episode's grasp was found, verified on the true mesh and lifted in physics."""
     return bool(row["success"] and row["grasp_verified"] and row["grasp_lifted"])
 
@@ -229,7 +229,7 @@ def _group(
         checked = [int(r[column]) for r in ok if r[column] is not None]
         return (sum(checked), len(checked))
 
-    held = [int(r["views"]) for r in ok if _holds(r)]
+    held = [int(r["views"]) for r in ok if holds_row(r)]
     known = all(r.get("feasible") is not None for r in ok) and bool(ok)
     feasible = [r for r in ok if r.get("feasible")] if known else []
     return GroupSummary(
@@ -240,7 +240,7 @@ def _group(
         passed("grasp_verified"), passed("grasp_lifted"), _motion_means(ok),
         len(held) if verified_run else None, mean(held),
         len(feasible) if known else None,
-        sum(_holds(r) for r in feasible) if known and verified_run else None,
+        sum(holds_row(r) for r in feasible) if known and verified_run else None,
     )  # fmt: skip
 
 
@@ -296,7 +296,7 @@ def summarize(out_dir: str | os.PathLike[str]) -> Summary:
         witness = {
             (r["object"], int(r["pose"]), int(r["seed"]))
             for r in rows
-            if r["status"] == "ok" and _holds(r)
+            if r["status"] == "ok" and holds_row(r)
         }
         for r in rows:
             key = (r["object"], int(r["pose"]), int(r["seed"]))
@@ -420,7 +420,8 @@ def paired_comparisons(summary: Summary, reference: str | None = None) -> list[P
         raise BenchmarkError(f"reference planner '{ref}' did not run; ran: {', '.join(planners)}")
 
     def held(rows: Iterable[dict[str, Any]]) -> dict[tuple[Any, ...], bool]:
-        return {(r["object"], r["pose"], r["seed"]): _holds(r) for r in rows if r["status"] == "ok"}
+        ok = (r for r in rows if r["status"] == "ok")
+        return {(r["object"], r["pose"], r["seed"]): holds_row(r) for r in ok}
 
     base = held(r for r in summary.rows if r["planner"] == ref)
     out = []
