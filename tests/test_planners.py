@@ -585,12 +585,50 @@ def test_grasp_driven_falls_back_to_the_rear_side_gain() -> None:
     assert GraspDrivenPlanner().next_view(hidden).info["gain_kind"] == "rear_side"
 
 
+# --- pca_across ------------------------------------------------------------------------------
+
+
+def test_pca_across_looks_from_both_ends_of_the_narrow_axis_then_gives_up() -> None:
+    from viewgrasp.planners import PcaAcrossPlanner
+
+    # A 12 x 4 cm footprint along x, seen from above, a little to +y: the narrow axis is y.
+    xs, ys = np.meshgrid(np.arange(-0.06, 0.0601, 0.005), np.arange(-0.02, 0.0201, 0.005))
+    points = np.column_stack([0.4 + xs.ravel(), ys.ravel(), np.full(xs.size, 0.05)])
+    center = points.mean(axis=0)
+    eye = center + np.array([0.0, 0.05, 0.5])
+    planner, visited, seen = PcaAcrossPlanner(), [eye], []
+    for _ in range(4):
+        decision = planner.next_view(make_state(points, eye, visited))
+        assert decision.T_world_cam is not None, decision.reason
+        assert_camera_on_sphere_looking_at(decision, center)
+        eye = decision.T_world_cam[:3, 3]
+        assert eye[2] >= MIN_HEIGHT
+        assert all(angular_distance_deg(eye, v, center) > 20.0 for v in visited)
+        seen.append(decision.info["choice"])
+        visited.append(eye)
+        if len(seen) == 1:  # the far end of the narrow axis: -y, 50 deg from the vertical
+            assert eye[1] - center[1] < -0.3 and abs(eye[0] - center[0]) < 1e-6
+            assert angular_distance_deg(eye, center + np.array([0, 0, 1.0]), center) == (
+                pytest.approx(50.0)
+            )
+    # Then the other end of the narrow axis (+y), then both ends of the long one (x).
+    assert seen[:2] == ["minor, far end", "minor, far end"]
+    offsets = [v - center for v in visited[1:]]
+    assert offsets[1][1] > 0.3 and abs(offsets[1][0]) < 1e-6
+    assert sorted(np.sign([offsets[2][0], offsets[3][0]])) == [-1.0, 1.0]
+    assert all(abs(o[1]) < 1e-6 for o in offsets[2:])
+    last = planner.next_view(make_state(points, eye, visited))
+    assert last.T_world_cam is None and "both ends" in last.reason
+    with pytest.raises(ConfigError, match="polar_deg"):
+        PcaAcrossPlanner(polar_deg=95.0)
+
+
 # --- registry and view sphere --------------------------------------------------------------------
 
 
 def test_make_planner_by_name() -> None:
     names = {"pca", "fixed", "random", "info_gain", "info_gain_nocost", "heuristic3d"}
-    names |= {"grasp_driven"}
+    names |= {"grasp_driven", "pca_across"}
     assert set(PLANNERS) >= names
     assert isinstance(make_planner("pca"), PcaPlanner)
     assert isinstance(make_planner("fixed"), FixedPlanner)

@@ -1,5 +1,6 @@
 """Next-view planners: one module each (``pca``, ``fixed``, ``random_view``, ``info_gain``,
-``heuristic3d``, ``grasp_driven``), one Protocol (``base.Planner``), one registry (``registry``).
+``heuristic3d``, ``grasp_driven``, ``pca_across``), one Protocol (``base.Planner``), one
+registry (``registry``).
 """
 
 from .base import ExplorationState as ExplorationState
@@ -11,6 +12,7 @@ from .grasp_driven import GraspDrivenPlanner as GraspDrivenPlanner
 from .heuristic3d import Heuristic3DPlanner as Heuristic3DPlanner
 from .info_gain import InfoGainPlanner as InfoGainPlanner
 from .pca import PcaPlanner as PcaPlanner
+from .pca_across import PcaAcrossPlanner as PcaAcrossPlanner
 from .random_view import RandomPlanner as RandomPlanner
 from .registry import PLANNERS as PLANNERS
 from .registry import make_planner as make_planner

@@ -12,6 +12,7 @@ from .grasp_driven import GraspDrivenPlanner
 from .heuristic3d import Heuristic3DPlanner
 from .info_gain import InfoGainPlanner
 from .pca import PcaPlanner
+from .pca_across import PcaAcrossPlanner
 from .random_view import RandomPlanner
 
 #: Planner name -> factory taking the view sphere and the episode's seed. New planners register
@@ -23,6 +24,7 @@ PLANNERS: Final[dict[str, Callable[[ViewSphere, int], Planner]]] = {
     "info_gain": lambda sphere, seed: InfoGainPlanner(sphere=sphere),
     "heuristic3d": lambda sphere, seed: Heuristic3DPlanner(sphere=sphere),
     "grasp_driven": lambda sphere, seed: GraspDrivenPlanner(sphere=sphere),
+    "pca_across": lambda sphere, seed: PcaAcrossPlanner(sphere=sphere),
     # active_grasp's released code: constant motion cost.
     "info_gain_nocost": lambda sphere, seed: InfoGainPlanner(
         sphere=sphere, cost_weight=0.0, name="info_gain_nocost"
