@@ -671,3 +671,36 @@ def test_clamp_height_keeps_the_radius_and_azimuth() -> None:
     np.testing.assert_allclose(
         sphere.clamp_height(deep + np.array([RADIUS, 0, 0]), deep), deep + np.array([0, 0, RADIUS])
     )
+
+
+@pytest.mark.parametrize("name", sorted(PLANNERS))
+def test_every_planner_keeps_the_minimum_height_and_never_revisits(name: str) -> None:
+    """Eight decisions in a row on the box seen from +x and above (the map does not change, so
+    the map-based planners see the same unknown space every time): every view is above the
+    minimum height and more than 1 deg from every view taken before, or the planner gives up."""
+    import dataclasses
+
+    face, _ = _box_seen_from_plus_x()
+    xs, ys = np.meshgrid(np.arange(0.27, 0.3301, 0.005), np.arange(-0.03, 0.0301, 0.005))
+    top = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, 0.10)])
+    points, grid = np.vstack([face, top]), _box_seen_from_plus_x_and_above()
+    center = (points.min(axis=0) + points.max(axis=0)) / 2.0
+    eye = np.array([0.8, 0.0, 0.3])
+    planner = make_planner(name, seed=3)
+    visited: list[np.ndarray] = []
+    for view in range(1, 9):
+        state = dataclasses.replace(make_state(points, eye, visited, view), volume=grid)
+        decision = planner.next_view(state)
+        if decision.T_world_cam is None:
+            assert decision.reason
+            break
+        nxt = decision.T_world_cam[:3, 3]
+        assert nxt[2] >= MIN_HEIGHT - 1e-9, (name, view, nxt)
+        assert all(angular_distance_deg(nxt, v, center) > 1.0 for v in [*visited, eye]), (
+            name,
+            view,
+        )
+        visited.append(eye)
+        eye = nxt
+    else:
+        assert len(visited) == 8

@@ -68,7 +68,8 @@ class ExplorationState:
     Attributes:
         fused: the fused object cloud so far.
         T_world_cam: (4, 4) current camera pose.
-        visited_world: (K, 3) camera positions of all views so far, oldest first, [m].
+        visited_world: (K, 3) camera positions of the views before the current one, oldest
+            first, [m] (the current one is ``T_world_cam``'s; :func:`views_taken` gives both).
         view_index: number of views taken so far (1 after the home view).
         volume: the map of observed surface, free and unknown space about the object (None
             before the object was first seen).
@@ -145,6 +146,13 @@ def away_from_visited(
     dirs = np.asarray(cameras_world, dtype=np.float64) - center_world
     dirs /= np.maximum(np.linalg.norm(dirs, axis=1, keepdims=True), 1e-12)
     return np.asarray(np.all(dirs @ visited.T < np.cos(np.radians(min_deg)), axis=1))
+
+
+def views_taken(state: ExplorationState) -> FloatArray:
+    """(K + 1, 3) camera positions of every view taken, the current one last: what a planner
+    must not take again."""
+    before = np.asarray(state.visited_world, dtype=np.float64).reshape(-1, 3)
+    return np.vstack([before, np.asarray(state.T_world_cam, dtype=np.float64)[:3, 3]])
 
 
 def missing_input(state: ExplorationState, *, needs_map: bool) -> PlannerDecision | None:

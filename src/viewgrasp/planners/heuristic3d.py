@@ -39,6 +39,7 @@ from .base import (
     away_from_visited,
     missing_input,
     sphere_direction,
+    views_taken,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -176,7 +177,7 @@ class Heuristic3DPlanner:
         eye = state.T_world_cam[:3, 3]
         moves = self.moves(eye, center)
         ok = moves[:, 2] >= self.sphere.min_height_m
-        ok &= away_from_visited(moves, center, state.visited_world, self.revisit_deg)
+        ok &= away_from_visited(moves, center, views_taken(state), self.revisit_deg)
         if not ok.any():
             return PlannerDecision(None, "every compass move was taken or is too low")
         volume = state.volume

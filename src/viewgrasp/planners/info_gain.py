@@ -44,6 +44,7 @@ from .base import (
     away_from_visited,
     missing_input,
     sphere_direction,
+    views_taken,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -154,7 +155,7 @@ class InfoGainPlanner:
         center = (lo + hi) / 2.0
         views = self.candidates(center)
         keep = views[:, 2] >= self.sphere.min_height_m
-        keep &= away_from_visited(views, center, state.visited_world, self.revisit_deg)
+        keep &= away_from_visited(views, center, views_taken(state), self.revisit_deg)
         if not keep.any():
             return PlannerDecision(None, "every candidate view was taken or is too low")
         views = views[keep]

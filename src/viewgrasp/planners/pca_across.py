@@ -29,7 +29,14 @@ import numpy.typing as npt
 from .._errors import ConfigError
 from .._validate import require
 from ..geometry import look_at
-from .base import ExplorationState, PlannerDecision, ViewSphere, away_from_visited, missing_input
+from .base import (
+    ExplorationState,
+    PlannerDecision,
+    ViewSphere,
+    away_from_visited,
+    missing_input,
+    views_taken,
+)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -72,8 +79,7 @@ class PcaAcrossPlanner:
              for d in directions]
         )  # fmt: skip
         views = np.array([self.sphere.clamp_height(v, center) for v in views])
-        visited = np.vstack([np.asarray(state.visited_world).reshape(-1, 3), eye])
-        free = away_from_visited(views, center, visited, self.revisit_deg)
+        free = away_from_visited(views, center, views_taken(state), self.revisit_deg)
         ms = (time.perf_counter() - t0) * 1e3
         info = {
             "footprint_variances_m2": variances.tolist(),

@@ -23,6 +23,7 @@ from .base import (
     ViewSphere,
     away_from_visited,
     missing_input,
+    views_taken,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -72,7 +73,7 @@ class RandomPlanner:
         center = np.asarray(state.fused.points_world, dtype=np.float64).mean(axis=0)
         rng = np.random.default_rng([int(self.seed), int(state.view_index)])
         candidates = sample_upper_sphere(rng, self.sphere, center, self.max_draws)
-        far = away_from_visited(candidates, center, state.visited_world, self.min_separation_deg)
+        far = away_from_visited(candidates, center, views_taken(state), self.min_separation_deg)
         if not far.any():
             return PlannerDecision(
                 None,
