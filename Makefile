@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench planners clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -23,6 +23,17 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/latency.py
+
+# The planner comparison of the README (73 unnamed YCB objects x 10 poses, seed 0, the arm):
+# the planners' episodes, the oracle's bound, then docs/planners/. Both runs resume after a kill.
+PLANNERS ?= fixed,random,info_gain,heuristic3d,grasp_driven
+planners: $(STAMP)
+	$(BIN)/viewgrasp benchmark --objects ycb-other --planners $(PLANNERS) --seeds 0 --verify \
+		--no-plots --resume --out runs/planners_s0 \
+		--feasibility docs/detectors/feasible_ycb_other.csv
+	$(BIN)/python benchmarks/oracle.py --objects ycb-other --seeds 0 --out runs/oracle_s0.csv
+	$(BIN)/python benchmarks/planners.py --bench runs/planners_s0 --oracle runs/oracle_s0.csv \
+		--out docs/planners
 
 clean:
 	rm -rf $(VENV) runs
