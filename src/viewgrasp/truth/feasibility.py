@@ -31,7 +31,7 @@ from ..grasp.base import GraspDetector
 from ..grasp.registry import DEFAULT_DETECTOR
 from ..planners.base import ExplorationState, PlannerDecision
 from ..sim.depth_camera import DepthCamera
-from ..sim.objects import place_object, resolve_object
+from ..sim.objects import ObjectSpec, PlacedObject, place_object, resolve_object
 from ..sim.raycast import RenderScene
 from ..sim.settle import rested, settle
 from .geometric import TrueObject, check_grasp
@@ -95,6 +95,19 @@ class FeasibilityResult:
         return out
 
 
+def settled_object(
+    object_name: str, pose: int, seed: int
+) -> tuple[ObjectSpec, PlacedObject | None, str]:
+    """The catalogue object at a spawn pose, settled on the table as an episode settles it:
+    (its spec, the placement at rest or None when settling gave nothing usable, the status)."""
+    spec = resolve_object(object_name, scale=1.0)
+    placed = place_object(spec, pose)
+    settled = settle(placed, seed=seed)
+    if settled.status not in ("rest", "not_at_rest"):
+        return spec, None, settled.status
+    return spec, rested(placed, settled), settled.status
+
+
 def view_poses(center_world: np.ndarray, config: FeasibilityConfig) -> list[np.ndarray]:
     """(4, 4) camera poses of the complete observation: above, then each ring, looking at the
     centre; none below 5 cm above the table."""
@@ -122,15 +135,12 @@ def check_feasible(
     """The feasibility bound of one object and spawn pose (see the module doc)."""
     start = time.perf_counter()
     cfg = config or FeasibilityConfig()
-    spec = resolve_object(object_name, scale=1.0)
-    placed = place_object(spec, pose)
-    settled = settle(placed, seed=seed)
-    if settled.status not in ("rest", "not_at_rest"):
+    spec, at_rest, status = settled_object(object_name, pose, seed)
+    if at_rest is None:
         return FeasibilityResult(
-            spec.name, pose, seed, False, 0, 0, 0, 0, (), settled.status,
-            time.perf_counter() - start,
-        )  # fmt: skip
-    placed = rested(placed, settled)
+            spec.name, pose, seed, False, 0, 0, 0, 0, (), status, time.perf_counter() - start
+        )
+    placed = at_rest
     scene, camera = RenderScene([placed.mesh_world]), DepthCamera()
     rng = np.random.default_rng(seed)
     explorer = Explorer(
@@ -157,7 +167,7 @@ def check_feasible(
             break
     return FeasibilityResult(
         spec.name, pose, seed, holding > 0, explorer.views, len(explorer.fused), len(reasons),
-        holding, tuple(reasons), settled.status, time.perf_counter() - start,
+        holding, tuple(reasons), status, time.perf_counter() - start,
     )  # fmt: skip
 
 

@@ -45,11 +45,10 @@ from ..planners.base import sphere_direction
 from ..robot import HOME_POSITION_WORLD, CameraMotion, make_motion
 from ..sensor import DepthNoise
 from ..sim.depth_camera import DepthCamera
-from ..sim.objects import PlacedObject, place_object, resolve_object
+from ..sim.objects import PlacedObject
 from ..sim.raycast import RenderScene
-from ..sim.settle import rested, settle
 from ..workspace import OBJECT_XY_WORLD
-from .feasibility import _Stay
+from .feasibility import _Collect, _Stay, settled_object
 from .geometric import TrueObject, check_grasp
 from .lift import lift_test
 from .verify import default_geometric_config
@@ -176,12 +175,10 @@ def oracle_views(
     """The bound of one object, pose and seed (see the module doc)."""
     start = time.perf_counter()
     cfg = config or OracleConfig()
-    spec = resolve_object(object_name, scale=1.0)
-    placed = place_object(spec, pose)
-    settled = settle(placed, seed=seed)
-    if settled.status not in ("rest", "not_at_rest"):
-        return OracleResult(spec.name, pose, seed, None, reason=f"settle_{settled.status}")
-    placed = rested(placed, settled)
+    spec, at_rest, status = settled_object(object_name, pose, seed)
+    if at_rest is None:
+        return OracleResult(spec.name, pose, seed, None, reason=f"settle_{status}")
+    placed = at_rest
     scene = RenderScene([placed.mesh_world])
     camera = DepthCamera()
     obstacles = [placed.mesh_world]
@@ -265,17 +262,10 @@ def _render(
 def _home_cloud(frame: _Frame, camera: DepthCamera, seed: int) -> FloatArray:
     """The fused cloud of the home frame alone (what the planners place candidates about)."""
     rng = np.random.default_rng(seed)
-    explorer = Explorer(_Stay(), _NoGrasp(), max_views=2, depth_noise=camera.noise, rng=rng)
+    explorer = Explorer(_Stay(), _Collect(), max_views=2, depth_noise=camera.noise, rng=rng)
     depth, T, mask = frame
     explorer.observe(depth, camera.intrinsics.K, T, robot_mask=mask)
     return np.asarray(explorer.fused.points_world, dtype=np.float64)
-
-
-class _NoGrasp:
-    name = "none"
-
-    def detect(self, cloud: Any, volume: Any = None) -> list[Any]:
-        return []
 
 
 def _result(
