@@ -106,7 +106,7 @@ def holds_per_object_figure(
             keys = {_key(r) for r in rows if r.object == obj}
             share = 100.0 * sum(bound.get(k) is not None for k in keys) / len(keys)
             ax.plot([share, share], [i - 0.45, i + 0.45], color="black", linewidth=1.6)
-        ax.set_yticks(np.arange(len(names)), [o.split("_", 1)[-1] for o in names], fontsize=7)
+        ax.set_yticks(np.arange(len(names)), names, fontsize=7)
         ax.set_ylim(len(names) - 0.5, -0.5)
         ax.set_xlim(0, 104)
         ax.set_xlabel("episodes of the object whose stop grasp holds (%)", fontsize=8)
