@@ -407,18 +407,23 @@ def test_random_gives_up_when_no_view_is_far_enough(elongated: np.ndarray) -> No
 # --- info_gain -------------------------------------------------------------------------------
 
 
+def _box_map_cube() -> tuple[np.ndarray, float, int, np.ndarray]:
+    """The test maps' cube: origin, voxel edge, voxels per edge, (3, R^3) voxel centres."""
+    res, side = 64, 0.4
+    origin = np.array([0.1, -0.2, 0.0])
+    voxel = side / res
+    centers = origin + (np.indices((res, res, res)).reshape(3, -1).T + 0.5) * voxel
+    return origin, voxel, res, centers.T
+
+
 def _box_seen_from_plus_x() -> tuple[np.ndarray, object]:
     """A 6 x 6 x 10 cm box at (0.3, 0) on the table, seen only from +x: the points of its +x
     face, and a map in which the space in front of that face is free, a 2 cm band behind it is
     seen surface (negative distance), and everything else is unknown."""
     from viewgrasp.perception.volume import VoxelGrid
 
-    res, side = 64, 0.4
-    origin = np.array([0.1, -0.2, 0.0])
-    voxel = side / res
-    centers = origin + (np.indices((res, res, res)).reshape(3, -1).T + 0.5) * voxel
-    x, y, z = centers.T
-    sdf = np.full(len(centers), np.nan, dtype=np.float32)
+    origin, voxel, res, (x, y, z) = _box_map_cube()
+    sdf = np.full(len(x), np.nan, dtype=np.float32)
     face = (np.abs(y) <= 0.03) & (z <= 0.10)
     sdf[x > 0.33] = np.minimum(x[x > 0.33] - 0.33, 0.02)
     band = face & (x <= 0.33) & (x > 0.31)
@@ -523,12 +528,8 @@ def _box_seen_from_plus_x_and_above():  # type: ignore[no-untyped-def]
     above it and in front of the +x face, a 2 cm band behind both, unknown elsewhere."""
     from viewgrasp.perception.volume import VoxelGrid
 
-    res, side = 64, 0.4
-    origin = np.array([0.1, -0.2, 0.0])
-    voxel = side / res
-    centers = origin + (np.indices((res, res, res)).reshape(3, -1).T + 0.5) * voxel
-    x, y, z = centers.T
-    sdf = np.full(len(centers), np.nan, dtype=np.float32)
+    origin, voxel, res, (x, y, z) = _box_map_cube()
+    sdf = np.full(len(x), np.nan, dtype=np.float32)
     free = (x > 0.33) | (z > 0.10)
     sdf[free] = 0.02
     box = (np.abs(y) <= 0.03) & (x <= 0.33) & (x > 0.27) & (z <= 0.10)

@@ -123,6 +123,7 @@ class _Search:
     placed: PlacedObject
     frames: list[_Frame]  # depth, camera pose, robot mask
     noise: DepthNoise
+    K: np.ndarray  # (3, 3) the camera's intrinsics
     seed: int
     truth: TrueObject
     results: dict[tuple[int, ...], tuple[str, int]] = field(default_factory=dict)
@@ -153,7 +154,7 @@ class _Search:
             )
             frame = self.frames[0]
         depth, T, mask = frame
-        step = explorer.observe(depth, DepthCamera().intrinsics.K, T, robot_mask=mask)
+        step = explorer.observe(depth, self.K, T, robot_mask=mask)
         if step.grasp is None:
             outcome = "open"
             self._explorers[sequence] = explorer
@@ -192,7 +193,7 @@ def oracle_views(
             return OracleResult(spec.name, pose, seed, None, reason="home_unreachable")
         frames = [_render(camera, scene, motion, moved.T_world_cam, rng)]
         truth = TrueObject(placed.mesh_world, seed=seed)
-        search = _Search(placed, frames, camera.noise, seed, truth)
+        search = _Search(placed, frames, camera.noise, camera.intrinsics.K, seed, truth)
         home_outcome, _ = search.run(())
         if home_outcome != "open":
             views = 1 if home_outcome == "held" else None
