@@ -4,13 +4,35 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench planners clean
+.PHONY: demo test lint bench planners clean lock
 
-$(STAMP): pyproject.toml
+# The environment is installed exactly from requirements.lock (every package pinned, with its
+# hashes, for CPython 3.11 on x86_64 Linux); pyproject.toml keeps version ranges for library
+# users. Elsewhere (no wheel in the lock for that platform) `make` falls back to the ranges.
+# `make lock` re-resolves the lock from pyproject.toml with uv (pinned below).
+LOCK := requirements.lock
+UV_VERSION := 0.13.8
+LOCKED_PLATFORM := $(shell [ "$$(uname -sm)" = "Linux x86_64" ] && echo yes)
+
+$(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
+ifeq ($(LOCKED_PLATFORM),yes)
+	$(BIN)/python -m pip install --quiet --require-hashes --no-deps -r $(LOCK)
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
+else
+	@echo "make: no lock for $$(uname -sm); installing from pyproject.toml's ranges" >&2
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+endif
+	$(BIN)/python -m pip check
 	touch $(STAMP)
+
+lock:
+	$(PYTHON) -m venv $(VENV)-uv
+	$(VENV)-uv/bin/python -m pip install --quiet uv==$(UV_VERSION)
+	$(VENV)-uv/bin/uv pip compile pyproject.toml --extra dev --generate-hashes --no-header \
+		--python-version 3.11 --python-platform x86_64-manylinux_2_35 -o $(LOCK).new
+	{ echo '# The exact environment of `make` and CI: `make lock` writes it from pyproject.toml.'; \
+	  cat $(LOCK).new; } > $(LOCK) && rm $(LOCK).new
 
 demo: $(STAMP)
 	$(BIN)/viewgrasp run --object 003_cracker_box --pose 4 --planner fixed --verify --out runs/demo
@@ -36,4 +58,4 @@ planners: $(STAMP)
 		--out docs/planners
 
 clean:
-	rm -rf $(VENV) runs
+	rm -rf $(VENV) $(VENV)-uv runs

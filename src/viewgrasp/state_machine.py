@@ -320,14 +320,31 @@ def _occlusion_summary(views: list[ViewRecord]) -> dict[str, Any]:
 
 
 def _versions() -> dict[str, str]:
+    """The library versions, the BLAS libraries with the kernel they chose for this CPU, and
+    the kernel and machine: what a last-bit difference between two machines can come from."""
+    import platform
+
     import open3d
     import scipy
     import trimesh
+    from threadpoolctl import threadpool_info
 
+    blas = sorted(
+        {
+            f"{p.get('internal_api')} {p.get('version')} {p.get('architecture', '?')}"
+            f" ({p.get('prefix')}, {p.get('num_threads')} threads)"
+            for p in threadpool_info()
+            if p.get("user_api") == "blas"
+        }
+    )
     return {
         "viewgrasp": __version__,
         "numpy": np.__version__,
         "scipy": scipy.__version__,
         "open3d": open3d.__version__,
         "trimesh": trimesh.__version__,
+        "blas": "; ".join(blas),
+        "kernel": f"{platform.system()} {platform.release()}",
+        "machine": platform.machine(),
+        "python": platform.python_version(),
     }
