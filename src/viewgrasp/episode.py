@@ -50,6 +50,12 @@ class EpisodeConfig:
         radius_m, step_deg: view sphere radius [m] and planner step [deg].
         settle: let the spawned object fall to rest in physics before the first view
             (False: the static placement, lowest point on the table).
+        quantise: take the simulated quantities at the resolution the real ones have, so that
+            an episode comes out the same on machines whose BLAS kernels, ``libm`` or SIMD paths
+            differ in the last bits: depth in the D435's 1 mm units, the camera pose a move
+            reports on a 0.1 mm / 0.1 mrad grid (the Panda's repeatability), the settled rest
+            pose on the same grid (and the drop pose handed to Bullet on a 1 um / 1 urad one).
+            Off by default until the committed numbers are regenerated with it (#12).
     """
 
     object: str
@@ -64,8 +70,11 @@ class EpisodeConfig:
     radius_m: float = 0.5
     step_deg: float = 10.0
     settle: bool = True
+    quantise: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.quantise, bool):
+            raise ConfigError(f"quantise must be True or False, got {self.quantise!r}")
         if isinstance(self.max_views, bool) or not isinstance(self.max_views, int):
             raise ConfigError(f"max_views must be an integer >= 1, got {self.max_views!r}")
         if self.max_views < 1:

@@ -78,6 +78,35 @@ def matrix_to_quat_wxyz(R: npt.ArrayLike) -> tuple[float, float, float, float]:
     return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
 
 
+def quantise_pose(T_a_b: npt.ArrayLike, *, step_m: float, step_rad: float) -> FloatArray:
+    """``T_a_b`` on a grid: the translation rounded to ``step_m``, the rotation to about
+    ``step_rad`` (its unit quaternion, w >= 0, rounded component-wise to ``step_rad / 2``).
+
+    What it is for: two machines whose BLAS kernels or ``libm`` differ compute a pose that
+    differs in its last bits; a robot cannot place a camera, nor a scene measurement an object,
+    to 1e-16 m, so the pose is taken at a resolution it can have, and the last bits stop there.
+    The grid point is computed in Python floats only (no BLAS, no SIMD), so it is the same bits
+    on every IEEE-754 machine. A pose whose value lies within its machines' difference of a cell
+    boundary can still round two ways; the chance is that difference over the step (~1e-12).
+    """
+    T = np.asarray(T_a_b, dtype=np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ConfigError(f"a pose is a finite (4, 4) transform, got {T!r}")
+    if not (step_m > 0 and step_rad > 0):
+        raise ConfigError(f"quantise_pose needs steps > 0, got {step_m} m and {step_rad} rad")
+    q_step = step_rad / 2.0
+    q = [round(c / q_step) * q_step for c in matrix_to_quat_wxyz(T[:3, :3])]
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    w, x, y, z = (c / norm for c in q)
+    R = [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
+    t = [round(float(c) / step_m) * step_m for c in T[:3, 3]]
+    return make_pose(R, t)
+
+
 def make_pose(R: npt.ArrayLike, t: npt.ArrayLike) -> FloatArray:
     """(4, 4) homogeneous transform from a (3, 3) rotation and a (3,) translation."""
     T = np.eye(4)

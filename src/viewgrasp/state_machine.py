@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import trimesh
+from threadpoolctl import threadpool_limits
 
 from ._version import __version__
 from .episode import EpisodeConfig, EpisodeResult, StopReason, Transition, ViewRecord
@@ -31,9 +32,10 @@ from .perception.self_filter import SelfFilterConfig, robot_pixel_mask
 from .planners import ViewSphere, make_planner
 from .robot import HOME_POSITION_WORLD, CameraMotion, MotionResult, make_motion
 from .sensor import DepthNoise
-from .sim.depth_camera import DepthCamera
+from .sim.depth_camera import D435_DEPTH_UNIT_M, DepthCamera
 from .sim.objects import place_object, resolve_object
 from .sim.occlusion import occlusion_stats
+from .sim.physics import on_grid
 from .sim.raycast import RenderScene
 from .workspace import OBJECT_XY_WORLD, TableSpec
 
@@ -102,6 +104,21 @@ def run_episode(
             ``factory(table, obstacles_world, seed)`` (default: ``make_motion`` for
             ``config.robot``); the episode closes what it builds.
     """
+    # One BLAS thread: a benchmark already runs one episode per core, and a BLAS call split
+    # over threads is one more thing that may differ between machines.
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _run_episode(config, on_view, camera, motion, segmentation, detector, motion_factory)
+
+
+def _run_episode(
+    config: EpisodeConfig,
+    on_view: ViewCallback | None,
+    camera: DepthCamera | None,
+    motion: CameraMotion | None,
+    segmentation: SegmentationConfig | None,
+    detector: GraspDetector | None,
+    motion_factory: MotionFactory | None,
+) -> EpisodeResult:
     rec = _Recorder()
     start = time.perf_counter()
     spec = resolve_object(config.object, scale=config.scale)
@@ -109,7 +126,10 @@ def run_episode(
     sphere = ViewSphere(radius_m=config.radius_m, step_deg=config.step_deg)
     planner = make_planner(config.planner, sphere=sphere, seed=config.seed)
     detector = detector or make_detector(config.detector)
-    cam = camera or DepthCamera(noise=DepthNoise("d400" if config.noise else "none"))
+    cam = camera or DepthCamera(
+        noise=DepthNoise("d400" if config.noise else "none"),
+        depth_unit_m=D435_DEPTH_UNIT_M if config.quantise else 0.0,
+    )
     seg_cfg = segmentation or SegmentationConfig()
     rng = np.random.default_rng(config.seed)
     spawned = placed
@@ -118,7 +138,8 @@ def run_episode(
     if config.settle:
         from .sim.settle import rested, settle
 
-        settled = settle(placed, seed=config.seed)
+        physics = on_grid() if config.quantise else None
+        settled = settle(placed, seed=config.seed, config=physics)
         settle_info = settled.to_dict()
         settled_ok = settled.status in SETTLE_USABLE
         if settled_ok:
@@ -217,6 +238,8 @@ def _explore(
     spawn_place = np.array([OBJECT_XY_WORLD[0], OBJECT_XY_WORLD[1], 0.0])
     home = look_at(np.array(HOME_POSITION_WORLD), spawn_place)
     moved = motion.move_to(home, look_at_world=spawn_place)
+    if config.quantise:
+        moved = moved.on_grid()
     rec.record(State.GOHOME.value, 0, t, _move_note(moved))
     if not moved.reached:
         return fail("unreachable", f"home pose not reachable: {moved.reason}")
@@ -260,6 +283,8 @@ def _explore(
         assert step.next_T_world_cam is not None
         t = time.perf_counter()
         moved = motion.move_to(step.next_T_world_cam, look_at_world=step.next_look_at_world)
+        if config.quantise:
+            moved = moved.on_grid()
         rec.record(State.GOTONEXTPOSE.value, view, t, _move_note(moved))
         if not moved.reached:
             return {**fail("unreachable", moved.reason), "fused": explorer.fused}

@@ -158,6 +158,8 @@ class BenchmarkSettings:
         step_deg: planner step on the view sphere [deg].
         radius_m: view sphere radius [m].
         robot: camera motion, ``panda`` (the arm) or ``free`` (a free-flying camera).
+        quantise: ``EpisodeConfig.quantise`` (only in the settings' dict and hash when on, so
+            folders written before it existed resume).
     """
 
     max_views: int = 10
@@ -168,9 +170,10 @@ class BenchmarkSettings:
     step_deg: float = float(_EPISODE_DEFAULTS["step_deg"])  # type: ignore[arg-type]
     radius_m: float = float(_EPISODE_DEFAULTS["radius_m"])  # type: ignore[arg-type]
     robot: str = str(_EPISODE_DEFAULTS["robot"])
+    quantise: bool = False
 
     def __post_init__(self) -> None:
-        for flag in ("settle", "noise", "verify"):
+        for flag in ("settle", "noise", "verify", "quantise"):
             if not isinstance(getattr(self, flag), bool):
                 raise ConfigError(f"{flag} must be True or False, got {getattr(self, flag)!r}")
         for key in ("step_deg", "radius_m"):
@@ -187,11 +190,15 @@ class BenchmarkSettings:
             object=object, pose=pose, planner=planner, seed=seed, max_views=self.max_views,
             noise=self.noise, detector=self.detector, settle=self.settle,
             radius_m=self.radius_m, step_deg=self.step_deg, robot=self.robot,
+            quantise=self.quantise,
         )  # fmt: skip
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict of every setting (``BenchmarkSettings(**d)`` reads it back)."""
-        return dataclasses.asdict(self)
+        out = dataclasses.asdict(self)
+        if not self.quantise:
+            del out["quantise"]
+        return out
 
     @property
     def hash(self) -> str:

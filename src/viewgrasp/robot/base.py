@@ -10,11 +10,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Final, Protocol, runtime_checkable
 
 import numpy as np
 import numpy.typing as npt
 import trimesh
+
+from ..geometry import quantise_pose
 
 if TYPE_CHECKING:
     pass
@@ -25,6 +27,12 @@ FloatArray = npt.NDArray[np.float64]
 
 #: The seed's home camera position (GOHOME), world frame, [m].
 HOME_POSITION_WORLD = (0.14, 0.0, 0.94)
+
+
+#: The camera pose a move reports, rounded to this: the Panda's repeatability is +-0.1 mm, and
+#: 0.1 mrad moves a point 0.05 mm at the view sphere's 0.5 m.
+POSE_STEP_M: Final = 1e-4
+POSE_STEP_RAD: Final = 1e-4
 
 
 @dataclass(frozen=True)
@@ -43,6 +51,16 @@ class MotionResult:
     T_world_cam: FloatArray
     reason: str = ""
     info: dict[str, Any] = field(default_factory=dict)
+
+    def on_grid(self) -> MotionResult:
+        """This result with its pose on the grid a real arm resolves (``POSE_STEP_*``), so that
+        the last-bit differences of IK and forward kinematics between machines (BLAS kernels,
+        libm) end here instead of moving the next image."""
+        T = np.asarray(self.T_world_cam, dtype=np.float64)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            return self
+        T = quantise_pose(T, step_m=POSE_STEP_M, step_rad=POSE_STEP_RAD)
+        return MotionResult(self.reached, T, self.reason, self.info)
 
 
 @runtime_checkable

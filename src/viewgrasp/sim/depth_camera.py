@@ -8,17 +8,23 @@ self filter's model depth and the occlusion statistics; never given to the explo
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Final
 
 import numpy as np
 import numpy.typing as npt
 import trimesh
 
+from .._errors import ConfigError
 from ..sensor import CameraIntrinsics, DepthFrame, DepthNoise
 from .raycast import RenderScene, cast_occluders
 
 FloatArray = npt.NDArray[np.float64]
+
+#: The RealSense D435's default depth unit (z16 frames count millimetres), [m].
+D435_DEPTH_UNIT_M: Final = 0.001
 
 
 @dataclass(frozen=True)
@@ -49,6 +55,19 @@ class DepthCamera:
     intrinsics: CameraIntrinsics = field(default_factory=CameraIntrinsics)
     noise: DepthNoise = field(default_factory=DepthNoise)
     nthreads: int = 0
+    #: Depth is reported in whole units of this, [m]; 0: the ray caster's float32 as it is. The
+    #: D435 streams z16 depth in 1 mm units by default (``D435_DEPTH_UNIT_M``), and rounding
+    #: there also stops the ray caster's last-bit differences between CPUs (Embree's SSE/AVX2
+    #: kernels) from growing into a different episode: a pixel changes only where its depth
+    #: lies within that difference of a half millimetre.
+    depth_unit_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.depth_unit_m) and 0 <= self.depth_unit_m <= 0.01):
+            raise ConfigError(
+                f"depth_unit_m is in [0, 0.01] m (D435: 0.001; 0: no rounding), "
+                f"got {self.depth_unit_m!r}"
+            )
 
     def render(
         self,
@@ -111,6 +130,9 @@ class DepthCamera:
         if self.noise.model != "none":
             sigma = self.noise.sigma_m(z, intr.fx_px).astype(np.float32)
             z = z + rng.standard_normal(z.shape, dtype=np.float32) * sigma
+        if self.depth_unit_m > 0:
+            unit = np.float32(self.depth_unit_m)
+            z = np.round(z / unit) * unit
         out[valid] = z
         frame = DepthFrame(out, intr, np.array(T_world_cam, dtype=np.float64))
         if not layers:

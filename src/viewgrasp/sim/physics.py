@@ -9,6 +9,7 @@ the lift test.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -21,7 +22,7 @@ import trimesh
 
 from .._errors import ConfigError, MeshError
 from .._pybullet import pybullet
-from .._validate import require, require_float_fields
+from .._validate import is_number, require, require_float_fields
 from ..geometry import invert_pose, make_pose, matrix_to_quat_wxyz, quat_wxyz_to_matrix
 from .collision_shape import CollisionShape, collision_shape
 from .objects import PlacedObject, load_mesh
@@ -43,7 +44,12 @@ class PhysicsConfig:
     instantaneous ones jitter above them on a resting box (0.02 rad/s while it turned 0.01 deg/s,
     measured). Fell off: centre of mass off the table or below ``fell_off_z_m``; fell through:
     lowest hull point under ``fell_through_z_m``. Bullet's 1 mm margin left resting meshes 1 mm
-    up (measured), hence ``collision_margin_m``."""
+    up (measured), hence ``collision_margin_m``. Grids: the drop pose handed to Bullet and the rest
+    pose it returns can be rounded (``geometry.quantise_pose``) to ``drop_pose_step_*``
+    (``on_grid``: 1 um, 1 urad, physically nothing) and ``rest_pose_step_*`` (0.1 mm, 0.1 mrad:
+    what a scan of the scene could tell); 0 leaves them off. The drop grid makes Bullet's input
+    the same bits on machines whose BLAS differs; the rest grid stops the last-bit differences that contact dynamics grows (up to 8e-6 rad
+    between two OpenBLAS kernels on the report's objects, measured) from reaching the images."""
 
     timestep_s: float = 1.0 / 240.0
     gravity_m_s2: float = 9.81
@@ -61,6 +67,10 @@ class PhysicsConfig:
     rest_duration_s: float = 0.25
     drop_height_m: float = 0.005
     drop_tilt_deg: float = 0.5
+    drop_pose_step_m: float = 0.0  # the drop pose handed to Bullet on a grid; 0: off
+    drop_pose_step_rad: float = 0.0
+    rest_pose_step_m: float = 0.0  # the rest pose Bullet returns on a grid; 0: off
+    rest_pose_step_rad: float = 0.0
     table_x_range_m: tuple[float, float] = (-0.3, 0.9)  # as camera.TableSpec
     table_y_range_m: tuple[float, float] = (-0.6, 0.6)
     table_thickness_m: float = 0.02  # a static box whose top is z = 0
@@ -73,12 +83,30 @@ class PhysicsConfig:
         positive: tuple[str, ...] = ("timestep_s", "density_kg_m3", "min_mass_kg", "max_mass_kg")
         positive += ("settle_max_time_s", "rest_linear_m_s", "rest_angular_rad_s")
         require_float_fields(self, (*positive, "table_thickness_m"))
+        steps = ("drop_pose_step_m", "drop_pose_step_rad", "rest_pose_step_m", "rest_pose_step_rad")
+        for name in steps:
+            value = getattr(self, name)
+            if not (is_number(value) and 0 <= value <= 1e-2):
+                raise ConfigError(f"PhysicsConfig.{name} is in [0, 0.01] (0: off), got {value!r}")
         require(self, integers=(("vhacd_resolution", 10_000),))
         if self.min_mass_kg > self.max_mass_kg:
             raise ConfigError("PhysicsConfig.min_mass_kg must not exceed max_mass_kg")
         (x0, x1), (y0, y1) = self.table_x_range_m, self.table_y_range_m
         if not (math.isfinite(x0 + x1 + y0 + y1) and x0 < x1 and y0 < y1):
             raise ConfigError("PhysicsConfig.table_x/y_range_m must be (low, high), low < high")
+
+
+def on_grid(config: PhysicsConfig | None = None) -> PhysicsConfig:
+    """``config`` (default settings when None) with the pose grids that make settling come out
+    the same across machines (#12): the drop pose on 1 um / 1 urad, the rest pose on 0.1 mm /
+    0.1 mrad."""
+    return dataclasses.replace(
+        config or PhysicsConfig(),
+        drop_pose_step_m=1e-6,
+        drop_pose_step_rad=1e-6,
+        rest_pose_step_m=1e-4,
+        rest_pose_step_rad=1e-4,
+    )
 
 
 def pb_quat(R: npt.ArrayLike) -> tuple[float, float, float, float]:

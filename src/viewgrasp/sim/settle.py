@@ -14,7 +14,7 @@ import numpy.typing as npt
 import trimesh
 
 from .._pybullet import pybullet
-from ..geometry import invert_pose, matrix_to_quat_wxyz
+from ..geometry import invert_pose, matrix_to_quat_wxyz, quantise_pose
 from .objects import PlacedObject
 from .physics import (
     PhysicsConfig,
@@ -81,6 +81,10 @@ def settle(placed: PlacedObject, *, seed: int, config: PhysicsConfig | None = No
         T0 = T0 @ spawn
         T0[2, 3] += cfg.drop_height_m - float((points_obj @ T0[2, :3] + T0[2, 3]).min())
         T_ref = T0 @ T_obj_body
+        if cfg.drop_pose_step_m > 0 and cfg.drop_pose_step_rad > 0:
+            T_ref = quantise_pose(
+                T_ref, step_m=cfg.drop_pose_step_m, step_rad=cfg.drop_pose_step_rad
+            )
         pybullet.resetBasePositionAndOrientation(uid, T_ref[:3, 3], pb_quat(T_ref[:3, :3]), **sim.c)
         T_body_obj, mass = invert_pose(T_obj_body), pybullet.getDynamicsInfo(uid, -1, **sim.c)[0]
         while n < steps and status == "not_at_rest":
@@ -102,7 +106,11 @@ def settle(placed: PlacedObject, *, seed: int, config: PhysicsConfig | None = No
                 elif (points_obj @ T[2, :3] + T[2, 3]).min() < cfg.fell_through_z_m:
                     status = "fell_through"
         T_body = sim.pose(uid)
-    T_rest, t, (cx, cy, cz) = T_body @ T_body_obj, n * dt, T_body[:3, 3]
+    T_rest = T_body @ T_body_obj
+    on_grid = cfg.rest_pose_step_m > 0 and cfg.rest_pose_step_rad > 0
+    if on_grid and np.all(np.isfinite(T_rest)):  # a body that fell off can come back as NaN
+        T_rest = quantise_pose(T_rest, step_m=cfg.rest_pose_step_m, step_rad=cfg.rest_pose_step_rad)
+    t, (cx, cy, cz) = n * dt, T_body[:3, 3]
     where = f"after {t:.2f} s, centre of mass at ({cx:.3f}, {cy:.3f}, {cz:.3f}) m"
     reason = {
         "rest": f"at rest after {t:.2f} s",

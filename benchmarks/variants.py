@@ -1,0 +1,131 @@
+"""Does the report's grid come out the same on another machine? This machine, made to behave like
+others: other BLAS kernels, SIMD paths and libm variants, each in its own process.
+
+    .venv/bin/python benchmarks/variants.py [--quantise] [--out runs/variants] [--jobs 2]
+        [--variants base,openblas-prescott,...] [--reference docs/benchmark]
+
+Each variant runs the README's report grid (5 objects x 10 poses x pca, fixed; seed 0, the arm,
+the report's detector, ``--verify``) with one worker in ``OUT/<variant>`` (``--resume``: a
+killed run goes on where it stopped), then every variant is compared with ``base`` episode by
+episode: the outcome (views, stop reason, verified, lifted) and every camera pose bit for bit
+(``compare_runs.py``), and with the committed ``--reference`` folder's ``episodes.csv`` by
+outcome. The target (#12) is 0 differences of 100 under every variant.
+
+What the variants change, all on the same CPU:
+- ``openblas-*``: ``OPENBLAS_CORETYPE`` picks another OpenBLAS kernel (Prescott: SSE3;
+  SandyBridge: AVX without FMA; Zen), as numpy and SciPy would use on such a CPU;
+- ``numpy-no-avx2``: ``NPY_DISABLE_CPU_FEATURES`` switches numpy's AVX2/FMA3 loops off;
+- ``libm-no-fma``: ``GLIBC_TUNABLES`` hides AVX2 and FMA from glibc, whose libm then takes its
+  SSE2 sin, cos, exp (Bullet, numpy and SciPy call them);
+- ``omp-1``: ``OMP_NUM_THREADS=1`` (Open3D's OpenMP loops on one thread).
+Not reachable here: AVX-512 kernels (this CPU has none) and Embree's ISA (Open3D's Embree picks
+it from the CPU and reads no configuration), so a machine with AVX-512 can still differ where
+these cannot show it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from compare_runs import _difference, _episodes
+
+VARIANTS: dict[str, dict[str, str]] = {
+    "base": {},
+    "openblas-prescott": {"OPENBLAS_CORETYPE": "Prescott"},
+    "openblas-sandybridge": {"OPENBLAS_CORETYPE": "SandyBridge"},
+    "openblas-zen": {"OPENBLAS_CORETYPE": "Zen"},
+    "numpy-no-avx2": {"NPY_DISABLE_CPU_FEATURES": "AVX2,FMA3"},
+    "libm-no-fma": {"GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2_Usable,-FMA_Usable,-AVX2,-FMA"},
+    "omp-1": {"OMP_NUM_THREADS": "1"},
+}
+
+GRID = [
+    "benchmark", "--objects", "report", "--poses", "0-9", "--planners", "pca,fixed",
+    "--seeds", "0", "--detector", "report", "--verify", "--workers", "1", "--quiet",
+    "--no-plots", "--resume",
+]  # fmt: skip
+
+
+def _run(name: str, out: Path, quantise: bool) -> tuple[str, float, int]:
+    folder = out / name
+    cmd = [str(Path(sys.executable).parent / "viewgrasp"), *GRID, "--out", str(folder)]
+    if quantise:
+        cmd.append("--quantise")
+    env = {**os.environ, **VARIANTS[name]}
+    start = time.perf_counter()
+    with open(out / f"{name}.log", "w") as log:
+        code = subprocess.run(cmd, env=env, stdout=log, stderr=subprocess.STDOUT).returncode
+    return name, time.perf_counter() - start, code
+
+
+def _outcomes(csv_path: Path) -> dict[tuple[str, int, str], tuple[str, ...]]:
+    with open(csv_path) as f:
+        return {
+            (r["object"], int(r["pose"]), r["planner"]): (
+                r["views"], r["stop_reason"], r["grasp_verified"], r["grasp_lifted"]
+            )
+            for r in csv.DictReader(f)
+        }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("runs/variants"))
+    parser.add_argument("--quantise", action="store_true", help="run with --quantise")
+    parser.add_argument("--jobs", type=int, default=2, help="variants run side by side")
+    parser.add_argument("--variants", default=",".join(VARIANTS), help="comma-separated")
+    parser.add_argument("--reference", type=Path, default=Path("docs/benchmark"))
+    args = parser.parse_args(argv)
+    names = [v.strip() for v in args.variants.split(",") if v.strip()]
+    unknown = [n for n in names if n not in VARIANTS]
+    if unknown:
+        parser.error(f"unknown variant(s) {unknown}; valid: {', '.join(VARIANTS)}")
+    if "base" not in names:
+        names.insert(0, "base")
+    args.out.mkdir(parents=True, exist_ok=True)
+    print(f"{len(names)} variants of the report grid in {args.out} "
+          f"({'--quantise' if args.quantise else 'default settings'}), {args.jobs} at a time")
+    with ThreadPoolExecutor(args.jobs) as pool:
+        for name, wall_s, code in pool.map(lambda n: _run(n, args.out, args.quantise), names):
+            print(f"  {name}: {'done' if code == 0 else f'exit {code}'} in {wall_s / 60:.1f} min",
+                  flush=True)
+    base = _episodes(args.out / "base")
+    reference = _outcomes(args.reference / "episodes.csv")
+    print(f"\n| variant | environment | episodes | outcome differs from base | any camera pose bit "
+          f"differs from base | outcome differs from {args.reference}/episodes.csv |")
+    print("|---|---|---|---|---|---|")
+    worst = 0
+    for name in names:
+        runs = _episodes(args.out / name)
+        outcome = bits = 0
+        for key, doc in runs.items():
+            other = base.get(key)
+            if other is None or _difference(other, doc, 0.0) is not None:
+                bits += 1
+                same = other is not None and (
+                    (other["views"], other["stop_reason"], other["grasp_verified"],
+                     other["grasp_lifted"])
+                    == (doc["views"], doc["stop_reason"], doc["grasp_verified"],
+                        doc["grasp_lifted"])
+                )  # fmt: skip
+                outcome += 0 if same else 1
+        mine = _outcomes(args.out / name / "episodes.csv")
+        vs_ref = sum(1 for k, v in reference.items() if mine.get(k) != v)
+        env = " ".join(f"{k}={v}" for k, v in VARIANTS[name].items()) or "-"
+        print(f"| {name} | `{env}` | {len(runs)} | {outcome} | {bits} | {vs_ref} |")
+        if name != "base":
+            worst = max(worst, bits)
+    print(f"\nlargest number of episodes differing from base in any bit: {worst} of {len(base)}")
+    return 0 if worst == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
