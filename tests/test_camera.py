@@ -13,7 +13,7 @@ from viewgrasp import ConfigError
 from viewgrasp._o3d import o3d
 from viewgrasp.geometry import invert_pose, look_at, make_pose, transform_points
 from viewgrasp.sensor import CameraIntrinsics, DepthFrame, DepthNoise, ray_dirs_cam
-from viewgrasp.sim.depth_camera import DepthCamera
+from viewgrasp.sim.depth_camera import D435_DEPTH_UNIT_M, DepthCamera
 from viewgrasp.sim.objects import place_object, resolve_object
 from viewgrasp.sim.raycast import (
     OCCLUDER_NEAR_PLANE_M,
@@ -184,6 +184,28 @@ def test_noise_is_reproducible_for_a_seed(table_only: RenderScene) -> None:
     c = cam.render(table_only, down_pose(0.5), rng=np.random.default_rng(8)).depth_m
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
+
+
+def test_depth_in_the_d435_unit_is_whole_millimetres_within_half_a_millimetre(
+    table_only: RenderScene,
+) -> None:
+    rng = np.random.default_rng(3)
+    exact = DepthCamera().render(table_only, down_pose(0.5), rng=rng).depth_m
+    rng = np.random.default_rng(3)
+    cam = DepthCamera(depth_unit_m=D435_DEPTH_UNIT_M)
+    mm = cam.render(table_only, down_pose(0.5), rng=rng).depth_m
+    valid = exact > 0
+    np.testing.assert_array_equal(mm > 0, valid)
+    counts = mm[valid].astype(np.float64) / 1e-3
+    np.testing.assert_allclose(counts, np.round(counts), atol=1e-3)
+    assert np.max(np.abs(mm[valid] - exact[valid])) <= 0.5e-3 + 1e-6
+    assert len(np.unique(mm[valid])) < len(np.unique(exact[valid]))
+
+
+@pytest.mark.parametrize("unit", [-1e-3, 0.5, float("nan")])
+def test_depth_unit_rejects_bad_values(unit: float) -> None:
+    with pytest.raises(ConfigError, match="depth_unit_m"):
+        DepthCamera(depth_unit_m=unit)
 
 
 @pytest.mark.parametrize("kwargs", [{"model": "kinect"}, {"subpixel": -0.1}, {"baseline_m": 0.0}])

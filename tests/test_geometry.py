@@ -17,6 +17,7 @@ from viewgrasp.geometry import (
     look_at,
     make_pose,
     matrix_to_quat_wxyz,
+    quantise_pose,
     quat_wxyz_to_matrix,
     rotate_about_axis,
     spawn_quat_wxyz,
@@ -242,3 +243,38 @@ def test_rotate_about_axis_and_angle_between() -> None:
     assert angle_between_deg([1, 0, 0], [0, 1, 0]) == pytest.approx(90.0)
     assert angle_between_deg([1, 0, 0], [-2, 0, 0]) == pytest.approx(180.0)
     assert angle_between_deg([1, 1e-9, 0], [1, 0, 0]) == pytest.approx(0.0, abs=1e-6)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.floats(-1, 1), st.floats(-1, 1), st.floats(0.2, 1),
+    st.floats(-0.2, 0.2), st.floats(-0.2, 0.2),
+)  # fmt: skip
+def test_quantised_pose_is_a_rotation_on_the_grid_near_the_pose(
+    x: float, y: float, z: float, tx: float, ty: float
+) -> None:
+    T = look_at([x, y, z], [tx, ty, 0.0])
+    Q = quantise_pose(T, step_m=1e-4, step_rad=1e-4)
+    assert_rotation(Q[:3, :3], atol=1e-12)
+    assert np.allclose(Q[:3, 3] / 1e-4, np.round(Q[:3, 3] / 1e-4), atol=1e-6)
+    assert np.max(np.abs(Q[:3, 3] - T[:3, 3])) <= 0.5e-4 + 1e-12
+    assert angle_between_deg(Q[:3, 2], T[:3, 2]) < math.degrees(2e-4)
+    assert np.array_equal(quantise_pose(Q, step_m=1e-4, step_rad=1e-4), Q)  # a grid point stays
+
+
+def test_quantised_pose_forgets_last_bit_differences() -> None:
+    """Two machines' poses that differ in the last bits land on the same grid point."""
+    T = look_at([0.31, -0.27, 0.55], [0.3, 0.0, 0.05])
+    other = T * (1 + 4e-16) + 3e-17
+    assert not np.array_equal(other, T)
+    a = quantise_pose(T, step_m=1e-4, step_rad=1e-4)
+    assert np.array_equal(a, quantise_pose(other, step_m=1e-4, step_rad=1e-4))
+
+
+@pytest.mark.parametrize(
+    ("T", "step_m", "step_rad"),
+    [(np.full((4, 4), np.nan), 1e-4, 1e-4), (np.eye(3), 1e-4, 1e-4), (np.eye(4), 0.0, 1e-4)],
+)
+def test_quantise_pose_rejects_bad_input(T: np.ndarray, step_m: float, step_rad: float) -> None:
+    with pytest.raises(ConfigError, match="pose|steps"):
+        quantise_pose(T, step_m=step_m, step_rad=step_rad)

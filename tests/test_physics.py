@@ -15,10 +15,10 @@ import trimesh
 
 from clouds import hand_grasp
 from viewgrasp import ConfigError, MeshError
-from viewgrasp.geometry import make_pose
+from viewgrasp.geometry import make_pose, quantise_pose
 from viewgrasp.sim.collision_shape import collision_shape, collision_shape_path
 from viewgrasp.sim.objects import ObjectSpec, PlacedObject, placed_at, resolve_object
-from viewgrasp.sim.physics import PhysicsConfig
+from viewgrasp.sim.physics import PhysicsConfig, on_grid
 from viewgrasp.sim.settle import rested, settle
 from viewgrasp.truth.lift import LiftConfig, LiftResult, lift_test
 
@@ -94,6 +94,19 @@ def test_same_seed_same_rest_pose_bit_identical(
     assert np.array_equal(first.T_world_obj_rest, second.T_world_obj_rest)
     assert first.rest_quat_wxyz == second.rest_quat_wxyz
     assert first.settle_time_s == second.settle_time_s
+
+
+def test_on_grid_the_rest_pose_lies_on_its_grid_near_the_plain_one(
+    edge_box: PlacedObject, physics: PhysicsConfig
+) -> None:
+    plain = settle(edge_box, seed=7, config=physics)
+    gridded = settle(edge_box, seed=7, config=on_grid(physics))
+    assert gridded.status == plain.status == "rest"
+    T = gridded.T_world_obj_rest
+    assert np.array_equal(T, quantise_pose(T, step_m=1e-4, step_rad=1e-4))
+    # The 1 um drop grid moves the start by nothing physical; the rest pose stays close.
+    assert np.max(np.abs(T[:3, 3] - plain.T_world_obj_rest[:3, 3])) < 1e-3
+    assert np.max(np.abs(T[:3, :3] - plain.T_world_obj_rest[:3, :3])) < 1e-2
 
 
 def test_grasp_across_two_faces_lifts_and_repeats(
@@ -306,6 +319,10 @@ def test_configs_check_their_ranges() -> None:
     with pytest.raises(ConfigError, match="finger_force_n"):
         LiftConfig(finger_force_n=0.0)
     assert PhysicsConfig(fell_off_z_m=-1.0).fell_off_z_m == -1.0
+    with pytest.raises(ConfigError, match=r"rest_pose_step_m is in \[0, 0.01\]"):
+        PhysicsConfig(rest_pose_step_m=-1e-4)
+    with pytest.raises(ConfigError, match="drop_pose_step_rad"):
+        PhysicsConfig(drop_pose_step_rad=float("nan"))
 
 
 @pytest.fixture(scope="module")

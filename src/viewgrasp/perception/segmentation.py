@@ -302,13 +302,18 @@ def segment(
     return result(obj, "ok", normals)
 
 
+#: |cos| between a normal and its ray below which the two ways it can face are a tie.
+_FACING_TIE = 1e-9
+
+
 def estimate_normals(
     points_world: npt.ArrayLike, viewpoints_world: npt.ArrayLike, *, radius_m: float, max_nn: int
 ) -> FloatArray:
     """Unit surface normals, each flipped to face the camera that saw its point.
 
     Open3D's PCA normals over a hybrid neighbourhood (``max_nn`` nearest within ``radius_m``);
-    a normal n at p is flipped when ``dot(n, viewpoint - p) < 0``. Inputs are not modified.
+    a normal n at p is flipped when ``dot(n, viewpoint - p) < 0``; a normal perpendicular to its
+    ray (|cos| <= 1e-9) faces the way of its largest component. Inputs are not modified.
 
     Args:
         points_world: (N, 3) finite points, world frame, [m].
@@ -338,5 +343,13 @@ def estimate_normals(
     param = o3d.geometry.KDTreeSearchParamHybrid(radius=float(radius_m), max_nn=int(max_nn))
     pcd.estimate_normals(search_param=param)
     normals = np.array(pcd.normals, dtype=np.float64)
-    normals[np.einsum("ij,ij->i", normals, vps - pts) < 0] *= -1.0
+    to_camera = vps - pts
+    facing = np.einsum("ij,ij->i", normals, to_camera)
+    # A neighbourhood that lies in one plane through the camera (one image column along a
+    # silhouette) has a normal exactly perpendicular to the ray: which way it faces is then
+    # decided by rounding, differently on machines whose BLAS differs (#12, measured on the
+    # report's pitcher). Such ties face the way of their largest component instead.
+    tie = np.abs(facing) <= _FACING_TIE * np.linalg.norm(to_camera, axis=1)
+    major = normals[np.arange(len(normals)), np.abs(normals).argmax(axis=1)]
+    normals[np.where(tie, major, facing) < 0] *= -1.0
     return normals

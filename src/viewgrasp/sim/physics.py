@@ -48,8 +48,9 @@ class PhysicsConfig:
     pose it returns can be rounded (``geometry.quantise_pose``) to ``drop_pose_step_*``
     (``on_grid``: 1 um, 1 urad, physically nothing) and ``rest_pose_step_*`` (0.1 mm, 0.1 mrad:
     what a scan of the scene could tell); 0 leaves them off. The drop grid makes Bullet's input
-    the same bits on machines whose BLAS differs; the rest grid stops the last-bit differences that contact dynamics grows (up to 8e-6 rad
-    between two OpenBLAS kernels on the report's objects, measured) from reaching the images."""
+    the same bits on machines whose BLAS differs; the rest grid stops the last-bit differences
+    that contact dynamics grows (up to 8e-6 rad between two OpenBLAS kernels on the report's
+    objects, measured) from reaching the images."""
 
     timestep_s: float = 1.0 / 240.0
     gravity_m_s2: float = 9.81
