@@ -1,7 +1,7 @@
 """Does the report's grid come out the same on another machine? This machine, made to behave like
 others: other BLAS kernels, SIMD paths and libm variants, each in its own process.
 
-    .venv/bin/python benchmarks/variants.py [--quantise] [--out runs/variants] [--jobs 2]
+    .venv/bin/python benchmarks/variants.py [--no-quantise] [--out runs/variants] [--jobs 2]
         [--variants base,openblas-prescott,...] [--reference docs/benchmark]
 
 Each variant runs the README's report grid (5 objects x 10 poses x pca, fixed; seed 0, the arm,
@@ -57,8 +57,8 @@ GRID = [
 def _run(name: str, out: Path, quantise: bool) -> tuple[str, float, int]:
     folder = out / name
     cmd = [str(Path(sys.executable).parent / "viewgrasp"), *GRID, "--out", str(folder)]
-    if quantise:
-        cmd.append("--quantise")
+    if not quantise:
+        cmd.append("--no-quantise")
     env = {**os.environ, **VARIANTS[name]}
     start = time.perf_counter()
     with open(out / f"{name}.log", "w") as log:
@@ -79,7 +79,7 @@ def _outcomes(csv_path: Path) -> dict[tuple[str, int, str], tuple[str, ...]]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("runs/variants"))
-    parser.add_argument("--quantise", action="store_true", help="run with --quantise")
+    parser.add_argument("--no-quantise", action="store_true", help="run with --no-quantise")
     parser.add_argument("--jobs", type=int, default=2, help="variants run side by side")
     parser.add_argument("--variants", default=",".join(VARIANTS), help="comma-separated")
     parser.add_argument("--reference", type=Path, default=Path("docs/benchmark"))
@@ -92,9 +92,10 @@ def main(argv: list[str] | None = None) -> int:
         names.insert(0, "base")
     args.out.mkdir(parents=True, exist_ok=True)
     print(f"{len(names)} variants of the report grid in {args.out} "
-          f"({'--quantise' if args.quantise else 'default settings'}), {args.jobs} at a time")
+          f"({'--no-quantise' if args.no_quantise else 'default settings'}), {args.jobs} at a time")
+    quantise = not args.no_quantise
     with ThreadPoolExecutor(args.jobs) as pool:
-        for name, wall_s, code in pool.map(lambda n: _run(n, args.out, args.quantise), names):
+        for name, wall_s, code in pool.map(lambda n: _run(n, args.out, quantise), names):
             print(f"  {name}: {'done' if code == 0 else f'exit {code}'} in {wall_s / 60:.1f} min",
                   flush=True)
     base = _episodes(args.out / "base")

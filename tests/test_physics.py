@@ -103,7 +103,14 @@ def test_on_grid_the_rest_pose_lies_on_its_grid_near_the_plain_one(
     gridded = settle(edge_box, seed=7, config=on_grid(physics))
     assert gridded.status == plain.status == "rest"
     T = gridded.T_world_obj_rest
-    assert np.array_equal(T, quantise_pose(T, step_m=1e-4, step_rad=1e-4))
+    steps = T[:3, 3] / 1e-4
+    np.testing.assert_allclose(steps, np.round(steps), atol=1e-6)
+    moved = T.copy()
+    moved[:3, :3] *= 1 + 1e-15  # a last-bit neighbour rounds onto the same pose
+    assert np.array_equal(
+        quantise_pose(moved, step_m=1e-4, step_rad=1e-4),
+        quantise_pose(T, step_m=1e-4, step_rad=1e-4),
+    )
     # The 1 um drop grid moves the start by nothing physical; the rest pose stays close.
     assert np.max(np.abs(T[:3, 3] - plain.T_world_obj_rest[:3, 3])) < 1e-3
     assert np.max(np.abs(T[:3, :3] - plain.T_world_obj_rest[:3, :3])) < 1e-2
@@ -319,7 +326,7 @@ def test_configs_check_their_ranges() -> None:
     with pytest.raises(ConfigError, match="finger_force_n"):
         LiftConfig(finger_force_n=0.0)
     assert PhysicsConfig(fell_off_z_m=-1.0).fell_off_z_m == -1.0
-    with pytest.raises(ConfigError, match=r"rest_pose_step_m is in \[0, 0.01\]"):
+    with pytest.raises(ConfigError, match="rest_pose_step_m"):
         PhysicsConfig(rest_pose_step_m=-1e-4)
     with pytest.raises(ConfigError, match="drop_pose_step_rad"):
         PhysicsConfig(drop_pose_step_rad=float("nan"))

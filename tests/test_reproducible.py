@@ -20,7 +20,7 @@ README = (ROOT / "README.md").read_text()
 #: A short pca episode of the report's pitcher: its 3rd and later views depend on PCA of the
 #: fused cloud (an eigendecomposition), IK, and on the settled pose (contact dynamics).
 EPISODE = ["--object", "019_pitcher_base", "--pose", "1", "--planner", "pca", "--detector",
-           "report", "--max-views", "4", "--quantise"]  # fmt: skip
+           "report", "--max-views", "4"]  # fmt: skip
 
 
 def _episode_in_a_process(tmp: Path, env: dict[str, str]) -> dict[str, object]:

@@ -435,3 +435,15 @@ def test_bad_configuration_raises_before_the_episode(tmp_path: Path) -> None:
         run_episode(EpisodeConfig(object="bowl", pose=0, planner="nope"))
     with pytest.raises(MeshError, match="does not exist"):
         run_episode(EpisodeConfig(object=str(tmp_path / "missing.obj"), pose=0))
+
+
+def test_an_episode_sees_millimetres_from_poses_on_the_arms_grid(pitcher: EpisodeResult) -> None:
+    """#12: every view's camera position lies on the arm's 0.1 mm grid, its rotation is one."""
+    from viewgrasp.robot.base import POSE_STEP_M
+
+    assert pitcher.config.quantise
+    for v in pitcher.view_records:
+        T = np.asarray(v.T_world_cam)
+        steps = T[:3, 3] / POSE_STEP_M
+        np.testing.assert_allclose(steps, np.round(steps), atol=1e-6)
+        np.testing.assert_allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-12)

@@ -90,7 +90,7 @@ def test_an_object_that_falls_off_ends_as_settle_failed(monkeypatch: pytest.Monk
         def to_dict(self) -> dict[str, Any]:
             return {"status": "fell_off", "reason": "left the table at x = 1.2 m"}
 
-    monkeypatch.setattr(physics, "settle", lambda placed, *, seed: FellOff())
+    monkeypatch.setattr(physics, "settle", lambda placed, *, seed, config=None: FellOff())
     result = run_episode(EpisodeConfig(object="mug", pose=0))
     assert not result.success
     assert result.stop_reason == "settle_failed"

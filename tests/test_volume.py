@@ -3,6 +3,8 @@ tested against it, on a numpy box whose answers are known."""
 
 from __future__ import annotations
 
+import dataclasses
+
 from pathlib import Path
 
 import numpy as np
@@ -152,9 +154,10 @@ def test_the_issue_box_in_simulation_no_thin_grasp_and_one_that_holds(tmp_path: 
     trimesh.creation.box((0.05, 0.03, 0.12)).export(mesh)
     config = EpisodeConfig(object=str(mesh), pose=0, planner="fixed", detector="antipodal")
     # Without the map, and without the seat check (the seen points alone also reject this
-    # pair: its pads would meet nothing seen on the far side).
+    # pair: its pads would meet nothing seen on the far side), on float depth as the issue saw it
+    # (in whole millimetres the edge's points no longer give this pair; they give a 5 cm one).
     nomap = AntipodalDetector(AntipodalDetectorConfig(use_map=False, check_seat=False))
-    blind = run_episode(config, detector=nomap)
+    blind = run_episode(dataclasses.replace(config, quantise=False), detector=nomap)
     assert blind.views == 1 and blind.grasp is not None and blind.grasp["width_m"] < 0.01
     result = verify_episode(run_episode(config))
     assert result.success and result.views > 1

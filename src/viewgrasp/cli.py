@@ -17,10 +17,9 @@ from .grasp.registry import DEFAULT_DETECTOR, DETECTORS, QUALITY_UNITS
 from .planners import PLANNERS
 from .robot.registry import ROBOTS
 
-QUANTISE_HELP = (
-    "take depth in the D435's 1 mm units and poses on the arm's 0.1 mm / 0.1 mrad grid, so the "
-    "episode is the same on every machine (off by default until the committed numbers are "
-    "regenerated with it)"
+NO_QUANTISE_HELP = (
+    "keep depth and poses as floats instead of the D435's 1 mm units and the arm's 0.1 mm / "
+    "0.1 mrad grid (the episode then differs between machines in its last bits, and grows apart)"
 )
 
 def _int_in(lo: int, hi: int | None, what: str) -> Callable[[str], int]:
@@ -83,7 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="keep the static placement instead of letting the object fall to rest (physics)",
     )
-    run.add_argument("--quantise", action="store_true", help=QUANTISE_HELP)
+    run.add_argument("--no-quantise", action="store_true", help=NO_QUANTISE_HELP)
     run.add_argument(
         "--verify",
         action="store_true",
@@ -115,7 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"grasp detector ({DEFAULT_DETECTOR}; report: the report's 300 deg rule)",
     )
     bench.add_argument("--no-settle", action="store_true", help="static placement, no physics")
-    bench.add_argument("--quantise", action="store_true", help=QUANTISE_HELP)
+    bench.add_argument("--no-quantise", action="store_true", help=NO_QUANTISE_HELP)
     bench.add_argument(
         "--verify", action="store_true", help="check each grasp on the true mesh and lift it"
     )
@@ -215,7 +214,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         scale=args.scale,
         detector=args.detector,
         settle=not args.no_settle,
-        quantise=args.quantise,
+        quantise=not args.no_quantise,
         robot=args.robot,
     )
     print(f"object {args.object}  pose {args.pose}  planner {args.planner}  seed {args.seed}")
@@ -273,7 +272,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         max_views=args.max_views,
         detector=args.detector,
         settle=not args.no_settle,
-        quantise=args.quantise,
+        quantise=not args.no_quantise,
         noise=not args.no_noise,
         verify=args.verify,
         robot=args.robot,

@@ -55,7 +55,7 @@ class EpisodeConfig:
             differ in the last bits: depth in the D435's 1 mm units, the camera pose a move
             reports on a 0.1 mm / 0.1 mrad grid (the Panda's repeatability), the settled rest
             pose on the same grid (and the drop pose handed to Bullet on a 1 um / 1 urad one).
-            Off by default until the committed numbers are regenerated with it (#12).
+            False gives the float episode of before (#12), which differs between machines.
     """
 
     object: str
@@ -70,7 +70,7 @@ class EpisodeConfig:
     radius_m: float = 0.5
     step_deg: float = 10.0
     settle: bool = True
-    quantise: bool = False
+    quantise: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.quantise, bool):

@@ -138,7 +138,7 @@ def _run_episode(
     if config.settle:
         from .sim.settle import rested, settle
 
-        physics = on_grid() if config.quantise else None
+        physics = on_grid() if config.quantise else None  # None: the float settling
         settled = settle(placed, seed=config.seed, config=physics)
         settle_info = settled.to_dict()
         settled_ok = settled.status in SETTLE_USABLE

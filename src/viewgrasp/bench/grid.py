@@ -158,8 +158,8 @@ class BenchmarkSettings:
         step_deg: planner step on the view sphere [deg].
         radius_m: view sphere radius [m].
         robot: camera motion, ``panda`` (the arm) or ``free`` (a free-flying camera).
-        quantise: ``EpisodeConfig.quantise`` (only in the settings' dict and hash when on, so
-            folders written before it existed resume).
+        quantise: ``EpisodeConfig.quantise``; a folder written before it existed holds float
+            episodes and is refused (its settings lack it).
     """
 
     max_views: int = 10
@@ -170,7 +170,7 @@ class BenchmarkSettings:
     step_deg: float = float(_EPISODE_DEFAULTS["step_deg"])  # type: ignore[arg-type]
     radius_m: float = float(_EPISODE_DEFAULTS["radius_m"])  # type: ignore[arg-type]
     robot: str = str(_EPISODE_DEFAULTS["robot"])
-    quantise: bool = False
+    quantise: bool = True
 
     def __post_init__(self) -> None:
         for flag in ("settle", "noise", "verify", "quantise"):
@@ -195,10 +195,7 @@ class BenchmarkSettings:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict of every setting (``BenchmarkSettings(**d)`` reads it back)."""
-        out = dataclasses.asdict(self)
-        if not self.quantise:
-            del out["quantise"]
-        return out
+        return dataclasses.asdict(self)
 
     @property
     def hash(self) -> str:

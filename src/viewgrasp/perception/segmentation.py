@@ -302,8 +302,10 @@ def segment(
     return result(obj, "ok", normals)
 
 
-#: |cos| between a normal and its ray below which the two ways it can face are a tie.
-_FACING_TIE = 1e-9
+#: |cos| between a normal and its ray below which the two ways it can face are a tie: a
+#: neighbourhood along one image row or column of the 1 mm depth steps comes out within ~1e-8
+#: of perpendicular, and by a different ~1e-8 on another machine (measured).
+_FACING_TIE = 1e-6
 
 
 def estimate_normals(
@@ -313,7 +315,7 @@ def estimate_normals(
 
     Open3D's PCA normals over a hybrid neighbourhood (``max_nn`` nearest within ``radius_m``);
     a normal n at p is flipped when ``dot(n, viewpoint - p) < 0``; a normal perpendicular to its
-    ray (|cos| <= 1e-9) faces the way of its largest component. Inputs are not modified.
+    ray (|cos| <= 1e-6) faces the way of its largest component. Inputs are not modified.
 
     Args:
         points_world: (N, 3) finite points, world frame, [m].

@@ -25,13 +25,15 @@ import numpy as np
 
 from .._validate import require
 from ..explorer import Explorer
-from ..geometry import look_at
+from ..geometry import look_at, quantise_pose
 from ..grasp.antipodal import AntipodalDetector, AntipodalDetectorConfig
 from ..grasp.base import GraspDetector
 from ..grasp.registry import DEFAULT_DETECTOR
 from ..planners.base import ExplorationState, PlannerDecision
-from ..sim.depth_camera import DepthCamera
+from ..robot.base import POSE_STEP_M, POSE_STEP_RAD
+from ..sim.depth_camera import D435_DEPTH_UNIT_M, DepthCamera
 from ..sim.objects import ObjectSpec, PlacedObject, place_object, resolve_object
+from ..sim.physics import on_grid
 from ..sim.raycast import RenderScene
 from ..sim.settle import rested, settle
 from .geometric import TrueObject, check_grasp
@@ -50,12 +52,14 @@ class FeasibilityConfig:
         max_grasps_checked: the detector's best grasps checked by the referee; the default
             detector is asked for this many (its own limit is 5 per view, which made the bound
             miss poses where an episode's grasp held: 52 of 730 with 5).
+        quantise: settle, see and place the views as an episode does (``EpisodeConfig``).
     """
 
     radius_m: float = 0.5
     elevations_deg: tuple[float, ...] = (25.0, 50.0, 75.0)
     azimuths: int = 8
     max_grasps_checked: int = 20
+    quantise: bool = True
 
     def __post_init__(self) -> None:
         require(
@@ -96,13 +100,14 @@ class FeasibilityResult:
 
 
 def settled_object(
-    object_name: str, pose: int, seed: int
+    object_name: str, pose: int, seed: int, *, quantise: bool = True
 ) -> tuple[ObjectSpec, PlacedObject | None, str]:
-    """The catalogue object at a spawn pose, settled on the table as an episode settles it:
-    (its spec, the placement at rest or None when settling gave nothing usable, the status)."""
+    """The catalogue object at a spawn pose, settled on the table as an episode settles it
+    (``quantise``: as ``EpisodeConfig.quantise``): (its spec, the placement at rest or None when
+    settling gave nothing usable, the status)."""
     spec = resolve_object(object_name, scale=1.0)
     placed = place_object(spec, pose)
-    settled = settle(placed, seed=seed)
+    settled = settle(placed, seed=seed, config=on_grid() if quantise else None)
     if settled.status not in ("rest", "not_at_rest"):
         return spec, None, settled.status
     return spec, rested(placed, settled), settled.status
@@ -135,19 +140,22 @@ def check_feasible(
     """The feasibility bound of one object and spawn pose (see the module doc)."""
     start = time.perf_counter()
     cfg = config or FeasibilityConfig()
-    spec, at_rest, status = settled_object(object_name, pose, seed)
+    spec, at_rest, status = settled_object(object_name, pose, seed, quantise=cfg.quantise)
     if at_rest is None:
         return FeasibilityResult(
             spec.name, pose, seed, False, 0, 0, 0, 0, (), status, time.perf_counter() - start
         )
     placed = at_rest
-    scene, camera = RenderScene([placed.mesh_world]), DepthCamera()
+    unit = D435_DEPTH_UNIT_M if cfg.quantise else 0.0
+    scene, camera = RenderScene([placed.mesh_world]), DepthCamera(depth_unit_m=unit)
     rng = np.random.default_rng(seed)
     explorer = Explorer(
         planner=_Stay(), detector=_Collect(), max_views=10_000, depth_noise=camera.noise, rng=rng
     )
     center = placed.mesh_world.bounding_box.centroid
     poses = view_poses(center, cfg)
+    if cfg.quantise:
+        poses = [quantise_pose(T, step_m=POSE_STEP_M, step_rad=POSE_STEP_RAD) for T in poses]
     for T in poses:
         frame = camera.render(scene, T, rng=rng)
         explorer.observe(frame.depth_m, camera.intrinsics.K, frame.T_world_cam)

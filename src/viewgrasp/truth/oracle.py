@@ -42,9 +42,9 @@ from ..grasp.base import Grasp
 from ..grasp.registry import DEFAULT_DETECTOR, make_detector
 from ..perception.self_filter import SelfFilterConfig, robot_pixel_mask
 from ..planners.base import sphere_direction
-from ..robot import HOME_POSITION_WORLD, CameraMotion, make_motion
+from ..robot import HOME_POSITION_WORLD, CameraMotion, MotionResult, make_motion
 from ..sensor import DepthNoise
-from ..sim.depth_camera import DepthCamera
+from ..sim.depth_camera import D435_DEPTH_UNIT_M, DepthCamera
 from ..sim.objects import PlacedObject
 from ..sim.raycast import RenderScene
 from ..workspace import OBJECT_XY_WORLD
@@ -68,6 +68,7 @@ class OracleConfig:
         azimuths: candidates on the ring.
         max_views: longest sequence, home view included (the benchmark's view limit).
         robot: ``panda`` (the arm reaches each candidate) or ``free``.
+        quantise: settle, see and move as an episode does (``EpisodeConfig.quantise``).
     """
 
     radius_m: float = 0.5
@@ -75,6 +76,7 @@ class OracleConfig:
     azimuths: int = 8
     max_views: int = 10
     robot: str = "panda"
+    quantise: bool = True
 
     def __post_init__(self) -> None:
         require(
@@ -176,19 +178,23 @@ def oracle_views(
     """The bound of one object, pose and seed (see the module doc)."""
     start = time.perf_counter()
     cfg = config or OracleConfig()
-    spec, at_rest, status = settled_object(object_name, pose, seed)
+    spec, at_rest, status = settled_object(object_name, pose, seed, quantise=cfg.quantise)
     if at_rest is None:
         return OracleResult(spec.name, pose, seed, None, reason=f"settle_{status}")
     placed = at_rest
     scene = RenderScene([placed.mesh_world])
-    camera = DepthCamera()
+    camera = DepthCamera(depth_unit_m=D435_DEPTH_UNIT_M if cfg.quantise else 0.0)
+
+    def on_grid(moved: MotionResult) -> MotionResult:
+        return moved.on_grid() if cfg.quantise else moved
+
     obstacles = [placed.mesh_world]
     motion = make_motion(cfg.robot, table=scene.table, obstacles_world=obstacles, seed=seed)
     rng = np.random.default_rng(seed)
     try:
         spawn_place = np.array([OBJECT_XY_WORLD[0], OBJECT_XY_WORLD[1], 0.0])
         home = look_at(np.array(HOME_POSITION_WORLD), spawn_place)
-        moved = motion.move_to(home, look_at_world=spawn_place)
+        moved = on_grid(motion.move_to(home, look_at_world=spawn_place))
         if not moved.reached:
             return OracleResult(spec.name, pose, seed, None, reason="home_unreachable")
         frames = [_render(camera, scene, motion, moved.T_world_cam, rng)]
@@ -206,7 +212,7 @@ def oracle_views(
             d = sphere_direction(np.radians(cfg.polar_deg), 2 * np.pi * k / cfg.azimuths)
             target = look_at(center + cfg.radius_m * d, center)
             motion.move_to(home, look_at_world=spawn_place)
-            reached = motion.move_to(target, look_at_world=center)
+            reached = on_grid(motion.move_to(target, look_at_world=center))
             if reached.reached:
                 frames.append(_render(camera, scene, motion, reached.T_world_cam, rng))
     finally:
