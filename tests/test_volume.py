@@ -4,7 +4,6 @@ tested against it, on a numpy box whose answers are known."""
 from __future__ import annotations
 
 import dataclasses
-
 from pathlib import Path
 
 import numpy as np
