@@ -81,7 +81,7 @@ def test_intrinsics_reject_fractional_image_size() -> None:
 
 @pytest.mark.parametrize("h", [0.3, 0.6])
 def test_table_seen_straight_down_has_depth_h_everywhere(table_only: RenderScene, h: float) -> None:
-    cam = DepthCamera(noise=NO_NOISE)
+    cam = DepthCamera(noise=NO_NOISE, depth_unit_m=0.0)
     frame = cam.render(table_only, down_pose(h), rng=np.random.default_rng(0))
     assert frame.depth_m.shape == (480, 640)
     assert frame.depth_m.dtype == np.float32
@@ -97,7 +97,7 @@ def test_table_edges_bound_the_valid_pixels(table_only: RenderScene) -> None:
     # From 1.5 m the image overhangs the table; a pixel (u, v) hits the world point
     # x = 0.3 + 1.5 (u - 319.5) / 385, y = -1.5 (v - 239.5) / 385 (camera y = world -y).
     h = 1.5
-    frame = DepthCamera(noise=NO_NOISE).render(
+    frame = DepthCamera(noise=NO_NOISE, depth_unit_m=0.0).render(
         table_only, down_pose(h), rng=np.random.default_rng(0)
     )
     u, v = np.meshgrid(np.arange(640), np.arange(480))
@@ -112,7 +112,7 @@ def test_table_edges_bound_the_valid_pixels(table_only: RenderScene) -> None:
 
 
 def test_table_closer_than_min_range_gives_no_return(table_only: RenderScene) -> None:
-    frame = DepthCamera(noise=NO_NOISE).render(
+    frame = DepthCamera(noise=NO_NOISE, depth_unit_m=0.0).render(
         table_only, down_pose(0.15), rng=np.random.default_rng(0)
     )
     assert not frame.valid_mask().any()
@@ -131,7 +131,7 @@ def test_box_face_at_known_distance(d: float) -> None:
     box = trimesh.creation.box(extents=(0.4, 0.4, 0.4))
     box.apply_translation((0.3, 0.0, 0.2))
     eye = np.array([0.1 - d, 0.0, 0.2])
-    frame = DepthCamera(noise=NO_NOISE).render(
+    frame = DepthCamera(noise=NO_NOISE, depth_unit_m=0.0).render(
         RenderScene([box], table=None), look_at(eye, [0.3, 0.0, 0.2]), rng=np.random.default_rng(0)
     )
     assert frame.depth_m[240, 320] == pytest.approx(d, abs=1e-5)
@@ -146,7 +146,7 @@ def test_box_top_on_the_table_seen_from_above() -> None:
     box = trimesh.creation.box(extents=(0.1, 0.1, 0.1))
     box.apply_translation((0.3, 0.0, 0.05))
     h = 0.6
-    frame = DepthCamera(noise=NO_NOISE).render(
+    frame = DepthCamera(noise=NO_NOISE, depth_unit_m=0.0).render(
         RenderScene([box]), down_pose(h), rng=np.random.default_rng(0)
     )
     assert frame.depth_m[240, 320] == pytest.approx(h - 0.1, abs=1e-5)
@@ -170,8 +170,9 @@ def test_d400_sigma_at_half_a_metre() -> None:
 
 
 def test_noise_has_the_model_sigma(table_only: RenderScene) -> None:
-    h = 0.5
-    frame = DepthCamera().render(table_only, down_pose(h), rng=np.random.default_rng(0))
+    h = 0.5  # the noise model itself: depth as floats, not in the D435's 1 mm units
+    cam = DepthCamera(depth_unit_m=0.0)
+    frame = cam.render(table_only, down_pose(h), rng=np.random.default_rng(0))
     err = frame.depth_m.astype(np.float64) - h
     assert abs(err.mean()) < 2e-5
     assert err.std() == pytest.approx(DepthNoise().sigma_m(h, 385.0), rel=0.02)
@@ -190,9 +191,10 @@ def test_depth_in_the_d435_unit_is_whole_millimetres_within_half_a_millimetre(
     table_only: RenderScene,
 ) -> None:
     rng = np.random.default_rng(3)
-    exact = DepthCamera().render(table_only, down_pose(0.5), rng=rng).depth_m
+    exact = DepthCamera(depth_unit_m=0.0).render(table_only, down_pose(0.5), rng=rng).depth_m
     rng = np.random.default_rng(3)
-    cam = DepthCamera(depth_unit_m=D435_DEPTH_UNIT_M)
+    cam = DepthCamera()
+    assert cam.depth_unit_m == D435_DEPTH_UNIT_M
     mm = cam.render(table_only, down_pose(0.5), rng=rng).depth_m
     valid = exact > 0
     np.testing.assert_array_equal(mm > 0, valid)
@@ -312,7 +314,7 @@ def mug_scene() -> RenderScene:
 def test_render_without_occluders_is_bit_identical_to_before(
     mug_scene: RenderScene, eye: tuple[float, float, float], target: tuple[float, float, float]
 ) -> None:
-    cam = DepthCamera()
+    cam = DepthCamera(depth_unit_m=0.0)  # the float ray cast the reference re-implements
     T = look_at(eye, target)
     expected = _render_before_occluders(cam, mug_scene, T, np.random.default_rng(5))
     assert np.count_nonzero(expected) > 1000
@@ -327,7 +329,7 @@ def test_render_without_occluders_is_bit_identical_to_before(
 def test_render_layers_split_the_noise_free_depth(mug_scene: RenderScene) -> None:
     plate = trimesh.creation.box(extents=(0.03, 0.03, 0.005))
     plate.apply_translation((0.3, 0.0, 0.4))
-    cam = DepthCamera(noise=NO_NOISE)
+    cam = DepthCamera(noise=NO_NOISE, depth_unit_m=0.0)
     T = down_pose(0.7)
     frame, layers = cam.render_layers(mug_scene, T, rng=np.random.default_rng(0), occluders=[plate])
     np.testing.assert_array_equal(
@@ -380,7 +382,7 @@ def test_occluder_wholly_behind_the_camera_casts_nothing(
 def test_occluder_straddling_the_near_plane_renders_where_visible() -> None:
     # A bar beside the camera, from 5 cm behind it to 40 cm in front, 5 to 15 cm to its right:
     # its inner face x_cam = 0.05 is seen at depth 0.05 / u' for u' = (u - cx) / fx >= 0.125.
-    cam = DepthCamera(noise=NO_NOISE)
+    cam = DepthCamera(noise=NO_NOISE, depth_unit_m=0.0)
     intr = cam.intrinsics
     T = down_pose(0.6)
     bar = box_in_camera_frame(T, (0.05, -0.05, -0.05), (0.15, 0.05, 0.4))

@@ -36,7 +36,7 @@ def cube_frame() -> DepthFrame:
     """A noise-free frame of a 5 cm cube standing on the table at (0.3, 0)."""
     cube = trimesh.creation.box(extents=(CUBE_EDGE,) * 3)
     cube.apply_translation(CUBE_CENTER)
-    cam = DepthCamera(noise=NO_NOISE)
+    cam = DepthCamera(noise=NO_NOISE, depth_unit_m=0.0)
     return cam.render(
         RenderScene([cube]), look_at(CUBE_EYE, CUBE_CENTER), rng=np.random.default_rng(0)
     )
@@ -168,7 +168,7 @@ def test_table_alone_is_no_object(noise: str) -> None:
 def test_looking_away_from_the_workspace_is_empty_workspace() -> None:
     # Straight down from 0.2 m at the table corner: the image covers x in [-0.37, -0.03],
     # y in [0.375, 0.625], all outside the pass-through box (|y - 0| <= 0.35).
-    cam = DepthCamera(noise=NO_NOISE)
+    cam = DepthCamera(noise=NO_NOISE, depth_unit_m=0.0)
     frame = cam.render(
         RenderScene([]), look_at((-0.2, 0.5, 0.2), (-0.2, 0.5, 0.0)), rng=np.random.default_rng(0)
     )

@@ -60,7 +60,7 @@ class DepthCamera:
     #: there also stops the ray caster's last-bit differences between CPUs (Embree's SSE/AVX2
     #: kernels) from growing into a different episode: a pixel changes only where its depth
     #: lies within that difference of a half millimetre.
-    depth_unit_m: float = 0.0
+    depth_unit_m: float = D435_DEPTH_UNIT_M
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.depth_unit_m) and 0 <= self.depth_unit_m <= 0.01):
