@@ -152,6 +152,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     show.add_argument("episode", help="an episode JSON written by `viewgrasp run`")
 
+    export = sub.add_parser(
+        "export",
+        help="write an episode as MCAP (ROS 2 messages, for Foxglove and ros2 bag)",
+    )
+    export.add_argument("episode", help="an episode JSON written by `viewgrasp run`")
+    export.add_argument(
+        "--mcap", required=True, help="the .mcap file to write (pip install 'viewgrasp[mcap]')"
+    )
+
     verify = sub.add_parser(
         "verify", help="re-check a saved episode's grasp (true mesh geometry, physics lift)"
     )
@@ -336,6 +345,22 @@ def _cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .episode import cloud_path, read_episode
+    from .viz.mcap_export import export_mcap
+
+    result = read_episode(args.episode)
+    npz = cloud_path(args.episode)
+    cloud = dict(np.load(npz)) if npz.exists() else None
+    print(f"replaying {result.views} view(s) of {args.episode} for their depth images ...")
+    out = export_mcap(result, cloud, args.mcap)
+    note = "" if cloud is not None else f" (no fused cloud: {npz} is missing)"
+    print(f"MCAP written to {out}{note}; open it in Foxglove or play it with `ros2 bag play`")
+    return 0
+
+
 def _cmd_verify(args: argparse.Namespace) -> int:
     from .episode import read_episode
     from .truth.verify import verify_episode
@@ -375,6 +400,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "benchmark": _cmd_benchmark,
             "summary": _cmd_summary,
             "show": _cmd_show,
+            "export": _cmd_export,
         }
         return commands.get(args.command, _cmd_objects)(args)
     except ViewgraspError as exc:
