@@ -151,6 +151,11 @@ def build_parser() -> argparse.ArgumentParser:
         "show", help="write an offline HTML 3D view and a PNG snapshot of an episode"
     )
     show.add_argument("episode", help="an episode JSON written by `viewgrasp run`")
+    show.add_argument(
+        "--rerun",
+        default=None,
+        help="write a Rerun recording (.rrd) instead of the page (pip install 'viewgrasp[rerun]')",
+    )
 
     export = sub.add_parser(
         "export",
@@ -338,10 +343,27 @@ def _cmd_summary(args: argparse.Namespace) -> int:
 
 
 def _cmd_show(args: argparse.Namespace) -> int:
+    if args.rerun:
+        return _show_rerun(args.episode, args.rerun)
     from .viz.report import write_episode_report
 
     html, png = write_episode_report(args.episode)
     print(f"3D view written to {html} and {png}")
+    return 0
+
+
+def _show_rerun(episode: str, out: str) -> int:
+    import numpy as np
+
+    from .episode import cloud_path, read_episode
+    from .viz.rerun_export import export_rerun
+
+    result = read_episode(episode)
+    npz = cloud_path(episode)
+    cloud = dict(np.load(npz)) if npz.exists() else None
+    print(f"replaying {result.views} view(s) of {episode} for their depth images and maps ...")
+    path = export_rerun(result, cloud, out)
+    print(f"Rerun recording written to {path}; open it with `rerun {path}`")
     return 0
 
 

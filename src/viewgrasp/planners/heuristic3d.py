@@ -194,6 +194,7 @@ class Heuristic3DPlanner:
         info = {
             "useful_voxels": len(useful),
             "scores": [int(s) for s in scores],
+            "candidates_world": [[round(float(c), 5) for c in m] for m in moves],
             "move": list(COMPASS[best]),
             "target_world": target.tolist(),
         }

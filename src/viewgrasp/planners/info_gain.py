@@ -172,6 +172,7 @@ class InfoGainPlanner:
             "candidates": len(views),
             "gain": int(gains[k]),
             "gains": [int(g) for g in gains],
+            "candidates_world": [[round(float(c), 5) for c in v] for v in views],
             "utility": float(utility[k]),
             "target_world": views[k].tolist(),
         }

@@ -10,8 +10,10 @@ returns nothing rather than pictures of another episode.
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -19,6 +21,10 @@ import trimesh
 
 from .._errors import ViewgraspError
 from ..episode import EpisodeResult
+from ..grasp.base import Grasp, GraspDetector
+from ..grasp.registry import make_detector
+from ..perception.fusion import FusedCloud
+from ..perception.volume import VoxelGrid
 from ..sensor import DepthFrame, DepthNoise
 from ..sim.depth_camera import D435_DEPTH_UNIT_M, DepthCamera, RenderLayers
 from ..sim.raycast import RenderScene
@@ -34,11 +40,38 @@ POSE_TOLERANCE_M = 1e-9
 
 @dataclass(frozen=True)
 class ReplayedView:
-    """One view of a replayed episode: the depth image the explorer got, and its pose."""
+    """One view of a replayed episode: the depth image the explorer got, its pose, and the map
+    the detector was handed after it (None before the object was seen)."""
 
     depth_m: npt.NDArray[np.float32]
     T_world_cam: npt.NDArray[np.float64]
     K: npt.NDArray[np.float64]
+    grid: VoxelGrid | None = None
+
+
+class _KeepingDetector:
+    """The episode's detector, keeping the map it is handed at each view (by the frame count
+    of the camera): the detector's answers are the inner one's, so the episode is unchanged."""
+
+    def __init__(self, inner: GraspDetector, camera: _KeepingCamera) -> None:
+        self.inner, self.camera = inner, camera
+        self.grids: dict[int, VoxelGrid | None] = {}
+        self._takes_map = len(inspect.signature(inner.detect).parameters) >= 2
+
+    @property
+    def name(self) -> str:
+        return self.inner.name
+
+    def detect(self, cloud: FusedCloud, volume: VoxelGrid | None = None) -> list[Grasp]:
+        self.grids[len(self.camera.kept)] = volume
+        if self._takes_map:
+            return self.inner.detect(cloud, volume)
+        return self.inner.detect(cloud)
+
+    def __getattr__(self, name: str) -> Any:  # uncertain_space and the like, when it has them
+        if name in ("inner", "camera"):
+            raise AttributeError(name)
+        return getattr(self.inner, name)
 
 
 @dataclass(frozen=True)
@@ -84,7 +117,8 @@ def replay(result: EpisodeResult) -> list[ReplayedView]:
         noise=DepthNoise("d400" if cfg.noise else "none"),
         depth_unit_m=D435_DEPTH_UNIT_M if cfg.quantise else 0.0,
     )
-    again = run_episode(cfg, camera=camera)
+    detector = _KeepingDetector(make_detector(cfg.detector), camera)
+    again = run_episode(cfg, camera=camera, detector=detector)
     why = _difference(result, again)
     if why is not None:
         written = result.versions.get("viewgrasp", "an unknown version")
@@ -95,8 +129,13 @@ def replay(result: EpisodeResult) -> list[ReplayedView]:
         )
     K = camera.intrinsics.K
     return [
-        ReplayedView(frame.depth_m, np.asarray(frame.T_world_cam, dtype=np.float64), K)
-        for frame in camera.kept[: result.views]
+        ReplayedView(
+            frame.depth_m,
+            np.asarray(frame.T_world_cam, dtype=np.float64),
+            K,
+            detector.grids.get(k + 1),
+        )
+        for k, frame in enumerate(camera.kept[: result.views])
     ]
 
 

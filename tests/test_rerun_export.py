@@ -1,0 +1,67 @@
+"""viz/rerun_export.py: an episode as a Rerun recording, read back chunk by chunk: each view's
+step holds the entities it should."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from viewgrasp.cli import main
+from viewgrasp.episode import EpisodeConfig, read_episode
+from viewgrasp.state_machine import run_episode
+from viewgrasp.viz.rerun_export import ENTITIES, export_rerun
+
+rr = pytest.importorskip("rerun")
+
+
+@pytest.fixture(scope="module")
+def episode(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Three views of the mug with the arm and info_gain (which records its candidates)."""
+    config = EpisodeConfig(object="mug", pose=2, planner="info_gain", max_views=3)
+    result = run_episode(config)
+    assert result.views >= 2, result.stop_reason  # so that there are planned views to show
+    return result.write_json(tmp_path_factory.mktemp("episode"))
+
+
+def _steps(path: Path) -> dict[str, set[object]]:
+    """Entity path -> the ``view`` steps it was logged at ("static" for static data)."""
+    steps: dict[str, set[object]] = defaultdict(set)
+    for chunk in rr.chunk.RrdReader(str(path)).stream():
+        batch = chunk.to_record_batch()
+        if "view" in batch.schema.names:
+            steps[chunk.entity_path.lstrip("/")].update(batch.column("view").to_pylist())
+        else:
+            steps[chunk.entity_path.lstrip("/")].add("static")
+    return steps
+
+
+def test_each_view_is_a_step_with_its_entities(episode: Path, tmp_path: Path) -> None:
+    result = read_episode(episode)
+    cloud = dict(np.load(episode.with_suffix(".cloud.npz")))
+    steps = _steps(export_rerun(result, cloud, tmp_path / "ep.rrd"))
+    views = {r.view for r in result.view_records}
+    assert len(views) == result.views >= 1
+    assert steps["world/object"] == {"static"}
+    for entity in ENTITIES:
+        assert steps[entity] == views, entity
+    seen = {r.view for r in result.view_records if r.fused_points > 0}
+    assert steps["world/map/occupied"] == steps["world/map/unknown"] == seen
+    links = [e for e in steps if e.startswith("world/arm/link")]
+    assert len(links) >= 8 and all(steps[e] == views for e in links)
+    going_on = {r.view for r in result.view_records[:-1]}
+    assert steps.get("world/next_target", set()) == going_on
+    assert steps.get("world/candidates", set()) == going_on  # info_gain's, with its gains
+    if result.grasp is not None:
+        assert steps["world/grasp"] == {result.views}
+
+
+def test_the_cli_writes_it(
+    episode: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "cli.rrd"
+    assert main(["show", str(episode), "--rerun", str(out)]) == 0
+    assert "Rerun recording written to" in capsys.readouterr().out
+    assert out.stat().st_size > 10_000 and not out.with_name("cli.rrd.part").exists()
