@@ -157,6 +157,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="write a Rerun recording (.rrd) instead of the page (pip install 'viewgrasp[rerun]')",
     )
 
+    ros = sub.add_parser(
+        "ros", help="run the explorer as a ROS 1 node (depth + CameraInfo + TF in, views out)"
+    )
+    ros.add_argument("--planner", default="pca", help="next-view planner (pca)")
+    ros.add_argument("--detector", default=None, help=f"grasp detector ({DEFAULT_DETECTOR})")
+    ros.add_argument("--world-frame", default="world", help="TF frame of the world (world)")
+    ros.add_argument(
+        "--camera-frame", default="camera_optical", help="TF frame of the depth camera's optics"
+    )
+    ros.add_argument("--depth-topic", default="/camera/depth/image_rect_raw")
+    ros.add_argument("--info-topic", default="/camera/depth/camera_info")
+    ros.add_argument("--max-views", type=int, default=10, help="view limit (10)")
+
     export = sub.add_parser(
         "export",
         help="write an episode as MCAP (ROS 2 messages, for Foxglove and ros2 bag)",
@@ -352,6 +365,17 @@ def _cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_ros(args: argparse.Namespace) -> int:
+    from .ros_node import run_node
+
+    run_node(
+        planner=args.planner, detector=args.detector, world_frame=args.world_frame,
+        camera_frame=args.camera_frame, depth_topic=args.depth_topic,
+        info_topic=args.info_topic, max_views=args.max_views,
+    )  # fmt: skip
+    return 0
+
+
 def _show_rerun(episode: str, out: str) -> int:
     import numpy as np
 
@@ -423,6 +447,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "summary": _cmd_summary,
             "show": _cmd_show,
             "export": _cmd_export,
+            "ros": _cmd_ros,
         }
         return commands.get(args.command, _cmd_objects)(args)
     except ViewgraspError as exc:

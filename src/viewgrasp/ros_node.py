@@ -1,0 +1,217 @@
+"""``viewgrasp ros``: the explorer as a ROS 1 node. It suggests views; the lab's controller moves.
+
+Subscribes to a depth image (``sensor_msgs/Image``, 16UC1 in millimetres or 32FC1 in metres)
+and its ``sensor_msgs/CameraInfo``, looks up the camera pose in TF (``world_frame`` ->
+``camera_frame``, the optical frame, at the image's stamp), feeds each frame to
+:class:`~viewgrasp.Explorer`, and publishes
+
+- ``~next_view`` (``geometry_msgs/PoseStamped``, frame ``world_frame``): where to look next;
+- ``~grasp`` (``geometry_msgs/PoseStamped``) and ``~grasp_width`` (``std_msgs/Float32``, m):
+  the grasp once the stop decision finds one (the Panda hand frame: z approach, y closing);
+- ``~fused_cloud`` (``sensor_msgs/PointCloud2``, x y z float32, frame ``world_frame``).
+
+Bad frames (an encoding other than 16UC1/32FC1, a size that is not the CameraInfo's, no TF at
+the stamp, a frame older than the last one, a frame after the explorer stopped) are logged with
+what was wrong and skipped: the node keeps running. The ROS side is thin: :class:`FrameHandler`
+holds all the logic on plain arrays, so a ROS 2 node is a small wrapper (rclpy subscriptions,
+a tf2 buffer, the same handler). Debian's ROS 1 Python packages are built for the system
+Python; ``_import_rospy`` appends ``/usr/lib/python3/dist-packages`` to the path (after the
+venv's packages) when ``rospy`` is not importable otherwise.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from ._errors import ViewgraspError
+from .explorer import Explorer, ExplorerStep
+from .geometry import make_pose, matrix_to_quat_wxyz, quat_wxyz_to_matrix
+
+__all__ = ["FrameHandler", "run_node"]
+
+ENCODINGS: dict[str, tuple[np.dtype[Any], float]] = {
+    "16UC1": (np.dtype("<u2"), 0.001),
+    "32FC1": (np.dtype("<f4"), 1.0),
+}
+
+
+@dataclass
+class FrameHandler:
+    """Frames in, the explorer's answer out; every refusal is a message, never an exception."""
+
+    explorer: Explorer
+    last_stamp_s: float = -np.inf
+    log: list[str] = field(default_factory=list)
+
+    def handle(
+        self,
+        data: bytes,
+        encoding: str,
+        width: int,
+        height: int,
+        K: npt.ArrayLike,
+        info_size: tuple[int, int],
+        T_world_cam: npt.ArrayLike | None,
+        stamp_s: float,
+    ) -> ExplorerStep | None:
+        """One frame (the raw image bytes and their fields, the CameraInfo's K and (width,
+        height), the camera pose at the stamp or None when TF had none); None when refused."""
+        why = self._refusal(data, encoding, width, height, info_size, T_world_cam, stamp_s)
+        if why is not None:
+            self.log.append(why)
+            return None
+        dtype, scale = ENCODINGS[encoding]
+        depth = np.frombuffer(data, dtype=dtype).reshape(height, width)
+        try:
+            step = self.explorer.observe(
+                depth, K, np.asarray(T_world_cam), depth_scale=scale if dtype.kind == "u" else None
+            )
+        except ViewgraspError as exc:
+            self.log.append(f"frame at {stamp_s:.3f} s refused: {exc}")
+            return None
+        self.last_stamp_s = stamp_s
+        return step
+
+    def _refusal(
+        self,
+        data: bytes,
+        encoding: str,
+        width: int,
+        height: int,
+        info_size: tuple[int, int],
+        T_world_cam: npt.ArrayLike | None,
+        stamp_s: float,
+    ) -> str | None:
+        if encoding not in ENCODINGS:
+            return (f"depth image encoding {encoding!r} is not supported; valid: 16UC1 "
+                    "(millimetres) or 32FC1 (metres)")  # fmt: skip
+        if (width, height) != tuple(info_size):
+            return (f"depth image is {width}x{height} but its CameraInfo says "
+                    f"{info_size[0]}x{info_size[1]}")  # fmt: skip
+        if len(data) != width * height * ENCODINGS[encoding][0].itemsize:
+            return f"depth image holds {len(data)} bytes, not {width}x{height} {encoding}"
+        if T_world_cam is None:
+            return f"no camera pose in TF at {stamp_s:.3f} s: frame skipped"
+        if stamp_s <= self.last_stamp_s:
+            return (f"frame at {stamp_s:.3f} s is not newer than the last one "
+                    f"({self.last_stamp_s:.3f} s): skipped")  # fmt: skip
+        if self.explorer.stop_reason is not None:
+            return f"the explorer has stopped ({self.explorer.stop_reason}); frame ignored"
+        return None
+
+
+def pose_msg_fields(T: npt.ArrayLike) -> tuple[list[float], list[float]]:
+    """(position xyz, orientation xyzw) of a (4, 4) pose, as ROS messages order them."""
+    T = np.asarray(T, dtype=np.float64)
+    w, x, y, z = matrix_to_quat_wxyz(T[:3, :3])
+    return [float(v) for v in T[:3, 3]], [x, y, z, w]
+
+
+def pose_from_fields(position: Any, orientation: Any) -> np.ndarray:
+    """(4, 4) pose of a ROS position (x, y, z) and orientation (x, y, z, w)."""
+    q = (orientation.w, orientation.x, orientation.y, orientation.z)
+    return make_pose(quat_wxyz_to_matrix(q), [position.x, position.y, position.z])
+
+
+def _import_rospy() -> Any:
+    try:
+        import rospy
+    except ImportError:
+        sys.path.append("/usr/lib/python3/dist-packages")  # Debian's ROS, after the venv
+        try:
+            import rospy
+        except ImportError:
+            raise ViewgraspError(
+                "`viewgrasp ros` needs ROS 1's rospy (Debian: apt-get install ros-base "
+                "python3-rospy python3-sensor-msgs python3-geometry-msgs python3-tf2-ros)"
+            ) from None
+    return rospy
+
+
+def run_node(
+    *,
+    planner: str = "pca",
+    detector: str | None = None,
+    world_frame: str = "world",
+    camera_frame: str = "camera_optical",
+    depth_topic: str = "/camera/depth/image_rect_raw",
+    info_topic: str = "/camera/depth/camera_info",
+    max_views: int = 10,
+    seed: int = 0,
+) -> None:
+    """Run the node until ROS shuts it down (see the module doc)."""
+    rospy = _import_rospy()
+    import tf2_ros
+    from geometry_msgs.msg import PoseStamped
+    from sensor_msgs.msg import CameraInfo, Image, PointCloud2, PointField
+    from std_msgs.msg import Float32, Header
+
+    rospy.init_node("viewgrasp", anonymous=False)
+    kwargs: dict[str, Any] = {"max_views": max_views, "rng": seed}
+    if detector is not None:
+        kwargs["detector"] = detector
+    handler = FrameHandler(Explorer(planner, **kwargs))
+    buffer = tf2_ros.Buffer()
+    tf2_ros.TransformListener(buffer)
+    next_pub = rospy.Publisher("~next_view", PoseStamped, queue_size=10, latch=True)
+    grasp_pub = rospy.Publisher("~grasp", PoseStamped, queue_size=1, latch=True)
+    width_pub = rospy.Publisher("~grasp_width", Float32, queue_size=1, latch=True)
+    cloud_pub = rospy.Publisher("~fused_cloud", PointCloud2, queue_size=1, latch=True)
+    info: dict[str, Any] = {}
+
+    def on_info(msg: Any) -> None:
+        info["K"] = np.asarray(msg.K, dtype=np.float64).reshape(3, 3)
+        info["size"] = (msg.width, msg.height)
+
+    def pose_stamped(T: np.ndarray, stamp: Any) -> Any:
+        msg = PoseStamped(header=Header(stamp=stamp, frame_id=world_frame))
+        (msg.pose.position.x, msg.pose.position.y, msg.pose.position.z), quat = pose_msg_fields(T)
+        o = msg.pose.orientation
+        o.x, o.y, o.z, o.w = quat
+        return msg
+
+    def on_image(msg: Any) -> None:
+        if "K" not in info:
+            rospy.logwarn("viewgrasp: no CameraInfo on %s yet; frame skipped", info_topic)
+            return
+        T = None
+        try:
+            tf = buffer.lookup_transform(
+                world_frame, camera_frame, msg.header.stamp, rospy.Duration(1.0)
+            )
+            T = pose_from_fields(tf.transform.translation, tf.transform.rotation)
+        except (tf2_ros.LookupException, tf2_ros.ConnectivityException,
+                tf2_ros.ExtrapolationException):  # fmt: skip
+            pass
+        step = handler.handle(bytes(msg.data), msg.encoding, msg.width, msg.height, info["K"],
+                              info["size"], T, msg.header.stamp.to_sec())  # fmt: skip
+        while handler.log:
+            rospy.logwarn("viewgrasp: %s", handler.log.pop(0))
+        if step is None:
+            return
+        pts = np.asarray(handler.explorer.fused.points_world, dtype="<f4")
+        fields = [PointField(n, 4 * i, PointField.FLOAT32, 1) for i, n in enumerate("xyz")]
+        cloud_pub.publish(PointCloud2(
+            header=Header(stamp=msg.header.stamp, frame_id=world_frame), height=1,
+            width=len(pts), fields=fields, is_bigendian=False, point_step=12,
+            row_step=12 * len(pts), data=pts.tobytes(), is_dense=True,
+        ))  # fmt: skip
+        if step.grasp is not None:
+            grasp_pub.publish(pose_stamped(step.grasp.T_world_grasp, msg.header.stamp))
+            width_pub.publish(Float32(step.grasp.width_m))
+            rospy.loginfo("viewgrasp: grasp found after %d views", handler.explorer.views)
+        elif step.next_T_world_cam is not None:
+            next_pub.publish(pose_stamped(step.next_T_world_cam, msg.header.stamp))
+        else:
+            rospy.logwarn("viewgrasp: stopped (%s): %s", step.stop_reason, step.stop_detail)
+
+    rospy.Subscriber(info_topic, CameraInfo, on_info, queue_size=1)
+    rospy.Subscriber(depth_topic, Image, on_image, queue_size=1, buff_size=2**24)
+    rospy.loginfo("viewgrasp: waiting for %s and TF %s -> %s", depth_topic, world_frame,
+                  camera_frame)  # fmt: skip
+    rospy.spin()

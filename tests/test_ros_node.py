@@ -1,0 +1,153 @@
+"""ros_node.py: bad frames are refused with the reason (no ROS needed), and on a real roscore the
+node's next views are the offline explorer's on the same frames of a recorded episode."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from viewgrasp import Explorer
+from viewgrasp.episode import EpisodeConfig
+from viewgrasp.ros_node import FrameHandler, pose_msg_fields
+from viewgrasp.state_machine import run_episode
+from viewgrasp.viz.replay import replay
+
+K = np.array([[385.0, 0, 319.5], [0, 385.0, 239.5], [0, 0, 1]])
+
+
+@pytest.fixture(scope="module")
+def frames() -> list[tuple[np.ndarray, np.ndarray]]:
+    """(depth in mm as uint16, camera pose) of a fixed-path sugar box episode, free camera."""
+    result = run_episode(EpisodeConfig(object="sugar_box", pose=0, planner="fixed", robot="free",
+                                       max_views=4))  # fmt: skip
+    views = replay(result)
+    assert len(views) >= 2
+    out = []
+    for v in views:
+        mm = np.round(np.nan_to_num(v.depth_m.astype(np.float64)) * 1000).astype("<u2")
+        out.append((mm, v.T_world_cam))
+    return out
+
+
+def test_bad_frames_are_refused_with_what_was_wrong(
+    frames: list[tuple[np.ndarray, np.ndarray]],
+) -> None:
+    handler = FrameHandler(Explorer("fixed"))
+    mm, T = frames[0]
+    data = mm.tobytes()
+    assert handler.handle(data, "rgb8", 640, 480, K, (640, 480), T, 1.0) is None
+    assert "16UC1" in handler.log[-1] and "32FC1" in handler.log[-1]
+    assert handler.handle(data, "16UC1", 640, 480, K, (320, 240), T, 1.0) is None
+    assert "CameraInfo says 320x240" in handler.log[-1]
+    assert handler.handle(data[:-2], "16UC1", 640, 480, K, (640, 480), T, 1.0) is None
+    assert "bytes" in handler.log[-1]
+    assert handler.handle(data, "16UC1", 640, 480, K, (640, 480), None, 1.0) is None
+    assert "no camera pose in TF" in handler.log[-1]
+    assert handler.handle(data, "16UC1", 640, 480, K, (640, 480), T, 2.0) is not None
+    assert handler.handle(data, "16UC1", 640, 480, K, (640, 480), T, 1.5) is None
+    assert "not newer" in handler.log[-1]
+    metres = (mm.astype(np.float32) * 1000).tobytes()  # 32FC1 in the wrong unit
+    assert handler.handle(metres, "32FC1", 640, 480, K, (640, 480), T, 3.0) is None
+    assert "unit" in handler.log[-1]
+    assert handler.explorer.views == 1  # only the good frame counted
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _ros_available() -> bool:
+    if shutil.which("roscore") is None:
+        return False
+    sys.path.append("/usr/lib/python3/dist-packages")
+    try:
+        import rospy  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@pytest.mark.skipif(
+    not _ros_available() and not os.environ.get("CI"), reason="ROS 1 is not installed"
+)
+def test_the_node_on_a_real_roscore_suggests_the_offline_views(
+    frames: list[tuple[np.ndarray, np.ndarray]], tmp_path: Path
+) -> None:
+    assert _ros_available(), "CI installs ROS 1 (.ci/run); it must be there"
+    import rospy
+    import tf2_ros
+    from geometry_msgs.msg import PoseStamped, TransformStamped
+    from sensor_msgs.msg import CameraInfo, Image
+
+    offline = Explorer("fixed", rng=0)
+    expected = []
+    for mm, T in frames:
+        step = offline.observe(mm, K, T, depth_scale=0.001)
+        if step.next_T_world_cam is None:
+            break
+        expected.append(step.next_T_world_cam[:3, 3])
+    assert expected, "the episode has views to suggest"
+    env = {**os.environ, "ROS_MASTER_URI": f"http://127.0.0.1:{_free_port()}",
+           "ROS_HOME": str(tmp_path), "ROS_LOG_DIR": str(tmp_path)}  # fmt: skip
+    port = env["ROS_MASTER_URI"].rsplit(":", 1)[1]
+    core = subprocess.Popen(["roscore", "-p", port], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
+    node = None
+    try:
+        os.environ.update({k: env[k] for k in ("ROS_MASTER_URI", "ROS_HOME", "ROS_LOG_DIR")})
+        time.sleep(3)
+        node = subprocess.Popen(
+            [sys.executable, "-m", "viewgrasp.cli", "ros", "--planner", "fixed"], env=env,
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+        )  # fmt: skip
+        rospy.init_node("viewgrasp_test", anonymous=True, disable_signals=True)
+        got: list[np.ndarray] = []
+        rospy.Subscriber("/viewgrasp/next_view", PoseStamped,
+                         lambda m: got.append(np.array([m.pose.position.x, m.pose.position.y,
+                                                        m.pose.position.z])))  # fmt: skip
+        info_pub = rospy.Publisher("/camera/depth/camera_info", CameraInfo, queue_size=1,
+                                   latch=True)  # fmt: skip
+        image_pub = rospy.Publisher("/camera/depth/image_rect_raw", Image, queue_size=1)
+        tf_pub = tf2_ros.TransformBroadcaster()
+        info = CameraInfo(width=640, height=480, K=list(K.reshape(-1)))
+        info_pub.publish(info)
+        deadline = time.time() + 60
+        while image_pub.get_num_connections() == 0 and time.time() < deadline:
+            time.sleep(0.2)
+        for k, (mm, T) in enumerate(frames[: len(expected)]):
+            stamp = rospy.Time.from_sec(10.0 + k)
+            tf = TransformStamped()
+            tf.header.stamp, tf.header.frame_id = stamp, "world"
+            tf.child_frame_id = "camera_optical"
+            (tf.transform.translation.x, tf.transform.translation.y,
+             tf.transform.translation.z), q = pose_msg_fields(T)  # fmt: skip
+            r = tf.transform.rotation
+            r.x, r.y, r.z, r.w = q
+            for _ in range(3):
+                tf_pub.sendTransform(tf)
+                time.sleep(0.1)
+            image = Image(width=640, height=480, encoding="16UC1", is_bigendian=0, step=1280,
+                          data=mm.tobytes())  # fmt: skip
+            image.header.stamp, image.header.frame_id = stamp, "camera_optical"
+            image_pub.publish(image)
+            wait = time.time() + 30
+            while len(got) <= k and time.time() < wait:
+                time.sleep(0.1)
+        assert len(got) == len(expected)
+        for a, b in zip(got, expected, strict=True):
+            np.testing.assert_allclose(a, b, atol=1e-9)
+    finally:
+        for p in (node, core):
+            if p is not None:
+                os.killpg(p.pid, 15)
+                p.wait(timeout=20)
