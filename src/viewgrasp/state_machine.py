@@ -72,6 +72,7 @@ class _Recorder:
 
 
 ViewCallback = Callable[[ViewRecord], None]
+StepCallback = Callable[[ExplorerStep], None]
 #: ``factory(table, obstacles_world, seed) -> CameraMotion`` (see ``run_episode``).
 MotionFactory = Callable[[TableSpec | None, list[trimesh.Trimesh], int], CameraMotion]
 
@@ -85,6 +86,7 @@ def run_episode(
     segmentation: SegmentationConfig | None = None,
     detector: GraspDetector | None = None,
     motion_factory: MotionFactory | None = None,
+    on_step: StepCallback | None = None,
 ) -> EpisodeResult:
     """Run one episode of the seed's method and return its record.
 
@@ -95,6 +97,8 @@ def run_episode(
     Args:
         config: object, pose, planner, limits and seed.
         on_view: called with each view's record as soon as the view is processed.
+        on_step: called with the explorer's answer to each view (its segmentation, grasps and
+            next view), for pictures of what the explorer saw; the episode does not change.
         camera: the depth camera (RealSense-D435-like, with noise unless ``config.noise`` is off).
         motion: camera motion instead of ``config.robot``'s (built for the object at rest, and
             closed at the end, when not given).
@@ -107,7 +111,9 @@ def run_episode(
     # One BLAS thread: a benchmark already runs one episode per core, and a BLAS call split
     # over threads is one more thing that may differ between machines.
     with threadpool_limits(limits=1, user_api="blas"):
-        return _run_episode(config, on_view, camera, motion, segmentation, detector, motion_factory)
+        return _run_episode(
+            config, on_view, camera, motion, segmentation, detector, motion_factory, on_step
+        )
 
 
 def _run_episode(
@@ -118,6 +124,7 @@ def _run_episode(
     segmentation: SegmentationConfig | None,
     detector: GraspDetector | None,
     motion_factory: MotionFactory | None,
+    on_step: StepCallback | None = None,
 ) -> EpisodeResult:
     rec = _Recorder()
     start = time.perf_counter()
@@ -175,7 +182,7 @@ def _run_episode(
                 rng=rng,
             )
             outcome = _explore(
-                config, explorer, cam, motion, scene, rng, rec, views, on_view
+                config, explorer, cam, motion, scene, rng, rec, views, on_view, on_step
             )
     except Exception as exc:  # an episode must end in a record, never in a traceback
         outcome = {
@@ -227,6 +234,7 @@ def _explore(
     rec: _Recorder,
     views: list[ViewRecord],
     on_view: ViewCallback | None,
+    on_step: StepCallback | None = None,
 ) -> dict[str, Any]:
     """The simulator feeding the explorer: render where the camera is, observe, move on."""
 
@@ -272,6 +280,8 @@ def _explore(
         views.append(record)
         if on_view is not None:
             on_view(record)
+        if on_step is not None:
+            on_step(step)
         if step.stop_reason is not None:
             grasp = step.grasp.to_dict() if step.grasp is not None else None
             return {

@@ -21,6 +21,7 @@ import trimesh
 
 from .._errors import ViewgraspError
 from ..episode import EpisodeResult
+from ..explorer import ExplorerStep
 from ..grasp.base import Grasp, GraspDetector
 from ..grasp.registry import make_detector
 from ..perception.fusion import FusedCloud
@@ -40,13 +41,15 @@ POSE_TOLERANCE_M = 1e-9
 
 @dataclass(frozen=True)
 class ReplayedView:
-    """One view of a replayed episode: the depth image the explorer got, its pose, and the map
-    the detector was handed after it (None before the object was seen)."""
+    """One view of a replayed episode: the depth image the explorer got, its pose, the map the
+    detector was handed after it (None before the object was seen) and the object points the
+    segmentation kept."""
 
     depth_m: npt.NDArray[np.float32]
     T_world_cam: npt.NDArray[np.float64]
     K: npt.NDArray[np.float64]
     grid: VoxelGrid | None = None
+    segmented_world: npt.NDArray[np.float64] | None = None
 
 
 class _KeepingDetector:
@@ -118,7 +121,8 @@ def replay(result: EpisodeResult) -> list[ReplayedView]:
         depth_unit_m=D435_DEPTH_UNIT_M if cfg.quantise else 0.0,
     )
     detector = _KeepingDetector(make_detector(cfg.detector), camera)
-    again = run_episode(cfg, camera=camera, detector=detector)
+    steps: list[ExplorerStep] = []
+    again = run_episode(cfg, camera=camera, detector=detector, on_step=steps.append)
     why = _difference(result, again)
     if why is not None:
         written = result.versions.get("viewgrasp", "an unknown version")
@@ -134,6 +138,7 @@ def replay(result: EpisodeResult) -> list[ReplayedView]:
             np.asarray(frame.T_world_cam, dtype=np.float64),
             K,
             detector.grids.get(k + 1),
+            np.asarray(steps[k].segmentation.points_world) if k < len(steps) else None,
         )
         for k, frame in enumerate(camera.kept[: result.views])
     ]

@@ -10,7 +10,8 @@ Entities (world frame, z up, metres):
 - ``world/camera``: the camera's pose and pinhole (Rerun draws the frustum), with
   ``world/camera/depth``, the depth image the explorer got (millimetres);
 - ``world/camera_path``: the camera's path so far, ``world/views`` its positions;
-- ``world/fused``: the fused cloud after the view, ``world/new_points`` what this view added;
+- ``world/segmented``: the object points the view's segmentation kept; ``world/fused``: the
+  fused cloud after the view, ``world/new_points`` what this view added to it;
 - ``world/map/occupied`` and ``world/map/unknown``: the centres of the map's occupied voxels
   and of its unknown ones (every second voxel per axis) as the detector was handed them;
 - ``world/arm``: the Panda's link meshes at the view (``view_records[k].motion.q_rad``);
@@ -44,7 +45,7 @@ __all__ = ["ENTITIES", "export_rerun"]
 #: seen, ``world/next_target`` while the episode goes on, ``world/grasp`` at a grasp).
 ENTITIES = (
     "world/camera", "world/camera/depth", "world/camera_path", "world/views", "world/fused",
-    "world/new_points",
+    "world/new_points", "world/segmented",
 )  # fmt: skip
 
 
@@ -107,6 +108,9 @@ def export_rerun(
         else:
             rec.log("world/fused", rr.Points3D(np.zeros((0, 3))))
             rec.log("world/new_points", rr.Points3D(np.zeros((0, 3))))
+        if view.segmented_world is not None:
+            seg = rr.Points3D(view.segmented_world, radii=0.0025, colors=[[60, 200, 90]])
+            rec.log("world/segmented", seg)
         _log_map(rec, rr, view)
         if arm is not None:
             _log_arm(rec, rr, arm, record.motion.get("q_rad"))
