@@ -10,6 +10,7 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from ._errors import ViewgraspError
 from .episode import EpisodeConfig, EpisodeResult, ViewRecord
@@ -376,15 +377,21 @@ def _cmd_ros(args: argparse.Namespace) -> int:
     return 0
 
 
-def _show_rerun(episode: str, out: str) -> int:
+def _episode_and_cloud(episode: str) -> tuple[EpisodeResult, dict[str, Any] | None, Path]:
+    """An episode record, its fused cloud (None when its ``.cloud.npz`` is missing) and where
+    that cloud is looked for."""
     import numpy as np
 
     from .episode import cloud_path, read_episode
+
+    npz = cloud_path(episode)
+    return read_episode(episode), (dict(np.load(npz)) if npz.exists() else None), npz
+
+
+def _show_rerun(episode: str, out: str) -> int:
     from .viz.rerun_export import export_rerun
 
-    result = read_episode(episode)
-    npz = cloud_path(episode)
-    cloud = dict(np.load(npz)) if npz.exists() else None
+    result, cloud, _ = _episode_and_cloud(episode)
     print(f"replaying {result.views} view(s) of {episode} for their depth images and maps ...")
     path = export_rerun(result, cloud, out)
     print(f"Rerun recording written to {path}; open it with `rerun {path}`")
@@ -392,14 +399,9 @@ def _show_rerun(episode: str, out: str) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from .episode import cloud_path, read_episode
     from .viz.mcap_export import export_mcap
 
-    result = read_episode(args.episode)
-    npz = cloud_path(args.episode)
-    cloud = dict(np.load(npz)) if npz.exists() else None
+    result, cloud, npz = _episode_and_cloud(args.episode)
     print(f"replaying {result.views} view(s) of {args.episode} for their depth images ...")
     out = export_mcap(result, cloud, args.mcap)
     note = "" if cloud is not None else f" (no fused cloud: {npz} is missing)"

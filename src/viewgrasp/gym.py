@@ -44,7 +44,6 @@ from .bench.grid import parse_objects
 from .explorer import Explorer, ExplorerStep
 from .geometry import look_at, matrix_to_quat_wxyz
 from .grasp.registry import DEFAULT_DETECTOR
-from .perception.self_filter import SelfFilterConfig, robot_pixel_mask
 from .perception.volume import FREE, OCCUPIED, UNKNOWN
 from .planners.base import ExplorationState, PlannerDecision, ViewSphere
 from .planners.heuristic3d import COMPASS, Heuristic3DPlanner
@@ -54,9 +53,7 @@ from .sim.objects import PlacedObject, place_object, resolve_object
 from .sim.physics import on_grid
 from .sim.raycast import RenderScene
 from .sim.settle import rested, settle
-from .truth.geometric import TrueObject, check_grasp
-from .truth.lift import lift_test
-from .truth.verify import default_geometric_config
+from .truth.verify import grasp_holds
 from .workspace import OBJECT_XY_WORLD
 
 __all__ = ["ENV_ID", "NextBestViewEnv"]
@@ -198,25 +195,16 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
 
     def _observe(self) -> ExplorerStep:
         assert self._motion is not None
-        body = self._motion.body_meshes_world()
-        mask = None
-        if body:
-            frame, layers = self._camera.render_layers(
-                self._scene, self._T, rng=self._rng, occluders=body
-            )
-            mask = robot_pixel_mask(frame.depth_m, layers.robot_depth_m, SelfFilterConfig())
-        else:
-            frame = self._camera.render(self._scene, self._T, rng=self._rng)
+        frame, _, mask = self._camera.render_with_robot(
+            self._scene, self._T, rng=self._rng, robot_meshes=self._motion.body_meshes_world()
+        )
         K = self._camera.intrinsics.K
         return self._explorer.observe(frame.depth_m, K, frame.T_world_cam, robot_mask=mask)
 
     def _holds(self, step: ExplorerStep) -> bool:
         """The truth check, once the episode is over: the true mesh, then the lift."""
         assert step.grasp is not None
-        truth = TrueObject(self._placed.mesh_world, seed=self._seed)
-        if not check_grasp(step.grasp, truth, config=default_geometric_config()).ok:
-            return False
-        return bool(lift_test(self._placed, step.grasp, seed=self._seed).lifted)
+        return grasp_holds(self._placed, step.grasp, seed=self._seed)
 
     def _obs(self, step: ExplorerStep) -> dict[str, np.ndarray]:
         volume = self._explorer.volume

@@ -28,10 +28,10 @@ from .geometry import look_at
 from .grasp.base import GraspDetector
 from .grasp.registry import make_detector
 from .perception.segmentation import SegmentationConfig
-from .perception.self_filter import SelfFilterConfig, robot_pixel_mask
+from .perception.self_filter import SelfFilterConfig
 from .planners import ViewSphere, make_planner
 from .robot import HOME_POSITION_WORLD, CameraMotion, MotionResult, make_motion
-from .sensor import DepthNoise
+from .sensor import DepthFrame, DepthNoise
 from .sim.depth_camera import D435_DEPTH_UNIT_M, DepthCamera
 from .sim.objects import place_object, resolve_object
 from .sim.occlusion import occlusion_stats
@@ -72,7 +72,8 @@ class _Recorder:
 
 
 ViewCallback = Callable[[ViewRecord], None]
-StepCallback = Callable[[ExplorerStep], None]
+#: ``on_step(frame, step, explorer)``: the frame the explorer got, its answer, and the explorer.
+StepCallback = Callable[[DepthFrame, ExplorerStep, Explorer], None]
 #: ``factory(table, obstacles_world, seed) -> CameraMotion`` (see ``run_episode``).
 MotionFactory = Callable[[TableSpec | None, list[trimesh.Trimesh], int], CameraMotion]
 
@@ -97,8 +98,9 @@ def run_episode(
     Args:
         config: object, pose, planner, limits and seed.
         on_view: called with each view's record as soon as the view is processed.
-        on_step: called with the explorer's answer to each view (its segmentation, grasps and
-            next view), for pictures of what the explorer saw; the episode does not change.
+        on_step: called after each view with the depth frame the explorer got, its answer
+            (segmentation, grasps, next view) and the explorer itself (its fused cloud and map
+            after the view), for pictures of what the explorer saw; it must not change them.
         camera: the depth camera (RealSense-D435-like, with noise unless ``config.noise`` is off).
         motion: camera motion instead of ``config.robot``'s (built for the object at rest, and
             closed at the end, when not given).
@@ -257,19 +259,16 @@ def _explore(
     K = cam.intrinsics.K
     for view in range(1, config.max_views + 1):
         t = time.perf_counter()
-        body = motion.body_meshes_world()
+        frame, layers, robot_mask = cam.render_with_robot(
+            scene, T_world_cam, rng=rng, robot_meshes=motion.body_meshes_world(),
+            self_filter=filter_cfg,
+        )  # fmt: skip
         occlusion: dict[str, Any] = {}
-        robot_mask = None
-        if body:
-            frame, layers = cam.render_layers(scene, T_world_cam, rng=rng, occluders=body)
-            # The robot's model depth from its own joint state (exact in simulation).
-            robot_mask = robot_pixel_mask(frame.depth_m, layers.robot_depth_m, filter_cfg)
+        if layers is not None and robot_mask is not None:
             occlusion = {
                 **occlusion_stats(layers, cam.intrinsics).to_dict(),
                 "self_filtered_pixels": int(np.count_nonzero(robot_mask)),
             }
-        else:
-            frame = cam.render(scene, T_world_cam, rng=rng)
         render_ms = rec.record(State.GRAB_POINTCLOUD.value, view, t)
         step = explorer.observe(frame.depth_m, K, frame.T_world_cam, robot_mask=robot_mask)
         for s in step.stages:
@@ -281,7 +280,7 @@ def _explore(
         if on_view is not None:
             on_view(record)
         if on_step is not None:
-            on_step(step)
+            on_step(frame, step, explorer)
         if step.stop_reason is not None:
             grasp = step.grasp.to_dict() if step.grasp is not None else None
             return {

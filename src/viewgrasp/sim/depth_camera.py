@@ -18,6 +18,7 @@ import numpy.typing as npt
 import trimesh
 
 from .._errors import ConfigError
+from ..perception.self_filter import SelfFilterConfig, robot_pixel_mask
 from ..sensor import CameraIntrinsics, DepthFrame, DepthNoise
 from .raycast import RenderScene, cast_occluders
 
@@ -104,6 +105,24 @@ class DepthCamera:
         frame, layers = self._render(scene, T_world_cam, rng=rng, occluders=occluders, layers=True)
         assert layers is not None
         return frame, layers
+
+    def render_with_robot(
+        self,
+        scene: RenderScene,
+        T_world_cam: FloatArray,
+        *,
+        rng: np.random.Generator,
+        robot_meshes: Sequence[trimesh.Trimesh],
+        self_filter: SelfFilterConfig | None = None,
+    ) -> tuple[DepthFrame, RenderLayers | None, npt.NDArray[np.bool_] | None]:
+        """The frame a camera on a robot returns, its layers, and the robot's own pixels as its
+        self filter finds them from the robot's model depth (exact here: the simulator knows the
+        joints); ``(render, None, None)`` when no link is given (a free camera)."""
+        if not robot_meshes:
+            return self.render(scene, T_world_cam, rng=rng), None, None
+        frame, layers = self.render_layers(scene, T_world_cam, rng=rng, occluders=robot_meshes)
+        mask = robot_pixel_mask(frame.depth_m, layers.robot_depth_m, self_filter)
+        return frame, layers, mask
 
     def _render(
         self,

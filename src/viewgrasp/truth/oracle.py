@@ -40,7 +40,6 @@ from ..explorer import Explorer
 from ..geometry import look_at
 from ..grasp.base import Grasp
 from ..grasp.registry import DEFAULT_DETECTOR, make_detector
-from ..perception.self_filter import SelfFilterConfig, robot_pixel_mask
 from ..planners.base import sphere_direction
 from ..robot import HOME_POSITION_WORLD, CameraMotion, MotionResult, make_motion
 from ..sensor import DepthNoise
@@ -49,9 +48,8 @@ from ..sim.objects import PlacedObject
 from ..sim.raycast import RenderScene
 from ..workspace import OBJECT_XY_WORLD
 from .feasibility import _Collect, _Stay, settled_object
-from .geometric import TrueObject, check_grasp
-from .lift import lift_test
-from .verify import default_geometric_config
+from .geometric import TrueObject
+from .verify import grasp_holds
 
 FloatArray = np.ndarray
 #: A rendered frame: depth [m], camera pose, robot pixel mask (None without an arm).
@@ -167,9 +165,7 @@ class _Search:
 
     def _holds(self, grasp: Grasp) -> bool:
         self.referee_checks += 1
-        if not check_grasp(grasp, self.truth, config=default_geometric_config()).ok:
-            return False
-        return bool(lift_test(self.placed, grasp, seed=self.seed).lifted)
+        return grasp_holds(self.placed, grasp, seed=self.seed, truth=self.truth)
 
 
 def oracle_views(
@@ -257,12 +253,9 @@ def _render(
     rng: np.random.Generator,
 ) -> _Frame:
     """(depth, camera pose, robot mask) of a frame with the arm in view, as an episode takes."""
-    body = motion.body_meshes_world()
-    if not body:
-        frame = camera.render(scene, T_world_cam, rng=rng)
-        return frame.depth_m, frame.T_world_cam, None
-    frame, layers = camera.render_layers(scene, T_world_cam, rng=rng, occluders=body)
-    mask = robot_pixel_mask(frame.depth_m, layers.robot_depth_m, SelfFilterConfig())
+    frame, _, mask = camera.render_with_robot(
+        scene, T_world_cam, rng=rng, robot_meshes=motion.body_meshes_world()
+    )
     return frame.depth_m, frame.T_world_cam, mask
 
 

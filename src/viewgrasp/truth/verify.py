@@ -42,6 +42,20 @@ def rest_placement(result: EpisodeResult) -> PlacedObject:
     return placed_at(spec, result.config.pose, T_world_obj)
 
 
+def grasp_holds(
+    placed: PlacedObject, grasp: Grasp, *, seed: int, truth: TrueObject | None = None
+) -> bool:
+    """Whether ``grasp`` holds on the true object: verified on the true mesh, then lifted in
+    physics (the lift runs only when the mesh check passes). ``truth``: the object's
+    ``TrueObject`` when the caller already built it (it is reused across grasps)."""
+    from .lift import lift_test
+
+    truth = truth or TrueObject(placed.mesh_world, seed=seed)
+    if not check_grasp(grasp, truth, config=default_geometric_config()).ok:
+        return False
+    return bool(lift_test(placed, grasp, seed=seed).lifted)
+
+
 def verify_episode(result: EpisodeResult, *, lift: bool = True) -> EpisodeResult:
     """A copy of ``result`` with ``grasp_verified``, ``grasp_lifted`` and their reasons.
 

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import ConfigError, ViewgraspError
+from .._errors import ViewgraspError
 from ..episode import EpisodeResult
 from ..geometry import matrix_to_quat_wxyz, quat_wxyz_to_matrix
 from ..grasp.gripper import GripperSpec
@@ -134,8 +134,9 @@ def export_mcap(
     no cloud topic) to ``out`` as MCAP; returns the path.
 
     Raises:
-        ViewgraspError: ``mcap`` / ``mcap-ros2-support`` are not installed, the episode has no
-            views, or it does not replay (see :func:`~viewgrasp.viz.replay.replay`).
+        ViewgraspError: ``mcap`` / ``mcap-ros2-support`` are not installed, or the episode
+            does not replay (see :func:`~viewgrasp.viz.replay.replay`).
+        ConfigError: the episode has no views.
     """
     try:
         from mcap_ros2.writer import Writer
@@ -143,10 +144,6 @@ def export_mcap(
         raise ViewgraspError(
             "the MCAP export needs the mcap packages: pip install 'viewgrasp[mcap]'"
         ) from None
-    if result.views == 0:
-        raise ConfigError(
-            f"episode ends {result.stop_reason} before its first view; nothing to export"
-        )
     views = replay(result)
     stamps = _view_stamps_ns(result)
     path = Path(out)

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from .._errors import ConfigError, ViewgraspError
+from .._errors import ViewgraspError
 from ..episode import EpisodeResult
 from ..geometry import matrix_to_quat_wxyz
 from ..grasp.gripper import GripperSpec
@@ -67,10 +67,6 @@ def export_rerun(
         raise ViewgraspError(
             "the Rerun export needs rerun-sdk: pip install 'viewgrasp[rerun]'"
         ) from None
-    if result.views == 0:
-        raise ConfigError(
-            f"episode ends {result.stop_reason} before its first view; nothing to export"
-        )
     views = replay(result)
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
