@@ -420,3 +420,18 @@ def test_a_blocked_view_is_traded_for_a_clear_one_nearby(pitcher: trimesh.Trimes
     eye = traded.T_world_cam[:3, 3]
     if traded.info["fallback"] == "sphere":
         assert np.linalg.norm(eye - PITCHER_CENTRE) == pytest.approx(radius, abs=1e-3)
+
+
+def test_a_planned_path_does_not_hang_on_what_was_planned_before(wall_model: PandaModel) -> None:
+    """OMPL is seeded from the query: the same query gives the same path after other queries
+    and in a new planner (the README's motion table and the episodes' path columns rest on it)."""
+    qa, qb = _wall_query(wall_model)
+    first = JointPlanner(wall_model).plan(qa, qb)
+    assert first.ok and first.method == "RRTConnect"
+    busy = JointPlanner(wall_model)
+    for _ in range(2):
+        assert busy.plan(qb, qa).ok  # other queries draw from OMPL's generator in between
+    again = busy.plan(qa, qb)
+    np.testing.assert_array_equal(again.path_rad, first.path_rad)
+    reverse = busy.plan(qb, qa)
+    assert not np.array_equal(reverse.path_rad[::-1], first.path_rad)  # a seed per query

@@ -4,12 +4,12 @@ A move first tries the straight joint-space segment, checked densely; when that 
 OMPL plans (RRTConnect by default) within the report's MoveIt budget: 10 s a planning attempt,
 3 attempts. The straight segment first is what pybullet-planning's ``plan_joint_motion`` does;
 in this uncluttered scene it is the answer to most moves, it is deterministic and it takes a few
-milliseconds, where OMPL's sampling is seeded once per process (so a planned path, never the
-camera pose it ends at, can differ between runs). Every path, planned or straight, is re-checked
-at ``recheck_step_rad`` before it is executed; executed means the arm is set kinematically along
-it. Execution time follows the Panda's velocity and acceleration limits (trapezoidal profile,
-joints synchronised, stopping at each waypoint: an upper bound on what a time-optimal
-parameterisation would take).
+milliseconds. OMPL's sampling is seeded per query, from the query itself (start and goal), so a
+planned path is the same in every run and every process, whatever was planned before it. Every
+path, planned or straight, is re-checked at ``recheck_step_rad`` before it is executed; executed
+means the arm is set kinematically along it. Execution time follows the Panda's velocity and
+acceleration limits (trapezoidal profile, joints synchronised, stopping at each waypoint: an
+upper bound on what a time-optimal parameterisation would take).
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Final, Literal
@@ -191,7 +192,10 @@ class JointPlanner:
         self._setup.setStateValidityChecker(_validity_checker(model, self._checks))
         self._si = self._setup.getSpaceInformation()
         self._si.setStateValidityCheckingResolution(self.config.checking_resolution)
-        self._setup.setPlanner(getattr(og, self.config.planner)(self._si))
+        # The first setup runs the state space's sanity checks, which draw samples (and so
+        # seeds); done here, every query after sees the same seed sequence.
+        self._si.setup()
+        self._ou = ou
 
     @property
     def checks(self) -> int:
@@ -233,7 +237,7 @@ class JointPlanner:
             if remaining <= 0.0:
                 break
             attempts += 1
-            path = self._ompl(q0, q1, min(cfg.planning_time_s, remaining))
+            path = self._ompl(q0, q1, min(cfg.planning_time_s, remaining), attempts)
             if path is None:
                 detail = f"{cfg.planner} found no path in attempt {attempts}"
                 continue
@@ -245,9 +249,26 @@ class JointPlanner:
         detail = detail or "no planning time left"
         return done(status, method=cfg.planner, attempts=attempts, detail=detail)
 
-    def _ompl(self, q0: FloatArray, q1: FloatArray, time_s: float) -> FloatArray | None:
+    def _reseed(self, q0: FloatArray, q1: FloatArray, attempt: int) -> None:
+        """Seed OMPL from the query, and give it a new planner (a planner may hold its own RNG).
+
+        OMPL has one process-wide generator of seeds, which each new RNG (a sampler's, a path
+        simplifier's) draws from; reseeding it logs an error once RNGs exist, which is silenced
+        here: reseeding is the point, and each RNG this query uses is created after it."""
+        ou = self._ou
+        seed = zlib.crc32(np.r_[q0, q1, attempt].astype(np.float64).tobytes()) or 1
+        level = ou.getLogLevel()
+        ou.setLogLevel(ou.LOG_NONE)
+        ou.RNG.setSeed(seed)
+        ou.setLogLevel(level)
+        self._setup.setPlanner(getattr(self._og, self.config.planner)(self._si))
+
+    def _ompl(
+        self, q0: FloatArray, q1: FloatArray, time_s: float, attempt: int
+    ) -> FloatArray | None:
         setup = self._setup
         setup.clear()
+        self._reseed(q0, q1, attempt)
         setup.setStartAndGoalStates(self._state(q0), self._state(q1))
         solved = setup.solve(time_s)
         if not solved or not setup.haveExactSolutionPath():
