@@ -53,7 +53,8 @@ planners: $(STAMP)
 	$(BIN)/viewgrasp benchmark --objects ycb-other --planners $(PLANNERS) --seeds 0 --verify \
 		--no-plots --resume --out runs/planners_s0 \
 		--feasibility docs/detectors/feasible_ycb_other.csv
-	$(BIN)/python benchmarks/oracle.py --objects ycb-other --seeds 0 --out runs/oracle_s0.csv
+	$(BIN)/python benchmarks/oracle.py --objects ycb-other --seeds 0 --witnesses runs/planners_s0 \
+		--out runs/oracle_s0.csv
 	$(BIN)/python benchmarks/planners.py --bench runs/planners_s0 --oracle runs/oracle_s0.csv \
 		--out docs/planners
 

@@ -1,13 +1,19 @@
 """The oracle's lower bound on views to a holding grasp, per object, pose and seed.
 
     .venv/bin/python benchmarks/oracle.py [--objects ycb-other] [--poses 0-9] [--seeds 0]
-        [--workers 2] [--out runs/oracle.csv]
+        [--witnesses runs/planners_s0] [--workers 2] [--out runs/oracle.csv]
 
 For each episode key the oracle (``viewgrasp.truth.oracle``: it knows the true object) searches
 the arm's views from 8 candidates, exhaustively to depth two and greedily beyond, for the fewest
 views after which the default detector's stop holds (verified on the true mesh and lifted). One
 CSV row per key is appended as soon as it is done, so a killed run resumes where it stopped
 (keys already in ``--out`` are skipped). ``benchmarks/planners.py`` compares planners with it.
+
+``--witnesses``: a benchmark folder of the same keys (``viewgrasp benchmark ... --verify``). The
+bound is the least of the oracle's views and the views of every episode that held there, so a
+key needs searching only for sequences shorter than its best episode (branch and bound: the
+column ``max_views`` is the length searched); the bound comes out the same as after the full
+search, at a fraction of the cost (most keys have an episode that held in two or three views).
 """
 
 from __future__ import annotations
@@ -21,16 +27,19 @@ from pathlib import Path
 from typing import Any
 
 COLUMNS = (
-    *("object", "pose", "seed", "views", "sequence", "reason"),
+    *("object", "pose", "seed", "max_views", "views", "sequence", "reason"),
     *("sequences", "referee_checks", "candidates", "wall_time_s"),
 )
+#: The benchmark's view limit: the longest sequence searched without a witness.
+MAX_VIEWS = 10
 
 
-def _job(job: tuple[str, int, int]) -> dict[str, Any]:
-    from viewgrasp.truth.oracle import oracle_views
+def _job(job: tuple[str, int, int, int]) -> dict[str, Any]:
+    from viewgrasp.truth.oracle import OracleConfig, oracle_views
 
-    name, pose, seed = job
-    row = oracle_views(name, pose, seed=seed).to_dict()
+    name, pose, seed, max_views = job
+    row = oracle_views(name, pose, seed=seed, config=OracleConfig(max_views=max_views)).to_dict()
+    row["max_views"] = max_views
     row["views"] = "" if row["views"] is None else row["views"]
     row["sequence"] = " ".join(str(c) for c in row["sequence"])
     row["wall_time_s"] = round(row["wall_time_s"], 2)
@@ -38,11 +47,29 @@ def _job(job: tuple[str, int, int]) -> dict[str, Any]:
 
 
 def read_done(path: Path) -> set[tuple[str, int, int]]:
-    """Keys (object, pose, seed) already in the CSV at ``path`` (none when it does not exist)."""
+    """Keys (object, pose, seed) already in the CSV at ``path`` (none when it does not exist).
+
+    Raises:
+        SystemExit: the file's columns are not this script's (another version wrote it).
+    """
     if not path.exists():
         return set()
     with path.open(newline="") as fh:
-        return {(r["object"], int(r["pose"]), int(r["seed"])) for r in csv.DictReader(fh)}
+        reader = csv.DictReader(fh)
+        if tuple(reader.fieldnames or ()) != COLUMNS:
+            raise SystemExit(
+                f"{path} has the columns {reader.fieldnames}, not {list(COLUMNS)}: it was"
+                " written by another version of this script; give another --out"
+            )
+        return {(r["object"], int(r["pose"]), int(r["seed"])) for r in reader}
+
+
+def witness_views(bench: str) -> dict[tuple[str, int, int], int]:
+    """The fewest views of an episode that held, per key of the benchmark folder ``bench``."""
+    from viewgrasp.bench.bound import bound_views
+    from viewgrasp.bench.results import summarize
+
+    return {k: v for k, v in bound_views({}, summarize(bench).rows).items() if v is not None}
 
 
 def main() -> int:
@@ -50,6 +77,9 @@ def main() -> int:
     parser.add_argument("--objects", default="ycb-other")
     parser.add_argument("--poses", default="0-9")
     parser.add_argument("--seeds", default="0")
+    parser.add_argument(
+        "--witnesses", help="a benchmark folder of the same keys: search below its best episode"
+    )
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="runs/oracle.csv")
     args = parser.parse_args()
@@ -61,8 +91,16 @@ def main() -> int:
     names = [resolve_object(o, scale=1.0).name for o in parse_objects(args.objects)]
     out = Path(args.out)
     done = read_done(out)
-    jobs = [(o, p, s) for o in names for p in poses for s in seeds if (o, p, s) not in done]
-    print(f"{len(jobs)} keys to search ({len(done)} already in {out})", flush=True)
+    witness = witness_views(args.witnesses) if args.witnesses else {}
+    keys = [(o, p, s) for o in names for p in poses for s in seeds if (o, p, s) not in done]
+    # A witness that held in w views leaves sequences of at most w - 1 views to search (the
+    # home view alone when w is 1 or 2: the oracle's home frame is the episodes' home frame).
+    jobs = [(*k, max(1, min(MAX_VIEWS, witness.get(k, MAX_VIEWS + 1) - 1))) for k in keys]
+    capped = sum(j[3] < MAX_VIEWS for j in jobs)
+    print(
+        f"{len(jobs)} keys to search ({len(done)} already in {out}; {capped} below a witness)",
+        flush=True,
+    )
     out.parent.mkdir(parents=True, exist_ok=True)
     new_file = not out.exists()
     t0 = time.perf_counter()
@@ -70,7 +108,9 @@ def main() -> int:
         writer = csv.DictWriter(fh, fieldnames=COLUMNS)
         if new_file:
             writer.writeheader()
-        futures = {pool.submit(_job, job): job for job in jobs}
+        # The longest searches first: the pool's last minutes are not spent on one long key.
+        order = sorted(jobs, key=lambda j: -j[3])
+        futures = {pool.submit(_job, job): job for job in order}
         for k, future in enumerate(as_completed(futures), start=1):
             try:
                 row = future.result()

@@ -52,9 +52,11 @@ def main() -> int:
         "# Planners against the oracle's bound",
         "",
         f"Benchmark `{args.bench}` ({len(summary.rows)} episodes), oracle `{args.oracle}`:"
-        f" {len(searched)} keys searched, a holding stop within the view limit for {by_oracle} of"
-        f" them by the oracle's search and {sum(v is not None for v in covered.values())} with"
-        " the planners' episodes as witnesses. Regenerate with `python benchmarks/planners.py"
+        f" {len(searched)} keys, each searched for a holding stop in fewer views than the best"
+        " episode there (`benchmarks/oracle.py --witnesses`; the bound is the least of the"
+        " two, the same as after a full search). The bound holds within the view limit on"
+        f" {sum(v is not None for v in covered.values())} keys, on {by_oracle} of them in fewer"
+        " views than every planner's episode. Regenerate with `python benchmarks/planners.py"
         f" --bench {args.bench} --oracle {args.oracle} --out {args.out}`.",
         "",
         format_against_bound(table),

@@ -73,3 +73,23 @@ def test_the_oracle_is_never_slower_than_the_planners_on_an_episode() -> None:
             held[planner] = result.views
     assert held, "neither planner held: the comparison would be empty"
     assert all(bound.views <= views for views in held.values()), (bound, held)
+
+
+def test_searching_below_a_witness_gives_the_same_bound_as_the_full_search() -> None:
+    """Branch and bound (benchmarks/oracle.py --witnesses): capping the search at a witness's
+    views - 1 changes nothing in the least of the two, whatever the outcomes."""
+    import itertools
+    import random
+
+    rng = random.Random(0)
+    n = 4
+    sequences = [s for d in (1, 2, 3) for s in itertools.permutations(range(n), d)]
+    for _ in range(200):
+        outcomes = {s: rng.choice(("held", "failed", "open", "open")) for s in sequences}
+        points = {s: rng.randrange(100) for s in sequences}
+        full = _search(FakeSearch(outcomes, points), n, 5)  # type: ignore[arg-type]
+        full_views = None if full is None else 1 + len(full)
+        for witness in range(2, 6):
+            capped = _search(FakeSearch(outcomes, points), n, witness - 1)  # type: ignore[arg-type]
+            capped_views = witness if capped is None else 1 + len(capped)
+            assert capped_views == min(witness, full_views or witness)

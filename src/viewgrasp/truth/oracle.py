@@ -23,7 +23,10 @@ mesh and lifted (the referee, :mod:`~viewgrasp.truth.geometric` and :mod:`~viewg
 ``views`` is None when no sequence held (the home view stopped on a grasp that failed, or no
 sequence within ``max_views`` held). Benchmarks add the planners' own paths as witnesses (an
 episode that held in fewer views lowers the bound for its pose), so the bound is never above
-any planner on the same episodes.
+any planner on the same episodes. Given the witnesses first, the search needs to look only for
+sequences shorter than the best of them (``max_views`` = its views - 1: branch and bound); the
+least of the two is then the same as after the full search, because the search tries sequences
+in order of length and a shorter one it finds is found the same way under the cap.
 """
 
 from __future__ import annotations
@@ -201,6 +204,8 @@ def oracle_views(
             views = 1 if home_outcome == "held" else None
             reason = "held" if views else "home_stop_failed"
             return _result(spec.name, pose, seed, views, (), search, 0, reason, start)
+        if cfg.max_views == 1:  # nothing beyond the home view to search
+            return _result(spec.name, pose, seed, None, (), search, 0, "none_held", start)
         fused = _home_cloud(frames[0], camera, seed)
         lo, hi = fused.min(axis=0), fused.max(axis=0)
         center = (lo + hi) / 2.0
