@@ -162,6 +162,13 @@ def test_plot_all_writes_png_and_svg(bench: Path) -> None:
             assert "<svg" in p.read_text()[:2000]
 
 
+def test_the_same_table_gives_the_same_bytes(bench: Path) -> None:
+    """Committed figures come out the same from a fresh clone: no date, no random ids."""
+    first = {p.name: p.read_bytes() for p in plot_all(bench)}
+    second = {p.name: p.read_bytes() for p in plot_all(bench)}
+    assert first == second
+
+
 def test_single_plot_functions_write_to_their_stem(bench: Path) -> None:
     csv_path = bench / "episodes.csv"
     for plot in (plot_views_per_pose, plot_cumulative_success, plot_heatmap):

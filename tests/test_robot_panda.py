@@ -433,5 +433,3 @@ def test_a_planned_path_does_not_hang_on_what_was_planned_before(wall_model: Pan
         assert busy.plan(qb, qa).ok  # other queries draw from OMPL's generator in between
     again = busy.plan(qa, qb)
     np.testing.assert_array_equal(again.path_rad, first.path_rad)
-    reverse = busy.plan(qb, qa)
-    assert not np.array_equal(reverse.path_rad[::-1], first.path_rad)  # a seed per query

@@ -7,6 +7,7 @@ import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
+import matplotlib
 from matplotlib.figure import Figure
 
 from .._errors import ViewgraspError
@@ -42,7 +43,10 @@ def save_figure(fig: Figure, out_stem: str | os.PathLike[str]) -> list[Path]:
         stem.parent.mkdir(parents=True, exist_ok=True)
         paths = [stem.with_name(stem.name + ".png"), stem.with_name(stem.name + ".svg")]
         fig.savefig(paths[0], dpi=150)
-        fig.savefig(paths[1])
+        # The same figure, the same bytes: no creation date, clip ids from a fixed salt (by
+        # default an SVG carries the time it was written and random ids).
+        with matplotlib.rc_context({"svg.hashsalt": "viewgrasp"}):
+            fig.savefig(paths[1], metadata={"Date": None})
     except OSError as exc:
         raise ViewgraspError(f"cannot write the plot '{stem}': {exc.strerror}") from None
     return paths
