@@ -264,7 +264,11 @@ class VoxelGrid:
         """(N, 3) voxel indices of (N, 3) world points and (N,) whether each is inside the cube."""
         pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
         idx = np.floor((pts - self.origin_world) / self.voxel_m).astype(np.int64)
-        inside = np.all((idx >= 0) & (idx < np.array(self.states.shape)), axis=1)
+        # Per axis: the same test as np.all over (N, 3), without the (N, 3) temporaries.
+        inside = np.ones(len(idx), dtype=bool)
+        for axis, size in enumerate(self.states.shape):
+            column = idx[:, axis]
+            inside &= (column >= 0) & (column < size)
         return idx, inside
 
     def query(self, points_world: npt.ArrayLike) -> npt.NDArray[np.int8]:
@@ -284,29 +288,35 @@ class VoxelGrid:
         out = np.full(len(pts), np.inf)
         if not np.any(inside):
             return out
-        sdf, R = self.sdf_m, np.array(self.sdf_m.shape)
+        sdf = self.sdf_m.reshape(-1)  # flat, row-major: one gather per corner, not three
+        nx, ny, nz = self.sdf_m.shape
         p = pts[inside]
         own = idx[inside]
-        seen = ~np.isnan(sdf[own[:, 0], own[:, 1], own[:, 2]])
+        seen = ~np.isnan(sdf[(own[:, 0] * ny + own[:, 1]) * nz + own[:, 2]])
         # Corners: the 8 voxel centres around p; f: p's fraction between them.
         g = (p - self.origin_world) / self.voxel_m - 0.5
         lo = np.floor(g).astype(np.int64)
         f = g - lo
+        # Per axis, the clipped corner index and the weight, for offsets 0 and 1.
+        corner = [
+            [np.clip(lo[:, a] + d, 0, n - 1) for d in (0, 1)] for a, n in enumerate((nx, ny, nz))
+        ]
+        share = [[1 - f[:, a], f[:, a]] for a in range(3)]
         total = np.zeros(len(p))
         weight = np.zeros(len(p))
         for dx in (0, 1):
             for dy in (0, 1):
+                row = (corner[0][dx] * ny + corner[1][dy]) * nz
+                wxy = share[0][dx] * share[1][dy]
                 for dz in (0, 1):
-                    c = np.clip(lo + np.array([dx, dy, dz]), 0, R - 1)
-                    w = (
-                        (f[:, 0] if dx else 1 - f[:, 0])
-                        * (f[:, 1] if dy else 1 - f[:, 1])
-                        * (f[:, 2] if dz else 1 - f[:, 2])
-                    )
-                    v = sdf[c[:, 0], c[:, 1], c[:, 2]].astype(np.float64)
+                    w = wxy * share[2][dz]
+                    v = sdf[row + corner[2][dz]].astype(np.float64)
                     ok = ~np.isnan(v)
-                    total[ok] += w[ok] * v[ok]
-                    weight[ok] += w[ok]
+                    # Unseen corners add +0.0 (w >= 0), which leaves every sum as it was: a sum
+                    # that starts at +0.0 never becomes -0.0. The same bits as adding only the
+                    # seen corners, without the masked gathers.
+                    total += w * np.where(ok, v, 0.0)
+                    weight += np.where(ok, w, 0.0)
         value = np.where(seen & (weight > 0), total / np.maximum(weight, 1e-12), np.nan)
         out[inside] = value
         return out

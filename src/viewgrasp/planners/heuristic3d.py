@@ -76,16 +76,19 @@ def useful_unknown(
     u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
     v = np.cross(n, u)
     a, b, c = (g.ravel() for g in np.meshgrid(along, across_u, across_v, indexing="ij"))
-    samples = (
-        points_world[:, None, :]
-        + a[None, :, None] * n[:, None, :]
-        + b[None, :, None] * u[:, None, :]
-        + c[None, :, None] * v[:, None, :]
-    ).reshape(-1, 3)
-    idx, inside = volume.voxel_index(samples)
-    idx = idx[inside]
     in_a_box = np.zeros(volume.states.shape, dtype=bool)
-    in_a_box[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+    # A few points at a time, so the (points, lattice, 3) samples stay in the cache; each
+    # sample is p + a n + b u + c v, summed in that order (the same bits as all at once).
+    chunk = max(1, 65_536 // len(a))
+    for s in range(0, len(points_world), chunk):
+        sl = slice(s, s + chunk)
+        samples = a[None, :, None] * n[sl, None, :]
+        samples += points_world[sl, None, :]
+        samples += b[None, :, None] * u[sl, None, :]
+        samples += c[None, :, None] * v[sl, None, :]
+        idx, inside = volume.voxel_index(samples.reshape(-1, 3))
+        idx = idx[inside]
+        in_a_box[idx[:, 0], idx[:, 1], idx[:, 2]] = True
     centers = volume.centers_world(in_a_box & (volume.states == UNKNOWN))
     return np.asarray(centers[centers[:, 2] >= min_z_m], dtype=np.float64)
 

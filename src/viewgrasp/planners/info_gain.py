@@ -81,22 +81,32 @@ def rear_side_gain(
     near = max(float(corner_distances.min()) - step, 0.0)
     far = float(corner_distances.max())
     t = np.arange(near, far + step, step)
-    samples = eye + dirs[:, None, :] * t[None, :, None]  # (rays, steps, 3)
-    idx, inside = volume.voxel_index(samples.reshape(-1, 3))
+    samples = (eye + dirs[:, None, :] * t[None, :, None]).reshape(-1, 3)  # (rays x steps, 3)
+    idx, inside = volume.voxel_index(samples)
     flat = np.full(len(idx), np.nan, dtype=np.float32)
     ii = idx[inside]
     flat[inside] = volume.sdf_m[ii[:, 0], ii[:, 1], ii[:, 2]]
     sdf = flat.reshape(len(dirs), len(t))
-    prev = np.concatenate([np.full((len(dirs), 1), np.nan, np.float32), sdf[:, :-1]], axis=1)
-    crossing = np.isfinite(prev) & np.isfinite(sdf) & (prev * sdf < 0)
+    finite = np.isfinite(sdf)
+    crossing = np.zeros(sdf.shape, dtype=bool)
+    crossing[:, 1:] = finite[:, :-1] & finite[:, 1:] & (sdf[:, :-1] * sdf[:, 1:] < 0)
     stop = np.where(crossing.any(axis=1), np.argmax(crossing, axis=1), len(t))
     before = np.arange(len(t))[None, :] < stop[:, None]
-    rear = before & np.isfinite(sdf) & (sdf < 0)
-    in_box = np.all((samples >= box_min_world) & (samples <= box_max_world), axis=2)
-    hit = (rear & in_box).reshape(-1) & inside
-    if not hit.any():
+    # Rear-side samples first (few), then the box test on those only: the same samples as
+    # testing the box everywhere, at a fraction of the cost.
+    (rear,) = np.nonzero((before & finite & (sdf < 0)).reshape(-1))
+    if not len(rear):
         return 0
-    return len(np.unique(idx[hit], axis=0))
+    p = samples[rear]
+    in_box = np.ones(len(rear), dtype=bool)
+    for axis in range(3):
+        in_box &= (p[:, axis] >= box_min_world[axis]) & (p[:, axis] <= box_max_world[axis])
+    hit = rear[in_box]  # finite sdf: inside the cube
+    if not len(hit):
+        return 0
+    i, j, k = idx[hit].T
+    r = volume.resolution
+    return len(np.unique((i * r + j) * r + k))
 
 
 @dataclass
