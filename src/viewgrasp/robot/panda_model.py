@@ -59,6 +59,7 @@ READY_Q_RAD: Final = np.array(
     [0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4]
 )
 NUM_ARM_JOINTS: Final = 7
+_ARM_JOINT_INDICES: Final = list(range(NUM_ARM_JOINTS))
 
 _URDF: Final = "franka_panda/panda.urdf"
 _HAND_LINK: Final = 8  # panda_hand
@@ -240,8 +241,12 @@ class PandaModel:
         )
 
     def _set(self, q: FloatArray) -> None:
-        for joint in range(NUM_ARM_JOINTS):
-            pybullet.resetJointState(self._robot, joint, float(q[joint]), **self._c)
+        # One call for the seven joints: the same joint state as seven resetJointState calls
+        # (positions, zero velocities; link poses compared bit for bit), 9x faster here, and
+        # IK and the collision checks set the arm thousands of times a move.
+        pybullet.resetJointStatesMultiDof(
+            self._robot, _ARM_JOINT_INDICES, [[float(v)] for v in q[:NUM_ARM_JOINTS]], **self._c
+        )
 
     def _link_pose(self, link: int) -> FloatArray:
         if link < 0:
