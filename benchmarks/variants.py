@@ -9,7 +9,8 @@ the report's detector, ``--verify``) with one worker in ``OUT/<variant>`` (``--r
 killed run goes on where it stopped), then every variant is compared with ``base`` episode by
 episode: the outcome (views, stop reason, verified, lifted) and every camera pose bit for bit
 (``compare_runs.py``), and with the committed ``--reference`` folder's ``episodes.csv`` by
-outcome. The target (#12) is 0 differences of 100 under every variant.
+outcome and by motion (joint and camera paths, execution time: OMPL's paths among them). The
+target (#12) is 0 differences of 100 under every variant.
 
 What the variants change, all on the same CPU:
 - ``openblas-*``: ``OPENBLAS_CORETYPE`` picks another OpenBLAS kernel (Prescott: SSE3;
@@ -66,12 +67,17 @@ def _run(name: str, out: Path, quantise: bool) -> tuple[str, float, int]:
     return name, time.perf_counter() - start, code
 
 
-def _outcomes(csv_path: Path) -> dict[tuple[str, int, str], tuple[str, ...]]:
+OUTCOME = ("views", "stop_reason", "grasp_verified", "grasp_lifted")
+#: The README's motion table comes from these (OMPL's paths among them).
+MOTION = ("joint_path_rad", "camera_path_m", "camera_path_deg", "execution_s")
+
+
+def _outcomes(
+    csv_path: Path, columns: tuple[str, ...] = OUTCOME
+) -> dict[tuple[str, int, str], tuple[str, ...]]:
     with open(csv_path) as f:
         return {
-            (r["object"], int(r["pose"]), r["planner"]): (
-                r["views"], r["stop_reason"], r["grasp_verified"], r["grasp_lifted"]
-            )
+            (r["object"], int(r["pose"]), r["planner"]): tuple(r[c] for c in columns)
             for r in csv.DictReader(f)
         }
 
@@ -100,9 +106,11 @@ def main(argv: list[str] | None = None) -> int:
                   flush=True)
     base = _episodes(args.out / "base")
     reference = _outcomes(args.reference / "episodes.csv")
+    reference_motion = _outcomes(args.reference / "episodes.csv", MOTION)
     print(f"\n| variant | environment | episodes | outcome differs from base | any camera pose bit "
-          f"differs from base | outcome differs from {args.reference}/episodes.csv |")
-    print("|---|---|---|---|---|---|")
+          f"differs from base | outcome differs from {args.reference}/episodes.csv | motion"
+          " (paths, execution time) differs from it |")
+    print("|---|---|---|---|---|---|---|")
     worst = 0
     for name in names:
         runs = _episodes(args.out / name)
@@ -120,8 +128,10 @@ def main(argv: list[str] | None = None) -> int:
                 outcome += 0 if same else 1
         mine = _outcomes(args.out / name / "episodes.csv")
         vs_ref = sum(1 for k, v in reference.items() if mine.get(k) != v)
+        motion = _outcomes(args.out / name / "episodes.csv", MOTION)
+        motion_ref = sum(1 for k, v in reference_motion.items() if motion.get(k) != v)
         env = " ".join(f"{k}={v}" for k, v in VARIANTS[name].items()) or "-"
-        print(f"| {name} | `{env}` | {len(runs)} | {outcome} | {bits} | {vs_ref} |")
+        print(f"| {name} | `{env}` | {len(runs)} | {outcome} | {bits} | {vs_ref} | {motion_ref} |")
         if name != "base":
             worst = max(worst, bits)
     print(f"\nlargest number of episodes differing from base in any bit: {worst} of {len(base)}")
