@@ -78,6 +78,23 @@ def main() -> int:
             for c in comparisons
         ]
         lines.append("")
+    # Where the bound holds and the planner does not: did it stop wrong, or not stop at all?
+    lines += [
+        "Keys where the bound holds and the planner's episode did not (the views, or the stop?):",
+        "",
+        "| planner | missed | stopped on a grasp that failed | no grasp within the view limit |",
+        "|" + " --- |" * 4,
+    ]
+    for g in summary.planners:
+        mine = [
+            r for r in summary.rows
+            if r["planner"] == g.planner and r["status"] == "ok"
+            and covered.get((r["object"], int(r["pose"]), int(r["seed"]))) is not None
+            and not holds_row(r)
+        ]  # fmt: skip
+        wrong = sum(bool(r["success"]) for r in mine)
+        lines.append(f"| {g.planner} | {len(mine)} | {wrong} | {len(mine) - wrong} |")
+    lines.append("")
     # The summary's rows over all objects (its per-object rows are in the benchmark folder).
     kept = [
         line
