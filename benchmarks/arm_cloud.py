@@ -54,7 +54,7 @@ def main() -> int:
                 distance = truth.surface_distance_m(points)
                 s["points"].append(len(points))
                 s["far"].append(int(np.count_nonzero(distance > args.far_m)))
-            moves = [v.get("motion") or {} for v in result.to_dict()["view_records"][1:]]
+            moves = [v.motion or {} for v in result.view_records[1:]]
             moves = [m for m in moves if m.get("status") == "reached"]
             for key in ("camera_path_m", "camera_path_deg", "joint_path_rad", "execution_s"):
                 s[key].append(sum(float(m.get(key, 0.0)) for m in moves))

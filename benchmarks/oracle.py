@@ -30,8 +30,6 @@ COLUMNS = (
     *("object", "pose", "seed", "max_views", "views", "sequence", "reason"),
     *("sequences", "referee_checks", "candidates", "wall_time_s"),
 )
-#: The benchmark's view limit: the longest sequence searched without a witness.
-MAX_VIEWS = 10
 
 
 def _job(job: tuple[str, int, int, int]) -> dict[str, Any]:
@@ -91,12 +89,15 @@ def main() -> int:
     names = [resolve_object(o, scale=1.0).name for o in parse_objects(args.objects)]
     out = Path(args.out)
     done = read_done(out)
+    from viewgrasp.truth.oracle import OracleConfig
+
+    limit = OracleConfig().max_views  # the longest sequence searched without a witness
     witness = witness_views(args.witnesses) if args.witnesses else {}
     keys = [(o, p, s) for o in names for p in poses for s in seeds if (o, p, s) not in done]
     # A witness that held in w views leaves sequences of at most w - 1 views to search (the
     # home view alone when w is 1 or 2: the oracle's home frame is the episodes' home frame).
-    jobs = [(*k, max(1, min(MAX_VIEWS, witness.get(k, MAX_VIEWS + 1) - 1))) for k in keys]
-    capped = sum(j[3] < MAX_VIEWS for j in jobs)
+    jobs = [(*k, max(1, min(limit, witness.get(k, limit + 1) - 1))) for k in keys]
+    capped = sum(j[3] < limit for j in jobs)
     print(
         f"{len(jobs)} keys to search ({len(done)} already in {out}; {capped} below a witness)",
         flush=True,

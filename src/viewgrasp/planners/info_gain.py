@@ -104,9 +104,7 @@ def rear_side_gain(
     hit = rear[in_box]  # finite sdf: inside the cube
     if not len(hit):
         return 0
-    i, j, k = idx[hit].T
-    r = volume.resolution
-    return len(np.unique((i * r + j) * r + k))
+    return len(np.unique(np.ravel_multi_index(tuple(idx[hit].T), volume.states.shape)))
 
 
 @dataclass
