@@ -19,7 +19,7 @@ from viewgrasp.sim.raycast import (
     OCCLUDER_NEAR_PLANE_M,
     RenderScene,
     _box_corners,
-    _clipped_box_window,
+    _clipped_mesh_window,
     cast_occluders,
 )
 from viewgrasp.workspace import TableSpec
@@ -379,6 +379,33 @@ def test_occluder_wholly_behind_the_camera_casts_nothing(
     )
 
 
+def test_a_link_beside_the_camera_that_never_enters_the_image_casts_no_ray(
+    mug_scene: RenderScene,
+) -> None:
+    # One mesh of two blocks: one behind the camera on its left, one in front far to its right,
+    # outside the field of view. Its bounding box, clipped at the near plane, spans the whole
+    # image; its triangles, clipped there, meet none of it.
+    cam = DepthCamera(noise=NO_NOISE, depth_unit_m=0.0)
+    intr = cam.intrinsics
+    T = down_pose(0.6)
+    link = trimesh.util.concatenate(
+        [
+            box_in_camera_frame(T, (-0.15, -0.05, -0.1), (-0.1, 0.05, -0.02)),
+            box_in_camera_frame(T, (0.5, -0.05, 0.05), (0.55, 0.05, 0.2)),
+        ]
+    )
+    vertices_cam = transform_points(invert_pose(T), np.asarray(link.vertices))
+    assert vertices_cam[:, 2].min() < OCCLUDER_NEAR_PLANE_M < vertices_cam[:, 2].max()
+    rows, cols = _clipped_mesh_window(vertices_cam, link.faces, intr)
+    assert rows.stop <= rows.start or cols.stop <= cols.start
+    idx, t_hit = cast_occluders([link], T, intr)
+    assert len(idx) == 0 and len(t_hit) == 0
+    frame = cam.render(mug_scene, T, rng=np.random.default_rng(3), occluders=[link])
+    np.testing.assert_array_equal(
+        frame.depth_m, cam.render(mug_scene, T, rng=np.random.default_rng(3)).depth_m
+    )
+
+
 def test_occluder_straddling_the_near_plane_renders_where_visible() -> None:
     # A bar beside the camera, from 5 cm behind it to 40 cm in front, 5 to 15 cm to its right:
     # its inner face x_cam = 0.05 is seen at depth 0.05 / u' for u' = (u - cx) / fx >= 0.125.
@@ -386,9 +413,9 @@ def test_occluder_straddling_the_near_plane_renders_where_visible() -> None:
     intr = cam.intrinsics
     T = down_pose(0.6)
     bar = box_in_camera_frame(T, (0.05, -0.05, -0.05), (0.15, 0.05, 0.4))
-    corners_cam = transform_points(invert_pose(T), _box_corners(bar.bounds))
-    assert corners_cam[:, 2].min() < 0 < OCCLUDER_NEAR_PLANE_M < corners_cam[:, 2].max()
-    rows, cols = _clipped_box_window(corners_cam, intr)
+    vertices_cam = transform_points(invert_pose(T), np.asarray(bar.vertices))
+    assert vertices_cam[:, 2].min() < 0 < OCCLUDER_NEAR_PLANE_M < vertices_cam[:, 2].max()
+    rows, cols = _clipped_mesh_window(vertices_cam, bar.faces, intr)
     assert cols.start > intr.cx_px and cols.stop == intr.width_px  # not the full image
     assert (rows.start, rows.stop) == (0, intr.height_px)
     _, layers = cam.render_layers(

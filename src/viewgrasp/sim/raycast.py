@@ -9,8 +9,9 @@ Occluders (the robot arm's link meshes, world frame, a new pose every view) are 
 image: one ``RaycastingScene`` per render holds all of them, and only the rays inside the union of
 the per-link image windows are cast. A link wholly in front of the near plane z =
 ``OCCLUDER_NEAR_PLANE_M`` (camera frame) gets the rectangle of its projected vertices; a link
-crossing the plane gets that of its bounding box clipped against the plane, so a link beside the
-camera does not force a full-image cast; a link wholly behind the plane casts nothing. Occluder
+crossing the plane gets the rectangles of its triangles clipped against the plane, those that meet
+the image, so a link beside the camera does not force a full-image cast; a link wholly behind the
+plane casts nothing. Occluder
 rays start on the near plane: occluder geometry closer to the camera than it is ignored, as by a
 renderer's near clip plane, and the rest is exact. The observed depth is the nearest of scene
 meshes, table and occluders, so an occluder closer than ``min_range_m`` gives no return and hides
@@ -41,11 +42,6 @@ FloatArray = npt.NDArray[np.float64]
 OCCLUDER_NEAR_PLANE_M = 0.01
 
 
-# The 8 corners of an axis-aligned box are indexed 4 ix + 2 iy + iz; an edge joins two corners
-# that differ in one bit.
-_BOX_EDGES = np.array([(i, i | bit) for i in range(8) for bit in (1, 2, 4) if not i & bit])
-
-
 def _box_corners(bounds: npt.ArrayLike) -> FloatArray:
     """(8, 3) corners of the axis-aligned box ``bounds`` = (lo, hi), indexed 4 ix + 2 iy + iz."""
     lo, hi = np.asarray(bounds, dtype=np.float64)
@@ -67,33 +63,62 @@ def _window_of_points_cam(points_cam: FloatArray, intr: CameraIntrinsics) -> tup
     return (slice(r0, r1), slice(c0, c1))
 
 
-def _clipped_box_window(
-    corners_cam: FloatArray, intr: CameraIntrinsics, near_m: float = OCCLUDER_NEAR_PLANE_M
+def _clipped_mesh_window(
+    vertices_cam: FloatArray,
+    faces: npt.NDArray[np.integer[Any]],
+    intr: CameraIntrinsics,
+    near_m: float = OCCLUDER_NEAR_PLANE_M,
 ) -> tuple[slice, slice]:
-    """Image window of the part of a box in front of the plane z = ``near_m`` (camera frame).
+    """Image window of the part of a mesh in front of the plane z = ``near_m`` (camera frame).
 
-    The clipped box is the convex polytope whose vertices are the corners with z >= ``near_m`` and
-    the intersections of the 12 edges with the plane; its image lies inside the bounding rectangle
-    of their projections. Empty slices when the whole box is behind the plane.
+    Each triangle is clipped against the plane: the clipped polygon's vertices are its corners with
+    z >= ``near_m`` and the intersections of its edges with the plane, and its image lies in the
+    rectangle of their projections. The window bounds the rectangles that meet the image, so a
+    link beside the camera, whose clipped triangles all project outside the image, casts nothing.
+    (Clipping the link's bounding box instead gave the full image for 6 of the pitcher episode's
+    10 views with the arm, whose link6 crosses the plane beside the camera and is never seen: 48 ms
+    a view for its rays, against 0 now.) Empty slices when nothing in front meets the image.
 
     Args:
-        corners_cam: (8, 3) box corners, camera frame, indexed as ``_box_corners`` returns them.
+        vertices_cam: (N, 3) mesh vertices, camera frame, [m].
+        faces: (F, 3) triangle vertex indices.
         intr: the camera's intrinsics.
         near_m: the near plane, [m], > 0.
     """
-    z = corners_cam[:, 2]
-    front = z >= near_m
-    if not np.any(front):
-        return (slice(0, 0), slice(0, 0))
-    if np.all(front):
-        return _window_of_points_cam(corners_cam, intr)
-    i, j = _BOX_EDGES[:, 0], _BOX_EDGES[:, 1]
-    crossing = (z[i] - near_m) * (z[j] - near_m) < 0
-    i, j = i[crossing], j[crossing]
-    s = (near_m - z[i]) / (z[j] - z[i])
-    cut = corners_cam[i] + s[:, None] * (corners_cam[j] - corners_cam[i])
-    cut[:, 2] = near_m  # exactly on the plane, whatever the rounding
-    return _window_of_points_cam(np.vstack([corners_cam[front], cut]), intr)
+    empty = (slice(0, 0), slice(0, 0))
+    tri = vertices_cam[np.asarray(faces)]  # (F, 3 corners, 3)
+    z = tri[:, :, 2]
+    tri = tri[np.any(z >= near_m, axis=1)]
+    if len(tri) == 0:
+        return empty
+    z = tri[:, :, 2]
+    # Candidate polygon vertices per triangle: its 3 corners, then the cuts of its 3 edges.
+    a, b = tri, np.roll(tri, -1, axis=1)
+    za, zb = z, np.roll(z, -1, axis=1)
+    crossing = (za - near_m) * (zb - near_m) < 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(crossing, (near_m - za) / (zb - za), 0.0)
+    cut = a + s[..., None] * (b - a)
+    cut[..., 2] = near_m  # exactly on the plane, whatever the rounding
+    points = np.concatenate([tri, cut], axis=1)  # (F', 6, 3)
+    valid = np.concatenate([z >= near_m, crossing], axis=1)
+    zs = np.where(valid, points[..., 2], 1.0)
+    u = intr.fx_px * points[..., 0] / zs + intr.cx_px
+    v = intr.fy_px * points[..., 1] / zs + intr.cy_px
+    # Per triangle, the rectangle of _window_of_points_cam (one pixel of margin), unclipped.
+    c0 = np.floor(np.where(valid, u, np.inf).min(axis=1)) - 1
+    c1 = np.ceil(np.where(valid, u, -np.inf).max(axis=1)) + 2
+    r0 = np.floor(np.where(valid, v, np.inf).min(axis=1)) - 1
+    r1 = np.ceil(np.where(valid, v, -np.inf).max(axis=1)) + 2
+    c0, c1 = np.clip(c0, 0, intr.width_px), np.clip(c1, 0, intr.width_px)
+    r0, r1 = np.clip(r0, 0, intr.height_px), np.clip(r1, 0, intr.height_px)
+    meets = (c1 > c0) & (r1 > r0)
+    if not np.any(meets):
+        return empty
+    return (
+        slice(int(r0[meets].min()), int(r1[meets].max())),
+        slice(int(c0[meets].min()), int(c1[meets].max())),
+    )
 
 
 def _raycasting_scene(meshes: Sequence[trimesh.Trimesh]) -> Any:
@@ -169,9 +194,7 @@ def cast_occluders(
             # than the world-frame box of a rotated link.
             rows, cols = _window_of_points_cam(vertices_cam, intr)
         else:
-            rows, cols = _clipped_box_window(
-                transform_points(T_cam_world, _box_corners(mesh.bounds)), intr, near_m
-            )
+            rows, cols = _clipped_mesh_window(vertices_cam, mesh.faces, intr, near_m)
         mask[rows, cols] = True
     idx = np.flatnonzero(mask)
     if len(idx) == 0:
