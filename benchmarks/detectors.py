@@ -14,7 +14,9 @@ Detectors: ``report`` (the report's rule), ``antipodal`` (friction cone, pads, a
 ``antipodal-nomap`` (the same without the map: collisions against the points seen only) and
 ``antipodal-muX`` (the default with friction coefficient X assumed by the detector, the referee
 keeping its 0.5: a narrower cone leaves room for the normals' estimation error) and
-``antipodal-noseat`` (the default without its check, on the seen points, that the pads seat).
+``antipodal-noseat`` (the default without its check, on the seen points, that the pads seat) and
+``antipodal-load`` (the default with the load check of ``grasp/load.py``: can the pads carry the
+object's estimated weight and torque; ``antipodal-loadRHO`` with density prior RHO kg/m^3).
 
 The referee's two halves are also put side by side: of the found grasps, how many the geometric
 check and the lift test judge alike, and the reasons where they differ.
@@ -38,12 +40,19 @@ _GEOMETRIC_KEYS += ("seated_width_m",)
 
 def _make_detector(name: str) -> Any:
     from viewgrasp import AntipodalDetector, AntipodalDetectorConfig
+    from viewgrasp.grasp.load import LoadConfig
     from viewgrasp.grasp.registry import make_detector
 
     if name == "antipodal-nomap":
         return AntipodalDetector(AntipodalDetectorConfig(use_map=False))
     if name == "antipodal-noseat":
         return AntipodalDetector(AntipodalDetectorConfig(check_seat=False))
+    if name == "antipodal-load":
+        return AntipodalDetector(AntipodalDetectorConfig(check_load=True))
+    if name.startswith("antipodal-load"):  # antipodal-loadRHO: density prior RHO kg/m^3
+        rho = float(name.removeprefix("antipodal-load"))
+        load = LoadConfig(density_prior_kg_m3=rho)
+        return AntipodalDetector(AntipodalDetectorConfig(check_load=True, load=load))
     if name.startswith("antipodal-mu"):
         mu = float(name.removeprefix("antipodal-mu"))
         return AntipodalDetector(AntipodalDetectorConfig(friction_coef=mu))

@@ -68,6 +68,7 @@ from ..perception.fusion import FusedCloud, voxel_keys
 from ..perception.volume import VoxelGrid
 from .base import MIN_POINTS, TABLE_ONLY_FACTOR, Grasp, downsample_cloud
 from .gripper import GripperSpec
+from .load import LoadConfig, LoadEstimate, estimate_load, load_ok
 from .report import ReportDetector, ReportDetectorConfig
 from .surface import pad_patches, smooth_normals
 from .swept_volume import SweptVolume, SweptVolumeConfig, check_in_map, unknown_in_swept
@@ -150,6 +151,12 @@ class AntipodalDetectorConfig:
             ``seat_margin_m`` (3 sigma of the depth noise plus 1 mm) ahead of the contact, and
             the line between the two patches they form (within ``seat_patch_m`` of each pad's
             first touch) must lie inside the cone about the closing axis.
+        check_load: also ask whether the pads can carry the object (``grasp/load.py``): its
+            mass and centre of mass estimated from the seen points' hull down to the table, a
+            pair is kept when the gravity torque about its closing axis, carried at the shake's
+            acceleration, is within the pads' torsional friction (``load``). Off by default:
+            ``antipodal-load`` in ``benchmarks/detectors.py`` measures it.
+        load: the grip's capacity and the density prior of the load check.
     """
 
     friction_coef: float = 0.5
@@ -186,6 +193,8 @@ class AntipodalDetectorConfig:
     check_seat: bool = True
     seat_margin_m: float = 0.003
     seat_patch_m: float = 0.002
+    check_load: bool = False
+    load: LoadConfig = field(default_factory=LoadConfig)
 
     def __post_init__(self) -> None:
         require(
@@ -282,6 +291,7 @@ class _Prepared:
     smooth: FloatArray  # (M, 3) smoothed normals of the centroids
     voxel_of: IndexArray  # (N,) centroid of each point
     spacing_m: float  # typical distance between neighbouring fused points
+    load: LoadEstimate | None  # the object's estimated mass and centre (``check_load``)
 
 
 def _empty_candidates() -> AntipodalCandidates:
@@ -353,7 +363,9 @@ class AntipodalDetector:
         )
         # A surface crossing a voxel of edge l holds ~(l / h)^2 points spaced h apart.
         spacing = self.config.leaf_m / math.sqrt(len(pts) / len(down))
-        return _Prepared(pts, vps, down, down_vps, smooth, voxel_of, spacing)
+        cfg = self.config
+        load = estimate_load(down, cfg.table_z_m, cfg.load) if cfg.check_load else None
+        return _Prepared(pts, vps, down, down_vps, smooth, voxel_of, spacing, load)
 
     def candidates(self, cloud: FusedCloud) -> AntipodalCandidates:
         """Pairs passing the friction-cone and patch tests, by quality (no collision check).
@@ -503,6 +515,8 @@ class AntipodalDetector:
         cos_b = np.einsum("ij,ij->i", smooth[b], axis)
         worst_deg = np.degrees(np.arccos(np.clip(np.minimum(cos_a, cos_b), -1.0, 1.0)))
         keep = (worst_deg <= cfg.cone_half_angle_deg) & (width > 0)
+        if prep.load is not None:
+            keep &= load_ok(prep.load, (down[a] + down[b]) / 2.0, axis, cfg.load)
         a, b, axis = a[keep], b[keep], axis[keep]
         if not len(a):
             return a, b, axis

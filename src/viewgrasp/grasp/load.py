@@ -1,0 +1,114 @@
+"""Can the pads carry the object? Its weight and the gravity torque about the closing axis.
+
+Of the grasps that seat and verify on the true mesh but fail the lift, most slip: held far from
+the centre of mass of a heavy object (a drill, a bleach bottle, a hammer), the object turns about
+the closing axis, because the gravity torque there beats what the pads' friction can resist. A
+pad resists a torque about its normal only by torsional friction over its small patch, far less
+than it resists a pull, so the binding limit is the torque, not the weight.
+
+What the explorer may know is what it has seen, so the object is estimated from the fused cloud:
+
+- **volume and centre of mass**: the convex hull of the seen points and of their footprint on the
+  table (the object rests on it), a solid of uniform density. Unseen sides are filled in by the
+  hull; hollow objects are over-estimated (a cup is its hull of air), which errs towards caution.
+- **mass**: that volume times ``density_prior_kg_m3``, a prior over household objects: the
+  median of YCB's published masses over their meshes' hull volumes is 361 kg/m^3 (61 objects
+  with a published mass, 10th-90th percentile 79-977; ``sim/masses.py`` for the source).
+
+A pair with contacts ``a``, ``b`` and closing axis ``y`` is held at their midpoint ``p``; carried
+with vertical acceleration up to ``carry_acceleration_m_s2`` the load is ``m (g + a)`` at the
+centre of mass ``c``, and its torque about the closing axis is ``m (g + a) |y . ((c - p) x -z)|``.
+The pair is kept when that torque is at most ``grip_torque_nm`` and the load at most
+``2 mu F`` (``grip_force_n`` per pad, friction ``friction_coef``). The torque capacity is a
+property of the gripper and its pads; the default is measured with the lift test's pads
+(``benchmarks/grip_torque.py``: a 24 x 4 x 6 cm bar and a 5 cm cylinder of 0.3-1 kg held off
+their centre, through the lift and the shake, torques 0.2-0.7 N m in steps of 0.05: the bar's flat
+faces held up to 0.50 N m and dropped from 0.55, the cylinder's line contacts held up to 0.45 and
+dropped from 0.50, whatever the mass). The default is the cylinder's 0.45, the smaller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import trimesh
+
+from .._validate import require
+
+FloatArray = npt.NDArray[np.float64]
+
+GRAVITY_M_S2 = 9.81
+
+
+@dataclass(frozen=True)
+class LoadConfig:
+    """What the grip can carry, and the prior on what the object weighs (see the module doc).
+
+    Attributes:
+        density_prior_kg_m3: mass per volume of the seen points' hull down to the table.
+        carry_acceleration_m_s2: largest vertical acceleration of the carrying hand (the lift
+            test's shake peaks at 3.2 m/s^2).
+        grip_torque_nm: largest torque about the closing axis the two pads resist, [N m].
+        grip_force_n: squeeze of each pad, [N].
+        friction_coef: pad-object friction for the load along the pads.
+    """
+
+    density_prior_kg_m3: float = 361.0
+    carry_acceleration_m_s2: float = 3.2
+    grip_torque_nm: float = 0.45
+    grip_force_n: float = 30.0
+    friction_coef: float = 0.5
+
+    def __post_init__(self) -> None:
+        require(
+            self,
+            positive=("density_prior_kg_m3", "grip_torque_nm", "grip_force_n", "friction_coef"),
+            nonnegative=("carry_acceleration_m_s2",),
+        )
+
+
+@dataclass(frozen=True)
+class LoadEstimate:
+    """The object as the load sees it: mass [kg] and centre of mass, world frame [m]."""
+
+    mass_kg: float
+    com_world: FloatArray
+
+
+def estimate_load(
+    points_world: FloatArray, table_z_m: float, config: LoadConfig
+) -> LoadEstimate | None:
+    """The mass and centre of mass of the hull of (N, 3) seen points and their footprint on the
+    table; None when the points span no volume (fewer than 4, or all in one plane)."""
+    pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) < 4:
+        return None
+    foot = pts.copy()
+    foot[:, 2] = table_z_m
+    try:
+        hull = trimesh.convex.convex_hull(np.vstack([pts, foot]))
+    except Exception:  # qhull: a flat or degenerate set of points
+        return None
+    volume = float(hull.volume)
+    if not (np.isfinite(volume) and volume > 0):
+        return None
+    return LoadEstimate(volume * config.density_prior_kg_m3, np.asarray(hull.center_mass))
+
+
+def load_ok(
+    load: LoadEstimate,
+    centres_world: FloatArray,
+    closing_world: FloatArray,
+    config: LoadConfig,
+) -> npt.NDArray[np.bool_]:
+    """(K,) whether grasps held at (K, 3) centres with (K, 3) unit closing axes carry the load."""
+    force = load.mass_kg * (GRAVITY_M_S2 + config.carry_acceleration_m_s2)
+    arm = load.com_world - np.asarray(centres_world, dtype=np.float64).reshape(-1, 3)
+    # y . (arm x -z) = -(y_x arm_y - y_y arm_x)
+    y = np.asarray(closing_world, dtype=np.float64).reshape(-1, 3)
+    lever = np.abs(y[:, 0] * arm[:, 1] - y[:, 1] * arm[:, 0])
+    carried = force <= 2.0 * config.friction_coef * config.grip_force_n
+    return (force * lever <= config.grip_torque_nm) & carried
