@@ -81,6 +81,44 @@ def test_pixels_with_no_return_carve_nothing() -> None:
     assert np.count_nonzero((holed.grid().states == FREE) & (full.states != FREE)) == 0
 
 
+def test_the_map_is_what_open3d_makes_of_the_frame_as_an_rgbd_image() -> None:
+    # The map builds Open3D's RGBD image itself (no colour conversion): the TSDF must be the one
+    # RGBDImage.create_from_color_and_depth gives, bit for bit, with holes, NaNs and returns at,
+    # just under and beyond a truncation that float32 cannot hold exactly.
+    from viewgrasp._o3d import o3d
+
+    config = VolumeMapConfig(max_depth_m=0.45)
+    depth = metres(HOME)
+    at = np.float32(config.max_depth_m)
+    depth[100:110, :] = np.nan
+    depth[110:120, :] = 0.0
+    depth[120:125, :] = at
+    depth[125:130, :] = np.nextafter(at, np.float32(0))
+    depth[130:135, :] = np.nextafter(at, np.float32(1))
+    assert (depth[np.isfinite(depth)] > config.max_depth_m).any()
+    ours = VolumeMap.from_points(np.vstack([BOX_LO, BOX_HI]), config)
+    ours.integrate(depth, INTR, HOME)
+    ours.integrate(metres(SIDE_A), INTR, SIDE_A)  # the RGBD image is reused
+    theirs = VolumeMap(ours.origin_world, config)
+    fx, fy, cx, cy = INTR.fx_px, INTR.fy_px, INTR.cx_px, INTR.cy_px
+    pinhole = o3d.camera.PinholeCameraIntrinsic(W, H, fx, fy, cx, cy)
+    for image, T in ((depth, HOME), (metres(SIDE_A), SIDE_A)):
+        clean = np.where(np.isfinite(image) & (image > 0), image, 0.0).astype(np.float32)
+        rgbd = o3d.geometry.RGBDImage.create_from_color_and_depth(
+            o3d.geometry.Image(np.zeros((H, W, 3), np.uint8)),
+            o3d.geometry.Image(clean),
+            depth_scale=1.0,
+            depth_trunc=config.max_depth_m,
+            convert_rgb_to_intensity=False,
+        )
+        theirs._volume.integrate(rgbd, pinhole, np.linalg.inv(T))
+    np.testing.assert_array_equal(
+        np.asarray(ours._volume.extract_volume_tsdf()),
+        np.asarray(theirs._volume.extract_volume_tsdf()),
+    )
+    assert ours.grid().counts()["free"] > 0
+
+
 def test_the_snapshot_is_immutable_and_checks_its_input() -> None:
     grid = box_map(HOME).grid()
     with pytest.raises(ValueError):

@@ -113,8 +113,8 @@ class VolumeMap:
             origin=origin.reshape(3, 1),
         )
         self._snapshot: VoxelGrid | None = None
-        self._color: Any = None
-        self._color_shape: tuple[int, ...] = ()
+        self._rgbd: Any = None
+        self._rgbd_shape: tuple[int, ...] = ()
         self.frames = 0
 
     @classmethod
@@ -174,18 +174,19 @@ class VolumeMap:
         pinhole = o3d.camera.PinholeCameraIntrinsic(
             intr.width_px, intr.height_px, intr.fx_px, intr.fy_px, intr.cx_px, intr.cy_px
         )
-        if self._color is None or self._color_shape != depth.shape:
-            # The TSDF has no colour, but Open3D's legacy API wants an RGBD image: one black
-            # image, reused.
-            self._color = o3d.geometry.Image(np.zeros((*depth.shape, 3), dtype=np.uint8))
-            self._color_shape = depth.shape
-        rgbd = o3d.geometry.RGBDImage.create_from_color_and_depth(
-            self._color,
-            o3d.geometry.Image(depth),
-            depth_scale=1.0,
-            depth_trunc=self.config.max_depth_m,
-            convert_rgb_to_intensity=False,
-        )
+        # What RGBDImage.create_from_color_and_depth(depth_scale=1, depth_trunc=max_depth_m)
+        # does to a float depth image (a return at or beyond the truncation is none), in numpy
+        # and compared in double as Open3D does; building the RGBD image that way copied and
+        # converted a 640x480 colour image every frame (1.5-5 ms of the map's ~10 ms). The TSDF
+        # has no colour, but Open3D's legacy API wants an RGBD image: one, its colour black and
+        # set once, gets each frame's depth (the same TSDF bit for bit, tests/test_volume.py).
+        depth[depth >= np.float64(self.config.max_depth_m)] = 0.0
+        if self._rgbd is None or self._rgbd_shape != depth.shape:
+            self._rgbd = o3d.geometry.RGBDImage()
+            self._rgbd.color = o3d.geometry.Image(np.zeros((*depth.shape, 3), dtype=np.uint8))
+            self._rgbd_shape = depth.shape
+        rgbd = self._rgbd
+        rgbd.depth = o3d.geometry.Image(depth)
         T_cam_world = np.linalg.inv(np.asarray(T_world_cam, dtype=np.float64))
         self._volume.integrate(rgbd, pinhole, T_cam_world)
         self._snapshot = None

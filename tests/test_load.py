@@ -1,0 +1,93 @@
+"""The load check: the object's weight and centre from what was seen, and the torque the pads
+must resist about the closing axis."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from clouds import box_cloud
+from viewgrasp import AntipodalDetector, AntipodalDetectorConfig
+from viewgrasp._errors import ConfigError
+from viewgrasp.grasp.load import GRAVITY_M_S2, LoadConfig, LoadEstimate, estimate_load, load_ok
+
+BAR = (0.24, 0.04, 0.06)  # 24 cm along x, gripped across its 4 cm
+
+
+def test_the_hull_down_to_the_table_fills_the_unseen_sides() -> None:
+    # Seen from above and from one long side only: the far side and the ends are filled in.
+    cloud = box_cloud(BAR, faces=((2, 1), (1, 1)))
+    load = estimate_load(cloud.points_world, 0.0, LoadConfig(density_prior_kg_m3=1000.0))
+    assert load is not None
+    volume = BAR[0] * BAR[1] * BAR[2]
+    assert load.mass_kg == pytest.approx(1000.0 * volume, rel=0.03)
+    np.testing.assert_allclose(load.com_world, [0.3, 0.0, BAR[2] / 2], atol=0.002)
+
+
+_WALL = np.column_stack([np.full(20, 0.3), np.linspace(0, 0.1, 20), np.linspace(0.01, 0.1, 20)])
+
+
+@pytest.mark.parametrize(
+    "points",
+    [np.zeros((3, 3)), np.full((10, 3), np.nan), _WALL],
+    ids=["three_points", "all_nan", "one_vertical_plane"],
+)
+def test_points_that_span_no_volume_give_no_estimate(points: np.ndarray) -> None:
+    assert estimate_load(points, 0.0, LoadConfig()) is None
+
+
+def test_the_torque_about_the_closing_axis_decides() -> None:
+    cfg = LoadConfig()
+    load = LoadEstimate(1.0, np.array([0.3, 0.0, 0.03]))
+    limit_m = cfg.grip_torque_nm / (1.0 * (GRAVITY_M_S2 + cfg.carry_acceleration_m_s2))
+    across = np.array([0.0, 1.0, 0.0])  # closing across the bar, offset along x
+    centres = np.array([[0.3 + d, 0.0, 0.045] for d in (0.0, 0.9 * limit_m, 1.1 * limit_m)])
+    np.testing.assert_array_equal(load_ok(load, centres, np.tile(across, (3, 1)), cfg), [1, 1, 0])
+    # Offset along the closing axis, or a vertical closing axis: no lever, any offset holds.
+    along = np.array([[0.3, 0.1, 0.045]])
+    assert load_ok(load, along, across[None], cfg).all()
+    vertical = np.array([[0.0, 0.0, 1.0]])
+    assert load_ok(load, centres[2:], vertical, cfg).all()
+    # Heavier than 2 mu F can carry (30 N at the defaults): nowhere.
+    heavy = LoadEstimate(2.5, load.com_world)
+    assert not load_ok(heavy, centres[:1], across[None], cfg).any()
+
+
+def test_a_heavy_bar_is_gripped_near_its_centre_and_a_light_one_anywhere() -> None:
+    cloud = box_cloud(BAR, spacing=0.004)
+    volume = BAR[0] * BAR[1] * BAR[2]
+
+    def detector(mass_kg: float | None) -> AntipodalDetector:
+        if mass_kg is None:
+            return AntipodalDetector()
+        load = LoadConfig(density_prior_kg_m3=mass_kg / volume)
+        return AntipodalDetector(AntipodalDetectorConfig(check_load=True, load=load))
+
+    def offsets(mass_kg: float | None) -> np.ndarray:
+        # Every pair passing the cone and patch tests: its centre's distance from the bar's.
+        cand = detector(mass_kg).candidates(cloud)
+        return np.abs((cand.contact_a_world + cand.contact_b_world)[:, 0] / 2 - 0.3)
+
+    cfg = LoadConfig()
+    limit_m = cfg.grip_torque_nm / (1.0 * (GRAVITY_M_S2 + cfg.carry_acceleration_m_s2))
+    free = offsets(None)
+    assert free.max() > limit_m + 0.005  # without the check, pairs further along the bar
+    held = offsets(1.0)
+    assert len(held) and held.max() <= limit_m + 0.002  # 1 kg: within the torque's reach
+    assert detector(1.0).detect(cloud)
+    np.testing.assert_array_equal(offsets(0.05), free)  # 50 g: the same pairs as without
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"density_prior_kg_m3": 0.0},
+        {"grip_torque_nm": -1.0},
+        {"grip_force_n": float("nan")},
+        {"carry_acceleration_m_s2": -0.1},
+        {"friction_coef": 0.0},
+    ],
+)
+def test_load_config_validation(kwargs: dict[str, float]) -> None:
+    with pytest.raises(ConfigError):
+        LoadConfig(**kwargs)
