@@ -16,7 +16,9 @@ Detectors: ``report`` (the report's rule), ``antipodal`` (friction cone, pads, a
 keeping its 0.5: a narrower cone leaves room for the normals' estimation error) and
 ``antipodal-noseat`` (the default without its check, on the seen points, that the pads seat) and
 ``antipodal-load`` (the default with the load check of ``grasp/load.py``: can the pads carry the
-object's estimated weight and torque; ``antipodal-loadRHO`` with density prior RHO kg/m^3).
+object's estimated weight and torque; ``antipodal-loadRHO`` with density prior RHO kg/m^3) and
+``antipodal-minwMM`` (no grasp narrower than MM millimetres). Options combine:
+``antipodal-minw10-load``.
 
 The referee's two halves are also put side by side: of the found grasps, how many the geometric
 check and the lift test judge alike, and the reasons where they differ.
@@ -39,24 +41,33 @@ _GEOMETRIC_KEYS += ("seated_width_m",)
 
 
 def _make_detector(name: str) -> Any:
+    """A detector by name: ``report``, ``antipodal``, or ``antipodal-OPT[-OPT...]`` (module doc)."""
     from viewgrasp import AntipodalDetector, AntipodalDetectorConfig
     from viewgrasp.grasp.load import LoadConfig
     from viewgrasp.grasp.registry import make_detector
 
-    if name == "antipodal-nomap":
-        return AntipodalDetector(AntipodalDetectorConfig(use_map=False))
-    if name == "antipodal-noseat":
-        return AntipodalDetector(AntipodalDetectorConfig(check_seat=False))
-    if name == "antipodal-load":
-        return AntipodalDetector(AntipodalDetectorConfig(check_load=True))
-    if name.startswith("antipodal-load"):  # antipodal-loadRHO: density prior RHO kg/m^3
-        rho = float(name.removeprefix("antipodal-load"))
-        load = LoadConfig(density_prior_kg_m3=rho)
-        return AntipodalDetector(AntipodalDetectorConfig(check_load=True, load=load))
-    if name.startswith("antipodal-mu"):
-        mu = float(name.removeprefix("antipodal-mu"))
-        return AntipodalDetector(AntipodalDetectorConfig(friction_coef=mu))
-    return make_detector(name)
+    if not name.startswith("antipodal-"):
+        return make_detector(name)
+    changes: dict[str, Any] = {}
+    for option in name.removeprefix("antipodal-").split("-"):
+        if option == "nomap":
+            changes["use_map"] = False
+        elif option == "noseat":
+            changes["check_seat"] = False
+        elif option.startswith("load"):  # loadRHO: density prior RHO kg/m^3
+            changes["check_load"] = True
+            if option != "load":
+                changes["load"] = LoadConfig(density_prior_kg_m3=float(option[4:]))
+        elif option.startswith("mu"):
+            changes["friction_coef"] = float(option[2:])
+        elif option.startswith("minw"):  # minwMM: narrowest grasp MM millimetres
+            changes["min_width_m"] = float(option[4:]) / 1000.0
+        else:
+            raise SystemExit(
+                f"unknown detector option '{option}' in '{name}'; valid: nomap, noseat, load,"
+                " loadRHO, muX, minwMM"
+            )
+    return AntipodalDetector(AntipodalDetectorConfig(**changes))
 
 
 def _episode(job: tuple[str, int, str, int, str, tuple[str, ...]]) -> list[dict[str, Any]]:
