@@ -222,11 +222,13 @@ def main() -> int:
         help="report, antipodal, antipodal-nomap, antipodal-muX (default: the first three)",
     )
     parser.add_argument(
-        "--from-rows", default="", help="print the tables of an earlier --rows file, run nothing"
+        "--from-rows",
+        default="",
+        help="print the tables of earlier --rows files (comma separated), run nothing",
     )
     args = parser.parse_args()
     if args.from_rows:
-        print(_tables(_read_rows(args.from_rows)))
+        print(_tables([r for path in args.from_rows.split(",") for r in _read_rows(path)]))
         return 0
     detector_names = tuple(args.detectors.split(","))
     for name in detector_names:
