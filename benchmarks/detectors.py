@@ -10,15 +10,12 @@ then run on those same clouds and maps: the first view where it finds a grasp is
 grasp", and that grasp is checked on the true mesh (geometric) and lifted in physics. A grasp
 *holds* when it verifies and lifts; precision is the share of found grasps that hold. The
 explorer's path does not depend on the detector here, so all see exactly the same views.
-Detectors: ``report`` (the report's rule), ``antipodal`` (friction cone, pads, and the map),
-``antipodal-nomap`` (the same without the map: collisions against the points seen only) and
-``antipodal-muX`` (the default with friction coefficient X assumed by the detector, the referee
-keeping its 0.5: a narrower cone leaves room for the normals' estimation error) and
-``antipodal-noseat`` (the default without its check, on the seen points, that the pads seat) and
-``antipodal-load`` (the default with the load check of ``grasp/load.py``: can the pads carry the
-object's estimated weight and torque; ``antipodal-loadRHO`` with density prior RHO kg/m^3) and
-``antipodal-minwMM`` (no grasp narrower than MM millimetres). Options combine:
-``antipodal-minw10-load``.
+Detectors: ``report`` (the report's rule), ``antipodal`` (the default: friction cone, pads, the
+map, the width and load checks) and its variants ``antipodal-OPT[-OPT...]``
+(``viewgrasp.grasp.registry``): ``nomap`` (collisions against the points seen only), ``noseat``
+(no check on the seen points that the pads seat), ``noload`` (no load check), ``loadRHO`` (density
+prior RHO kg/m^3), ``muX`` (friction coefficient X assumed by the detector, the referee keeping
+its 0.5) and ``minwMM`` (no grasp narrower than MM mm; ``minw0``: no limit).
 
 The referee's two halves are also put side by side: of the found grasps, how many the geometric
 check and the lift test judge alike, and the reasons where they differ.
@@ -41,33 +38,11 @@ _GEOMETRIC_KEYS += ("seated_width_m",)
 
 
 def _make_detector(name: str) -> Any:
-    """A detector by name: ``report``, ``antipodal``, or ``antipodal-OPT[-OPT...]`` (module doc)."""
-    from viewgrasp import AntipodalDetector, AntipodalDetectorConfig
-    from viewgrasp.grasp.load import LoadConfig
+    """A detector by name: ``report``, ``antipodal``, or ``antipodal-OPT[-OPT...]``
+    (``viewgrasp.grasp.registry``)."""
     from viewgrasp.grasp.registry import make_detector
 
-    if not name.startswith("antipodal-"):
-        return make_detector(name)
-    changes: dict[str, Any] = {}
-    for option in name.removeprefix("antipodal-").split("-"):
-        if option == "nomap":
-            changes["use_map"] = False
-        elif option == "noseat":
-            changes["check_seat"] = False
-        elif option.startswith("load"):  # loadRHO: density prior RHO kg/m^3
-            changes["check_load"] = True
-            if option != "load":
-                changes["load"] = LoadConfig(density_prior_kg_m3=float(option[4:]))
-        elif option.startswith("mu"):
-            changes["friction_coef"] = float(option[2:])
-        elif option.startswith("minw"):  # minwMM: narrowest grasp MM millimetres
-            changes["min_width_m"] = float(option[4:]) / 1000.0
-        else:
-            raise SystemExit(
-                f"unknown detector option '{option}' in '{name}'; valid: nomap, noseat, load,"
-                " loadRHO, muX, minwMM"
-            )
-    return AntipodalDetector(AntipodalDetectorConfig(**changes))
+    return make_detector(name)
 
 
 def _episode(job: tuple[str, int, str, int, str, tuple[str, ...]]) -> list[dict[str, Any]]:
@@ -219,7 +194,7 @@ def main() -> int:
     parser.add_argument(
         "--detectors",
         default=",".join(DETECTOR_NAMES),
-        help="report, antipodal, antipodal-nomap, antipodal-muX (default: the first three)",
+        help="report, antipodal, antipodal-OPT[-OPT...] (report,antipodal,antipodal-nomap)",
     )
     parser.add_argument(
         "--from-rows",

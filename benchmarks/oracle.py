@@ -32,11 +32,12 @@ COLUMNS = (
 )
 
 
-def _job(job: tuple[str, int, int, int]) -> dict[str, Any]:
+def _job(job: tuple[str, int, int, int, str]) -> dict[str, Any]:
     from viewgrasp.truth.oracle import OracleConfig, oracle_views
 
-    name, pose, seed, max_views = job
-    row = oracle_views(name, pose, seed=seed, config=OracleConfig(max_views=max_views)).to_dict()
+    name, pose, seed, max_views, detector = job
+    config = OracleConfig(max_views=max_views, detector=detector)
+    row = oracle_views(name, pose, seed=seed, config=config).to_dict()
     row["max_views"] = max_views
     row["views"] = "" if row["views"] is None else row["views"]
     row["sequence"] = " ".join(str(c) for c in row["sequence"])
@@ -80,6 +81,9 @@ def main() -> int:
     )
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="runs/oracle.csv")
+    parser.add_argument(
+        "--detector", default="antipodal", help="the episodes' detector, whose stop is bounded"
+    )
     args = parser.parse_args()
     from viewgrasp.bench.grid import parse_int_range, parse_objects
     from viewgrasp.sim.objects import resolve_object
@@ -96,7 +100,10 @@ def main() -> int:
     keys = [(o, p, s) for o in names for p in poses for s in seeds if (o, p, s) not in done]
     # A witness that held in w views leaves sequences of at most w - 1 views to search (the
     # home view alone when w is 1 or 2: the oracle's home frame is the episodes' home frame).
-    jobs = [(*k, max(1, min(limit, witness.get(k, limit + 1) - 1))) for k in keys]
+    OracleConfig(detector=args.detector)  # a bad name fails here, before any search
+    jobs = [
+        (*k, max(1, min(limit, witness.get(k, limit + 1) - 1)), args.detector) for k in keys
+    ]
     capped = sum(j[3] < limit for j in jobs)
     print(
         f"{len(jobs)} keys to search ({len(done)} already in {out}; {capped} below a witness)",

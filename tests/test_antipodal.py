@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from typing import Any
@@ -408,3 +409,23 @@ def test_the_seat_check_on_seen_points() -> None:
     assert not _pads_seat(np.vstack([faces(0.0), bump]), grip, cfg, 0.05, 0.07, T)
     # Nothing over one pad: no seat.
     assert not _pads_seat(face + np.array([0, -0.025, 0]), grip, cfg, 0.05, 0.07, T)
+
+
+def test_variants_by_name_change_only_their_options() -> None:
+    from viewgrasp.grasp.registry import base_detector, make_detector
+
+    old = make_detector("antipodal-minw0-noload")
+    assert isinstance(old, AntipodalDetector) and old.name == "antipodal-minw0-noload"
+    expected = dataclasses.replace(AntipodalDetectorConfig(), min_width_m=0.0, check_load=False)
+    assert old.config == expected
+    combined = make_detector("antipodal-noseat-mu0.35-load600-minw12")
+    assert isinstance(combined, AntipodalDetector)
+    cfg = combined.config
+    assert (cfg.check_seat, cfg.friction_coef, cfg.check_load) == (False, 0.35, True)
+    assert (cfg.load.density_prior_kg_m3, cfg.min_width_m) == (600.0, 0.012)
+    assert base_detector("antipodal-noseat") == "antipodal" and base_detector("report") == "report"
+    for bad in ("antipodal-bogus", "antipodal-mux", "antipodal-", "report-noseat", "nope"):
+        with pytest.raises(ConfigError, match="valid"):
+            make_detector(bad)
+    with pytest.raises(ConfigError):
+        make_detector("antipodal-mu-1")  # a value out of range: the config's own check

@@ -59,7 +59,7 @@ def test_a_heavy_bar_is_gripped_near_its_centre_and_a_light_one_anywhere() -> No
 
     def detector(mass_kg: float | None) -> AntipodalDetector:
         if mass_kg is None:
-            return AntipodalDetector()
+            return AntipodalDetector(AntipodalDetectorConfig(check_load=False))
         load = LoadConfig(density_prior_kg_m3=mass_kg / volume)
         return AntipodalDetector(AntipodalDetectorConfig(check_load=True, load=load))
 

@@ -190,10 +190,14 @@ def test_the_issue_box_in_simulation_no_thin_grasp_and_one_that_holds(tmp_path: 
     mesh = tmp_path / "box.stl"
     trimesh.creation.box((0.05, 0.03, 0.12)).export(mesh)
     config = EpisodeConfig(object=str(mesh), pose=0, planner="fixed", detector="antipodal")
-    # Without the map, and without the seat check (the seen points alone also reject this
-    # pair: its pads would meet nothing seen on the far side), on float depth as the issue saw it
-    # (in whole millimetres the edge's points no longer give this pair; they give a 5 cm one).
-    nomap = AntipodalDetector(AntipodalDetectorConfig(use_map=False, check_seat=False))
+    # Without the map, the seat check (the seen points alone also reject this pair: its pads
+    # would meet nothing seen on the far side) and the 1 cm width limit, on float depth as the
+    # issue saw it (in whole millimetres the edge's points no longer give this pair; they give a
+    # 5 cm one).
+    blind_config = AntipodalDetectorConfig(
+        use_map=False, check_seat=False, min_width_m=0.0, check_load=False
+    )
+    nomap = AntipodalDetector(blind_config)
     blind = run_episode(dataclasses.replace(config, quantise=False), detector=nomap)
     assert blind.views == 1 and blind.grasp is not None and blind.grasp["width_m"] < 0.01
     result = verify_episode(run_episode(config))

@@ -14,13 +14,17 @@ from typing import Any
 
 from ._errors import ViewgraspError
 from .episode import EpisodeConfig, EpisodeResult, ViewRecord
-from .grasp.registry import DEFAULT_DETECTOR, DETECTORS, QUALITY_UNITS
+from .grasp.registry import ANTIPODAL_OPTIONS, DEFAULT_DETECTOR, QUALITY_UNITS, base_detector
 from .planners import PLANNERS
 from .robot.registry import ROBOTS
 
 NO_QUANTISE_HELP = (
     "keep depth and poses as floats instead of the D435's 1 mm units and the arm's 0.1 mm / "
     "0.1 mrad grid (the episode then differs between machines in its last bits, and grows apart)"
+)
+DETECTOR_HELP = (
+    f"grasp detector ({DEFAULT_DETECTOR}; report: the report's 300 deg rule; antipodal-OPT[-OPT]"
+    f" changes options, OPT in {', '.join(ANTIPODAL_OPTIONS)})"
 )
 
 def _int_in(lo: int, hi: int | None, what: str) -> Callable[[str], int]:
@@ -74,9 +78,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-noise", action="store_true", help="switch the depth noise off")
     run.add_argument(
         "--detector",
-        choices=sorted(DETECTORS),
         default=DEFAULT_DETECTOR,
-        help=f"grasp detector ({DEFAULT_DETECTOR}; report: the report's 300 deg rule)",
+        help=DETECTOR_HELP,
     )
     run.add_argument(
         "--no-settle",
@@ -110,9 +113,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--max-views", type=_positive_int, default=10, help="view limit (10)")
     bench.add_argument(
         "--detector",
-        choices=sorted(DETECTORS),
         default=DEFAULT_DETECTOR,
-        help=f"grasp detector ({DEFAULT_DETECTOR}; report: the report's 300 deg rule)",
+        help=DETECTOR_HELP,
     )
     bench.add_argument("--no-settle", action="store_true", help="static placement, no physics")
     bench.add_argument("--no-quantise", action="store_true", help=NO_QUANTISE_HELP)
@@ -262,7 +264,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(
             f"outcome DONE after {result.views} view(s): grasp width"
             f" {grasp['width_m'] * 100:.1f} cm, quality {grasp['quality_deg']:.2f}"
-            f" {QUALITY_UNITS.get(config.detector, '')}"
+            f" {QUALITY_UNITS.get(base_detector(config.detector), '')}"
         )
     else:
         print(f"outcome {result.outcome} after {result.views} view(s): {result.stop_detail}")

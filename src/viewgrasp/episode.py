@@ -14,7 +14,7 @@ import numpy as np
 
 from ._errors import ConfigError, ViewgraspError
 from .geometry import spawn_quat_wxyz
-from .grasp.registry import DEFAULT_DETECTOR, DETECTORS
+from .grasp.registry import DEFAULT_DETECTOR, check_detector_name
 from .perception.fusion import FusedCloud
 from .planners import PLANNERS
 from .robot.registry import ROBOTS
@@ -84,8 +84,7 @@ class EpisodeConfig:
         spawn_quat_wxyz(self.pose)  # raises ConfigError naming the valid range
         if self.planner not in PLANNERS:
             raise ConfigError(f"unknown planner '{self.planner}'; valid: {', '.join(PLANNERS)}")
-        if self.detector not in DETECTORS:
-            raise ConfigError(f"unknown detector '{self.detector}'; valid: {', '.join(DETECTORS)}")
+        check_detector_name(self.detector)  # raises ConfigError naming what is valid
         if self.robot not in ROBOTS:
             raise ConfigError(f"unknown robot '{self.robot}'; valid: {', '.join(ROBOTS)}")
 

@@ -39,7 +39,8 @@ needs to lift the object:
 
 Candidate pairs come from the report detector's ray march along each voxel centroid's inward
 (smoothed) normal, never from all pairs; pairs closer than a leaf (a thin wall such as a bowl's
-rim) take their closing line from the normals, as there. Only the best pair per midpoint cell and
+rim) take their closing line from the normals, as there (only with ``min_width_m`` below a leaf:
+the default's 1 cm leaves thin walls out). Only the best pair per midpoint cell and
 closing-axis bin, at most ``max_patch_candidates`` of them, ranked by the quality they would have
 with perfect patches, gets its patches measured, so the cost grows with the cloud's surface, not
 with its square. On one core of these machines: ~10 ms for a 6k-point fused box, 17-25 ms for
@@ -117,11 +118,16 @@ class AntipodalDetectorConfig:
             against 60 / 25 with (0.35, 0.6), 62 / 24 with (0.25, 0.5) and 68 / 23 for the
             report's rule; re-check once the lift test is settled.
         max_patch_depth_std_m: largest depth spread (std along the closing line) of a patch.
-        min_width_m: contacts closer than this along the closing line are not a grasp (0: thin
-            walls can be pinched). 3 mm (three noise sigmas) was measured: on 216 YCB episodes
-            it changed one outcome, on the report's objects it lost every bowl rim grasp that
-            held (26 to 14 holding grasps in 100 episodes), so thin pairs stay, judged by the
-            map and the pads.
+        min_width_m: contacts closer than this along the closing line are not a grasp. Below
+            two leaves (1 cm) the two faces of a wall (a cup's rim, a lid's edge, a hammer's
+            claw) fall in the same or neighbouring voxels of the grasp cloud: the closing line
+            comes from their estimated normals and the pads' seat is not measured. On the 73
+            YCB objects the report does not name (fixed path, the arm, seed 0, before this
+            limit) such grasps held in 15 of 67 stops (22 %), those 2 cm or wider in 357 of 396
+            (90 %); with the limit the episodes hold as often (379 of 730, a wider grasp later
+            on the same path) and stop right in 88 % of stops against 80 %
+            (``benchmarks/detectors.py --detectors antipodal-minw0-noload,antipodal-noload``).
+            0 lets thin walls be pinched (the report's bowl rims).
         width_margin_m: contacts must be at most ``max_opening - width_margin_m`` apart.
         width_score_span_m: the width term rises from 0 at the widest allowed grasp to 1 at this
             much narrower.
@@ -154,8 +160,10 @@ class AntipodalDetectorConfig:
         check_load: also ask whether the pads can carry the object (``grasp/load.py``): its
             mass and centre of mass estimated from the seen points' hull down to the table, a
             pair is kept when the gravity torque about its closing axis, carried at the shake's
-            acceleration, is within the pads' torsional friction (``load``). Off by default:
-            ``antipodal-load`` in ``benchmarks/detectors.py`` measures it.
+            acceleration, is within the pads' torsional friction (``load``). On the same 730
+            episodes it removed 26 stops (13 that verified and slipped) and the episodes held as
+            often (379); with the width limit, precision 91 % (``antipodal-minw10-noload``
+            against the default in ``benchmarks/detectors.py``).
         load: the grip's capacity and the density prior of the load check.
     """
 
@@ -170,7 +178,7 @@ class AntipodalDetectorConfig:
     min_pad_coverage: float = 0.5
     min_patch_in_cone: float = 0.8
     max_patch_depth_std_m: float = 0.003
-    min_width_m: float = 0.0
+    min_width_m: float = 0.01
     width_margin_m: float = 0.002
     width_score_span_m: float = 0.02
     centre_scale_m: float = 0.05
@@ -193,7 +201,7 @@ class AntipodalDetectorConfig:
     check_seat: bool = True
     seat_margin_m: float = 0.003
     seat_patch_m: float = 0.002
-    check_load: bool = False
+    check_load: bool = True
     load: LoadConfig = field(default_factory=LoadConfig)
 
     def __post_init__(self) -> None:

@@ -11,9 +11,13 @@ What the explorer may know is what it has seen, so the object is estimated from 
 - **volume and centre of mass**: the convex hull of the seen points and of their footprint on the
   table (the object rests on it), a solid of uniform density. Unseen sides are filled in by the
   hull; hollow objects are over-estimated (a cup is its hull of air), which errs towards caution.
-- **mass**: that volume times ``density_prior_kg_m3``, a prior over household objects: the
-  median of YCB's published masses over their meshes' hull volumes is 361 kg/m^3 (61 objects
-  with a published mass, 10th-90th percentile 79-977; ``sim/masses.py`` for the source).
+- **mass**: that volume times ``density_prior_kg_m3``, a cautious prior over household objects:
+  YCB's published masses over their meshes' hull volumes (61 objects with a published mass;
+  ``sim/masses.py`` for the source) have median 361 kg/m^3, 75th percentile 780 and 90th 977;
+  the default, 800, makes three in four objects lighter than the check assumes. On the 73 YCB
+  objects the report does not name (fixed path, the arm, seed 0, ``benchmarks/detectors.py``),
+  361 removed 13 stops at the cost of 2 holds, 800 removed 25 and held as often (3 lost, 3
+  gained by a later grasp on the same path).
 
 A pair with contacts ``a``, ``b`` and closing axis ``y`` is held at their midpoint ``p``; carried
 with vertical acceleration up to ``carry_acceleration_m_s2`` the load is ``m (g + a)`` at the
@@ -55,7 +59,7 @@ class LoadConfig:
         friction_coef: pad-object friction for the load along the pads.
     """
 
-    density_prior_kg_m3: float = 361.0
+    density_prior_kg_m3: float = 800.0
     carry_acceleration_m_s2: float = 3.2
     grip_torque_nm: float = 0.45
     grip_force_n: float = 30.0

@@ -4,11 +4,12 @@ The explorer sees only what its views show; this bound is allowed to cheat. The 
 settled as in an episode, then seen from the whole upper view sphere (a free camera at
 ``radius_m`` about the true object's centre: the top, and rings at ``elevations_deg`` with
 ``azimuths`` views each), every frame fused into the cloud and the map as the explorer would.
-The default detector (without its seat check on the seen points, which the referee makes on
-the true mesh anyway) then runs on that complete observation, and each of its best grasps is
-checked by the referee (the geometric check on the true mesh and the lift test). The pose is
-**feasible** when one of them holds. An infeasible pose is one no planner could solve with this
-detector and gripper (the object too wide for the 8 cm opening, too flat on the table, too
+The default detector (without its seat, width and load checks, which decide when to stop rather
+than what exists; the referee checks every grasp on the true mesh and in the lift) then runs on
+that complete observation, and each of its best grasps is checked by the referee (the geometric
+check on the true mesh and the lift test). The pose is **feasible** when one of them holds. An
+infeasible pose is one no planner could solve with this detector and gripper (the object too
+wide for the 8 cm opening, too flat on the table, too
 small), so holding success is reported over all episodes and over feasible ones.
 
 It is a bound for the detector, not for the planner: the camera reaches every view (no arm), and
@@ -199,8 +200,9 @@ class _Stay:
 
 def _default_detector(max_grasps: int) -> GraspDetector:
     """The default detector with room for ``max_grasps`` grasps (and candidates to match),
-    without its seat check on the seen points: the bound asks which grasps exist, and the
-    referee checks each seat on the true mesh anyway."""
+    without the checks that decide its stop rather than what exists (the seat on the seen
+    points, the narrowest width, the load): the bound asks which grasps exist, and the referee
+    checks each on the true mesh and in the lift anyway."""
     assert DEFAULT_DETECTOR == "antipodal", "the bound is written for the antipodal detector"
     base = AntipodalDetectorConfig()
     return AntipodalDetector(
@@ -208,5 +210,7 @@ def _default_detector(max_grasps: int) -> GraspDetector:
             max_grasps=max_grasps,
             max_candidates=max(base.max_candidates, 4 * max_grasps),
             check_seat=False,
+            min_width_m=0.0,
+            check_load=False,
         )
     )

@@ -42,7 +42,7 @@ from .._validate import require
 from ..explorer import Explorer
 from ..geometry import look_at
 from ..grasp.base import Grasp
-from ..grasp.registry import DEFAULT_DETECTOR, make_detector
+from ..grasp.registry import DEFAULT_DETECTOR, check_detector_name, make_detector
 from ..planners.base import sphere_direction
 from ..robot import HOME_POSITION_WORLD, CameraMotion, MotionResult, make_motion
 from ..sensor import DepthNoise
@@ -70,6 +70,8 @@ class OracleConfig:
         max_views: longest sequence, home view included (the benchmark's view limit).
         robot: ``panda`` (the arm reaches each candidate) or ``free``.
         quantise: settle, see and move as an episode does (``EpisodeConfig.quantise``).
+        detector: whose stop the bound is for (a name of ``viewgrasp.grasp.registry``): the
+            planners' episodes' detector.
     """
 
     radius_m: float = 0.5
@@ -78,6 +80,7 @@ class OracleConfig:
     max_views: int = 10
     robot: str = "panda"
     quantise: bool = True
+    detector: str = DEFAULT_DETECTOR
 
     def __post_init__(self) -> None:
         require(
@@ -85,6 +88,7 @@ class OracleConfig:
             positive=("radius_m",),
             integers=(("azimuths", 1), ("max_views", 1)),
         )
+        check_detector_name(self.detector)
 
 
 @dataclass(frozen=True)
@@ -129,6 +133,7 @@ class _Search:
     K: np.ndarray  # (3, 3) the camera's intrinsics
     seed: int
     truth: TrueObject
+    detector: str
     results: dict[tuple[int, ...], tuple[str, int]] = field(default_factory=dict)
     referee_checks: int = 0
     # The explorer after each open sequence: a longer sequence continues a copy of its
@@ -150,7 +155,7 @@ class _Search:
         else:
             explorer = Explorer(
                 _Stay(),
-                make_detector(DEFAULT_DETECTOR),
+                make_detector(self.detector),
                 max_views=10_000,
                 depth_noise=self.noise,
                 rng=np.random.default_rng(self.seed),
@@ -198,7 +203,8 @@ def oracle_views(
             return OracleResult(spec.name, pose, seed, None, reason="home_unreachable")
         frames = [_render(camera, scene, motion, moved.T_world_cam, rng)]
         truth = TrueObject(placed.mesh_world, seed=seed)
-        search = _Search(placed, frames, camera.noise, camera.intrinsics.K, seed, truth)
+        K = camera.intrinsics.K
+        search = _Search(placed, frames, camera.noise, K, seed, truth, cfg.detector)
         home_outcome, _ = search.run(())
         if home_outcome != "open":
             views = 1 if home_outcome == "held" else None

@@ -18,7 +18,7 @@ import trimesh
 from .._errors import ViewgraspError
 from ..episode import EpisodeResult, cloud_path, read_episode
 from ..grasp.gripper import GripperSpec
-from ..grasp.registry import QUALITY_UNITS
+from ..grasp.registry import QUALITY_UNITS, base_detector
 from ..sensor import CameraIntrinsics
 
 FloatArray = npt.NDArray[np.float64]
@@ -373,7 +373,7 @@ def header(scene: EpisodeScene) -> tuple[str, str]:
         facts.append(
             f"grasp width {float(r.grasp['width_m']) * 100:.1f} cm,"
             f" quality {float(r.grasp.get('quality_deg', float('nan'))):.2f}"
-            f" {QUALITY_UNITS.get(cfg.detector, '')}"
+            f" {QUALITY_UNITS.get(base_detector(cfg.detector), '')}"
         )
     ver = r.verification or {}
     facts.append("verified " + yes_no(r.grasp_verified, ver.get("verified_reason")))
