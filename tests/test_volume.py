@@ -117,6 +117,16 @@ def test_the_map_is_what_open3d_makes_of_the_frame_as_an_rgbd_image() -> None:
         np.asarray(theirs._volume.extract_volume_tsdf()),
     )
     assert ours.grid().counts()["free"] > 0
+    # A deep copy (the oracle copies explorers) goes on as the original does.
+    import copy
+
+    twin = copy.deepcopy(ours)
+    for volume in (ours, twin):
+        volume.integrate(metres(SIDE_B), INTR, SIDE_B)
+    np.testing.assert_array_equal(
+        np.asarray(ours._volume.extract_volume_tsdf()),
+        np.asarray(twin._volume.extract_volume_tsdf()),
+    )
 
 
 def test_the_snapshot_is_immutable_and_checks_its_input() -> None:

@@ -156,6 +156,13 @@ class VolumeMap:
     def voxel_m(self) -> float:
         return self.config.voxel_m
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Copies and pickles leave the reused RGBD image out (Open3D cannot pickle one; the
+        next ``integrate`` makes a new one): the oracle deep-copies explorers."""
+        state = self.__dict__.copy()
+        state["_rgbd"], state["_rgbd_shape"] = None, ()
+        return state
+
     def integrate(
         self,
         depth_m: npt.NDArray[np.float32],
