@@ -223,7 +223,8 @@ class Explorer:
     Args:
         planner: planner name (``viewgrasp.PLANNERS``) or a ``Planner`` instance (one per
             exploration: planners keep state).
-        detector: grasp detector name (``viewgrasp.DETECTORS``) or a ``GraspDetector``.
+        detector: grasp detector name (``viewgrasp.DETECTORS``, or ``antipodal-OPT[-OPT]``:
+            ``viewgrasp.grasp.registry``) or a ``GraspDetector``.
         max_views: frames allowed before the explorer stops with ``view_limit`` (report: 10).
         sphere: the view sphere planners move on (radius 0.5 m, 10 deg steps by default);
             ignored when ``planner`` is an instance.
