@@ -162,7 +162,7 @@ class AntipodalDetectorConfig:
             pair is kept when the gravity torque about its closing axis, carried at the shake's
             acceleration, is within the pads' torsional friction (``load``). On the same 730
             episodes it removed 26 stops (13 that verified and slipped) and the episodes held as
-            often (379); with the width limit, precision 91 % (``antipodal-minw10-noload``
+            often (379); with the width limit, precision 91 % (``antipodal-noload``
             against the default in ``benchmarks/detectors.py``).
         load: the grip's capacity and the density prior of the load check.
     """
