@@ -37,16 +37,9 @@ _GEOMETRIC_KEYS += ("pad_angle_b_deg",)
 _GEOMETRIC_KEYS += ("seated_width_m",)
 
 
-def _make_detector(name: str) -> Any:
-    """A detector by name: ``report``, ``antipodal``, or ``antipodal-OPT[-OPT...]``
-    (``viewgrasp.grasp.registry``)."""
-    from viewgrasp.grasp.registry import make_detector
-
-    return make_detector(name)
-
-
 def _episode(job: tuple[str, int, str, int, str, tuple[str, ...]]) -> list[dict[str, Any]]:
     from viewgrasp import EpisodeConfig
+    from viewgrasp.grasp.registry import make_detector
     from viewgrasp.state_machine import run_episode
     from viewgrasp.truth.verify import verify_episode
 
@@ -66,7 +59,7 @@ def _episode(job: tuple[str, int, str, int, str, tuple[str, ...]]) -> list[dict[
     result = run_episode(config, detector=Keep())
     rows = []
     for det_name in detector_names:
-        detector = _make_detector(det_name)
+        detector = make_detector(det_name)
         row: dict[str, Any] = {
             "object": name,
             "pose": pose,
@@ -206,8 +199,10 @@ def main() -> int:
         print(_tables([r for path in args.from_rows.split(",") for r in _read_rows(path)]))
         return 0
     detector_names = tuple(args.detectors.split(","))
+    from viewgrasp.grasp.registry import make_detector
+
     for name in detector_names:
-        _make_detector(name)  # a bad name fails here, before any episode runs
+        make_detector(name)  # a bad name fails here, before any episode runs
     lo, _, hi = args.poses.partition("-")
     poses = range(int(lo), int(hi or lo) + 1)
     from viewgrasp.bench.grid import parse_objects

@@ -95,12 +95,12 @@ def main() -> int:
     done = read_done(out)
     from viewgrasp.truth.oracle import OracleConfig
 
-    limit = OracleConfig().max_views  # the longest sequence searched without a witness
+    # The longest sequence searched without a witness; a bad detector name fails here.
+    limit = OracleConfig(detector=args.detector).max_views
     witness = witness_views(args.witnesses) if args.witnesses else {}
     keys = [(o, p, s) for o in names for p in poses for s in seeds if (o, p, s) not in done]
     # A witness that held in w views leaves sequences of at most w - 1 views to search (the
     # home view alone when w is 1 or 2: the oracle's home frame is the episodes' home frame).
-    OracleConfig(detector=args.detector)  # a bad name fails here, before any search
     jobs = [
         (*k, max(1, min(limit, witness.get(k, limit + 1) - 1)), args.detector) for k in keys
     ]
