@@ -6,8 +6,10 @@
 Runs fixed-path episodes (the arm, the default detector that never stops, so every view is
 planned from) and keeps each view's exploration state: fused cloud, map, views so far. Every
 planner then decides from every state, timed; ``grasp_driven``'s time includes the detector's
-``uncertain_space`` that the explorer computes for it. Prints the median and p90 [ms] per
-planner, and the ratio to ``fixed`` (timings are noisy here; compare within one run).
+``uncertain_space`` that the explorer computes for it, after the view's detection (untimed, as
+in an episode, where it is the grasp stage's time) has prepared the same cloud. Prints the
+median and p90 [ms] per planner, and the ratio to ``fixed`` (timings are noisy here; compare
+within one run).
 """
 
 from __future__ import annotations
@@ -68,6 +70,9 @@ def main() -> int:
         times = []
         for state in states:
             planner = make_planner(planner_name)
+            if getattr(planner, "wants_uncertain_space", False):
+                # As in an episode: the view's detection has prepared this cloud already.
+                detector.detect(state.fused, state.volume)
             t = time.perf_counter()
             if getattr(planner, "wants_uncertain_space", False):
                 uncertain = detector.uncertain_space(state.fused, state.volume)  # type: ignore[attr-defined]

@@ -379,8 +379,9 @@ def test_detect_does_not_enumerate_pairs() -> None:
     detector.detect(cloud)
     times = []
     for _ in range(5):
+        copy = dataclasses.replace(cloud)  # a new cloud: prepared again, not from the cache
         start = time.perf_counter()
-        assert detector.detect(cloud)
+        assert detector.detect(copy)
         times.append(time.perf_counter() - start)
     assert min(times) < 0.1
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -265,3 +266,38 @@ def test_the_uncertain_space_of_the_box_seen_from_above() -> None:
     # The explorer asked the detector for the planner and timed it.
     assert "GRASP_UNCERTAINTY" in [s.state for s in step.stages]
     assert step.planner_info["gain_kind"] == "grasp"
+
+
+def test_the_detector_prepares_a_cloud_once_for_detect_and_uncertain_space(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The explorer asks ``detect`` and then ``uncertain_space`` about one fused cloud: it is
+    downsampled, smoothed and weighed once, and the answers are those of a detector that saw
+    it first; another cloud, or a copy of the detector, starts afresh."""
+    import copy
+    import pickle
+
+    from viewgrasp import AntipodalDetector
+    from viewgrasp.grasp import antipodal
+
+    explorer = Explorer(planner="fixed", detector="antipodal")
+    explorer.observe(metres(HOME), K, HOME)
+    cloud, grid = explorer.fused, box_map(HOME).grid()
+    fresh = AntipodalDetector().uncertain_space(cloud, grid)
+    calls: list[int] = []
+    real = antipodal.AntipodalDetector._prepare_new
+
+    def counted(self: AntipodalDetector, c: Any) -> Any:
+        calls.append(1)
+        return real(self, c)
+
+    monkeypatch.setattr(antipodal.AntipodalDetector, "_prepare_new", counted)
+    detector = AntipodalDetector()
+    detector.detect(cloud, grid)
+    np.testing.assert_array_equal(detector.uncertain_space(cloud, grid), fresh)
+    assert len(calls) == 1
+    detector.uncertain_space(dataclasses.replace(cloud), grid)  # an equal cloud, not the same
+    assert len(calls) == 2
+    for twin in (copy.deepcopy(detector), pickle.loads(pickle.dumps(detector))):
+        assert twin._last is None
+        np.testing.assert_array_equal(twin.uncertain_space(cloud, grid), fresh)

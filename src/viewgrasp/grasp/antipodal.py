@@ -59,6 +59,7 @@ import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -66,7 +67,7 @@ import numpy.typing as npt
 from .._errors import ConfigError
 from .._validate import is_number, require
 from ..perception.fusion import FusedCloud, voxel_keys
-from ..perception.volume import VoxelGrid
+from ..perception.volume import UNKNOWN, VoxelGrid
 from .base import MIN_POINTS, TABLE_ONLY_FACTOR, Grasp, downsample_cloud
 from .gripper import GripperSpec
 from .load import LoadConfig, LoadEstimate, estimate_load, load_ok
@@ -300,6 +301,10 @@ class _Prepared:
     voxel_of: IndexArray  # (N,) centroid of each point
     spacing_m: float  # typical distance between neighbouring fused points
     load: LoadEstimate | None  # the object's estimated mass and centre (``check_load``)
+    #: ``_pairs`` of this cloud, once computed (``detect`` and ``uncertain_space`` share it).
+    pairs: list[tuple[IndexArray, IndexArray, FloatArray]] = field(
+        default_factory=list, repr=False, compare=False
+    )
 
 
 def _empty_candidates() -> AntipodalCandidates:
@@ -326,6 +331,11 @@ class AntipodalDetector:
     gripper: GripperSpec = field(default_factory=GripperSpec)
     name: str = "antipodal"
     _report: ReportDetector = field(init=False, repr=False, compare=False)
+    #: The last cloud ``_prepare`` saw and what it made of it: the explorer asks ``detect``
+    #: and then ``uncertain_space`` about the same (frozen) cloud, which is prepared once.
+    _last: tuple[FusedCloud, _Prepared | None] | None = field(
+        default=None, init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         cfg = self.config
@@ -349,7 +359,33 @@ class AntipodalDetector:
         )
         object.__setattr__(self, "_report", ReportDetector(report_cfg, self.gripper))
 
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_last"] = None  # a cache: copies and pickles do not carry the last cloud
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+
     def _prepare(self, cloud: FusedCloud) -> _Prepared | None:
+        """The cloud's points, downsampled cloud, smoothed normals and load estimate (None
+        below ``MIN_POINTS``), computed once per cloud: the same cloud object again (its
+        arrays the same objects) returns the stored result."""
+        last = self._last
+        if (
+            last is not None
+            and last[0] is cloud
+            and all(
+                getattr(last[0], name) is getattr(cloud, name)
+                for name in ("points_world", "normals_world", "viewpoints_world")
+            )
+        ):
+            return last[1]
+        prep = self._prepare_new(cloud)
+        object.__setattr__(self, "_last", (cloud, prep))
+        return prep
+
+    def _prepare_new(self, cloud: FusedCloud) -> _Prepared | None:
         pts = np.asarray(cloud.points_world, dtype=np.float64).reshape(-1, 3)
         vps = np.asarray(cloud.viewpoints_world, dtype=np.float64).reshape(-1, 3)
         nrm = np.asarray(cloud.normals_world, dtype=np.float64).reshape(-1, 3)
@@ -373,6 +409,8 @@ class AntipodalDetector:
         spacing = self.config.leaf_m / math.sqrt(len(pts) / len(down))
         cfg = self.config
         load = estimate_load(down, cfg.table_z_m, cfg.load) if cfg.check_load else None
+        for array in (pts, vps, down, down_vps, smooth, voxel_of):
+            array.setflags(write=False)  # shared by the calls on this cloud (``_prepare``)
         return _Prepared(pts, vps, down, down_vps, smooth, voxel_of, spacing, load)
 
     def candidates(self, cloud: FusedCloud) -> AntipodalCandidates:
@@ -494,21 +532,30 @@ class AntipodalDetector:
         order = order[np.sort(first)]
         max_width = self.gripper.max_opening_m - cfg.width_margin_m
         t = np.arange(1, int(max_width / volume.voxel_m) + 1) * volume.voxel_m
+        # Every line's samples at once; a sample is unknown where its own voxel is unseen
+        # (``VoxelGrid.sdf_at`` is NaN exactly there, as its seen own voxel always carries
+        # weight), so the states lookup decides as the interpolation would, for less.
+        lines = prep.down[order][:, None, :] + t[None, :, None] * inward[order][:, None, :]
+        unknown = (volume.query(lines.reshape(-1, 3)) == UNKNOWN).reshape(len(order), len(t))
+        (with_unknown,) = np.nonzero(unknown.any(axis=1))
         out: list[FloatArray] = [np.zeros((0, 3))]
-        for i in order:
-            if len(out) > count:
-                break
-            line = prep.down[i] + t[:, None] * inward[i]
-            unknown = np.isnan(volume.sdf_at(line))
-            if unknown.any():
-                out.append(line[unknown])
+        out += [lines[k][unknown[k]] for k in with_unknown[:count]]
         return np.vstack(out)
 
     def _pairs(self, prep: _Prepared) -> tuple[IndexArray, IndexArray, FloatArray]:
         """Pairs whose smoothed contact normals are in the cone, one per cell and axis bin, at
         most ``max_patch_candidates``: (K,) a, (K,) b and (K, 3) unit closing directions a -> b,
         by their quality with perfect patches (coverage and flatness 1) descending, which
-        bounds their quality from above unless the patches' mean normals beat the contacts'."""
+        bounds their quality from above unless the patches' mean normals beat the contacts'.
+        Computed once per prepared cloud (read-only arrays)."""
+        if not prep.pairs:
+            found = self._find_pairs(prep)
+            for array in found:
+                array.setflags(write=False)
+            prep.pairs.append(found)
+        return prep.pairs[0]
+
+    def _find_pairs(self, prep: _Prepared) -> tuple[IndexArray, IndexArray, FloatArray]:
         cfg = self.config
         down, smooth = prep.down, prep.smooth
         a, b, _ = self._report.candidates(down, smooth, prep.down_viewpoints)
