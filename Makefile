@@ -48,10 +48,10 @@ bench: $(STAMP)
 
 # The planner comparison of the README (73 unnamed YCB objects x 10 poses, seed 0, the arm):
 # the planners' episodes, the oracle's bound, then docs/planners/. Both runs resume after a kill.
-# It was measured with the detector before its width and load checks (antipodal-minw0-noload);
-# `make planners PLANNER_DETECTOR=antipodal` runs it with today's default.
+# PLANNER_DETECTOR=antipodal-minw0-noload runs it with the detector before its width and load
+# checks (the comparison's previous run).
 PLANNERS ?= fixed,random,info_gain,heuristic3d,grasp_driven,pca_across,info_gain_nocost
-PLANNER_DETECTOR ?= antipodal-minw0-noload
+PLANNER_DETECTOR ?= antipodal
 planners: $(STAMP)
 	$(BIN)/viewgrasp benchmark --objects ycb-other --planners $(PLANNERS) --seeds 0 --verify \
 		--no-plots --resume --out runs/planners_s0 --detector $(PLANNER_DETECTOR) \
