@@ -70,11 +70,12 @@ def main() -> int:
         times = []
         for state in states:
             planner = make_planner(planner_name)
-            if getattr(planner, "wants_uncertain_space", False):
+            wants_uncertain = getattr(planner, "wants_uncertain_space", False)
+            if wants_uncertain:
                 # As in an episode: the view's detection has prepared this cloud already.
                 detector.detect(state.fused, state.volume)
             t = time.perf_counter()
-            if getattr(planner, "wants_uncertain_space", False):
+            if wants_uncertain:
                 uncertain = detector.uncertain_space(state.fused, state.volume)  # type: ignore[attr-defined]
                 state = dataclasses.replace(state, uncertain_world=uncertain)
             planner.next_view(state)

@@ -364,22 +364,12 @@ class AntipodalDetector:
         state["_last"] = None  # a cache: copies and pickles do not carry the last cloud
         return state
 
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
-
     def _prepare(self, cloud: FusedCloud) -> _Prepared | None:
         """The cloud's points, downsampled cloud, smoothed normals and load estimate (None
-        below ``MIN_POINTS``), computed once per cloud: the same cloud object again (its
-        arrays the same objects) returns the stored result."""
+        below ``MIN_POINTS``), computed once per cloud: the same (frozen) cloud object again
+        returns the stored result."""
         last = self._last
-        if (
-            last is not None
-            and last[0] is cloud
-            and all(
-                getattr(last[0], name) is getattr(cloud, name)
-                for name in ("points_world", "normals_world", "viewpoints_world")
-            )
-        ):
+        if last is not None and last[0] is cloud:
             return last[1]
         prep = self._prepare_new(cloud)
         object.__setattr__(self, "_last", (cloud, prep))
