@@ -43,7 +43,7 @@ from scipy.spatial.transform import Rotation
 from .._errors import ConfigError
 from .._pybullet import pybullet
 from .._validate import require
-from ..geometry import make_pose, perpendicular
+from ..geometry import make_pose, matrix_to_quat_wxyz, perpendicular
 from ..workspace import TableSpec
 
 FloatArray = npt.NDArray[np.float64]
@@ -143,10 +143,30 @@ def _urdf_collision_meshes() -> dict[int, trimesh.Trimesh]:
     return out
 
 
-def _pose_error(T_now: FloatArray, T_target: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Position error (3,) [m] and orientation error as a rotation vector (3,) [rad], world."""
-    R_err = T_target[:3, :3] @ T_now[:3, :3].T
-    return T_target[:3, 3] - T_now[:3, 3], Rotation.from_matrix(R_err).as_rotvec()
+def _rotation_error(
+    target_xyzw: tuple[float, float, float, float], now_xyzw: Sequence[float]
+) -> tuple[float, float, float]:
+    """The rotation vector [rad], world frame, that turns the orientation ``now`` into
+    ``target`` (both unit quaternions, x, y, z, w): that of q_target * conj(q_now), the rotation
+    R_target R_now^T, taken the short way (angle <= pi).
+
+    In Python floats from the quaternions PyBullet returns: SciPy's ``Rotation`` on the matrices
+    did the same and was ~40 % of a move's IK time (its object construction, every iteration).
+    """
+    x1, y1, z1, w1 = target_xyzw
+    x2, y2, z2 = -float(now_xyzw[0]), -float(now_xyzw[1]), -float(now_xyzw[2])
+    w2 = float(now_xyzw[3])
+    w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
+    x = w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2
+    y = w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2
+    z = w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    sin_half = math.sqrt(x * x + y * y + z * z)
+    angle = 2.0 * math.atan2(sin_half, w)
+    # angle / sin(angle / 2) -> 2 as the angle -> 0 (its series: 2 + angle^2 / 12).
+    scale = angle / sin_half if sin_half > 1e-8 else 2.0 + angle * angle / 12.0
+    return x * scale, y * scale, z * scale
 
 
 class PandaModel:
@@ -180,6 +200,10 @@ class PandaModel:
         pybullet.setCollisionFilterPair(self._robot, self._robot, _LINK7, _HAND_LINK, 0, **self._c)
         for joint in _FINGER_JOINTS:
             pybullet.resetJointState(self._robot, joint, finger_opening_m, **self._c)
+        # The fingers never move while exploring: their joint values, read once (Jacobians).
+        self._finger_q = [
+            float(pybullet.getJointState(self._robot, j, **self._c)[0]) for j in _FINGER_JOINTS
+        ]
         self._obstacles: list[int] = []
         self._table: int | None = None
         if table is not None:
@@ -244,9 +268,8 @@ class PandaModel:
         # One call for the seven joints: the same joint state as seven resetJointState calls
         # (positions, zero velocities; link poses compared bit for bit), 9x faster here, and
         # IK and the collision checks set the arm thousands of times a move.
-        pybullet.resetJointStatesMultiDof(
-            self._robot, _ARM_JOINT_INDICES, [[float(v)] for v in q[:NUM_ARM_JOINTS]], **self._c
-        )
+        column = np.asarray(q, dtype=np.float64)[:NUM_ARM_JOINTS, None].tolist()
+        pybullet.resetJointStatesMultiDof(self._robot, _ARM_JOINT_INDICES, column, **self._c)
 
     def _link_pose(self, link: int) -> FloatArray:
         if link < 0:
@@ -270,20 +293,22 @@ class PandaModel:
 
     def _jacobian(self, q: FloatArray) -> FloatArray:
         """(6, 7) geometric Jacobian of the camera frame origin, world frame (set q first)."""
-        full = [
-            *q.tolist(),
-            *(pybullet.getJointState(self._robot, j, **self._c)[0] for j in _FINGER_JOINTS),
-        ]
+        full = [*q.tolist(), *self._finger_q]
         zeros = [0.0] * len(full)
         lin, ang = pybullet.calculateJacobian(
             self._robot, _HAND_LINK, [0.0, 0.0, 0.0], full, zeros, zeros, **self._c
         )
-        return np.vstack([np.asarray(lin)[:, :NUM_ARM_JOINTS], np.asarray(ang)[:, :NUM_ARM_JOINTS]])
+        return np.array([*lin, *ang])[:, :NUM_ARM_JOINTS]
 
     def _descend(
-        self, seed: FloatArray, T_target: FloatArray, cfg: IKConfig
+        self,
+        seed: FloatArray,
+        p_target: list[float],
+        q_target: tuple[float, float, float, float],
+        cfg: IKConfig,
     ) -> tuple[FloatArray, float, float]:
-        """Damped least squares from ``seed``, clipped to the joint limits.
+        """Damped least squares from ``seed`` to the camera at ``p_target`` [m], world frame,
+        turned as the unit quaternion ``q_target`` (x, y, z, w), clipped to the joint limits.
 
         Written here rather than calling PyBullet's ``calculateInverseKinematics``: measured on
         the home pose, PyBullet's solver stops 6-200 mm off target (it has no joint-limit
@@ -296,18 +321,23 @@ class PandaModel:
         tol_rad = math.radians(cfg.tolerance_deg)
         err_m = err_rad = math.inf
         history: list[float] = []
+        damping = cfg.damping * np.eye(NUM_ARM_JOINTS)
         for _ in range(cfg.max_iterations):
             self._set(q)
-            dp, dr = _pose_error(self._link_pose(_HAND_LINK), T_target)
-            err_m, err_rad = float(np.linalg.norm(dp)), float(np.linalg.norm(dr))
+            state = pybullet.getLinkState(
+                self._robot, _HAND_LINK, computeForwardKinematics=True, **self._c
+            )
+            dp = [t - float(v) for t, v in zip(p_target, state[4], strict=True)]
+            dr = _rotation_error(q_target, state[5])
+            err_m, err_rad = math.hypot(*dp), math.hypot(*dr)
             if err_m <= cfg.tolerance_m and err_rad <= tol_rad:
                 break
             history.append(err_m + 0.1 * err_rad)
             if len(history) > 8 and history[-1] > 0.99 * history[-9]:
                 break  # stuck (a joint limit or out of reach): the next seed is a better bet
             J = self._jacobian(q) * weights[:, None]
-            e = np.concatenate([dp, dr]) * weights
-            dq = np.linalg.solve(J.T @ J + cfg.damping * np.eye(NUM_ARM_JOINTS), J.T @ e)
+            e = np.array([*dp, *dr]) * weights
+            dq = np.linalg.solve(J.T @ J + damping, J.T @ e)
             q = np.clip(q + dq, LOWER_LIMITS_RAD, UPPER_LIMITS_RAD)
         return q, err_m, math.degrees(err_rad)
 
@@ -333,13 +363,15 @@ class PandaModel:
         t0 = time.perf_counter()
         seeds = [np.asarray(s, dtype=np.float64) for s in seeds_rad] + [READY_Q_RAD]
         seeds += [rng.uniform(LOWER_LIMITS_RAD, UPPER_LIMITS_RAD) for _ in range(cfg.restarts)]
+        p_target = [float(v) for v in T_target[:3, 3]]  # position [m], quaternion x, y, z, w
+        w, x, y, z = matrix_to_quat_wxyz(T_target[:3, :3])
         best = (math.inf, math.inf)
         in_collision = 0
         found: FloatArray | None = None
         tried = 0
         for seed in seeds:
             tried += 1
-            q, err_m, err_deg = self._descend(seed, T_target, cfg)
+            q, err_m, err_deg = self._descend(seed, p_target, (x, y, z, w), cfg)
             if err_m <= cfg.tolerance_m and err_deg <= cfg.tolerance_deg:
                 if collision_free and self.in_collision(q):
                     in_collision += 1
