@@ -35,6 +35,7 @@ from viewgrasp.robot.panda_model import (
     UPPER_LIMITS_RAD,
     IKConfig,
     PandaModel,
+    _rotation_error,
 )
 from viewgrasp.sim.depth_camera import DepthCamera
 from viewgrasp.sim.objects import place_object, resolve_object
@@ -433,3 +434,23 @@ def test_a_planned_path_does_not_hang_on_what_was_planned_before(wall_model: Pan
         assert busy.plan(qb, qa).ok  # other queries draw from OMPL's generator in between
     again = busy.plan(qa, qb)
     np.testing.assert_array_equal(again.path_rad, first.path_rad)
+
+
+def test_the_ik_orientation_error_is_the_rotation_from_now_to_the_target() -> None:
+    """IK's error from two quaternions is the rotation vector of R_target R_now^T, the short
+    way, for either sign of either quaternion and for angles from 1e-9 rad to nearly pi."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(3)
+    for k in range(400):
+        now = Rotation.random(random_state=rng)
+        angle = [1e-9, 1e-5, 0.01, 1.0, 3.1][k % 5]
+        axis = rng.normal(size=3)
+        turn = Rotation.from_rotvec(angle * axis / np.linalg.norm(axis))
+        target = turn * now
+        sign_now, sign_target = (-1.0 if k % 3 == 0 else 1.0), (-1.0 if k % 7 == 0 else 1.0)
+        got = _rotation_error(
+            tuple(float(v) for v in sign_target * target.as_quat()), sign_now * now.as_quat()
+        )
+        np.testing.assert_allclose(got, turn.as_rotvec(), rtol=1e-9, atol=1e-14)
+    assert _rotation_error((0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0, -1.0)) == (0.0, 0.0, 0.0)
