@@ -83,6 +83,14 @@ class IKConfig:
         tolerance_m: position error accepted, [m].
         tolerance_deg: orientation error accepted, [deg].
         damping: Levenberg-Marquardt damping of the normal equations.
+        polish_tolerance: once within the tolerances, iterate on until both errors are below
+            this [m and rad] (or ``polish_iterations`` more): a solution that stops just inside
+            the tolerance lands wherever the last bits of the arithmetic put the iteration that
+            crossed it, and another machine's camera was then 0.3-2.5 mm elsewhere by the next
+            view (``benchmarks/variants.py``, ``openblas-sandybridge``, the bowl at pose 2).
+            PyBullet's link poses are single precision (float32 values), so the error floor is
+            a few 1e-8; 2e-7 is a few of their steps at the arm's reach.
+        polish_iterations: at most this many iterations after converging.
     """
 
     restarts: int = 6
@@ -90,12 +98,14 @@ class IKConfig:
     tolerance_m: float = 1e-4
     tolerance_deg: float = 0.05
     damping: float = 1e-4
+    polish_tolerance: float = 2e-7
+    polish_iterations: int = 8
 
     def __post_init__(self) -> None:
         require(
             self,
-            positive=("tolerance_m", "tolerance_deg", "damping"),
-            integers=(("restarts", 0), ("max_iterations", 1)),
+            positive=("tolerance_m", "tolerance_deg", "damping", "polish_tolerance"),
+            integers=(("restarts", 0), ("max_iterations", 1), ("polish_iterations", 0)),
         )
 
 
@@ -322,7 +332,8 @@ class PandaModel:
         err_m = err_rad = math.inf
         history: list[float] = []
         damping = cfg.damping * np.eye(NUM_ARM_JOINTS)
-        for _ in range(cfg.max_iterations):
+        polished = 0
+        for _ in range(cfg.max_iterations + cfg.polish_iterations):
             self._set(q)
             state = pybullet.getLinkState(
                 self._robot, _HAND_LINK, computeForwardKinematics=True, **self._c
@@ -331,10 +342,17 @@ class PandaModel:
             dr = _rotation_error(q_target, state[5])
             err_m, err_rad = math.hypot(*dp), math.hypot(*dr)
             if err_m <= cfg.tolerance_m and err_rad <= tol_rad:
+                # Converged: polish towards the exact solution, so that where the iterations
+                # stop does not hang on the last bits of the arithmetic (module doc, #12).
+                if max(err_m, err_rad) <= cfg.polish_tolerance or polished >= cfg.polish_iterations:
+                    break
+                polished += 1
+            elif len(history) >= cfg.max_iterations:
                 break
-            history.append(err_m + 0.1 * err_rad)
-            if len(history) > 8 and history[-1] > 0.99 * history[-9]:
-                break  # stuck (a joint limit or out of reach): the next seed is a better bet
+            else:
+                history.append(err_m + 0.1 * err_rad)
+                if len(history) > 8 and history[-1] > 0.99 * history[-9]:
+                    break  # stuck (a joint limit or out of reach): the next seed is a better bet
             J = self._jacobian(q) * weights[:, None]
             e = np.array([*dp, *dr]) * weights
             dq = np.linalg.solve(J.T @ J + damping, J.T @ e)
