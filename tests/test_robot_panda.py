@@ -440,17 +440,17 @@ def test_a_planned_path_does_not_hang_on_the_last_bits_of_its_query(
     wall_model: PandaModel,
 ) -> None:
     """Start and goal computed on another machine differ in their last bits: OMPL's seed
-    comes from them on a 1 urad grid, so the path goes the same way (the same waypoints to
-    1e-9 rad); a query 1 mrad away is another query, with its own seed."""
+    comes from where they put the camera, on a 1 mm grid, so the path goes the same way (the
+    same waypoints to 1e-9 rad); a query 0.05 rad away is another query, with its own seed."""
     qa, qb = _wall_query(wall_model)
     first = JointPlanner(wall_model).plan(qa, qb)
     nudged = JointPlanner(wall_model).plan(qa * (1 + 4e-16), np.nextafter(qb, 10.0))
     assert first.ok and nudged.ok and nudged.method == "RRTConnect"
     np.testing.assert_allclose(nudged.path_rad, first.path_rad, rtol=0, atol=1e-9)
-    other = JointPlanner(wall_model).plan(qa + 1e-3, qb)
-    assert other.ok and other.path_rad.shape != first.path_rad.shape or not np.allclose(
-        other.path_rad[1:-1], first.path_rad[1:-1], atol=1e-3
-    )
+    other = JointPlanner(wall_model).plan(qa + 0.05, qb)
+    assert other.ok
+    same_shape = other.path_rad.shape == first.path_rad.shape
+    assert not (same_shape and np.allclose(other.path_rad[1:-1], first.path_rad[1:-1], atol=1e-2))
 
 
 def test_the_ik_orientation_error_is_the_rotation_from_now_to_the_target() -> None:

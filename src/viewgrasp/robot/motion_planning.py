@@ -4,13 +4,13 @@ A move first tries the straight joint-space segment, checked densely; when that 
 OMPL plans (RRTConnect by default) within the report's MoveIt budget: 10 s a planning attempt,
 3 attempts. The straight segment first is what pybullet-planning's ``plan_joint_motion`` does;
 in this uncluttered scene it is the answer to most moves, it is deterministic and it takes a few
-milliseconds. OMPL's sampling is seeded per query, from the query itself (start and goal, on a
-``SEED_GRID_RAD`` grid), so a planned path is the same in every run and every process, whatever
-was planned before it. Every
-path, planned or straight, is re-checked at ``recheck_step_rad`` before it is executed; executed
-means the arm is set kinematically along it. Execution time follows the Panda's velocity and
-acceleration limits (trapezoidal profile, joints synchronised, stopping at each waypoint: an
-upper bound on what a time-optimal parameterisation would take).
+milliseconds. OMPL's sampling is seeded per query, from the query itself (the camera's start and
+goal positions on a ``SEED_GRID_M`` grid), so a planned path is the same in every run and every
+process, whatever was planned before it. Every path, planned or straight, is re-checked at
+``recheck_step_rad`` before it is executed; executed means the arm is set kinematically along
+it. Execution time follows the Panda's velocity and acceleration limits (trapezoidal profile,
+joints synchronised, stopping at each waypoint: an upper bound on what a time-optimal
+parameterisation would take).
 """
 
 from __future__ import annotations
@@ -40,8 +40,8 @@ from .panda_model import (
 FloatArray = npt.NDArray[np.float64]
 #: OMPL geometric planners that can be chosen by name.
 OMPL_PLANNERS: Final = ("RRTConnect", "RRT", "RRTstar", "BITstar", "PRM")
-#: OMPL's seed comes from the query's joint angles rounded to this grid [rad].
-SEED_GRID_RAD: Final = 1e-6
+#: OMPL's seed comes from the camera's start and goal positions rounded to this grid [m].
+SEED_GRID_M: Final = 1e-3
 PlanStatus = Literal[
     "ok", "start_in_collision", "goal_in_collision", "timeout", "path_in_collision"
 ]
@@ -259,10 +259,13 @@ class JointPlanner:
         simplifier's) draws from; reseeding it logs an error once RNGs exist, which is silenced
         here: reseeding is the point, and each RNG this query uses is created after it."""
         ou = self._ou
-        # The query on a 1 urad grid: start and goal computed on another machine differ in
-        # their last bits (IK through other BLAS kernels), and a seed from those bits gave
-        # another path there (12 of the report grid's 100 episodes under a non-FMA OpenBLAS).
-        cells = np.round(np.r_[q0, q1] / SEED_GRID_RAD).astype(np.int64)
+        # The query as where the camera goes, on a 1 mm grid: start and goal computed on
+        # another machine differ in their last bits (IK through other BLAS kernels), and the
+        # seven joints also by drift along the arm's redundant (null-space) direction, which
+        # leaves the camera where it is; a seed from the joint angles' bits gave another path
+        # there (12 of the report grid's 100 episodes under a non-FMA OpenBLAS).
+        ends = [self.model.camera_pose(q)[:3, 3] for q in (q0, q1)]
+        cells = np.round(np.concatenate(ends) / SEED_GRID_M).astype(np.int64)
         seed = zlib.crc32(np.r_[cells, attempt].astype(np.int64).tobytes()) or 1
         level = ou.getLogLevel()
         ou.setLogLevel(ou.LOG_NONE)
