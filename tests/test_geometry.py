@@ -13,6 +13,7 @@ from viewgrasp import ConfigError
 from viewgrasp.geometry import (
     SPAWN_QUATS_WXYZ,
     angle_between_deg,
+    cross3,
     invert_pose,
     look_at,
     make_pose,
@@ -68,6 +69,18 @@ def test_look_at_is_a_rotation_pointing_at_the_target_everywhere_on_the_sphere(
 ) -> None:
     eye = TARGET + radius * direction
     assert_looks_at(look_at(eye, TARGET), eye, TARGET)
+
+
+finite = st.floats(-1e6, 1e6, allow_nan=False, allow_subnormal=True)
+
+
+@settings(max_examples=300, deadline=None)
+@given(a=st.lists(finite, min_size=3, max_size=3), b=st.lists(finite, min_size=3, max_size=3))
+@example(a=[1e-300, 3.0, -7.1], b=[2.5e-310, 1e300, 0.1])
+def test_cross3_is_numpy_cross_bit_for_bit(a: list[float], b: list[float]) -> None:
+    # look_at's cross products: the same bits as np.cross, so camera poses do not move.
+    u, v = np.array(a), np.array(b)
+    assert cross3(u, v).tobytes() == np.cross(u, v).tobytes()
 
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])

@@ -4,6 +4,7 @@ tested against it, on a numpy box whose answers are known."""
 from __future__ import annotations
 
 import dataclasses
+import pickle
 from pathlib import Path
 from typing import Any
 
@@ -216,6 +217,38 @@ def test_the_issue_box_in_simulation_no_thin_grasp_and_one_that_holds(tmp_path: 
     assert result.grasp is not None and result.grasp["width_m"] > 0.025
     assert result.grasp_verified and result.grasp_lifted, result.verification
     assert all(v.volume["points_outside"] == 0 for v in result.view_records)
+
+
+def test_the_padded_lookups_are_the_voxel_index_lookups_everywhere() -> None:
+    # query / sdf_nearest / padded_keys (one clipped key into a grid with a border) against the
+    # per-axis index of voxel_index, on points inside, on cell faces, outside, far and NaN.
+    rng = np.random.default_rng(3)
+    R, v = 12, 0.01
+    sdf = rng.uniform(-0.02, 0.02, (R, R, R)).astype(np.float32)
+    sdf[rng.random((R, R, R)) < 0.3] = np.nan
+    grid = VoxelGrid(np.array([0.1, -0.05, 0.0]), v, sdf, free_margin_m=0.005)
+    pts = grid.origin_world + rng.uniform(-0.05, 0.17, (4000, 3))
+    faces = grid.origin_world + rng.integers(-2, R + 3, (500, 3)) * v  # on cell boundaries
+    odd = np.array([[np.nan, 0.1, 0.0], [1e30, 0.0, 0.0], [-np.inf, 0.0, 0.0]])
+    pts = np.vstack([pts, faces, odd])
+    with np.errstate(invalid="ignore"):
+        idx, inside = grid.voxel_index(pts)
+    i = idx[inside]
+    want_state = np.full(len(pts), OUTSIDE, dtype=np.int8)
+    want_state[inside] = grid.states[i[:, 0], i[:, 1], i[:, 2]]
+    want_sdf = np.full(len(pts), np.nan, dtype=np.float32)
+    want_sdf[inside] = grid.sdf_m[i[:, 0], i[:, 1], i[:, 2]]
+    assert inside.any() and (~inside).any()
+    assert grid.query(pts).tolist() == want_state.tolist()
+    assert grid.sdf_nearest(pts).tobytes() == want_sdf.tobytes()
+    keys = grid.padded_keys(pts)
+    same = keys[:, None] == keys[None, :]
+    same_voxel = (idx[:, None, :] == idx[None, :, :]).all(axis=2)
+    both_inside = inside[:, None] & inside[None, :]
+    assert (same[both_inside] == same_voxel[both_inside]).all()  # one key per voxel
+    assert not same[inside][:, ~inside].any()  # outside points never share an inside key
+    copy = pickle.loads(pickle.dumps(grid))  # the padded grids are not pickled, and rebuilt
+    assert not copy._padded and copy.query(pts).tolist() == want_state.tolist()
 
 
 def test_sdf_between_voxel_centres_is_trilinear_and_unknown_stays_unknown() -> None:

@@ -129,6 +129,14 @@ def transform_points(T_a_b: npt.ArrayLike, points_b: npt.ArrayLike) -> FloatArra
     return p @ T[:3, :3].T + T[:3, 3]
 
 
+def cross3(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``np.cross`` of two (3,) float64 vectors, the same bits (each component one product
+    minus another, as numpy computes it) without its general-shape overhead (~10x faster)."""
+    a0, a1, a2 = (float(c) for c in a)
+    b0, b1, b2 = (float(c) for c in b)
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def unit(v: npt.ArrayLike, *, eps: float = 1e-12) -> FloatArray:
     """``v / |v|``; raises ``ValueError`` for a (near) zero vector."""
     a = np.asarray(v, dtype=np.float64)
@@ -162,11 +170,11 @@ def look_at(eye_world: npt.ArrayLike, target_world: npt.ArrayLike) -> FloatArray
         z = unit(np.asarray(target_world, dtype=np.float64) - eye)
     except ValueError:
         raise ConfigError("look-at needs the camera and its target at different points") from None
-    x = np.cross(z, LOOK_AT_REFERENCE)
+    x = cross3(z, LOOK_AT_REFERENCE)
     if np.linalg.norm(x) < 1e-6:
-        x = np.cross(z, LOOK_AT_FALLBACK_REFERENCE)
+        x = cross3(z, LOOK_AT_FALLBACK_REFERENCE)
     x = unit(x)
-    y = np.cross(z, x)
+    y = cross3(z, x)
     return make_pose(np.column_stack([x, y, z]), eye)
 
 

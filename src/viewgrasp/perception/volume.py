@@ -258,9 +258,55 @@ class VoxelGrid:
         object.__setattr__(self, "origin_world", origin)
         object.__setattr__(self, "sdf_m", sdf)
         object.__setattr__(self, "states", states)
+        object.__setattr__(self, "_padded", {})
 
     #: (R, R, R) int8 ``UNKNOWN`` / ``FREE`` / ``OCCUPIED`` per voxel (read-only).
     states: npt.NDArray[np.int8] = field(init=False, repr=False)
+    #: The grids with one voxel of border (sdf NaN, state ``OUTSIDE``), flat, built on first
+    #: use: a point's value is then one clipped index and one gather, no inside mask.
+    _padded: dict[str, npt.NDArray[Any]] = field(init=False, repr=False)
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The padded grids are rebuilt on first use: not worth their megabyte in a pickle.
+        return {k: v for k, v in self.__dict__.items() if k != "_padded"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state, _padded={})
+
+    def _padded_flat(self, name: str) -> npt.NDArray[Any]:
+        if name not in self._padded:
+            if name == "sdf_m":
+                grid = np.pad(self.sdf_m, 1, constant_values=np.nan)
+            else:
+                grid = np.pad(self.states, 1, constant_values=OUTSIDE)
+            grid = grid.reshape(-1)
+            grid.setflags(write=False)
+            self._padded[name] = grid
+        return self._padded[name]
+
+    def padded_keys(self, points_world: npt.ArrayLike) -> npt.NDArray[np.int64]:
+        """(N,) flat index of each (N, 3) world point's voxel in the grid with a one-voxel
+        border: the same key for points in the same voxel; every point outside the cube falls
+        on the border (the voxel index of ``voxel_index``, each axis clipped to [-1, R])."""
+        pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
+        q = (pts - self.origin_world) / self.voxel_m
+        np.floor(q, out=q)  # voxel_index's index, as floats (exact integers)
+        # Clipped per axis to [-1, R]; fmax/fmin send NaN to the border too.
+        np.fmax(q, -1.0, out=q)
+        np.fmin(q, np.array(self.states.shape, dtype=np.float64), out=q)
+        # Row-major key in the padded grid: integers below 2**53, exact in any summation order.
+        r = np.array(self.states.shape, dtype=np.float64) + 2.0
+        weights = np.array([r[1] * r[2], r[2], 1.0])
+        return (q @ weights + float(weights.sum())).astype(np.int64)
+
+    def sdf_nearest(self, points_world: npt.ArrayLike) -> npt.NDArray[np.float32]:
+        """(N,) ``sdf_m`` of the voxel holding each (N, 3) world point (no interpolation); NaN
+        where that voxel is unseen or the point is outside the cube."""
+        return self.sdf_nearest_keys(self.padded_keys(points_world))
+
+    def sdf_nearest_keys(self, keys: npt.NDArray[np.int64]) -> npt.NDArray[np.float32]:
+        """``sdf_nearest`` of the points whose ``padded_keys`` are ``keys``."""
+        return self._padded_flat("sdf_m")[keys]
 
     @property
     def resolution(self) -> int:
@@ -281,11 +327,7 @@ class VoxelGrid:
 
     def query(self, points_world: npt.ArrayLike) -> npt.NDArray[np.int8]:
         """(N,) state of the voxel holding each (N, 3) world point; ``OUTSIDE`` beyond the cube."""
-        idx, inside = self.voxel_index(points_world)
-        out = np.full(len(idx), OUTSIDE, dtype=np.int8)
-        i = idx[inside]
-        out[inside] = self.states[i[:, 0], i[:, 1], i[:, 2]]
-        return out
+        return self._padded_flat("states")[self.padded_keys(points_world)]
 
     def sdf_at(self, points_world: npt.ArrayLike) -> FloatArray:
         """(N,) signed distance to the observed surface at (N, 3) world points, [m], trilinear

@@ -73,10 +73,7 @@ def visible_targets(
     back = stop_short_voxels * volume.voxel_m + step * np.arange(int(np.ceil(march_m / step)))
     t = dist[:, None] - back[None, :]
     samples = eye + dirs[:, None, :] * np.maximum(t, 0.0)[:, :, None]
-    idx, inside = volume.voxel_index(samples.reshape(-1, 3))
-    sdf = np.full(len(idx), np.nan, dtype=np.float32)
-    ii = idx[inside]
-    sdf[inside] = volume.sdf_m[ii[:, 0], ii[:, 1], ii[:, 2]]
+    sdf = volume.sdf_nearest(samples.reshape(-1, 3))  # NaN: unseen or outside
     behind = (sdf.reshape(t.shape) < 0) & (t > 0)  # NaN (unknown) compares False: passable
     seen = ok.copy()
     seen[ok] = ~behind.any(axis=1)

@@ -75,21 +75,23 @@ def useful_unknown(
     u = np.cross(n, helper)
     u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
     v = np.cross(n, u)
-    a, b, c = (g.ravel() for g in np.meshgrid(along, across_u, across_v, indexing="ij"))
-    in_a_box = np.zeros(volume.states.shape, dtype=bool)
-    # A few points at a time, so the (points, lattice, 3) samples stay in the cache; each
-    # sample is p + a n + b u + c v, summed in that order (the same bits as all at once).
-    chunk = max(1, 65_536 // len(a))
+    # Marked on the map's grid with a one-voxel border (where every outside sample falls).
+    padded = tuple(r + 2 for r in volume.states.shape)
+    in_a_box = np.zeros(int(np.prod(padded)), dtype=bool)
+    # A few points at a time, so the samples stay in the cache. Each sample is
+    # ((p + a n) + b u) + c v, summed in that order; the terms are broadcast along the lattice
+    # axes (a slowest), so each product is computed once per point and offset, not per sample.
+    per_point = len(along) * len(across_u) * len(across_v)
+    chunk = max(1, 65_536 // per_point)
     for s in range(0, len(points_world), chunk):
         sl = slice(s, s + chunk)
-        samples = a[None, :, None] * n[sl, None, :]
-        samples += points_world[sl, None, :]
-        samples += b[None, :, None] * u[sl, None, :]
-        samples += c[None, :, None] * v[sl, None, :]
-        idx, inside = volume.voxel_index(samples.reshape(-1, 3))
-        idx = idx[inside]
-        in_a_box[idx[:, 0], idx[:, 1], idx[:, 2]] = True
-    centers = volume.centers_world(in_a_box & (volume.states == UNKNOWN))
+        rows = along[None, :, None] * n[sl, None, :] + points_world[sl, None, :]  # (P, A, 3)
+        rows_u = rows[:, :, None, :] + across_u[None, None, :, None] * u[sl, None, None, :]
+        cv = across_v[None, :, None] * v[sl, None, :]  # (P, C, 3)
+        samples = rows_u[:, :, :, None, :] + cv[:, None, None, :, :]  # (P, A, B, C, 3)
+        in_a_box[volume.padded_keys(samples.reshape(-1, 3))] = True
+    inner = in_a_box.reshape(padded)[1:-1, 1:-1, 1:-1]
+    centers = volume.centers_world(inner & (volume.states == UNKNOWN))
     return np.asarray(centers[centers[:, 2] >= min_z_m], dtype=np.float64)
 
 

@@ -82,11 +82,8 @@ def rear_side_gain(
     far = float(corner_distances.max())
     t = np.arange(near, far + step, step)
     samples = (eye + dirs[:, None, :] * t[None, :, None]).reshape(-1, 3)  # (rays x steps, 3)
-    idx, inside = volume.voxel_index(samples)
-    flat = np.full(len(idx), np.nan, dtype=np.float32)
-    ii = idx[inside]
-    flat[inside] = volume.sdf_m[ii[:, 0], ii[:, 1], ii[:, 2]]
-    sdf = flat.reshape(len(dirs), len(t))
+    keys = volume.padded_keys(samples)
+    sdf = volume.sdf_nearest_keys(keys).reshape(len(dirs), len(t))  # NaN: unseen or outside
     finite = np.isfinite(sdf)
     crossing = np.zeros(sdf.shape, dtype=bool)
     crossing[:, 1:] = finite[:, :-1] & finite[:, 1:] & (sdf[:, :-1] * sdf[:, 1:] < 0)
@@ -104,7 +101,7 @@ def rear_side_gain(
     hit = rear[in_box]  # finite sdf: inside the cube
     if not len(hit):
         return 0
-    return len(np.unique(np.ravel_multi_index(tuple(idx[hit].T), volume.states.shape)))
+    return len(np.unique(keys[hit]))
 
 
 @dataclass
