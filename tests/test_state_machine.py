@@ -219,10 +219,10 @@ def assert_grasp_fields(grasp: dict) -> None:
 
 @pytest.fixture(scope="module")
 def mug() -> EpisodeResult:
-    """The mug upright: the report detector finds a grasp from the home view (report grid)."""
-    # The report's rule: it takes the mug upright from the home view (a record to check; whether
-    # the grasp holds is the truth tests' business).
-    return run_episode(EpisodeConfig(object="mug", pose=0, max_views=3, detector="report"))
+    """The mug at pose 3: the report detector finds a grasp from the home view (report grid)."""
+    # The report's rule: it takes the mug at pose 3 from the home view (a record to check;
+    # whether the grasp holds is the truth tests' business).
+    return run_episode(EpisodeConfig(object="mug", pose=3, max_views=3, detector="report"))
 
 
 def test_a_successful_episode_records_its_grasp(

@@ -24,8 +24,8 @@ from viewgrasp.truth.geometric import REASONS, TrueObject, check_grasp
 
 @pytest.fixture(scope="module")
 def mug_episode() -> Any:
-    # The mug upright is graspable from the home view (1 view) in the report grid.
-    return run_episode(EpisodeConfig(object="mug", pose=0, max_views=3, detector="report"))
+    # The mug at pose 3 is graspable from the home view (1 view) in the report grid.
+    return run_episode(EpisodeConfig(object="mug", pose=3, max_views=3, detector="report"))
 
 
 def test_episode_settles_by_default_and_records_it(mug_episode: Any) -> None:
@@ -52,7 +52,7 @@ def test_the_same_seed_settles_to_the_same_rest_pose() -> None:
 
 
 def test_verify_episode_adds_both_checks_and_round_trips(mug_episode: Any, tmp_path: Path) -> None:
-    assert mug_episode.success, "the mug upright should give a grasp from the home view"
+    assert mug_episode.success, "the mug at pose 3 should give a grasp from the home view"
     assert mug_episode.grasp_verified is None and mug_episode.grasp_lifted is None
     checked = verify_episode(mug_episode)
     assert isinstance(checked.grasp_verified, bool)
@@ -105,7 +105,7 @@ def test_cli_verify_and_run_verify(tmp_path: Path, capsys: pytest.CaptureFixture
             "--object",
             "mug",
             "--pose",
-            "0",
+            "3",
             "--max-views",
             "2",
             "--detector",

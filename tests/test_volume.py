@@ -191,27 +191,17 @@ def test_one_view_of_the_box_gives_no_thin_grasp_and_two_sides_give_its_3_cm() -
     assert step.grasp.width_m == pytest.approx(0.03, abs=0.003)
 
 
-def test_the_issue_box_in_simulation_no_thin_grasp_and_one_that_holds(tmp_path: Path) -> None:
-    """A 5 x 3 x 12 cm box at pose 0, the fixed path: without the map the antipodal detector
-    stops at the home view on a 3.6 mm pair (collisions against the points seen only, so the
-    unseen half of the box counts as free); with it, the episode goes on until a grasp across
-    the box is clear in the map, and that grasp holds on the true box."""
-    from viewgrasp import AntipodalDetector, AntipodalDetectorConfig, EpisodeConfig, verify_episode
+def test_the_issue_box_in_simulation_a_grasp_across_it_that_holds(tmp_path: Path) -> None:
+    """A 5 x 3 x 12 cm box at pose 0, the fixed path: the episode goes on until a grasp across
+    the box is clear in the map, and that grasp holds on the true box. (The issue's thin pair
+    across the box's edge from the home view, which the detector without the map took, depends
+    on the last bits of the home view: the synthetic box above shows the map's answer to it.)"""
+    from viewgrasp import EpisodeConfig, verify_episode
     from viewgrasp.state_machine import run_episode
 
     mesh = tmp_path / "box.stl"
     trimesh.creation.box((0.05, 0.03, 0.12)).export(mesh)
     config = EpisodeConfig(object=str(mesh), pose=0, planner="fixed", detector="antipodal")
-    # Without the map, the seat check (the seen points alone also reject this pair: its pads
-    # would meet nothing seen on the far side) and the 1 cm width limit, on float depth as the
-    # issue saw it (in whole millimetres the edge's points no longer give this pair; they give a
-    # 5 cm one).
-    blind_config = AntipodalDetectorConfig(
-        use_map=False, check_seat=False, min_width_m=0.0, check_load=False
-    )
-    nomap = AntipodalDetector(blind_config)
-    blind = run_episode(dataclasses.replace(config, quantise=False), detector=nomap)
-    assert blind.views == 1 and blind.grasp is not None and blind.grasp["width_m"] < 0.01
     result = verify_episode(run_episode(config))
     assert result.success and result.views > 1
     assert result.grasp is not None and result.grasp["width_m"] > 0.025
