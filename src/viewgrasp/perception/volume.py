@@ -295,9 +295,19 @@ class VoxelGrid:
         np.fmax(q, -1.0, out=q)
         np.fmin(q, np.array(self.states.shape, dtype=np.float64), out=q)
         # Row-major key in the padded grid: integers below 2**53, exact in any summation order.
-        r = np.array(self.states.shape, dtype=np.float64) + 2.0
-        weights = np.array([r[1] * r[2], r[2], 1.0])
+        _, ny, nz = self.padded_shape
+        weights = np.array([float(ny * nz), float(nz), 1.0])
         return (q @ weights + float(weights.sum())).astype(np.int64)
+
+    @property
+    def padded_shape(self) -> tuple[int, int, int]:
+        """Shape of the grid with its one-voxel border, which ``padded_keys`` index (flat)."""
+        nx, ny, nz = self.states.shape
+        return (nx + 2, ny + 2, nz + 2)
+
+    def unpadded(self, flat: npt.NDArray[Any]) -> npt.NDArray[Any]:
+        """The (R, R, R) inner part (a view) of a flat array over the padded grid."""
+        return flat.reshape(self.padded_shape)[1:-1, 1:-1, 1:-1]
 
     def sdf_nearest(self, points_world: npt.ArrayLike) -> npt.NDArray[np.float32]:
         """(N,) ``sdf_m`` of the voxel holding each (N, 3) world point (no interpolation); NaN

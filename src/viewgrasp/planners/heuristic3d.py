@@ -76,8 +76,7 @@ def useful_unknown(
     u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
     v = np.cross(n, u)
     # Marked on the map's grid with a one-voxel border (where every outside sample falls).
-    padded = tuple(r + 2 for r in volume.states.shape)
-    in_a_box = np.zeros(int(np.prod(padded)), dtype=bool)
+    in_a_box = np.zeros(int(np.prod(volume.padded_shape)), dtype=bool)
     # A few points at a time, so the samples stay in the cache. Each sample is
     # ((p + a n) + b u) + c v, summed in that order; the terms are broadcast along the lattice
     # axes (a slowest), so each product is computed once per point and offset, not per sample.
@@ -90,8 +89,7 @@ def useful_unknown(
         cv = across_v[None, :, None] * v[sl, None, :]  # (P, C, 3)
         samples = rows_u[:, :, :, None, :] + cv[:, None, None, :, :]  # (P, A, B, C, 3)
         in_a_box[volume.padded_keys(samples.reshape(-1, 3))] = True
-    inner = in_a_box.reshape(padded)[1:-1, 1:-1, 1:-1]
-    centers = volume.centers_world(inner & (volume.states == UNKNOWN))
+    centers = volume.centers_world(volume.unpadded(in_a_box) & (volume.states == UNKNOWN))
     return np.asarray(centers[centers[:, 2] >= min_z_m], dtype=np.float64)
 
 
