@@ -46,6 +46,7 @@ from viewgrasp.bench.results import (
     format_table,
     io_errors,
     summarize,
+    summarize_pooled,
     wilson_interval,
 )
 from viewgrasp.episode import cloud_path
@@ -364,6 +365,26 @@ def test_unwritable_folder_and_full_disk_are_clear_errors(
 def test_summary_of_a_folder_without_results_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(BenchmarkError, match=r"no benchmark results in .*viewgrasp benchmark"):
         summarize(tmp_path)
+
+
+def test_folders_of_two_seeds_pool_into_one_summary(tmp_path: Path, baseline: Path) -> None:
+    seed1 = tmp_path / "seed1"
+    grid = {**GRID, "objects": ("bowl",), "poses": (0,), "seeds": (1,)}
+    run_benchmark(seed1, **grid, settings=SETTINGS, workers=1, quiet=True)
+    pooled = summarize_pooled([baseline, seed1])
+    assert len(pooled.rows) == TOTAL + 2
+    assert {int(r["seed"]) for r in pooled.rows} == {0, 1}
+    parts = (summarize(baseline), summarize(seed1))
+    for group in pooled.planners:
+        mine = [next(g for g in part.planners if g.planner == group.planner) for part in parts]
+        assert group.episodes == sum(g.episodes for g in mine)
+        assert group.successes == sum(g.successes for g in mine)
+    with pytest.raises(BenchmarkError, match="is in both"):
+        summarize_pooled([baseline, baseline])
+    other = tmp_path / "other"
+    run_benchmark(other, **grid, settings=BenchmarkSettings(max_views=2), workers=1, quiet=True)
+    with pytest.raises(BenchmarkError, match="settings differ in max_views"):
+        summarize_pooled([seed1, other])
 
 
 def test_ray_missing_is_a_clear_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

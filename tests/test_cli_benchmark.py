@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -50,6 +51,16 @@ def test_benchmark_then_summary_then_show(
     bound.write_text("object,pose\n")
     assert main(["summary", str(out), "--feasibility", str(bound)]) == 2
     assert "not a feasibility file" in capsys.readouterr().err
+    # A second seed in its own folder: the two print as one pooled summary.
+    seed1 = tmp_path / "bench_s1"
+    seed1_args = ["--out", str(seed1), "--seeds", "1", "--workers", "1", "--quiet", "--no-plots"]
+    assert main([*args[:-5], *seed1_args]) == 0
+    capsys.readouterr()
+    assert main(["summary", str(out), str(seed1)]) == 0
+    pooled = capsys.readouterr().out
+    assert re.search(r"^pca\s+all\s+2\s", pooled, re.MULTILINE), pooled  # both seeds' episodes
+    assert main(["summary", str(out), str(seed1), "--plots"]) == 2
+    assert "one folder" in capsys.readouterr().err
     episode = next((out / "episodes").glob("*.json"))
     assert main(["show", str(episode)]) == 0
     assert episode.with_suffix(".html").stat().st_size > 10_000

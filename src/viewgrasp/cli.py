@@ -12,7 +12,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from ._errors import ViewgraspError
+from ._errors import ConfigError, ViewgraspError
 from .episode import EpisodeConfig, EpisodeResult, ViewRecord
 from .grasp.registry import ANTIPODAL_OPTIONS, DEFAULT_DETECTOR, QUALITY_UNITS, base_detector
 from .planners import PLANNERS
@@ -146,7 +146,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--feasibility", default=None, help=feasibility_help)
 
     summary = sub.add_parser("summary", help="print a benchmark folder's summary again")
-    summary.add_argument("folder", help="a folder written by `viewgrasp benchmark`")
+    summary.add_argument(
+        "folder",
+        nargs="+",
+        help="a folder written by `viewgrasp benchmark`; several (run with the same settings,"
+        " e.g. one seed each): their episodes pooled into one summary, printed",
+    )
     summary.add_argument("--plots", action="store_true", help="also (re)draw the plots")
     summary.add_argument("--feasibility", default=None, help=feasibility_help)
 
@@ -347,14 +352,23 @@ def _attach_feasibility(folder: str, path: str) -> None:
 
 
 def _cmd_summary(args: argparse.Namespace) -> int:
-    from .bench.results import format_table, summarize, write_summary
+    from .bench.results import format_table, summarize, summarize_pooled, write_summary
 
+    folder, *more = args.folder
+    if more:
+        if args.feasibility or args.plots:
+            raise ConfigError(
+                "viewgrasp summary: --feasibility and --plots take one folder; with several"
+                " folders the pooled summary is printed only"
+            )
+        print(format_table(summarize_pooled(args.folder)))
+        return 0
     if args.feasibility:
-        _attach_feasibility(args.folder, args.feasibility)
-        write_summary(args.folder)
-    print(format_table(summarize(args.folder)))
+        _attach_feasibility(folder, args.feasibility)
+        write_summary(folder)
+    print(format_table(summarize(folder)))
     if args.plots:
-        _plots(args.folder)
+        _plots(folder)
     return 0
 
 

@@ -302,6 +302,12 @@ def summarize(out_dir: str | os.PathLike[str]) -> Summary:
             key = (r["object"], int(r["pose"]), int(r["seed"]))
             r["feasible"] = True if key in witness else bound.get(key)
 
+    return _grouped(folder, meta, rows)
+
+
+def _grouped(folder: Path, meta: dict[str, Any], rows: list[dict[str, Any]]) -> Summary:
+    """The per-planner and planner x object groups of ``rows``, in the grid's order."""
+
     def ordered(column: str) -> list[str]:
         first = list(meta.get("grid", {}).get(f"{column}s", []))
         rank = {v: i for i, v in enumerate(first)}
@@ -319,6 +325,47 @@ def summarize(out_dir: str | os.PathLike[str]) -> Summary:
         if (sel := [r for r in rows if r["planner"] == p and r["object"] == o])
     ]
     return Summary(folder, meta.get("settings", {}), tuple(by_planner), tuple(cells), tuple(rows))
+
+
+def summarize_pooled(folders: Sequence[str | os.PathLike[str]]) -> Summary:
+    """One summary of several benchmark folders run with the same settings (for example one
+    seed each): their episodes pooled, each (object, pose, seed) once; paired comparisons then
+    pair on all of them. ``out_dir`` is the first folder.
+
+    Raises:
+        BenchmarkError: no folder, a folder without results, settings that differ, or the same
+            episode in two folders.
+    """
+    if not folders:
+        raise BenchmarkError("summarize_pooled: give at least one benchmark folder")
+    parts = [summarize(f) for f in folders]
+    first = parts[0]
+    for part in parts[1:]:
+        if part.settings != first.settings:
+            differ = sorted(
+                k
+                for k in set(part.settings) | set(first.settings)
+                if part.settings.get(k) != first.settings.get(k)
+            )
+            raise BenchmarkError(
+                f"cannot pool '{part.out_dir}' with '{first.out_dir}': their settings differ"
+                f" in {', '.join(differ)}; pool folders run with the same settings"
+            )
+    rows: list[dict[str, Any]] = []
+    seen: dict[tuple[Any, ...], Path] = {}
+    for part in parts:
+        for r in part.rows:
+            key = (r["planner"], r["object"], int(r["pose"]), int(r["seed"]))
+            if key in seen:
+                raise BenchmarkError(
+                    f"episode {key} is in both '{seen[key]}' and '{part.out_dir}'; pool folders"
+                    " that hold different seeds (or keys)"
+                )
+            seen[key] = part.out_dir
+            rows.append(dict(r))
+    rows.sort(key=lambda r: (r["planner"], r["object"], int(r["pose"]), int(r["seed"])))
+    meta = read_meta(first.out_dir)
+    return _grouped(first.out_dir, meta, rows)
 
 
 _HEADER: Final = (
