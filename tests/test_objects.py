@@ -101,6 +101,18 @@ def test_mesh_file_path_resolves_and_loads_in_metres(box_file: Path) -> None:
     np.testing.assert_allclose(np.sort(load_mesh(spec).extents), np.sort(BOX_EXTENTS), atol=1e-6)
 
 
+def test_a_loaded_mesh_is_a_new_copy_and_a_rewritten_file_is_read_again(tmp_path: Path) -> None:
+    path = tmp_path / "part.stl"
+    trimesh.creation.box(extents=(0.05, 0.03, 0.02)).export(path)
+    spec = resolve_object(str(path))
+    first = load_mesh(spec)
+    first.apply_translation((1.0, 0.0, 0.0))  # the caller's copy, not the cached one
+    again = load_mesh(spec)
+    assert again is not first and abs(float(again.vertices[:, 0].mean())) < 1e-9
+    trimesh.creation.box(extents=(0.08, 0.03, 0.02)).export(path)  # same name, new content
+    np.testing.assert_allclose(np.sort(load_mesh(spec).extents), [0.02, 0.03, 0.08], atol=1e-9)
+
+
 def test_missing_mesh_file_raises_mesh_error(tmp_path: Path) -> None:
     with pytest.raises(MeshError, match="does not exist"):
         resolve_object(str(tmp_path / "missing.obj"))

@@ -4,6 +4,7 @@ cached by mesh hash in ``~/.cache/viewgrasp`` (or ``$VIEWGRASP_CACHE``).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -83,6 +84,16 @@ def _read_obj(path: Path) -> list[FloatArray]:
     return [v[sorted(g)] for g in groups if len(g) >= 4]
 
 
+@functools.lru_cache(maxsize=32)
+def _read_cached_obj(path: Path, state: tuple[int, int]) -> tuple[FloatArray, ...]:
+    """``_read_obj`` of a cache file, once per process and file state (size, modification
+    time), read-only: parsing the text took ~65 ms a file here, twice an episode."""
+    hulls = tuple(_read_obj(path))
+    for hull in hulls:
+        hull.setflags(write=False)
+    return hulls
+
+
 def _run_vhacd(mesh: trimesh.Trimesh, resolution: int) -> list[FloatArray]:
     """V-HACD's hulls, or ``[]``; in a child process, to silence it and kill it if it loops."""
     with tempfile.TemporaryDirectory(prefix="viewgrasp-vhacd-") as work:
@@ -153,8 +164,10 @@ def collision_shape(
         kind = "vhacd" if hulls else "convex_hull"
         folder.mkdir(parents=True, exist_ok=True)
         _write_obj(paths[kind], _refit(hulls, mesh, resolution) if hulls else [vertices])
+    stat = paths[kind].stat()
+    hulls_obj = _read_cached_obj(paths[kind], (stat.st_size, stat.st_mtime_ns))
     elapsed = time.perf_counter() - start
-    return CollisionShape(paths[kind], kind, tuple(_read_obj(paths[kind])), hit, elapsed)
+    return CollisionShape(paths[kind], kind, hulls_obj, hit, elapsed)
 
 
 def collision_shape_path(mesh: trimesh.Trimesh, *, cache_dir: Path | None = None) -> Path:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import difflib
 import functools
+import hashlib
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -144,11 +145,31 @@ def resolve_object(name_or_path: str, *, scale: float = 1.0) -> ObjectSpec:
 
 
 def load_mesh(spec: ObjectSpec) -> trimesh.Trimesh:
-    """The spec's mesh in metres, in its own frame, as one ``trimesh.Trimesh``.
+    """The spec's mesh in metres, in its own frame, as one ``trimesh.Trimesh`` (a new one each
+    call: callers may move it).
+
+    A file is parsed once per process and content (the cache key hashes the file's bytes,
+    ~1 ms for a YCB mesh): an episode and its checks load the same mesh four or five times,
+    ~35 ms a parse here.
 
     Raises:
         MeshError: unreadable, empty, non-finite, or larger than 1 m (likely millimetres).
     """
+    try:
+        digest: str | None = hashlib.blake2b(Path(spec.path).read_bytes()).hexdigest()
+    except OSError:
+        digest = None  # not cached: the read below says what is wrong
+    read = _read_mesh if digest is not None else _read_mesh.__wrapped__
+    vertices, faces = read(spec, digest)
+    return trimesh.Trimesh(vertices=vertices.copy(), faces=faces.copy(), process=False)
+
+
+@functools.lru_cache(maxsize=32)
+def _read_mesh(
+    spec: ObjectSpec, digest: str | None
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """``load_mesh``'s vertices [m] and faces, read-only (``digest``: the file content's hash,
+    part of the cache key)."""
     try:
         loaded = trimesh.load(spec.path, force="mesh", process=True)
     except Exception as exc:  # trimesh raises many kinds for a broken file
@@ -167,7 +188,10 @@ def load_mesh(spec: ObjectSpec) -> trimesh.Trimesh:
         )
     if extent < 1e-3:
         raise MeshError(f"mesh '{spec.name}' is {extent:.3g} m across; is it empty or in km?")
-    return mesh
+    out_v, out_f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    out_v.setflags(write=False)
+    out_f.setflags(write=False)
+    return out_v, out_f
 
 
 @dataclass(frozen=True)
