@@ -379,6 +379,18 @@ def test_folders_of_two_seeds_pool_into_one_summary(tmp_path: Path, baseline: Pa
         mine = [next(g for g in part.planners if g.planner == group.planner) for part in parts]
         assert group.episodes == sum(g.episodes for g in mine)
         assert group.successes == sum(g.successes for g in mine)
+    assert pooled.pooled_from == (baseline, seed1)
+    assert format_table(pooled).startswith(f"benchmarks pooled {baseline}, {seed1}:")
+    # Feasibility: the folders' bounds together; a key none of them covers is unknown.
+    first = tmp_path / "seed0"
+    shutil.copytree(baseline, first)
+    keys = sorted({(r["object"], int(r["pose"])) for r in _rows(first)})
+    lines = [f"{o},{p},0,{p == 0}" for o, p in keys]
+    (first / "feasible.csv").write_text("object,pose,seed,feasible\n" + "\n".join(lines) + "\n")
+    assert all(g.feasible is None for g in summarize_pooled([first, seed1]).planners)
+    (seed1 / "feasible.csv").write_text("object,pose,seed,feasible\n024_bowl,0,1,True\n")
+    both = summarize_pooled([first, seed1])
+    assert [g.feasible for g in both.planners] == [2 + 1, 2 + 1]  # pose 0 of bowl and mug; seed 1
     with pytest.raises(BenchmarkError, match="is in both"):
         summarize_pooled([baseline, baseline])
     other = tmp_path / "other"

@@ -58,6 +58,7 @@ def test_benchmark_then_summary_then_show(
     capsys.readouterr()
     assert main(["summary", str(out), str(seed1)]) == 0
     pooled = capsys.readouterr().out
+    assert pooled.startswith(f"benchmarks pooled {out}, {seed1}:")
     assert re.search(r"^pca\s+all\s+2\s", pooled, re.MULTILINE), pooled  # both seeds' episodes
     assert main(["summary", str(out), str(seed1), "--plots"]) == 2
     assert "one folder" in capsys.readouterr().err

@@ -267,6 +267,8 @@ class Summary:
     planners: tuple[GroupSummary, ...]
     cells: tuple[GroupSummary, ...]
     rows: tuple[dict[str, Any], ...]
+    #: The folders a pooled summary (``summarize_pooled``) was made of; empty for one folder.
+    pooled_from: tuple[Path, ...] = ()
 
 
 def summarize(out_dir: str | os.PathLike[str]) -> Summary:
@@ -290,19 +292,22 @@ def summarize(out_dir: str | os.PathLike[str]) -> Summary:
     except sqlite3.Error as exc:
         raise BenchmarkError(f"cannot read '{path}': {exc}") from None
     if (folder / FEASIBILITY_FILE).is_file():
-        # Feasible: the bound found a holding grasp, or an episode here did (a witness: the
-        # bound checks only its 20 best grasps on the complete observation).
-        bound = read_feasibility(folder / FEASIBILITY_FILE)
-        witness = {
-            (r["object"], int(r["pose"]), int(r["seed"]))
-            for r in rows
-            if r["status"] == "ok" and holds_row(r)
-        }
-        for r in rows:
-            key = (r["object"], int(r["pose"]), int(r["seed"]))
-            r["feasible"] = True if key in witness else bound.get(key)
-
+        _mark_feasible(rows, read_feasibility(folder / FEASIBILITY_FILE))
     return _grouped(folder, meta, rows)
+
+
+def _mark_feasible(rows: list[dict[str, Any]], bound: dict[tuple[str, int, int], bool]) -> None:
+    """Each row's ``feasible``: the bound found a holding grasp there, or an episode of ``rows``
+    did (a witness: the bound checks only its 20 best grasps on the complete observation);
+    None where neither says (the bound did not look at that key)."""
+    witness = {
+        (r["object"], int(r["pose"]), int(r["seed"]))
+        for r in rows
+        if r["status"] == "ok" and holds_row(r)
+    }
+    for r in rows:
+        key = (r["object"], int(r["pose"]), int(r["seed"]))
+        r["feasible"] = True if key in witness else bound.get(key)
 
 
 def _grouped(folder: Path, meta: dict[str, Any], rows: list[dict[str, Any]]) -> Summary:
@@ -329,8 +334,11 @@ def _grouped(folder: Path, meta: dict[str, Any], rows: list[dict[str, Any]]) -> 
 
 def summarize_pooled(folders: Sequence[str | os.PathLike[str]]) -> Summary:
     """One summary of several benchmark folders run with the same settings (for example one
-    seed each): their episodes pooled, each (object, pose, seed) once; paired comparisons then
-    pair on all of them. ``out_dir`` is the first folder.
+    seed each): their episodes pooled, each (planner, object, pose, seed) once. Paired
+    comparisons pair the episodes two planners share. Feasibility: the union of the folders'
+    ``feasible.csv`` bounds and the witnesses among all pooled episodes; a key that no bound
+    covers and no episode held is unknown, and a group with an unknown key shows no feasible
+    count. ``out_dir`` is the first folder, ``pooled_from`` all of them.
 
     Raises:
         BenchmarkError: no folder, a folder without results, settings that differ, or the same
@@ -364,8 +372,15 @@ def summarize_pooled(folders: Sequence[str | os.PathLike[str]]) -> Summary:
             seen[key] = part.out_dir
             rows.append(dict(r))
     rows.sort(key=lambda r: (r["planner"], r["object"], int(r["pose"]), int(r["seed"])))
+    bound: dict[tuple[str, int, int], bool] = {}
+    for part in parts:
+        if (part.out_dir / FEASIBILITY_FILE).is_file():
+            bound.update(read_feasibility(part.out_dir / FEASIBILITY_FILE))
+    if bound:
+        _mark_feasible(rows, bound)
     meta = read_meta(first.out_dir)
-    return _grouped(first.out_dir, meta, rows)
+    summary = _grouped(first.out_dir, meta, rows)
+    return dataclasses.replace(summary, pooled_from=tuple(p.out_dir for p in parts))
 
 
 _HEADER: Final = (
@@ -510,7 +525,9 @@ def format_table(summary: Summary) -> str:
         lines += _aligned(_MOTION_HEADER, [_motion_cells(g) for g in groups], len(summary.planners))
     lines += _paired_lines(summary)
     settings = " ".join(f"{k}={v}" for k, v in summary.settings.items())
-    return f"benchmark {summary.out_dir}: {settings}\n" + "\n".join(lines) + "\n"
+    folders = ", ".join(str(f) for f in summary.pooled_from) or str(summary.out_dir)
+    head = "benchmarks pooled" if summary.pooled_from else "benchmark"
+    return f"{head} {folders}: {settings}\n" + "\n".join(lines) + "\n"
 
 
 def _csv(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
