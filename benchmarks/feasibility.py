@@ -2,11 +2,12 @@
 
     .venv/bin/python benchmarks/feasibility.py [--objects ycb-other] [--poses 0-9] [--seed 0]
         [--workers 2] [--out runs/feasible.csv] [--detectors-rows ROWS.csv] [--reuse]
-        [--markdown FILE.md]
+        [--markdown FILE.md] [--detector antipodal2]
 
 Each object is settled at each spawn pose and seen from the whole upper view sphere (25 views,
 free camera, ``viewgrasp.truth.feasibility``); the default detector's best grasps on that
-complete observation are checked by the referee (true mesh and lift). Prints feasible poses per
+complete observation are checked by the referee (true mesh and lift); ``--detector`` names
+another antipodal detector whose grasps make the bound. Prints feasible poses per
 object and in all, and writes one CSV row per object and pose. With ``--detectors-rows`` (the
 ``--rows`` file of ``benchmarks/detectors.py`` on the same objects and poses), it also reports
 each detector's holding success over all episodes and over the feasible ones: feasible by the
@@ -24,11 +25,11 @@ from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 
-def _job(job: tuple[str, int, int]) -> dict[str, Any]:
+def _job(job: tuple[str, int, int, str]) -> dict[str, Any]:
     from viewgrasp.truth.feasibility import check_feasible
 
-    name, pose, seed = job
-    return check_feasible(name, pose, seed=seed).to_dict()
+    name, pose, seed, detector = job
+    return check_feasible(name, pose, seed=seed, detector_name=detector).to_dict()
 
 
 def main() -> int:
@@ -40,6 +41,9 @@ def main() -> int:
     parser.add_argument("--out", default="runs/feasible.csv")
     parser.add_argument("--detectors-rows", default="")
     parser.add_argument(
+        "--detector", default="", help="the antipodal detector of the bound (the default's)"
+    )
+    parser.add_argument(
         "--reuse", action="store_true", help="read the bound from --out instead of computing it"
     )
     parser.add_argument(
@@ -47,16 +51,19 @@ def main() -> int:
     )
     args = parser.parse_args()
     from viewgrasp.bench.grid import parse_int_range, parse_objects
+    from viewgrasp.grasp.registry import DEFAULT_DETECTOR, antipodal_config
 
+    detector = args.detector or DEFAULT_DETECTOR
+    antipodal_config(detector)  # a wrong name fails here, before any work
     poses = parse_int_range(args.poses, name="--poses", minimum=0)
-    jobs = [(o, p, args.seed) for o in parse_objects(args.objects) for p in poses]
+    jobs = [(o, p, args.seed, detector) for o in parse_objects(args.objects) for p in poses]
     rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     from pathlib import Path
 
     if args.reuse:  # the bound of an earlier run, for the same grid
         with open(args.out, newline="") as fh:
-            wanted = {(o, p) for o, p, _ in jobs}
+            wanted = {(o, p) for o, p, _, _ in jobs}
             for r in csv.DictReader(fh):
                 if (r["object"], int(r["pose"])) in wanted and int(r["seed"]) == args.seed:
                     rows.append({**r, "pose": int(r["pose"]), "feasible": r["feasible"] == "True"})

@@ -400,16 +400,45 @@ def test_the_seat_check_on_seen_points() -> None:
         near, far = face + np.array([0, -0.025, 0]), face + np.array([0, 0.025, 0])
         return np.vstack([near @ turn.T, far @ turn.T])
 
-    assert _pads_seat(faces(0.0), grip, cfg, 0.05, 0.07, T)
-    assert _pads_seat(faces(5.0), grip, cfg, 0.05, 0.07, T)
+    assert _pads_seat(faces(0.0), None, grip, cfg, 0.05, 0.07, T)
+    assert _pads_seat(faces(5.0), None, grip, cfg, 0.05, 0.07, T)
     # Turned 20 deg: the pads meet the faces at opposite pad edges, the line between the
     # patches is ~36 deg off the closing axis (the referee's pads_not_seated case).
-    assert not _pads_seat(faces(20.0), grip, cfg, 0.05 / np.cos(np.radians(20.0)), 0.075, T)
+    assert not _pads_seat(faces(20.0), None, grip, cfg, 0.05 / np.cos(np.radians(20.0)), 0.075, T)
     # A bump 6 mm ahead of the +y contact, under the pad: the pad meets it first.
     bump = np.array([[0.005, 0.031, 0.0], [0.006, 0.031, 0.001]])
-    assert not _pads_seat(np.vstack([faces(0.0), bump]), grip, cfg, 0.05, 0.07, T)
+    assert not _pads_seat(np.vstack([faces(0.0), bump]), None, grip, cfg, 0.05, 0.07, T)
     # Nothing over one pad: no seat.
-    assert not _pads_seat(face + np.array([0, -0.025, 0]), grip, cfg, 0.05, 0.07, T)
+    assert not _pads_seat(face + np.array([0, -0.025, 0]), None, grip, cfg, 0.05, 0.07, T)
+
+
+def test_the_seat_check_against_the_seen_normals() -> None:
+    """A wedge whose faces slope ``slope`` deg from the closing axis, narrowing upwards: the
+    pads first touch its lower rows on both sides, so the line between the touches is the
+    closing axis itself, while the surface under each pad slopes away. Judged against the axis
+    every slope seats; against the seen normals, as the referee judges the true ones, only a
+    slope inside the 26.6 deg cone does."""
+    from viewgrasp.grasp.antipodal import _pads_seat
+
+    grip, T = GripperSpec(), np.eye(4)  # grasp frame = world frame: closing along y
+    axis_cfg = AntipodalDetectorConfig(seat_reference="axis")
+    normals_cfg = AntipodalDetectorConfig(seat_reference="normals")
+    xs, zs = np.meshgrid(np.linspace(-0.02, 0.02, 21), np.linspace(-0.02, 0.02, 21))
+    x, z = xs.ravel(), zs.ravel()
+
+    def wedge(slope_deg: float) -> tuple[np.ndarray, np.ndarray]:
+        t = np.radians(slope_deg)
+        points, normals = [], []
+        for side in (-1.0, 1.0):  # the face towards the pad at y = side * 0.035
+            y = side * (0.025 - (z + 0.02) * np.tan(t))  # widest at the bottom, z = -2 cm
+            points.append(np.column_stack([x, y, z]))
+            normals.append(np.tile([0.0, side * np.cos(t), np.sin(t)], (len(x), 1)))
+        return np.vstack(points), np.vstack(normals)
+
+    for slope, seats_on_normals in ((10.0, True), (20.0, True), (35.0, False)):
+        points, normals = wedge(slope)
+        assert _pads_seat(points, None, grip, axis_cfg, 0.05, 0.07, T)
+        assert _pads_seat(points, normals, grip, normals_cfg, 0.05, 0.07, T) == seats_on_normals
 
 
 def test_variants_by_name_change_only_their_options() -> None:
@@ -430,3 +459,40 @@ def test_variants_by_name_change_only_their_options() -> None:
             make_detector(bad)
     with pytest.raises(ConfigError):
         make_detector("antipodal-mu-1")  # a value out of range: the config's own check
+
+
+def test_the_two_antipodal_presets_and_their_options() -> None:
+    from viewgrasp.grasp.registry import (
+        QUALITY_UNITS,
+        antipodal_config,
+        base_detector,
+        make_detector,
+    )
+
+    first, second = antipodal_config("antipodal"), antipodal_config("antipodal2")
+    assert first == AntipodalDetectorConfig()
+    # The default differs from ``antipodal`` in exactly its in-cone share and seat reference.
+    assert second == dataclasses.replace(first, min_patch_in_cone=0.5, seat_reference="normals")
+    assert QUALITY_UNITS["antipodal2"] == "score 0-1"
+    # An option of the default names the default's other settings: antipodal2-seataxis is
+    # antipodal2 with the old seat check, antipodal-incone0.5-seatnormals is antipodal2.
+    assert antipodal_config("antipodal2-seataxis") == dataclasses.replace(
+        second, seat_reference="axis"
+    )
+    assert antipodal_config("antipodal-incone0.5-seatnormals") == second
+    detector = make_detector("antipodal2-noload")
+    assert isinstance(detector, AntipodalDetector) and detector.name == "antipodal2-noload"
+    assert detector.config == dataclasses.replace(second, check_load=False)
+    assert base_detector("antipodal2-noload") == "antipodal2"
+    # Each option once: two that set the same setting are refused, naming the option.
+    twice_each = ("antipodal2-incone0.5-incone0.6", "antipodal2-noload-load600")
+    for twice in (*twice_each, "antipodal-seataxis-seatnormals"):
+        with pytest.raises(ConfigError, match="once"):
+            make_detector(twice)
+    for bad in ("antipodal3", "antipodal2-", "antipodal2-inconex", "antipodal2x-noload"):
+        with pytest.raises(ConfigError, match="valid"):
+            make_detector(bad)
+    with pytest.raises(ConfigError, match=r"min_patch_in_cone must be in \[0, 1\]"):
+        make_detector("antipodal2-incone1.5")
+    with pytest.raises(ConfigError, match="seat_reference"):
+        AntipodalDetectorConfig(seat_reference="pads")  # type: ignore[arg-type]

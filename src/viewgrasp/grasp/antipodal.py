@@ -59,7 +59,7 @@ import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -157,7 +157,15 @@ class AntipodalDetectorConfig:
             pad (its 17 x 18 mm face, between the middle and the open pad) must not lie more than
             ``seat_margin_m`` (3 sigma of the depth noise plus 1 mm) ahead of the contact, and
             the line between the two patches they form (within ``seat_patch_m`` of each pad's
-            first touch) must lie inside the cone about the closing axis.
+            first touch) must lie inside the cone about ``seat_reference``.
+        seat_reference: what the line between the pads' first touches is judged against:
+            ``"axis"``, the closing axis (the ``antipodal`` detector); ``"normals"``, each
+            patch's mean seen normal, as the referee judges it against the true surface's
+            normal (``antipodal2``). A pair whose contacts sit on faces tilted the same way
+            (flat pads closing 20 deg up a box's sides near its top edge) passes the first and
+            fails the second, as it fails the referee's ``pads_not_seated``. Where the referee
+            takes the pad's own normal (a face met inside the pad), it can be less strict than
+            the seen normals, which this check always takes.
         check_load: also ask whether the pads can carry the object (``grasp/load.py``): its
             mass and centre of mass estimated from the seen points' hull down to the table, a
             pair is kept when the gravity torque about its closing axis, carried at the shake's
@@ -202,6 +210,7 @@ class AntipodalDetectorConfig:
     check_seat: bool = True
     seat_margin_m: float = 0.003
     seat_patch_m: float = 0.002
+    seat_reference: Literal["axis", "normals"] = "axis"
     check_load: bool = True
     load: LoadConfig = field(default_factory=LoadConfig)
 
@@ -224,6 +233,11 @@ class AntipodalDetectorConfig:
                 *(("max_grasps", 1), ("num_approaches", 1)),
             ),
         )
+        if self.seat_reference not in ("axis", "normals"):
+            raise ConfigError(
+                "AntipodalDetectorConfig.seat_reference must be 'axis' or 'normals',"
+                f" got {self.seat_reference!r}"
+            )
         for name in ("min_pad_coverage", "min_patch_in_cone"):
             value = getattr(self, name)
             if not (is_number(value) and 0 <= value <= 1):
@@ -432,7 +446,8 @@ class AntipodalDetector:
             swept = _swept_volume(grip, cfg.swept, volume.voxel_m)
             gate = functools.partial(_map_ok, volume, swept, cfg.table_z_m)
         if cfg.check_seat:
-            seat = functools.partial(_pads_seat, prep.points, grip, cfg)
+            normals = prep.smooth[prep.voxel_of] if cfg.seat_reference == "normals" else None
+            seat = functools.partial(_pads_seat, prep.points, normals, grip, cfg)
             gate = seat if gate is None else functools.partial(_both, gate, seat)
         for k in range(min(len(cand), TABLE_ONLY_FACTOR * cfg.max_candidates)):
             pa, pb = cand.contact_a_world[k], cand.contact_b_world[k]
@@ -714,19 +729,24 @@ def _both(
 
 def _pads_seat(
     points_world: FloatArray,
+    normals_world: FloatArray | None,
     gripper: GripperSpec,
     cfg: AntipodalDetectorConfig,
     width_m: float,
     opening_m: float,
     T_world_grasp: FloatArray,
 ) -> bool:
-    """Whether the flat pads seat on the seen points at this pose (``check_seat``)."""
+    """Whether the flat pads seat on the seen points at this pose (``check_seat``).
+
+    The line between the pads' first-touch patches is judged against the closing axis, or,
+    with ``normals_world`` (the points' outward normals), against each patch's mean normal
+    turned to face along the line (``seat_reference``)."""
     R, c = T_world_grasp[:3, :3], T_world_grasp[:3, 3]
     q = (points_world - c) @ R  # grasp frame
     tip = gripper.fingertip_z_grasp_m
     over = (np.abs(q[:, 0]) <= gripper.pad_width_m / 2.0) & (q[:, 2] <= tip)
     over &= q[:, 2] >= tip - gripper.pad_length_m
-    centres = []
+    centres, inward = [], []
     for side in (-1.0, 1.0):
         depth = side * q[:, 1]  # towards this pad
         mine = over & (depth > 0.0) & (depth <= opening_m / 2.0)
@@ -737,6 +757,17 @@ def _pads_seat(
             return False  # the pad meets something else first
         patch = mine & (depth >= first - cfg.seat_patch_m)
         centres.append(q[patch].mean(axis=0))
+        if normals_world is None:
+            inward.append(np.array([0.0, -side, 0.0]))  # the closing axis, towards the other pad
+        else:
+            # The surface's outward normal faces this pad (side * y); the line runs against it.
+            inward.append(-(normals_world[patch].mean(axis=0) @ R))
     line = centres[1] - centres[0]
-    cos = line[1] / max(float(np.linalg.norm(line)), 1e-12)
-    return bool(cos >= math.cos(math.radians(cfg.cone_half_angle_deg)))
+    line /= max(float(np.linalg.norm(line)), 1e-12)
+    cos_min = math.cos(math.radians(cfg.cone_half_angle_deg))
+    for side, n in zip((-1.0, 1.0), inward, strict=True):
+        n_unit = n / max(float(np.linalg.norm(n)), 1e-12)
+        # Pad -y pushes along +line, pad +y along -line: each against its surface's normal.
+        if not float(-side * (line @ n_unit)) >= cos_min:
+            return False
+    return True

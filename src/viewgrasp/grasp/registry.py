@@ -1,19 +1,33 @@
-"""The grasp detectors by name, and variants of the antipodal detector by options in the name.
+"""The grasp detectors by name, and variants of the antipodal detectors by options in the name.
 
-``antipodal-OPT[-OPT...]`` is the antipodal detector with options changed, for ablations and to
-reproduce results measured with an earlier default (``antipodal-minw0-noload`` is the default
-before its width and load checks):
+- ``report``: the report's 300 deg rule, as written;
+- ``antipodal2`` (the default): the friction-cone detector with smoothed normals, finger-pad
+  patches, the map, the seat, width and load checks; a patch needs half its normals in the cone
+  (``min_patch_in_cone`` 0.5) and the seat check judges the line between the pads' first touches
+  against the patches' seen normals, as the referee does (``seat_reference="normals"``);
+- ``antipodal``: the same detector as it was before those two changes (in-cone share 0.8, the
+  seat judged against the closing axis), kept because the README's planner comparison was
+  measured with it.
+
+``antipodal-OPT[-OPT...]`` and ``antipodal2-OPT[-OPT...]`` are those detectors with options
+changed, for ablations and to reproduce results measured with an earlier default
+(``antipodal-minw0-noload`` is ``antipodal`` before its width and load checks):
 
 - ``nomap``: collisions against the seen points only, not the map;
 - ``noseat``: no check on the seen points that the flat pads seat;
+- ``seataxis`` / ``seatnormals``: the seat's line judged against the closing axis / the normals;
 - ``noload`` / ``load`` / ``loadRHO``: the load check off / on / on with density prior RHO kg/m^3;
 - ``muX``: friction coefficient X assumed by the detector;
-- ``minwMM``: no grasp narrower than MM millimetres.
+- ``minwMM``: no grasp narrower than MM millimetres;
+- ``inconeX``: a patch needs a share X in [0, 1] of its normals inside the friction cone.
+
+An option may be given once.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable
 from typing import Any, Final
 
@@ -22,20 +36,35 @@ from .antipodal import AntipodalDetector, AntipodalDetectorConfig
 from .base import GraspDetector
 from .report import ReportDetector
 
-#: Detector name -> factory. ``report`` is the report's 300 deg rule; ``antipodal`` the
-#: friction-cone detector with smoothed normals, contact patches, the map and the load check.
+#: The antipodal detectors' settings by name (module doc): ``antipodal`` is the config's
+#: defaults, ``antipodal2`` changes two of them.
+ANTIPODAL_PRESETS: Final[dict[str, AntipodalDetectorConfig]] = {
+    "antipodal": AntipodalDetectorConfig(),
+    "antipodal2": AntipodalDetectorConfig(min_patch_in_cone=0.5, seat_reference="normals"),
+}
+
+#: Detector name -> factory.
 DETECTORS: Final[dict[str, Callable[[], GraspDetector]]] = {
     "report": ReportDetector,
-    "antipodal": AntipodalDetector,
+    **{
+        name: functools.partial(AntipodalDetector, config, name=name)
+        for name, config in ANTIPODAL_PRESETS.items()
+    },
 }
 
 #: The detector of ``run``, ``benchmark`` and ``Explorer`` when none is named: the one whose
 #: grasps hold (README, "Grasp truth"); ``report`` is the report's rule as written.
 DEFAULT_DETECTOR: Final = "antipodal"
 #: What ``Grasp.quality_deg`` holds for each detector, for printing.
-QUALITY_UNITS: Final[dict[str, str]] = {"report": "deg", "antipodal": "score 0-1"}
-#: The options of ``antipodal-OPT`` names (module doc).
-ANTIPODAL_OPTIONS: Final = ("nomap", "noseat", "noload", "load", "loadRHO", "muX", "minwMM")
+QUALITY_UNITS: Final[dict[str, str]] = {
+    "report": "deg",
+    **{name: "score 0-1" for name in ANTIPODAL_PRESETS},
+}
+#: The options of ``antipodal-OPT`` and ``antipodal2-OPT`` names (module doc).
+ANTIPODAL_OPTIONS: Final = (
+    *("nomap", "noseat", "seataxis", "seatnormals", "noload", "load", "loadRHO"),
+    *("muX", "minwMM", "inconeX"),
+)
 
 
 def base_detector(name: str) -> str:
@@ -43,53 +72,79 @@ def base_detector(name: str) -> str:
     return name.split("-", 1)[0]
 
 
-def _antipodal_changes(options: str) -> dict[str, Any]:
+def _antipodal_changes(base: AntipodalDetectorConfig, options: str) -> dict[str, Any]:
     """``AntipodalDetectorConfig`` fields set by the ``-`` separated options of a name."""
-    base = AntipodalDetectorConfig()
     changes: dict[str, Any] = {}
     for option in options.split("-"):
-        try:
-            if option == "nomap":
-                changes["use_map"] = False
-            elif option == "noseat":
-                changes["check_seat"] = False
-            elif option == "noload":
-                changes["check_load"] = False
-            elif option.startswith("load"):
-                changes["check_load"] = True
-                if option != "load":
-                    rho = float(option.removeprefix("load"))
-                    changes["load"] = dataclasses.replace(base.load, density_prior_kg_m3=rho)
-            elif option.startswith("mu"):
-                changes["friction_coef"] = float(option.removeprefix("mu"))
-            elif option.startswith("minw"):
-                changes["min_width_m"] = float(option.removeprefix("minw")) / 1000.0
-            else:
-                raise ValueError(option)
-        except ValueError:
+        change = _antipodal_option(base, option)
+        if change.keys() & changes.keys():
             raise ConfigError(
-                f"unknown antipodal detector option '{option}'; valid:"
-                f" {', '.join(ANTIPODAL_OPTIONS)} (e.g. antipodal-noseat-mu0.35)"
-            ) from None
+                f"antipodal detector option '{option}' sets what an earlier option of the name"
+                f" set; give each option once (valid: {', '.join(ANTIPODAL_OPTIONS)})"
+            )
+        changes |= change
     return changes
 
 
+def _antipodal_option(base: AntipodalDetectorConfig, option: str) -> dict[str, Any]:
+    """The config fields one option of a name sets."""
+    try:
+        if option == "nomap":
+            return {"use_map": False}
+        if option == "noseat":
+            return {"check_seat": False}
+        if option in ("seataxis", "seatnormals"):
+            return {"seat_reference": option.removeprefix("seat")}
+        if option == "noload":
+            return {"check_load": False}
+        if option == "load":
+            return {"check_load": True}
+        if option.startswith("load"):
+            rho = float(option.removeprefix("load"))
+            load = dataclasses.replace(base.load, density_prior_kg_m3=rho)
+            return {"check_load": True, "load": load}
+        if option.startswith("mu"):
+            return {"friction_coef": float(option.removeprefix("mu"))}
+        if option.startswith("minw"):
+            return {"min_width_m": float(option.removeprefix("minw")) / 1000.0}
+        if option.startswith("incone"):
+            return {"min_patch_in_cone": float(option.removeprefix("incone"))}
+    except ValueError:
+        pass
+    raise ConfigError(
+        f"unknown antipodal detector option '{option}'; valid:"
+        f" {', '.join(ANTIPODAL_OPTIONS)} (e.g. antipodal2-noseat-mu0.35)"
+    )
+
+
+def antipodal_config(name: str) -> AntipodalDetectorConfig:
+    """The settings of an antipodal detector's name (``antipodal2-noload``, module doc).
+
+    Raises:
+        ConfigError: not an antipodal detector's name, an unknown or repeated option, or an
+            option value out of range.
+    """
+    base, _, options = name.partition("-")
+    if base not in ANTIPODAL_PRESETS or (not options and name != base):
+        raise ConfigError(
+            f"unknown detector '{name}'; valid: {', '.join(DETECTORS)}, or"
+            f" {'/'.join(ANTIPODAL_PRESETS)}-OPT[-OPT...] with OPT in"
+            f" {', '.join(ANTIPODAL_OPTIONS)}"
+        )
+    preset = ANTIPODAL_PRESETS[base]
+    return dataclasses.replace(preset, **_antipodal_changes(preset, options)) if options else preset
+
+
 def make_detector(name: str) -> GraspDetector:
-    """A grasp detector by name: ``report``, ``antipodal`` or ``antipodal-OPT[-OPT...]``.
+    """A grasp detector by name: ``report``, ``antipodal2``, ``antipodal`` or one of the
+    antipodal detectors with options, ``antipodal2-OPT[-OPT...]`` (module doc).
 
     Raises:
         ConfigError: an unknown name or option, or an option value out of range.
     """
     if name in DETECTORS:
         return DETECTORS[name]()
-    base, _, options = name.partition("-")
-    if base != "antipodal" or not options:
-        raise ConfigError(
-            f"unknown detector '{name}'; valid: {', '.join(DETECTORS)}, or"
-            f" antipodal-OPT[-OPT...] with OPT in {', '.join(ANTIPODAL_OPTIONS)}"
-        )
-    config = AntipodalDetectorConfig(**_antipodal_changes(options))
-    return AntipodalDetector(config, name=name)
+    return AntipodalDetector(antipodal_config(name), name=name)
 
 
 def check_detector_name(name: str) -> None:

@@ -18,6 +18,7 @@ a detector that misses a grasp on the complete observation would miss it in an e
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -27,9 +28,9 @@ import numpy as np
 from .._validate import require
 from ..explorer import Explorer
 from ..geometry import look_at, quantise_pose
-from ..grasp.antipodal import AntipodalDetector, AntipodalDetectorConfig
+from ..grasp.antipodal import AntipodalDetector
 from ..grasp.base import GraspDetector
-from ..grasp.registry import DEFAULT_DETECTOR
+from ..grasp.registry import DEFAULT_DETECTOR, antipodal_config
 from ..planners.base import ExplorationState, PlannerDecision
 from ..robot.base import POSE_STEP_M, POSE_STEP_RAD
 from ..sim.depth_camera import D435_DEPTH_UNIT_M, DepthCamera
@@ -136,9 +137,11 @@ def check_feasible(
     *,
     seed: int = 0,
     config: FeasibilityConfig | None = None,
-    detector: GraspDetector | None = None,
+    detector_name: str = DEFAULT_DETECTOR,
 ) -> FeasibilityResult:
-    """The feasibility bound of one object and spawn pose (see the module doc)."""
+    """The feasibility bound of one object and spawn pose (see the module doc), from the
+    grasps the antipodal detector ``detector_name`` finds without its stop checks
+    (``bound_detector``)."""
     start = time.perf_counter()
     cfg = config or FeasibilityConfig()
     spec, at_rest, status = settled_object(object_name, pose, seed, quantise=cfg.quantise)
@@ -163,7 +166,7 @@ def check_feasible(
         if explorer.stop_reason is not None:
             break
     grid = explorer.volume.grid() if explorer.volume is not None else None
-    chosen = detector or _default_detector(cfg.max_grasps_checked)
+    chosen = bound_detector(detector_name, cfg.max_grasps_checked)
     grasps = chosen.detect(explorer.fused, grid)[: cfg.max_grasps_checked]
     truth = TrueObject(placed.mesh_world, seed=seed)
     reasons, holding = [], 0
@@ -198,19 +201,24 @@ class _Stay:
         return PlannerDecision(state.T_world_cam)
 
 
-def _default_detector(max_grasps: int) -> GraspDetector:
-    """The default detector with room for ``max_grasps`` grasps (and candidates to match),
-    without the checks that decide its stop rather than what exists (the seat on the seen
-    points, the narrowest width, the load): the bound asks which grasps exist, and the referee
-    checks each on the true mesh and in the lift anyway."""
-    assert DEFAULT_DETECTOR == "antipodal", "the bound is written for the antipodal detector"
-    base = AntipodalDetectorConfig()
+def bound_detector(name: str, max_grasps: int) -> GraspDetector:
+    """The antipodal detector ``name`` with room for ``max_grasps`` grasps (and candidates to
+    match), without the checks that decide its stop rather than what exists (the seat on the
+    seen points, the narrowest width, the load): the bound asks which grasps exist, and the
+    referee checks each on the true mesh and in the lift anyway.
+
+    Raises:
+        ConfigError: ``name`` is not an antipodal detector's (``registry.antipodal_config``).
+    """
+    base = antipodal_config(name)
     return AntipodalDetector(
-        AntipodalDetectorConfig(
+        dataclasses.replace(
+            base,
             max_grasps=max_grasps,
             max_candidates=max(base.max_candidates, 4 * max_grasps),
             check_seat=False,
             min_width_m=0.0,
             check_load=False,
-        )
+        ),
+        name=f"{name} (bound)",
     )
