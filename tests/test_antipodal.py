@@ -435,10 +435,13 @@ def test_the_seat_check_against_the_seen_normals() -> None:
             normals.append(np.tile([0.0, side * np.cos(t), np.sin(t)], (len(x), 1)))
         return np.vstack(points), np.vstack(normals)
 
+    referee_cfg = AntipodalDetectorConfig(seat_reference="referee")
     for slope, seats_on_normals in ((10.0, True), (20.0, True), (35.0, False)):
         points, normals = wedge(slope)
         assert _pads_seat(points, None, grip, axis_cfg, 0.05, 0.07, T)
         assert _pads_seat(points, normals, grip, normals_cfg, 0.05, 0.07, T) == seats_on_normals
+        # Only the pads' lower rims touch the wedge: the referee's rule takes the normals too.
+        assert _pads_seat(points, normals, grip, referee_cfg, 0.05, 0.07, T) == seats_on_normals
 
 
 def test_variants_by_name_change_only_their_options() -> None:

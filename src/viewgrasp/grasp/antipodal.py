@@ -85,6 +85,11 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 IndexArray = npt.NDArray[np.intp]
 
+#: Pad rays per side of the referee's seat check (``truth.geometric``'s ``pad_grid``): where
+#: ``seat_reference="referee"`` tells a patch inside the pad from one on its rim.
+_REFEREE_PAD_GRID = 7
+#: ... and how far beyond a pad's first touch its patch reaches there (``pad_seat_tolerance_m``).
+_REFEREE_SEAT_TOLERANCE_M = 0.001
 _WEIGHT_NAMES = ("weight_cone", "weight_coverage", "weight_flatness", "weight_width")
 _WEIGHTS = (*_WEIGHT_NAMES, "weight_centre")
 
@@ -165,7 +170,10 @@ class AntipodalDetectorConfig:
             (flat pads closing 20 deg up a box's sides near its top edge) passes the first and
             fails the second, as it fails the referee's ``pads_not_seated``. Where the referee
             takes the pad's own normal (a face met inside the pad), it can be less strict than
-            the seen normals, which this check always takes.
+            the seen normals, which this check always takes; ``"referee"`` mirrors the
+            referee's rule on the seen points: the closing axis where the patch reaches inside
+            the pad's face (off the outer ring of the referee's 7 x 7 pad grid), the patch's
+            mean seen normal where it touches the rim only.
         check_load: also ask whether the pads can carry the object (``grasp/load.py``): its
             mass and centre of mass estimated from the seen points' hull down to the table, a
             pair is kept when the gravity torque about its closing axis, carried at the shake's
@@ -210,7 +218,7 @@ class AntipodalDetectorConfig:
     check_seat: bool = True
     seat_margin_m: float = 0.003
     seat_patch_m: float = 0.002
-    seat_reference: Literal["axis", "normals"] = "axis"
+    seat_reference: Literal["axis", "normals", "referee"] = "axis"
     check_load: bool = True
     load: LoadConfig = field(default_factory=LoadConfig)
 
@@ -233,9 +241,9 @@ class AntipodalDetectorConfig:
                 *(("max_grasps", 1), ("num_approaches", 1)),
             ),
         )
-        if self.seat_reference not in ("axis", "normals"):
+        if self.seat_reference not in ("axis", "normals", "referee"):
             raise ConfigError(
-                "AntipodalDetectorConfig.seat_reference must be 'axis' or 'normals',"
+                "AntipodalDetectorConfig.seat_reference must be 'axis', 'normals' or 'referee',"
                 f" got {self.seat_reference!r}"
             )
         for name in ("min_pad_coverage", "min_patch_in_cone"):
@@ -446,7 +454,7 @@ class AntipodalDetector:
             swept = _swept_volume(grip, cfg.swept, volume.voxel_m)
             gate = functools.partial(_map_ok, volume, swept, cfg.table_z_m)
         if cfg.check_seat:
-            normals = prep.smooth[prep.voxel_of] if cfg.seat_reference == "normals" else None
+            normals = prep.smooth[prep.voxel_of] if cfg.seat_reference != "axis" else None
             seat = functools.partial(_pads_seat, prep.points, normals, grip, cfg)
             gate = seat if gate is None else functools.partial(_both, gate, seat)
         for k in range(min(len(cand), TABLE_ONLY_FACTOR * cfg.max_candidates)):
@@ -746,6 +754,13 @@ def _pads_seat(
     tip = gripper.fingertip_z_grasp_m
     over = (np.abs(q[:, 0]) <= gripper.pad_width_m / 2.0) & (q[:, 2] <= tip)
     over &= q[:, 2] >= tip - gripper.pad_length_m
+    inner = None
+    if normals_world is not None and cfg.seat_reference == "referee":
+        # Off the outer ring of the referee's pad grid: nearer an inner grid point than a rim one.
+        ring_x = gripper.pad_width_m / (2.0 * (_REFEREE_PAD_GRID - 1))
+        ring_z = gripper.pad_length_m / (2.0 * (_REFEREE_PAD_GRID - 1))
+        inner = over & (np.abs(q[:, 0]) < gripper.pad_width_m / 2.0 - ring_x)
+        inner &= (q[:, 2] < tip - ring_z) & (q[:, 2] > tip - gripper.pad_length_m + ring_z)
     centres, inward = [], []
     for side in (-1.0, 1.0):
         depth = side * q[:, 1]  # towards this pad
@@ -757,8 +772,11 @@ def _pads_seat(
             return False  # the pad meets something else first
         patch = mine & (depth >= first - cfg.seat_patch_m)
         centres.append(q[patch].mean(axis=0))
-        if normals_world is None:
-            inward.append(np.array([0.0, -side, 0.0]))  # the closing axis, towards the other pad
+        tolerance = _REFEREE_SEAT_TOLERANCE_M
+        touch = None if inner is None else mine & inner & (depth >= first - tolerance)
+        if normals_world is None or (touch is not None and touch.any()):
+            # The axis; for the referee's rule, where the surface meets the pad inside its face.
+            inward.append(np.array([0.0, -side, 0.0]))  # towards the other pad
         else:
             # The surface's outward normal faces this pad (side * y); the line runs against it.
             inward.append(-(normals_world[patch].mean(axis=0) @ R))

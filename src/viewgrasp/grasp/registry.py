@@ -15,7 +15,8 @@ changed, for ablations and to reproduce results measured with an earlier default
 
 - ``nomap``: collisions against the seen points only, not the map;
 - ``noseat``: no check on the seen points that the flat pads seat;
-- ``seataxis`` / ``seatnormals``: the seat's line judged against the closing axis / the normals;
+- ``seataxis`` / ``seatnormals`` / ``seatreferee``: the seat's line judged against the closing
+  axis / the seen normals / as the referee judges it (``seat_reference``);
 - ``noload`` / ``load`` / ``loadRHO``: the load check off / on / on with density prior RHO kg/m^3;
 - ``muX``: friction coefficient X assumed by the detector;
 - ``minwMM``: no grasp narrower than MM millimetres;
@@ -62,7 +63,8 @@ QUALITY_UNITS: Final[dict[str, str]] = {
 }
 #: The options of ``antipodal-OPT`` and ``antipodal2-OPT`` names (module doc).
 ANTIPODAL_OPTIONS: Final = (
-    *("nomap", "noseat", "seataxis", "seatnormals", "noload", "load", "loadRHO"),
+    *("nomap", "noseat", "seataxis", "seatnormals", "seatreferee", "noload", "load"),
+    "loadRHO",
     *("muX", "minwMM", "inconeX"),
 )
 
@@ -93,7 +95,7 @@ def _antipodal_option(base: AntipodalDetectorConfig, option: str) -> dict[str, A
             return {"use_map": False}
         if option == "noseat":
             return {"check_seat": False}
-        if option in ("seataxis", "seatnormals"):
+        if option in ("seataxis", "seatnormals", "seatreferee"):
             return {"seat_reference": option.removeprefix("seat")}
         if option == "noload":
             return {"check_load": False}
