@@ -3,6 +3,7 @@ the D400 noise model."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -441,3 +442,16 @@ def test_occluder_straddling_the_near_plane_renders_where_visible() -> None:
     # And both are the analytic face.
     u = np.broadcast_to((np.arange(intr.width_px) - intr.cx_px) / intr.fx_px, hit.shape)
     np.testing.assert_allclose(full[hit], 0.05 / u[hit], rtol=1e-4)
+
+
+def test_ray_directions_are_built_once_per_projection_and_read_only() -> None:
+    intr = CameraIntrinsics(width_px=8, height_px=6, fx_px=5.0, fy_px=4.0, cx_px=3.5, cy_px=2.5)
+    dirs = ray_dirs_cam(intr)
+    # The same array again for equal intrinsics (the camera builds it before its first view).
+    assert ray_dirs_cam(dataclasses.replace(intr)) is dirs
+    assert not dirs.flags.writeable
+    u, v = np.meshgrid(np.arange(8), np.arange(6))
+    expected = np.stack([(u - 3.5) / 5.0, (v - 2.5) / 4.0, np.ones(u.shape)], axis=-1)
+    np.testing.assert_array_equal(dirs, expected.reshape(-1, 3))
+    other = ray_dirs_cam(dataclasses.replace(intr, cx_px=3.0))
+    assert other is not dirs and other[0, 0] == -3.0 / 5.0

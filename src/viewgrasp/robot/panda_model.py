@@ -202,6 +202,8 @@ class PandaModel:
         if not (math.isfinite(clearance_m) and clearance_m >= 0):
             raise ConfigError(f"clearance_m must be a number >= 0 m, got {clearance_m!r}")
         self.clearance_m = float(clearance_m)
+        # The link meshes the camera's renders cast, read now rather than in the first view.
+        _urdf_collision_meshes()
         self._cid = int(pybullet.connect(pybullet.DIRECT))
         self._c = {"physicsClientId": self._cid}
         pybullet.setAdditionalSearchPath(pybullet_data.getDataPath(), **self._c)

@@ -19,7 +19,7 @@ import trimesh
 
 from .._errors import ConfigError
 from ..perception.self_filter import SelfFilterConfig, robot_pixel_mask
-from ..sensor import CameraIntrinsics, DepthFrame, DepthNoise
+from ..sensor import CameraIntrinsics, DepthFrame, DepthNoise, ray_dirs_cam
 from .raycast import RenderScene, cast_occluders
 
 FloatArray = npt.NDArray[np.float64]
@@ -69,6 +69,7 @@ class DepthCamera:
                 f"depth_unit_m is in [0, 0.01] m (D435: 0.001; 0: no rounding), "
                 f"got {self.depth_unit_m!r}"
             )
+        ray_dirs_cam(self.intrinsics)  # the rays of every render, built with the camera
 
     def render(
         self,

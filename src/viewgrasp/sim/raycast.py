@@ -232,6 +232,9 @@ class RenderScene:
 
     def __post_init__(self) -> None:
         self._scene = _raycasting_scene(self.meshes_world)
+        # Open3D builds the scene's BVH at its first query: one ray here, so that the build is
+        # part of making the scene, not of the first view's render.
+        self._scene.cast_rays(o3d.core.Tensor(np.zeros((1, 6), dtype=np.float32)), nthreads=1)
         corners = [_box_corners(mesh.bounds) for mesh in self.meshes_world]
         self._bbox_corners_world = np.vstack(corners) if corners else np.zeros((0, 3))
 
