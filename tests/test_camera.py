@@ -455,3 +455,21 @@ def test_ray_directions_are_built_once_per_projection_and_read_only() -> None:
     np.testing.assert_array_equal(dirs, expected.reshape(-1, 3))
     other = ray_dirs_cam(dataclasses.replace(intr, cx_px=3.0))
     assert other is not dirs and other[0, 0] == -3.0 / 5.0
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"fx_px": 0.0}, "focal lengths"),
+        ({"fy_px": math.inf}, "focal lengths"),
+        ({"cx_px": math.nan}, "principal point"),
+        ({"cy_px": -math.inf}, "principal point"),
+        ({"width_px": 1}, "at least 2x2"),
+        ({"min_range_m": 4.0}, "min_range_m < max_range_m"),
+    ],
+)
+def test_bad_intrinsics_are_refused_saying_what_is_valid(
+    change: dict[str, float], message: str
+) -> None:
+    with pytest.raises(ConfigError, match=message):
+        CameraIntrinsics(**change)  # type: ignore[arg-type]

@@ -9,6 +9,7 @@ them, from the simulator or from a real camera).
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -53,8 +54,14 @@ class CameraIntrinsics:
             raise ConfigError(
                 f"image must be at least 2x2 px, got {self.width_px}x{self.height_px}"
             )
-        if not (self.fx_px > 0 and self.fy_px > 0):
-            raise ConfigError(f"focal lengths must be > 0 px, got {self.fx_px}, {self.fy_px}")
+        if not (self.fx_px > 0 and self.fy_px > 0 and math.isfinite(self.fx_px * self.fy_px)):
+            raise ConfigError(
+                f"focal lengths must be finite and > 0 px, got {self.fx_px}, {self.fy_px}"
+            )
+        if not (math.isfinite(self.cx_px) and math.isfinite(self.cy_px)):
+            raise ConfigError(
+                f"the principal point must be finite [px], got ({self.cx_px}, {self.cy_px})"
+            )
         if not 0 <= self.min_range_m < self.max_range_m:
             raise ConfigError(
                 f"need 0 <= min_range_m < max_range_m, got {self.min_range_m}, {self.max_range_m}"
