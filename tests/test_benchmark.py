@@ -395,7 +395,8 @@ def test_folders_of_two_seeds_pool_into_one_summary(tmp_path: Path, baseline: Pa
         summarize_pooled([baseline, baseline])
     other = tmp_path / "other"
     run_benchmark(other, **grid, settings=BenchmarkSettings(max_views=2), workers=1, quiet=True)
-    with pytest.raises(BenchmarkError, match="settings differ in max_views"):
+    differ = r"settings differ \(max_views: 3 in the first, 2 in this one\)"
+    with pytest.raises(BenchmarkError, match=differ):
         summarize_pooled([seed1, other])
 
 

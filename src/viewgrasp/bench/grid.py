@@ -49,6 +49,7 @@ from .results import (
     mean,
     motion_columns,
     read_meta,
+    settings_differences,
     write_summary,
     write_text_atomic,
 )
@@ -380,11 +381,7 @@ def _check_folder(folder: Path, store: _Store, settings: BenchmarkSettings, resu
     """Refuse a folder of other settings (naming them), or of these settings with results but
     without ``resume``."""
     old, new = read_meta(folder).get("settings"), settings.to_dict()
-    if old is not None and old != new:
-        keys = [k for k in {**new, **old} if old.get(k, "(unset)") != new.get(k, "(unset)")]
-        diffs = [
-            f"{k}: {old.get(k, '(unset)')!r} there, {new.get(k, '(unset)')!r} asked" for k in keys
-        ]
+    if old is not None and (diffs := settings_differences(old, new, asked="asked")):
         raise BenchmarkError(
             f"'{folder}' holds a benchmark with other settings ({'; '.join(diffs)}); use"
             " another --out folder, or resume with the folder's settings"

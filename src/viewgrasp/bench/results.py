@@ -275,6 +275,17 @@ def summarize(out_dir: str | os.PathLike[str]) -> Summary:
     """The summary of a benchmark folder, from ``results.sqlite`` and ``benchmark.json`` only
     (planners and objects in the grid's order)."""
     folder = Path(out_dir)
+    meta, rows, bound = _read_folder(folder)
+    if bound:
+        _mark_feasible(rows, bound)
+    return _grouped(folder, meta, rows)
+
+
+def _read_folder(
+    folder: Path,
+) -> tuple[dict[str, Any], list[dict[str, Any]], dict[tuple[str, int, int], bool]]:
+    """A benchmark folder's settings, its episode rows (unmarked) and its feasibility bound
+    (empty without ``feasible.csv``)."""
     path, meta = folder / "results.sqlite", read_meta(folder)
     if not path.is_file():
         raise BenchmarkError(
@@ -291,9 +302,10 @@ def summarize(out_dir: str | os.PathLike[str]) -> Summary:
             rows = [dict(r) for r in con.execute(sql + order, [meta.get("settings_hash", "%")])]
     except sqlite3.Error as exc:
         raise BenchmarkError(f"cannot read '{path}': {exc}") from None
+    bound = {}
     if (folder / FEASIBILITY_FILE).is_file():
-        _mark_feasible(rows, read_feasibility(folder / FEASIBILITY_FILE))
-    return _grouped(folder, meta, rows)
+        bound = read_feasibility(folder / FEASIBILITY_FILE)
+    return meta, rows, bound
 
 
 def _mark_feasible(rows: list[dict[str, Any]], bound: dict[tuple[str, int, int], bool]) -> None:
@@ -332,6 +344,17 @@ def _grouped(folder: Path, meta: dict[str, Any], rows: list[dict[str, Any]]) -> 
     return Summary(folder, meta.get("settings", {}), tuple(by_planner), tuple(cells), tuple(rows))
 
 
+def settings_differences(
+    old: Mapping[str, Any], new: Mapping[str, Any], *, there: str = "there", asked: str = "here"
+) -> list[str]:
+    """Each setting two benchmarks' settings disagree on, as ``"key: OLD there, NEW here"``
+    (``(unset)`` where one lacks it); empty when they are the same."""
+    keys = [k for k in {**new, **old} if old.get(k, "(unset)") != new.get(k, "(unset)")]
+    return [
+        f"{k}: {old.get(k, '(unset)')!r} {there}, {new.get(k, '(unset)')!r} {asked}" for k in keys
+    ]
+
+
 def summarize_pooled(folders: Sequence[str | os.PathLike[str]]) -> Summary:
     """One summary of several benchmark folders run with the same settings (for example one
     seed each): their episodes pooled, each (planner, object, pose, seed) once. Paired
@@ -346,41 +369,36 @@ def summarize_pooled(folders: Sequence[str | os.PathLike[str]]) -> Summary:
     """
     if not folders:
         raise BenchmarkError("summarize_pooled: give at least one benchmark folder")
-    parts = [summarize(f) for f in folders]
-    first = parts[0]
-    for part in parts[1:]:
-        if part.settings != first.settings:
-            differ = sorted(
-                k
-                for k in set(part.settings) | set(first.settings)
-                if part.settings.get(k) != first.settings.get(k)
-            )
+    paths = [Path(f) for f in folders]
+    parts = [_read_folder(f) for f in paths]
+    first_settings = parts[0][0].get("settings", {})
+    for path, (meta, _, _) in zip(paths[1:], parts[1:], strict=True):
+        if differ := settings_differences(
+            first_settings, meta.get("settings", {}), there="in the first", asked="in this one"
+        ):
             raise BenchmarkError(
-                f"cannot pool '{part.out_dir}' with '{first.out_dir}': their settings differ"
-                f" in {', '.join(differ)}; pool folders run with the same settings"
+                f"cannot pool '{path}' with '{paths[0]}': their settings differ"
+                f" ({'; '.join(differ)}); pool folders run with the same settings"
             )
     rows: list[dict[str, Any]] = []
     seen: dict[tuple[Any, ...], Path] = {}
-    for part in parts:
-        for r in part.rows:
+    bound: dict[tuple[str, int, int], bool] = {}
+    for path, (_, part_rows, part_bound) in zip(paths, parts, strict=True):
+        for r in part_rows:
             key = (r["planner"], r["object"], int(r["pose"]), int(r["seed"]))
             if key in seen:
                 raise BenchmarkError(
-                    f"episode {key} is in both '{seen[key]}' and '{part.out_dir}'; pool folders"
+                    f"episode {key} is in both '{seen[key]}' and '{path}'; pool folders"
                     " that hold different seeds (or keys)"
                 )
-            seen[key] = part.out_dir
-            rows.append(dict(r))
+            seen[key] = path
+            rows.append(r)
+        bound.update(part_bound)
     rows.sort(key=lambda r: (r["planner"], r["object"], int(r["pose"]), int(r["seed"])))
-    bound: dict[tuple[str, int, int], bool] = {}
-    for part in parts:
-        if (part.out_dir / FEASIBILITY_FILE).is_file():
-            bound.update(read_feasibility(part.out_dir / FEASIBILITY_FILE))
     if bound:
         _mark_feasible(rows, bound)
-    meta = read_meta(first.out_dir)
-    summary = _grouped(first.out_dir, meta, rows)
-    return dataclasses.replace(summary, pooled_from=tuple(p.out_dir for p in parts))
+    summary = _grouped(paths[0], parts[0][0], rows)
+    return dataclasses.replace(summary, pooled_from=tuple(paths))
 
 
 _HEADER: Final = (
