@@ -1,11 +1,14 @@
 """Per-view latency of each pipeline stage, on one core, for the report's objects.
 
 Usage: python benchmarks/latency.py [--poses 0,4] [--views 10] [--cores 1]
+    [--detector report|antipodal2|...] [--robot panda|free] [--fingers-in-camera-frame]
 
 Runs PCA episodes that never stop at a grasp (the detector runs and its answer is discarded), so
 every episode fuses the full number of views, and prints the median time per view of each stage
 (render, segment, fuse, map integration, grasp check, next view) and of the total, per object
-and overall.
+and overall, and the median first view (its total: what a user waits for after the arm reaches
+home). ``--fingers-in-camera-frame`` casts the arm's fingers once in the camera's frame
+(``PandaConfig.fingers_in_camera_frame``).
 Pinning to one core uses ``os.sched_setaffinity`` and single-threaded Open3D ray casting.
 """
 
@@ -25,6 +28,11 @@ def main() -> int:
     parser.add_argument("--objects", default="bowl,pitcher,mug,knife,sugar_box")
     parser.add_argument("--detector", default="report", help="grasp detector (report)")
     parser.add_argument("--robot", default="panda", help="panda or free (panda)")
+    parser.add_argument(
+        "--fingers-in-camera-frame",
+        action="store_true",
+        help="the arm's fingers cast once in the camera's frame (PandaConfig)",
+    )
     args = parser.parse_args()
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(args.cores)
@@ -33,7 +41,14 @@ def main() -> int:
 
     from viewgrasp import DepthCamera, EpisodeConfig
     from viewgrasp.grasp.registry import make_detector
+    from viewgrasp.robot.panda import PandaCamera, PandaConfig
     from viewgrasp.state_machine import run_episode
+
+    def motion_factory(table, obstacles, seed):  # type: ignore[no-untyped-def]
+        config = PandaConfig(fingers_in_camera_frame=True)
+        return PandaCamera(table=table, obstacles_world=obstacles, config=config, seed=seed)
+
+    factory = motion_factory if args.fingers_in_camera_frame and args.robot == "panda" else None
 
     class NeverStop:
         """Runs the real detector (so it is timed) and reports no grasp."""
@@ -52,13 +67,15 @@ def main() -> int:
     )
     print(
         f"cores available {os.cpu_count()}, pinned to {args.cores}; views per episode {args.views};"
-        f" detector {args.detector}; robot {args.robot} (move: IK + planning of the move that"
-        " reached the view, not in total)"
+        f" detector {args.detector}; robot {args.robot}"
+        f"{' (fingers cast in the camera frame)' if factory else ''} (move: IK + planning of the"
+        " move that reached the view, not in total)"
     )
     header = f"{'object':<10}" + "".join(f"{s:>11}" for s in stages) + f"{'fused pts':>11}"
     print("median ms per view")
     print(header)
     every: dict[str, list[float]] = {s: [] for s in stages}
+    first_views: list[float] = []
     camera = DepthCamera(nthreads=args.cores)
     for name in args.objects.split(","):
         per: dict[str, list[float]] = {s: [] for s in stages}
@@ -67,7 +84,10 @@ def main() -> int:
             config = EpisodeConfig(
                 object=name, pose=pose, planner="pca", max_views=args.views, robot=args.robot
             )
-            result = run_episode(config, camera=camera, detector=NeverStop())
+            result = run_episode(
+                config, camera=camera, detector=NeverStop(), motion_factory=factory
+            )
+            first_views.append(result.view_records[0].timings_ms["total"])
             for record in result.view_records:
                 for s in stages:
                     if s in record.timings_ms:
@@ -87,6 +107,7 @@ def main() -> int:
         f"{statistics.median(every[s]) if every[s] else float('nan'):11.1f}" for s in stages
     )
     print(f"{'all':<10}{row}")
+    print(f"first view: median {statistics.median(first_views):.1f} ms over {len(first_views)}")
     compare_variants(camera)
     return 0
 

@@ -471,3 +471,52 @@ def test_the_ik_orientation_error_is_the_rotation_from_now_to_the_target() -> No
         )
         np.testing.assert_allclose(got, turn.as_rotvec(), rtol=1e-9, atol=1e-14)
     assert _rotation_error((0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0, -1.0)) == (0.0, 0.0, 0.0)
+
+
+def test_the_fingers_cast_in_the_camera_frame_match_the_world_frame_cast(
+    pitcher: trimesh.Trimesh,
+) -> None:
+    """``fingers_in_camera_frame``: the fingers leave the world-frame links and come as meshes
+    in the camera's frame, cast once per camera; the arm's layer and self filter are those of
+    the world-frame cast but for sub-pixel silhouette differences (the arm's reported pose is
+    up to 0.1 mm off its on-grid one)."""
+
+    mounted = PandaCamera(
+        table=TableSpec(),
+        obstacles_world=[pitcher],
+        config=PandaConfig(fingers_in_camera_frame=True),
+    )
+    world = PandaCamera(table=TableSpec(), obstacles_world=[pitcher])
+    try:
+        T = look_at(np.array(HOME_POSITION_WORLD), PITCHER_CENTRE)
+        for arm in (mounted, world):
+            assert arm.move_to(T, look_at_world=PITCHER_CENTRE).reached
+        fingers = mounted.mounted_meshes_cam()
+        assert len(fingers) == 2 and world.mounted_meshes_cam() == ()
+        assert len(mounted.body_meshes_world()) == len(world.body_meshes_world()) - 2
+        camera, scene = DepthCamera(), RenderScene([pitcher])
+        T_cam = mounted.model.camera_pose()
+        frames = [
+            camera.render_with_robot(
+                scene,
+                T_cam,
+                rng=np.random.default_rng(0),
+                robot_meshes=arm.body_meshes_world(),
+                mounted_meshes_cam=arm.mounted_meshes_cam(),
+            )
+            for arm in (mounted, world)
+        ]
+        (_, layers_m, mask_m), (_, layers_w, mask_w) = frames
+        assert layers_m is not None and layers_w is not None
+        assert mask_m is not None and mask_w is not None
+        assert mask_w.sum() > 0.05 * mask_w.size  # the fingers fill the lower part of the image
+        assert np.count_nonzero(mask_m != mask_w) <= 20
+        seen = np.isfinite(layers_m.robot_depth_m) & np.isfinite(layers_w.robot_depth_m)
+        np.testing.assert_allclose(
+            layers_m.robot_depth_m[seen], layers_w.robot_depth_m[seen], atol=1e-4
+        )
+        # Cast once: the same arrays at the next call for the same meshes.
+        assert camera.mounted_cast(fingers) is camera.mounted_cast(mounted.mounted_meshes_cam())
+    finally:
+        mounted.close()
+        world.close()

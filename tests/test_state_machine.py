@@ -332,6 +332,9 @@ class SkyCamera:
     def body_meshes_world(self) -> tuple[()]:
         return ()
 
+    def mounted_meshes_cam(self) -> tuple[()]:
+        return ()
+
     def summary(self) -> dict[str, Any]:
         return {"robot": self.name, "moves": len(self.targets)}
 
@@ -370,6 +373,9 @@ class Unreachable:
         return MotionResult(False, np.eye(4), reason="joint limits")
 
     def body_meshes_world(self) -> tuple[()]:
+        return ()
+
+    def mounted_meshes_cam(self) -> tuple[()]:
         return ()
 
     def summary(self) -> dict[str, Any]:

@@ -196,7 +196,11 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
     def _observe(self) -> ExplorerStep:
         assert self._motion is not None
         frame, _, mask = self._camera.render_with_robot(
-            self._scene, self._T, rng=self._rng, robot_meshes=self._motion.body_meshes_world()
+            self._scene,
+            self._T,
+            rng=self._rng,
+            robot_meshes=self._motion.body_meshes_world(),
+            mounted_meshes_cam=self._motion.mounted_meshes_cam(),
         )
         K = self._camera.intrinsics.K
         return self._explorer.observe(frame.depth_m, K, frame.T_world_cam, robot_mask=mask)

@@ -257,11 +257,12 @@ def _explore(
     move_info = moved.info
     filter_cfg = SelfFilterConfig()
     K = cam.intrinsics.K
+    cam.mounted_cast(motion.mounted_meshes_cam())  # set-up work, not the first view's
     for view in range(1, config.max_views + 1):
         t = time.perf_counter()
         frame, layers, robot_mask = cam.render_with_robot(
             scene, T_world_cam, rng=rng, robot_meshes=motion.body_meshes_world(),
-            self_filter=filter_cfg,
+            self_filter=filter_cfg, mounted_meshes_cam=motion.mounted_meshes_cam(),
         )  # fmt: skip
         occlusion: dict[str, Any] = {}
         if layers is not None and robot_mask is not None:

@@ -83,6 +83,11 @@ class CameraMotion(Protocol):
         """The moving body's meshes at its current pose, world frame (empty for none)."""
         ...
 
+    def mounted_meshes_cam(self) -> Sequence[trimesh.Trimesh]:
+        """The body's meshes rigid in the camera's frame, in that frame (the same at every
+        pose; not among ``body_meshes_world``; empty for none)."""
+        ...
+
     def summary(self) -> dict[str, Any]:
         """Totals over the moves so far (``robot``, ``moves``, ``unreachable``, path lengths,
         times), JSON-ready, for the episode record."""

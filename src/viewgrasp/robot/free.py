@@ -48,6 +48,9 @@ class FreeCamera:
     def body_meshes_world(self) -> Sequence[trimesh.Trimesh]:
         return ()
 
+    def mounted_meshes_cam(self) -> Sequence[trimesh.Trimesh]:
+        return ()
+
     def summary(self) -> dict[str, Any]:
         """Totals over the episode's moves, JSON-ready (the same keys as the arm's, where they
         apply)."""

@@ -70,6 +70,13 @@ class PandaConfig:
         avoid_blocked_views: when the arm at a view's IK solution crosses the line of sight
             to the view's centre (``PandaModel.view_blocked``), go on to the fallback views for
             one where it does not; the blocked view is used when none is clear.
+        fingers_in_camera_frame: give the renderer the fingers in the camera's frame
+            (``mounted_meshes_cam``), cast once per camera, instead of in the world frame at
+            every view with the other links. The fingers fill the lower part of the image and
+            are rigid in the camera's frame while exploring; cast at the arm's reported pose (up to
+            0.1 mm off the on-grid camera pose) their silhouettes moved by a fraction of a pixel
+            from view to view, so turning this on moves bits of episodes: off until the
+            committed numbers are regenerated with it.
     """
 
     ik: IKConfig = field(default_factory=IKConfig)
@@ -82,6 +89,7 @@ class PandaConfig:
     radius_scales: tuple[float, ...] = (0.9, 0.8)
     min_height_m: float = 0.10
     avoid_blocked_views: bool = True
+    fingers_in_camera_frame: bool = False
 
     def __post_init__(self) -> None:
         for name in ("roll_steps_deg", "sphere_offsets_deg", "radius_scales"):
@@ -157,7 +165,10 @@ class PandaCamera:
         self.model.close()
 
     def body_meshes_world(self) -> Sequence[trimesh.Trimesh]:
-        return self.model.body_meshes_world()
+        return self.model.body_meshes_world(mounted=not self.config.fingers_in_camera_frame)
+
+    def mounted_meshes_cam(self) -> Sequence[trimesh.Trimesh]:
+        return self.model.mounted_meshes_cam() if self.config.fingers_in_camera_frame else ()
 
     # -- candidates ---------------------------------------------------------------------------
     def _candidates(self, T: FloatArray, centre: FloatArray | None) -> Iterator[_Candidate]:

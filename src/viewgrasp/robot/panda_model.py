@@ -43,7 +43,7 @@ from scipy.spatial.transform import Rotation
 from .._errors import ConfigError
 from .._pybullet import pybullet
 from .._validate import require
-from ..geometry import make_pose, matrix_to_quat_wxyz, perpendicular
+from ..geometry import invert_pose, make_pose, matrix_to_quat_wxyz, perpendicular
 from ..workspace import TableSpec
 
 FloatArray = npt.NDArray[np.float64]
@@ -71,6 +71,8 @@ _FINGERTIP_Z_M: Final = 0.12  # just past the fingertips (0.112 m along the hand
 _RENDER_LINKS: Final = (-1, 0, 1, 2, 3, 4, 5, 9, 10)
 #: Every link with a collision mesh (adds ``panda_link7`` and ``panda_hand``), for pictures.
 _ALL_LINKS: Final = (-1, 0, 1, 2, 3, 4, 5, 6, 8, 9, 10)
+#: Render links rigid in the camera's frame while exploring: the fingers (they do not move).
+_MOUNTED_LINKS: Final = (9, 10)
 
 
 @dataclass(frozen=True)
@@ -224,6 +226,7 @@ class PandaModel:
             self._obstacles.append(self._add_mesh(mesh))
         self._q = READY_Q_RAD.copy()
         self._set(self._q)
+        self._mounted_cam: tuple[trimesh.Trimesh, ...] | None = None
 
     # -- bodies -------------------------------------------------------------------------------
     def _add_table(self, table: TableSpec) -> int:
@@ -464,19 +467,37 @@ class PandaModel:
         return any(h[0] == self._robot and h[1] not in _HAND_LINKS for h in hits)
 
     # -- rendering ----------------------------------------------------------------------------
-    def body_meshes_world(self, *, whole_arm: bool = False) -> list[trimesh.Trimesh]:
+    def body_meshes_world(
+        self, *, whole_arm: bool = False, mounted: bool = True
+    ) -> list[trimesh.Trimesh]:
         """Collision meshes of the links a hand-mounted camera can see, at the current pose
-        (``whole_arm``: every link, the hand included, for pictures)."""
+        (``whole_arm``: every link, the hand included, for pictures; ``mounted=False``: without
+        the links ``mounted_meshes_cam`` gives in the camera's frame)."""
         self._set(self._q)
         meshes = []
         links = _ALL_LINKS if whole_arm else _RENDER_LINKS
         for link, mesh in _urdf_collision_meshes().items():
-            if link not in links:
+            if link not in links or (not mounted and link in _MOUNTED_LINKS):
                 continue
             T = self._link_pose(link)
             vertices = mesh.vertices @ T[:3, :3].T + T[:3, 3]
             meshes.append(trimesh.Trimesh(vertices, mesh.faces, process=False))
         return meshes
+
+    def mounted_meshes_cam(self) -> tuple[trimesh.Trimesh, ...]:
+        """Collision meshes of the render links rigid in the camera's frame (the open fingers,
+        which stay still while exploring), in that frame: the same at every arm pose, so a
+        camera can cast them once. Computed once per model."""
+        if self._mounted_cam is None:
+            T_cam_world = invert_pose(self._link_pose(_HAND_LINK))
+            meshes = []
+            for link in _MOUNTED_LINKS:
+                T = T_cam_world @ self._link_pose(link)
+                mesh = _urdf_collision_meshes()[link]
+                vertices = mesh.vertices @ T[:3, :3].T + T[:3, 3]
+                meshes.append(trimesh.Trimesh(vertices, mesh.faces, process=False))
+            self._mounted_cam = tuple(meshes)
+        return self._mounted_cam
 
     def info(self) -> dict[str, Any]:
         """Static facts for the episode record."""

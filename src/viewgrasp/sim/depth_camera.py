@@ -8,6 +8,7 @@ self filter's model depth and the occlusion statistics; never given to the explo
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -49,6 +50,24 @@ class RenderLayers:
         return np.minimum(np.minimum(self.object_depth_m, self.table_depth_m), self.robot_depth_m)
 
 
+#: Flat pixel indices of an image and the depths cast there, [m] (``inf``: missed).
+_Cast = tuple[npt.NDArray[np.intp], npt.NDArray[np.float32]]
+
+
+def _merge_casts(first: _Cast, second: _Cast, size: int) -> _Cast:
+    """Two casts of the same image as one: every pixel either cast, the nearer depth."""
+    if not len(second[0]):
+        return first
+    image = np.full(size, np.inf, dtype=np.float32)
+    image[first[0]] = first[1]
+    image[second[0]] = np.minimum(image[second[0]], second[1])
+    cast = np.zeros(size, dtype=bool)
+    cast[first[0]] = True
+    cast[second[0]] = True
+    idx = np.flatnonzero(cast)
+    return idx, image[idx]
+
+
 @dataclass(frozen=True)
 class DepthCamera:
     """A depth camera: intrinsics plus noise. ``render`` takes the generator explicitly."""
@@ -70,6 +89,29 @@ class DepthCamera:
                 f"got {self.depth_unit_m!r}"
             )
         ray_dirs_cam(self.intrinsics)  # the rays of every render, built with the camera
+        # Casts of links rigid in the camera's frame, by their meshes (``mounted_cast``).
+        object.__setattr__(self, "_mounted", {})
+
+    def mounted_cast(self, meshes_cam: Sequence[trimesh.Trimesh]) -> _Cast | None:
+        """The cast of links rigid in the camera's frame (``render_with_robot``'s
+        ``mounted_meshes_cam``): flat pixel indices and depths, [m], made at the first call
+        for these meshes and reused (None for none)."""
+        if not meshes_cam:
+            return None
+        digest = hashlib.blake2b(digest_size=16)
+        for mesh in meshes_cam:
+            digest.update(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
+            digest.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
+        key = digest.hexdigest()
+        store: dict[str, _Cast] = self._mounted  # type: ignore[attr-defined]
+        cached = store.get(key)
+        if cached is None:
+            intr, n = self.intrinsics, self.nthreads
+            idx, t_hit = cast_occluders(meshes_cam, np.eye(4), intr, nthreads=n)
+            idx.setflags(write=False)
+            t_hit.setflags(write=False)
+            cached = store[key] = (idx, t_hit)
+        return cached
 
     def render(
         self,
@@ -115,13 +157,26 @@ class DepthCamera:
         rng: np.random.Generator,
         robot_meshes: Sequence[trimesh.Trimesh],
         self_filter: SelfFilterConfig | None = None,
+        mounted_meshes_cam: Sequence[trimesh.Trimesh] = (),
     ) -> tuple[DepthFrame, RenderLayers | None, npt.NDArray[np.bool_] | None]:
         """The frame a camera on a robot returns, its layers, and the robot's own pixels as its
         self filter finds them from the robot's model depth (exact here: the simulator knows the
-        joints); ``(render, None, None)`` when no link is given (a free camera)."""
-        if not robot_meshes:
+        joints); ``(render, None, None)`` when no link is given (a free camera).
+
+        ``mounted_meshes_cam`` are links rigid in the camera's frame, in that frame
+        (``CameraMotion.mounted_meshes_cam``): cast once per camera and reused in every view.
+        """
+        if not robot_meshes and not mounted_meshes_cam:
             return self.render(scene, T_world_cam, rng=rng), None, None
-        frame, layers = self.render_layers(scene, T_world_cam, rng=rng, occluders=robot_meshes)
+        frame, layers = self._render(
+            scene,
+            T_world_cam,
+            rng=rng,
+            occluders=robot_meshes,
+            layers=True,
+            mounted=self.mounted_cast(mounted_meshes_cam),
+        )
+        assert layers is not None
         mask = robot_pixel_mask(frame.depth_m, layers.robot_depth_m, self_filter)
         return frame, layers, mask
 
@@ -133,6 +188,7 @@ class DepthCamera:
         rng: np.random.Generator,
         occluders: Sequence[trimesh.Trimesh],
         layers: bool,
+        mounted: _Cast | None = None,
     ) -> tuple[DepthFrame, RenderLayers | None]:
         intr = self.intrinsics
         T = np.asarray(T_world_cam, dtype=np.float64)
@@ -142,6 +198,8 @@ class DepthCamera:
         flat = depth.reshape(-1)  # a view: writes go into depth
         flat[cast.mesh_idx] = np.minimum(flat[cast.mesh_idx], cast.mesh_t_hit)
         robot_idx, robot_t_hit = cast_occluders(occluders, T, intr, nthreads=self.nthreads)
+        if mounted is not None and len(mounted[0]):
+            robot_idx, robot_t_hit = _merge_casts(mounted, (robot_idx, robot_t_hit), flat.size)
         if len(robot_idx):
             flat[robot_idx] = np.minimum(flat[robot_idx], robot_t_hit)
         valid = np.isfinite(depth) & (depth >= intr.min_range_m) & (depth <= intr.max_range_m)

@@ -265,7 +265,11 @@ def _render(
 ) -> _Frame:
     """(depth, camera pose, robot mask) of a frame with the arm in view, as an episode takes."""
     frame, _, mask = camera.render_with_robot(
-        scene, T_world_cam, rng=rng, robot_meshes=motion.body_meshes_world()
+        scene,
+        T_world_cam,
+        rng=rng,
+        robot_meshes=motion.body_meshes_world(),
+        mounted_meshes_cam=motion.mounted_meshes_cam(),
     )
     return frame.depth_m, frame.T_world_cam, mask
 
