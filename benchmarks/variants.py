@@ -14,13 +14,15 @@ target (#12) is 0 differences of 100 under every variant.
 
 What the variants change, all on the same CPU:
 - ``openblas-*``: ``OPENBLAS_CORETYPE`` picks another OpenBLAS kernel (Prescott: SSE3;
-  SandyBridge: AVX without FMA; Zen), as numpy and SciPy would use on such a CPU;
+  SandyBridge: AVX without FMA; Zen; Haswell: AVX2 and FMA; SkylakeX: AVX-512), as numpy and
+  SciPy would use on such a CPU; a kernel whose instructions this CPU lacks is left out, saying
+  so (``openblas-skylakex`` needs AVX-512);
 - ``numpy-no-avx2``: ``NPY_DISABLE_CPU_FEATURES`` switches numpy's AVX2/FMA3 loops off;
 - ``libm-no-fma``: ``GLIBC_TUNABLES`` hides AVX2 and FMA from glibc, whose libm then takes its
   SSE2 sin, cos, exp (Bullet, numpy and SciPy call them);
 - ``omp-1``: ``OMP_NUM_THREADS=1`` (Open3D's OpenMP loops on one thread).
-Not reachable here: AVX-512 kernels (this CPU has none) and Embree's ISA (Open3D's Embree picks
-it from the CPU and reads no configuration), so a machine with AVX-512 can still differ where
+Not reachable: Embree's ISA (Open3D's Embree picks it from the CPU and reads no configuration),
+and on a CPU without AVX-512 the SkylakeX kernel, so another machine can still differ where
 these cannot show it.
 """
 
@@ -43,10 +45,29 @@ VARIANTS: dict[str, dict[str, str]] = {
     "openblas-prescott": {"OPENBLAS_CORETYPE": "Prescott"},
     "openblas-sandybridge": {"OPENBLAS_CORETYPE": "SandyBridge"},
     "openblas-zen": {"OPENBLAS_CORETYPE": "Zen"},
+    "openblas-haswell": {"OPENBLAS_CORETYPE": "Haswell"},
+    "openblas-skylakex": {"OPENBLAS_CORETYPE": "SkylakeX"},
     "numpy-no-avx2": {"NPY_DISABLE_CPU_FEATURES": "AVX2,FMA3"},
     "libm-no-fma": {"GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2_Usable,-FMA_Usable,-AVX2,-FMA"},
     "omp-1": {"OMP_NUM_THREADS": "1"},
 }
+
+#: The CPU flags (``/proc/cpuinfo``) a variant's kernel needs: without them OpenBLAS would stop
+#: on an illegal instruction.
+NEEDS: dict[str, tuple[str, ...]] = {
+    "openblas-haswell": ("avx2", "fma"),
+    "openblas-skylakex": ("avx512f", "avx512bw", "avx512dq", "avx512vl"),
+}
+
+
+def _cpu_flags() -> set[str]:
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return set()
+    line = next((ln for ln in text.splitlines() if ln.startswith("flags")), "")
+    return set(line.partition(":")[2].split())
+
 
 GRID = [
     "benchmark", "--objects", "report", "--poses", "0-9", "--planners", "pca,fixed",
@@ -96,6 +117,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"unknown variant(s) {unknown}; valid: {', '.join(VARIANTS)}")
     if "base" not in names:
         names.insert(0, "base")
+    flags = _cpu_flags()
+    for name in [n for n in names if not set(NEEDS.get(n, ())) <= flags]:
+        missing = sorted(set(NEEDS[name]) - flags)
+        print(f"  {name}: left out, this CPU lacks {', '.join(missing)}")
+        names.remove(name)
     args.out.mkdir(parents=True, exist_ok=True)
     print(f"{len(names)} variants of the report grid in {args.out} "
           f"({'--no-quantise' if args.no_quantise else 'default settings'}), {args.jobs} at a time")

@@ -22,6 +22,7 @@ from viewgrasp.geometry import (
     quat_wxyz_to_matrix,
     rotate_about_axis,
     spawn_quat_wxyz,
+    symmetric_eig3,
     transform_points,
 )
 
@@ -290,3 +291,27 @@ def test_quantised_pose_forgets_last_bit_differences() -> None:
 def test_quantise_pose_rejects_bad_input(T: np.ndarray, step_m: float, step_rad: float) -> None:
     with pytest.raises(ConfigError, match=r"pose|steps"):
         quantise_pose(T, step_m=step_m, step_rad=step_rad)
+
+
+def test_symmetric_eig3_matches_lapack_and_gives_a_right_handed_basis() -> None:
+    rng = np.random.default_rng(3)
+    cases = [np.eye(3), np.diag([3.0, 1.0, 2.0]), np.diag([1.0, 1.0, 2.0]) * 1e-5]
+    for _ in range(300):
+        B = rng.normal(size=(3, 3)) * 10.0 ** float(rng.integers(-9, 3))
+        cases.append(B + B.T)
+        cases.append(np.diag([1.0, 1.0 + 1e-12, 2.0]) + (B + B.T) * 1e-14)  # near-degenerate
+    for A in cases:
+        values, V = symmetric_eig3(A)
+        scale = max(float(np.abs(A).max()), 1e-300)
+        assert np.all(np.diff(values) >= 0)
+        np.testing.assert_allclose(values, np.linalg.eigvalsh(A), atol=1e-14 * scale)
+        np.testing.assert_allclose(A @ V, V * values, atol=1e-14 * scale)
+        np.testing.assert_allclose(V.T @ V, np.eye(3), atol=1e-14)
+        assert np.linalg.det(V) > 0
+    # Each of the first two axes points its largest component the positive way.
+    _, V = symmetric_eig3(np.diag([1.0, 2.0, 3.0]))
+    np.testing.assert_array_equal(V, np.eye(3))
+    _, V = symmetric_eig3([[2.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 3.0]])
+    np.testing.assert_array_equal(V, [[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+    with pytest.raises(ConfigError, match=r"finite \(3, 3\)"):
+        symmetric_eig3(np.full((3, 3), np.nan))

@@ -49,6 +49,40 @@ def test_a_quantised_episode_is_the_same_bits_under_another_blas_kernel(tmp_path
     assert other == here
 
 
+#: Settles the lemon at pose 5 (whose principal axes came out 1 ulp apart under OpenBLAS's
+#: SkylakeX and Haswell kernels, and its rest pose 1e-4 rad apart) and prints the rest pose's
+#: bits; argv[1] == "1" takes the principal axes in Python floats.
+_SETTLE = """
+import dataclasses, sys
+from viewgrasp.sim.objects import place_object, resolve_object
+from viewgrasp.sim.physics import on_grid
+from viewgrasp.sim.settle import settle
+cfg = dataclasses.replace(on_grid(), principal_axes_in_python=sys.argv[1] == "1")
+rest = settle(place_object(resolve_object("014_lemon"), 5), seed=0, config=cfg)
+print(rest.status, [float(x).hex() for x in rest.T_world_obj_rest.ravel()])
+"""
+
+
+def _kernels() -> list[str]:
+    """OpenBLAS kernels this CPU can run besides its own (Haswell needs AVX2 and FMA)."""
+    flags = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").exists() else ""
+    return ["Prescott", *(["Haswell"] if " avx2" in flags and " fma" in flags else [])]
+
+
+def test_principal_axes_in_python_settle_the_same_bits_under_other_blas_kernels() -> None:
+    def rest(kernel: str | None) -> str:
+        env = {**os.environ, **({"OPENBLAS_CORETYPE": kernel} if kernel else {})}
+        cmd = [sys.executable, "-c", _SETTLE, "1"]
+        proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stderr
+        return proc.stdout
+
+    here = rest(None)
+    assert here.startswith("rest ")
+    for kernel in _kernels():
+        assert rest(kernel) == here, kernel
+
+
 def _demo_block() -> list[str]:
     block = re.search(r"```\n(object 003_cracker_box .*?)```", README, re.S)
     assert block is not None, "the README shows make demo's output"

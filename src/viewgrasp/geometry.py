@@ -193,3 +193,61 @@ def angle_between_deg(a: npt.ArrayLike, b: npt.ArrayLike) -> float:
     """Angle between two non-zero vectors in [deg], in [0, 180]."""
     cos = float(np.dot(unit(a), unit(b)))
     return math.degrees(math.acos(max(-1.0, min(1.0, cos))))
+
+
+def symmetric_eig3(A: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Eigenvalues (ascending) and unit eigenvectors (columns) of a symmetric 3x3 matrix,
+    computed in Python floats: the same bits on every IEEE-754 machine.
+
+    Why not ``np.linalg.eigh``: LAPACK's result follows the BLAS kernel, and OpenBLAS picks it
+    for the CPU. The principal axes of the lemon's collision hulls (PyBullet's body frame)
+    came out 1 ulp apart under OpenBLAS's SkylakeX (AVX-512) and Haswell kernels on one
+    machine, and Bullet's contact dynamics grew that into rest poses 1e-4 rad apart and another
+    episode (#12). Cyclic Jacobi rotations (Golub & Van Loan, Alg. 8.5.3) use only +, -, *, /
+    and sqrt, which IEEE-754 rounds correctly everywhere. Each eigenvector's largest component
+    (the first of equals) is made positive, and the third is the cross product of the first two,
+    so the columns are a right-handed rotation.
+
+    Raises:
+        ConfigError: not a finite (3, 3) matrix.
+    """
+    M = np.asarray(A, dtype=np.float64)
+    if M.shape != (3, 3) or not np.all(np.isfinite(M)):
+        raise ConfigError(f"symmetric_eig3 needs a finite (3, 3) matrix, got {M!r}")
+    a = [[float(M[i][j] + M[j][i]) / 2.0 for j in range(3)] for i in range(3)]
+    V = [[1.0 if i == j else 0.0 for j in range(3)] for i in range(3)]
+    scale = max(abs(a[i][j]) for i in range(3) for j in range(3))
+    for _sweep in range(50):
+        off = abs(a[0][1]) + abs(a[0][2]) + abs(a[1][2])
+        if off <= 1e-300 or off <= 1e-17 * scale:
+            break
+        for p, q in ((0, 1), (0, 2), (1, 2)):
+            if a[p][q] == 0.0:
+                continue
+            theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q])
+            t = 1.0 / (abs(theta) + math.sqrt(theta * theta + 1.0))
+            t = t if theta >= 0.0 else -t
+            c = 1.0 / math.sqrt(t * t + 1.0)
+            s = t * c
+            for k in range(3):  # A <- A J (columns p, q)
+                akp, akq = a[k][p], a[k][q]
+                a[k][p], a[k][q] = c * akp - s * akq, s * akp + c * akq
+            for k in range(3):  # A <- J^T A (rows p, q)
+                apk, aqk = a[p][k], a[q][k]
+                a[p][k], a[q][k] = c * apk - s * aqk, s * apk + c * aqk
+            a[p][q] = a[q][p] = 0.0
+            for k in range(3):
+                vkp, vkq = V[k][p], V[k][q]
+                V[k][p], V[k][q] = c * vkp - s * vkq, s * vkp + c * vkq
+    order = sorted(range(3), key=lambda i: (a[i][i], i))
+    columns = []
+    for i in order[:2]:
+        col = [V[0][i], V[1][i], V[2][i]]
+        norm = math.sqrt(col[0] * col[0] + col[1] * col[1] + col[2] * col[2])
+        lead = max(range(3), key=lambda k: (abs(col[k]), -k))
+        sign = 1.0 if col[lead] > 0.0 else -1.0
+        columns.append([sign * v / norm for v in col])
+    (x0, x1, x2), (y0, y1, y2) = columns
+    columns.append([x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0])
+    values = np.array([a[i][i] for i in order])
+    return values, np.array(columns).T

@@ -23,7 +23,13 @@ import trimesh
 from .._errors import ConfigError, MeshError
 from .._pybullet import pybullet
 from .._validate import is_number, require, require_float_fields
-from ..geometry import invert_pose, make_pose, matrix_to_quat_wxyz, quat_wxyz_to_matrix
+from ..geometry import (
+    invert_pose,
+    make_pose,
+    matrix_to_quat_wxyz,
+    quat_wxyz_to_matrix,
+    symmetric_eig3,
+)
 from .collision_shape import CollisionShape, collision_shape
 from .objects import PlacedObject, load_mesh
 
@@ -78,6 +84,11 @@ class PhysicsConfig:
     fell_off_z_m: float = -0.05
     fell_through_z_m: float = -0.01
     vhacd_resolution: int = 100_000  # see collision_shape
+    #: The body frame's principal axes and moments from ``geometry.symmetric_eig3`` (Python
+    #: floats: the same bits on every machine) instead of LAPACK's ``eigh``, whose last bits
+    #: follow OpenBLAS's kernel for the CPU. Off until the next regeneration of the committed
+    #: numbers, which it moves (#12).
+    principal_axes_in_python: bool = False
     cache_dir: Path | None = None  # None: $VIEWGRASP_CACHE/vhacd or ~/.cache/viewgrasp/vhacd
 
     def __post_init__(self) -> None:
@@ -90,6 +101,11 @@ class PhysicsConfig:
             if not (is_number(value) and 0 <= value <= 1e-2):
                 raise ConfigError(f"PhysicsConfig.{name} is in [0, 0.01] (0: off), got {value!r}")
         require(self, integers=(("vhacd_resolution", 10_000),))
+        if not isinstance(self.principal_axes_in_python, bool):
+            raise ConfigError(
+                "PhysicsConfig.principal_axes_in_python is True or False,"
+                f" got {self.principal_axes_in_python!r}"
+            )
         if self.min_mass_kg > self.max_mass_kg:
             raise ConfigError("PhysicsConfig.min_mass_kg must not exceed max_mass_kg")
         (x0, x1), (y0, y1) = self.table_x_range_m, self.table_y_range_m
@@ -141,8 +157,11 @@ class PhysicsWorld:
         if not mass > 0:
             raise ConfigError(f"an object's mass must be > 0 kg, got {mass_kg!r}")
         whole.density = mass / float(whole.volume)
-        moments, axes = np.linalg.eigh(np.asarray(whole.moment_inertia))
-        axes[:, 2] *= np.sign(np.linalg.det(axes))
+        if cfg.principal_axes_in_python:
+            moments, axes = symmetric_eig3(whole.moment_inertia)
+        else:
+            moments, axes = np.linalg.eigh(np.asarray(whole.moment_inertia))
+            axes[:, 2] *= np.sign(np.linalg.det(axes))
         T_obj_body = make_pose(axes, whole.center_mass)
         T_body_obj, T = invert_pose(T_obj_body), T_world_obj @ T_obj_body
         frame = {"collisionFramePosition": T_body_obj[:3, 3].tolist()}
