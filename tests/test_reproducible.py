@@ -69,18 +69,36 @@ def _kernels() -> list[str]:
     return ["Prescott", *(["Haswell"] if " avx2" in flags and " fma" in flags else [])]
 
 
-def test_principal_axes_in_python_settle_the_same_bits_under_other_blas_kernels() -> None:
-    def rest(kernel: str | None) -> str:
-        env = {**os.environ, **({"OPENBLAS_CORETYPE": kernel} if kernel else {})}
-        cmd = [sys.executable, "-c", _SETTLE, "1"]
-        proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
-        assert proc.returncode == 0, proc.stderr
-        return proc.stdout
+#: The PCA planner's axes of a 5000-point cloud, as bits (their matrix product and LAPACK's
+#: eigenvectors differed in the last bits under each of three OpenBLAS kernels, measured).
+_PCA = """
+import numpy as np
+from viewgrasp.planners.pca import principal_axes
+p = np.random.default_rng(0).normal(size=(5000, 3)) * [0.05, 0.03, 0.01] + 0.3
+axes = principal_axes(p)
+print([float(x).hex() for x in (*axes.axes_world.ravel(), *axes.variances_m2)])
+"""
 
-    here = rest(None)
+
+def _printed(script: str, kernel: str | None, *args: str) -> str:
+    env = {**os.environ, **({"OPENBLAS_CORETYPE": kernel} if kernel else {})}
+    proc = subprocess.run([sys.executable, "-c", script, *args], env=env, capture_output=True,
+                          text=True)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
+
+
+def test_principal_axes_in_python_settle_the_same_bits_under_other_blas_kernels() -> None:
+    here = _printed(_SETTLE, None, "1")
     assert here.startswith("rest ")
     for kernel in _kernels():
-        assert rest(kernel) == here, kernel
+        assert _printed(_SETTLE, kernel, "1") == here, kernel
+
+
+def test_the_pca_planners_axes_are_the_same_bits_under_other_blas_kernels() -> None:
+    here = _printed(_PCA, None)
+    for kernel in _kernels():
+        assert _printed(_PCA, kernel) == here, kernel
 
 
 def _demo_block() -> list[str]:

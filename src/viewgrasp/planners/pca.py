@@ -34,7 +34,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .._errors import ConfigError
-from ..geometry import look_at, rotate_about_axis, unit
+from ..geometry import look_at, rotate_about_axis, symmetric_eig3, unit
 from .base import ExplorationState, PlannerDecision, ViewSphere, angular_distance_deg
 
 FloatArray = npt.NDArray[np.float64]
@@ -57,13 +57,21 @@ class PrincipalAxes:
 
 
 def principal_axes(points_world: npt.ArrayLike) -> PrincipalAxes:
-    """Eigen-decomposition of the covariance of (N, 3) points (N >= 1); axes sorted ascending."""
+    """Eigen-decomposition of the covariance of (N, 3) points (N >= 1); axes sorted ascending.
+
+    The covariance is summed from elementwise products (numpy's pairwise sum) and the
+    eigenvectors are ``geometry.symmetric_eig3``'s (Python floats), where a matrix product and
+    LAPACK would give last bits that follow the CPU's BLAS kernel (#12)."""
     p = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
     if len(p) == 0:
         raise ValueError("PCA needs at least one point")
     c = p.mean(axis=0)
-    cov = (p - c).T @ (p - c) / max(len(p), 1)
-    w, V = np.linalg.eigh(cov)
+    d = p - c
+    n = float(len(p))
+    cols = [np.ascontiguousarray(d[:, i]) for i in range(3)]
+    upper = {(i, j): float(np.sum(cols[i] * cols[j])) / n for i in range(3) for j in range(i, 3)}
+    cov = [[upper[min(i, j), max(i, j)] for j in range(3)] for i in range(3)]
+    w, V = symmetric_eig3(cov)
     return PrincipalAxes(c, V, w)
 
 
