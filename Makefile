@@ -48,8 +48,9 @@ bench: $(STAMP)
 
 # The planner comparison of the README (73 unnamed YCB objects x 10 poses, seed 0, the arm):
 # the planners' episodes, the oracle's bound, then docs/planners/. Both runs resume after a kill.
-# PLANNER_DETECTOR=antipodal-minw0-noload runs it with the detector before its width and load
-# checks (the comparison's previous run).
+# It was measured with `antipodal`, the default detector before `antipodal2`, and its bound
+# (docs/detectors/feasible_ycb_other.csv); PLANNER_DETECTOR=antipodal-minw0-noload runs it with
+# the detector before its width and load checks (the comparison's previous run).
 PLANNERS ?= fixed,random,info_gain,heuristic3d,grasp_driven,pca_across,info_gain_nocost
 PLANNER_DETECTOR ?= antipodal
 planners: $(STAMP)

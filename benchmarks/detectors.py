@@ -10,12 +10,15 @@ then run on those same clouds and maps: the first view where it finds a grasp is
 grasp", and that grasp is checked on the true mesh (geometric) and lifted in physics. A grasp
 *holds* when it verifies and lifts; precision is the share of found grasps that hold. The
 explorer's path does not depend on the detector here, so all see exactly the same views.
-Detectors: ``report`` (the report's rule), ``antipodal`` (the default: friction cone, pads, the
-map, the width and load checks) and its variants ``antipodal-OPT[-OPT...]``
-(``viewgrasp.grasp.registry``): ``nomap`` (collisions against the points seen only), ``noseat``
-(no check on the seen points that the pads seat), ``noload`` (no load check), ``loadRHO`` (density
-prior RHO kg/m^3), ``muX`` (friction coefficient X assumed by the detector, the referee keeping
-its 0.5) and ``minwMM`` (no grasp narrower than MM mm; ``minw0``: no limit).
+Detectors: ``report`` (the report's rule), ``antipodal2`` (the default: friction cone, pads, the
+map, the seat against the seen normals, the width and load checks), ``antipodal`` (the default
+before it) and their variants ``antipodal2-OPT[-OPT...]`` (``viewgrasp.grasp.registry``):
+``nomap`` (collisions against the points seen only), ``noseat`` (no check on the seen points that
+the pads seat), ``seataxis`` / ``seatnormals`` / ``seatreferee`` (what the seat's line is judged
+against), ``noload`` (no load check), ``loadRHO`` (density prior RHO kg/m^3), ``muX`` (friction
+coefficient X assumed by the detector, the referee keeping its 0.5), ``minwMM`` (no grasp
+narrower than MM mm; ``minw0``: no limit) and ``inconeX`` (a patch's share of normals in the
+cone).
 
 The referee's two halves are also put side by side: of the found grasps, how many the geometric
 check and the lift test judge alike, and the reasons where they differ.
@@ -31,7 +34,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
-DETECTOR_NAMES = ("report", "antipodal", "antipodal-nomap")
+DETECTOR_NAMES = ("report", "antipodal2", "antipodal")
 _GEOMETRIC_KEYS: tuple[str, ...] = ("cone_angle_a_deg", "cone_angle_b_deg", "pad_angle_a_deg")
 _GEOMETRIC_KEYS += ("pad_angle_b_deg",)
 _GEOMETRIC_KEYS += ("seated_width_m",)
@@ -187,7 +190,7 @@ def main() -> int:
     parser.add_argument(
         "--detectors",
         default=",".join(DETECTOR_NAMES),
-        help="report, antipodal, antipodal-OPT[-OPT...] (report,antipodal,antipodal-nomap)",
+        help="report, antipodal2, antipodal, antipodal2-OPT[-OPT...] (report,antipodal2,antipodal)",
     )
     parser.add_argument(
         "--from-rows",

@@ -466,6 +466,7 @@ def test_variants_by_name_change_only_their_options() -> None:
 
 def test_the_two_antipodal_presets_and_their_options() -> None:
     from viewgrasp.grasp.registry import (
+        DEFAULT_DETECTOR,
         QUALITY_UNITS,
         antipodal_config,
         base_detector,
@@ -477,6 +478,7 @@ def test_the_two_antipodal_presets_and_their_options() -> None:
     # The default differs from ``antipodal`` in exactly its in-cone share and seat reference.
     assert second == dataclasses.replace(first, min_patch_in_cone=0.5, seat_reference="normals")
     assert QUALITY_UNITS["antipodal2"] == "score 0-1"
+    assert DEFAULT_DETECTOR == "antipodal2"
     # An option of the default names the default's other settings: antipodal2-seataxis is
     # antipodal2 with the old seat check, antipodal-incone0.5-seatnormals is antipodal2.
     assert antipodal_config("antipodal2-seataxis") == dataclasses.replace(

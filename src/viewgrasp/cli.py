@@ -23,8 +23,9 @@ NO_QUANTISE_HELP = (
     "0.1 mrad grid (the episode then differs between machines in its last bits, and grows apart)"
 )
 DETECTOR_HELP = (
-    f"grasp detector ({DEFAULT_DETECTOR}; report: the report's 300 deg rule; antipodal-OPT[-OPT]"
-    f" changes options, OPT in {', '.join(ANTIPODAL_OPTIONS)})"
+    f"grasp detector ({DEFAULT_DETECTOR}; report: the report's 300 deg rule; antipodal: the"
+    f" default before antipodal2; antipodal2-OPT[-OPT] changes options, OPT in"
+    f" {', '.join(ANTIPODAL_OPTIONS)})"
 )
 
 def _int_in(lo: int, hi: int | None, what: str) -> Callable[[str], int]:

@@ -4,7 +4,7 @@
 only what a real robot gives it: a depth image in metres, the camera's intrinsics, the camera's
 pose and, optionally, the mask of the robot's own pixels (its self filter)::
 
-    explorer = viewgrasp.Explorer(planner="fixed", detector="antipodal")
+    explorer = viewgrasp.Explorer(planner="fixed", detector="antipodal2")
     step = explorer.observe(depth_m, K, T_world_cam)        # one call per frame
     if step.stop_reason is None:
         move_the_camera_to(step.next_T_world_cam)           # the lab's controller does this
@@ -223,7 +223,7 @@ class Explorer:
     Args:
         planner: planner name (``viewgrasp.PLANNERS``) or a ``Planner`` instance (one per
             exploration: planners keep state).
-        detector: grasp detector name (``viewgrasp.DETECTORS``, or ``antipodal-OPT[-OPT]``:
+        detector: grasp detector name (``viewgrasp.DETECTORS``, or ``antipodal2-OPT[-OPT]``:
             ``viewgrasp.grasp.registry``) or a ``GraspDetector``.
         max_views: frames allowed before the explorer stops with ``view_limit`` (report: 10).
         sphere: the view sphere planners move on (radius 0.5 m, 10 deg steps by default);

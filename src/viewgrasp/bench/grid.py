@@ -152,7 +152,7 @@ class BenchmarkSettings:
 
     Attributes:
         max_views: depth images allowed per episode (seed: 10).
-        detector: grasp detector name (``report``, ``antipodal``).
+        detector: grasp detector name (``report``, ``antipodal2``, ``antipodal``).
         settle: let each object fall to rest in physics before the first view.
         noise: add the D400 depth noise.
         verify: check each grasp on the true mesh and lift it in physics (~1 s per grasp).

@@ -55,7 +55,7 @@ DETECTORS: Final[dict[str, Callable[[], GraspDetector]]] = {
 
 #: The detector of ``run``, ``benchmark`` and ``Explorer`` when none is named: the one whose
 #: grasps hold (README, "Grasp truth"); ``report`` is the report's rule as written.
-DEFAULT_DETECTOR: Final = "antipodal"
+DEFAULT_DETECTOR: Final = "antipodal2"
 #: What ``Grasp.quality_deg`` holds for each detector, for printing.
 QUALITY_UNITS: Final[dict[str, str]] = {
     "report": "deg",

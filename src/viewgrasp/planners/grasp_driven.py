@@ -3,8 +3,8 @@
 The information-gain planners (:mod:`~viewgrasp.planners.info_gain`,
 :mod:`~viewgrasp.planners.heuristic3d`) value every unknown voxel near the object alike. A stop,
 though, needs one grasp whose hand and fingers sweep through space seen to be free. So this
-planner asks the detector (``GraspDetector`` with ``uncertain_space``, the default
-``antipodal``) for the unknown voxels inside the swept volumes of its best candidate grasps, and
+planner asks the detector (``GraspDetector`` with ``uncertain_space``: the antipodal
+detectors) for the unknown voxels inside the swept volumes of its best candidate grasps, and
 takes the view that would show most of them:
 
 - **Candidates** are active_grasp's 16 views (:class:`InfoGainPlanner`: polar 15 and 30 deg,
