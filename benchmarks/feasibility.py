@@ -8,8 +8,11 @@ Each object is settled at each spawn pose and seen from the whole upper view sph
 free camera, ``viewgrasp.truth.feasibility``); the default detector's best grasps on that
 complete observation are checked by the referee (true mesh and lift); ``--detector`` names
 another antipodal detector whose grasps make the bound. Prints feasible poses per
-object and in all, and writes one CSV row per object and pose. With ``--detectors-rows`` (the
-``--rows`` file of ``benchmarks/detectors.py`` on the same objects and poses), it also reports
+object and in all, and writes one CSV row per object and pose. Each finished pose is also
+appended to ``OUT.partial.csv`` at once: a killed run started again with the same arguments
+goes on where it stopped (the file is removed when the bound is complete). With
+``--detectors-rows`` (the ``--rows`` file of ``benchmarks/detectors.py`` on the same objects
+and poses), it also reports
 each detector's holding success over all episodes and over the feasible ones: feasible by the
 bound alone, and by the bound or a witness (an episode of any detector whose grasp held there).
 """
@@ -22,7 +25,31 @@ import sys
 import time
 from collections import defaultdict
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 from typing import Any
+
+#: The columns of the bound's CSV.
+KEYS = ("object", "pose", "seed", "feasible", "views", "fused_points", "checked", "holding",
+        "settle_status", "wall_time_s")  # fmt: skip
+
+
+def _journal_rows(journal: Path, detector: str) -> dict[tuple[str, int, int], dict[str, Any]] | str:
+    """The poses a killed run of the same bound finished (``journal``: ``OUT.partial.csv``,
+    a row appended per pose), by (object, pose, seed); or why they cannot be reused."""
+    if not journal.exists():
+        return {}
+    done: dict[tuple[str, int, int], dict[str, Any]] = {}
+    with open(journal, newline="") as fh:
+        for r in csv.DictReader(fh):
+            if r.get("detector") != detector:
+                return (f"{journal} holds a killed run of the bound of {r.get('detector')!r},"
+                        f" not {detector!r}: run with --detector {r.get('detector')} to finish"
+                        " it, or delete the file")  # fmt: skip
+            pose, seed = int(r["pose"]), int(r["seed"])
+            row: dict[str, Any] = {**r, "pose": pose, "seed": seed}
+            row["feasible"] = r["feasible"] == "True"
+            done[(r["object"], pose, seed)] = row
+    return done
 
 
 def _job(job: tuple[str, int, int, str]) -> dict[str, Any]:
@@ -59,7 +86,6 @@ def main() -> int:
     jobs = [(o, p, args.seed, detector) for o in parse_objects(args.objects) for p in poses]
     rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
-    from pathlib import Path
 
     if args.reuse:  # the bound of an earlier run, for the same grid
         with open(args.out, newline="") as fh:
@@ -71,9 +97,24 @@ def main() -> int:
             print(f"{args.out} holds {len(rows)} of the {len(jobs)} poses asked", file=sys.stderr)
             return 2
     else:
-        with ProcessPoolExecutor(args.workers) as pool:
-            for i, row in enumerate(pool.map(_job, jobs), 1):
-                rows.append(row)
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        journal = Path(args.out).with_suffix(".partial.csv")
+        done = _journal_rows(journal, detector)
+        if isinstance(done, str):
+            print(done, file=sys.stderr)
+            return 2
+        todo = [j for j in jobs if (j[0], j[1], j[2]) not in done]
+        if done:
+            print(f"resuming: {len(jobs) - len(todo)} of {len(jobs)} poses read from {journal}",
+                  file=sys.stderr)  # fmt: skip
+        with ProcessPoolExecutor(args.workers) as pool, open(journal, "a", newline="") as fh:
+            writer = csv.writer(fh)
+            if not done:
+                writer.writerow((*KEYS, "detector"))
+            for i, row in enumerate(pool.map(_job, todo), len(jobs) - len(todo) + 1):
+                writer.writerow([*(row[k] for k in KEYS), detector])
+                fh.flush()  # a killed run keeps every finished pose
+                done[(row["object"], row["pose"], row["seed"])] = row
                 print(
                     f"[{i}/{len(jobs)}] {row['object']} pose {row['pose']}: feasible"
                     f" {row['feasible']} ({row['holding']}/{row['checked']} checked held;"
@@ -81,13 +122,13 @@ def main() -> int:
                     file=sys.stderr,
                     flush=True,
                 )
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        rows = [done[(o, p, seed)] for o, p, seed, _ in jobs]
     with open(args.out, "w", newline="") as fh:
-        keys = ("object", "pose", "seed", "feasible", "views", "fused_points", "checked",
-                "holding", "settle_status", "wall_time_s")  # fmt: skip
         writer = csv.writer(fh)
-        writer.writerow(keys)
-        writer.writerows([[r[k] for k in keys] for r in rows])
+        writer.writerow(KEYS)
+        writer.writerows([[r[k] for k in KEYS] for r in rows])
+    if not args.reuse:
+        journal.unlink()
     by_object: dict[str, list[bool]] = defaultdict(list)
     for r in rows:
         by_object[r["object"]].append(bool(r["feasible"]))
@@ -127,7 +168,7 @@ def main() -> int:
                 cells.append(f"{a}/{b} ({100 * a / b:.0f} %)" if b else "-")
             print(f"| {det} | {planner} | " + " | ".join(cells) + " |")
         if args.markdown:
-            Path(args.markdown).write_text(_by_object(bound, either, episodes))
+            Path(args.markdown).write_text(_by_object(bound, either, episodes, detector))
             print(f"feasibility by object written to {args.markdown}")
     return 0
 
@@ -136,19 +177,21 @@ def _by_object(
     bound: dict[tuple[str, int], bool],
     either: dict[tuple[str, int], bool],
     episodes: list[dict[str, Any]],
+    bound_detector: str,
 ) -> str:
-    """One row per object: feasible poses (the bound; the bound or a witness) and each
-    detector's holding episodes, out of the poses run."""
+    """One row per object: feasible poses (the bound, made with ``bound_detector``; the bound or
+    a witness) and each detector's holding episodes, out of the poses run."""
     detectors = list(dict.fromkeys(f"{r['detector']} ({r['planner']})" for r in episodes))
     held: dict[tuple[str, str], int] = defaultdict(int)
     for r in episodes:
         held[(r["object"], f"{r['detector']} ({r['planner']})")] += r["held"]
     objects = list(dict.fromkeys(o for o, _ in bound))
     lines = [
-        "Feasibility by object: poses where a holding grasp exists (the bound: the default"
-        " detector's 20 best grasps on the complete observation; or a witness: an episode of"
-        " any detector held there), and each detector's holding episodes. Written by"
-        " `benchmarks/feasibility.py --detectors-rows ROWS.csv --markdown FILE`.",
+        "Feasibility by object: poses where a holding grasp exists (the bound: the 20 best"
+        f" grasps of `{bound_detector}`, without its seat, width and load checks, on the"
+        " complete observation; or a witness: an episode of any detector held there), and each"
+        " detector's holding episodes. Written by `benchmarks/feasibility.py --detector"
+        f" {bound_detector} --detectors-rows ROWS.csv --markdown FILE`.",
         "",
         "| object | poses | feasible (bound) | feasible (bound or witness) | "
         + " | ".join(f"holds, {d}" for d in detectors)
