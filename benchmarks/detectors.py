@@ -33,14 +33,15 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
-import json
 import statistics
 import sys
 import time
-from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import journal
 
 DETECTOR_NAMES = ("report", "antipodal2", "antipodal")
 _GEOMETRIC_KEYS: tuple[str, ...] = ("cone_angle_a_deg", "cone_angle_b_deg", "pad_angle_a_deg")
@@ -226,21 +227,22 @@ def main() -> int:
     ]
     t0 = time.perf_counter()
     settings = {"seed": args.seed, "robot": args.robot, "detectors": list(detector_names)}
-    journal = Path(args.rows).with_suffix(".partial.jsonl") if args.rows else None
-    done = _journal(journal, settings) if journal else {}
-    if isinstance(done, str):
-        print(done, file=sys.stderr)
+    path = Path(args.rows).with_suffix(".partial.jsonl") if args.rows else None
+    records = journal.finished(path, settings) if path else []
+    if isinstance(records, str):
+        print(records, file=sys.stderr)
         return 2
+    done = {(got[0]["object"], got[0]["pose"], got[0]["planner"]): got for got in records}
     todo = [j for j in jobs if j[:3] not in done]
     if done:
-        print(f"resuming: {len(jobs) - len(todo)} of {len(jobs)} episodes read from {journal}",
+        print(f"resuming: {len(jobs) - len(todo)} of {len(jobs)} episodes read from {path}",
               file=sys.stderr)  # fmt: skip
-    with ProcessPoolExecutor(args.workers) as pool, _appending(journal, settings, done) as log:
+    log = journal.appending(path, settings, new=not done) if path else contextlib.nullcontext()
+    with ProcessPoolExecutor(args.workers) as pool, log as fh:
         for i, got in enumerate(pool.map(_episode, todo), len(jobs) - len(todo) + 1):
             done[(got[0]["object"], got[0]["pose"], got[0]["planner"])] = got
-            if log is not None:
-                log.write(json.dumps(got) + "\n")
-                log.flush()  # a killed run keeps every finished episode
+            if fh is not None:
+                journal.append(fh, got)
             print(
                 f"[{i}/{len(jobs)}] {got[0]['object']} pose {got[0]['pose']} "
                 f"{got[0]['planner']}: "
@@ -276,39 +278,9 @@ def main() -> int:
             writer = csv.writer(fh)
             writer.writerow(keys)
             writer.writerows([[r.get(k) for k in keys] for r in rows])
-    if journal is not None:
-        journal.unlink()
+    if path:
+        path.unlink()
     return 0
-
-
-def _journal(
-    journal: Path, settings: dict[str, Any]
-) -> dict[tuple[str, int, str], list[dict[str, Any]]] | str:
-    """The episodes a killed run with the same settings finished (``ROWS.partial.jsonl``: the
-    settings, then one line of rows per episode), by (object, pose, planner); or why not."""
-    if not journal.exists():
-        return {}
-    with open(journal) as fh:
-        lines = [json.loads(line) for line in fh if line.strip()]
-    if not lines or lines[0] != {"settings": settings}:
-        theirs = lines[0].get("settings") if lines else None
-        return (f"{journal} holds a killed run with other settings ({theirs}, here {settings}):"
-                " run with those to finish it, or delete the file")  # fmt: skip
-    return {(got[0]["object"], got[0]["pose"], got[0]["planner"]): got for got in lines[1:]}
-
-
-@contextlib.contextmanager
-def _appending(
-    journal: Path | None, settings: dict[str, Any], done: dict[Any, Any]
-) -> Iterator[TextIO | None]:
-    """The journal open for appending, its settings line written first when it is new."""
-    if journal is None:
-        yield None
-        return
-    with open(journal, "a") as fh:
-        if not done:
-            fh.write(json.dumps({"settings": settings}) + "\n")
-        yield fh
 
 
 if __name__ == "__main__":

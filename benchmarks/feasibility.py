@@ -9,7 +9,7 @@ free camera, ``viewgrasp.truth.feasibility``); the default detector's best grasp
 complete observation are checked by the referee (true mesh and lift); ``--detector`` names
 another antipodal detector whose grasps make the bound. Prints feasible poses per
 object and in all, and writes one CSV row per object and pose. Each finished pose is also
-appended to ``OUT.partial.csv`` at once: a killed run started again with the same arguments
+appended to ``OUT.partial.jsonl`` at once: a killed run started again with the same arguments
 goes on where it stopped (the file is removed when the bound is complete). With
 ``--detectors-rows`` (the ``--rows`` file of ``benchmarks/detectors.py`` on the same objects
 and poses), it also reports
@@ -28,28 +28,12 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import journal
+
 #: The columns of the bound's CSV.
 KEYS = ("object", "pose", "seed", "feasible", "views", "fused_points", "checked", "holding",
         "settle_status", "wall_time_s")  # fmt: skip
-
-
-def _journal_rows(journal: Path, detector: str) -> dict[tuple[str, int, int], dict[str, Any]] | str:
-    """The poses a killed run of the same bound finished (``journal``: ``OUT.partial.csv``,
-    a row appended per pose), by (object, pose, seed); or why they cannot be reused."""
-    if not journal.exists():
-        return {}
-    done: dict[tuple[str, int, int], dict[str, Any]] = {}
-    with open(journal, newline="") as fh:
-        for r in csv.DictReader(fh):
-            if r.get("detector") != detector:
-                return (f"{journal} holds a killed run of the bound of {r.get('detector')!r},"
-                        f" not {detector!r}: run with --detector {r.get('detector')} to finish"
-                        " it, or delete the file")  # fmt: skip
-            pose, seed = int(r["pose"]), int(r["seed"])
-            row: dict[str, Any] = {**r, "pose": pose, "seed": seed}
-            row["feasible"] = r["feasible"] == "True"
-            done[(r["object"], pose, seed)] = row
-    return done
 
 
 def _job(job: tuple[str, int, int, str]) -> dict[str, Any]:
@@ -98,22 +82,22 @@ def main() -> int:
             return 2
     else:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        journal = Path(args.out).with_suffix(".partial.csv")
-        done = _journal_rows(journal, detector)
-        if isinstance(done, str):
-            print(done, file=sys.stderr)
+        path = Path(args.out).with_suffix(".partial.jsonl")
+        settings = {"detector": detector, "seed": args.seed}
+        records = journal.finished(path, settings)
+        if isinstance(records, str):
+            print(records, file=sys.stderr)
             return 2
+        done = {(r["object"], r["pose"], r["seed"]): r for r in records}
         todo = [j for j in jobs if (j[0], j[1], j[2]) not in done]
         if done:
-            print(f"resuming: {len(jobs) - len(todo)} of {len(jobs)} poses read from {journal}",
+            print(f"resuming: {len(jobs) - len(todo)} of {len(jobs)} poses read from {path}",
                   file=sys.stderr)  # fmt: skip
-        with ProcessPoolExecutor(args.workers) as pool, open(journal, "a", newline="") as fh:
-            writer = csv.writer(fh)
-            if not done:
-                writer.writerow((*KEYS, "detector"))
+        with ProcessPoolExecutor(args.workers) as pool, journal.appending(
+            path, settings, new=not done
+        ) as fh:
             for i, row in enumerate(pool.map(_job, todo), len(jobs) - len(todo) + 1):
-                writer.writerow([*(row[k] for k in KEYS), detector])
-                fh.flush()  # a killed run keeps every finished pose
+                journal.append(fh, row)
                 done[(row["object"], row["pose"], row["seed"])] = row
                 print(
                     f"[{i}/{len(jobs)}] {row['object']} pose {row['pose']}: feasible"
@@ -128,7 +112,7 @@ def main() -> int:
         writer.writerow(KEYS)
         writer.writerows([[r[k] for k in KEYS] for r in rows])
     if not args.reuse:
-        journal.unlink()
+        path.unlink()
     by_object: dict[str, list[bool]] = defaultdict(list)
     for r in rows:
         by_object[r["object"]].append(bool(r["feasible"]))

@@ -69,8 +69,8 @@ def principal_axes(points_world: npt.ArrayLike) -> PrincipalAxes:
     d = p - c
     n = float(len(p))
     cols = [np.ascontiguousarray(d[:, i]) for i in range(3)]
-    upper = {(i, j): float(np.sum(cols[i] * cols[j])) / n for i in range(3) for j in range(i, 3)}
-    cov = [[upper[min(i, j), max(i, j)] for j in range(3)] for i in range(3)]
+    # Symmetric bit for bit: an elementwise product does not depend on the order of its factors.
+    cov = [[float(np.sum(cols[i] * cols[j])) / n for j in range(3)] for i in range(3)]
     w, V = symmetric_eig3(cov)
     return PrincipalAxes(c, V, w)
 
