@@ -520,6 +520,74 @@ def test_heuristic3d_takes_the_20_degree_compass_move_that_sees_most_finger_spac
     assert scores[COMPASS.index(tuple(decision.info["move"]))] == max(scores)
 
 
+def test_heuristic3d_finger_space_and_visibility_are_the_per_sample_definitions() -> None:
+    # useful_unknown and visible_count, vectorised, against their definitions evaluated one
+    # sample at a time in Python floats (the same operations in the same order, so the same
+    # voxels bit for bit): a sample ((p + a n) + b u) + c v of each finger box; a target seen
+    # when no voxel sampled along the segment before it is occupied or unknown.
+    import math
+
+    from viewgrasp.perception.volume import OCCUPIED, UNKNOWN
+    from viewgrasp.planners.heuristic3d import padded_blocking, useful_unknown, visible_count
+
+    points, grid = _box_seen_from_plus_x()
+    rng = np.random.default_rng(2)
+    pick = rng.choice(len(points), 12, replace=False)
+    pts = points[pick] + rng.normal(0.0, 0.002, (12, 3))
+    nrm = np.array([1.0, 0.0, 0.0]) + rng.normal(0.0, 0.2, (12, 3))
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    box = (0.16, 0.03, 0.03)
+    got = useful_unknown(grid, pts, nrm, box, min_z_m=0.01)
+    step = grid.voxel_m
+
+    def offsets(size: float) -> list[float]:
+        k = max(1, math.floor(size / 2.0 / step))
+        return [float(i) * step for i in range(-k, k + 1)]
+
+    def voxel(sample: list[float]) -> tuple[int, ...] | None:
+        ijk = tuple(math.floor((sample[d] - grid.origin_world[d]) / step) for d in range(3))
+        return ijk if all(0 <= i < grid.resolution for i in ijk) else None
+
+    marked: set[tuple[int, ...]] = set()
+    for p, n in zip(pts.tolist(), nrm.tolist(), strict=True):
+        helper = [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0]
+        u = np.cross(n, helper)
+        u = (u / np.linalg.norm(u)).tolist()
+        w = np.cross(n, u).tolist()
+        for a in offsets(box[0]):
+            for b in offsets(box[1]):
+                for c in offsets(box[2]):
+                    sample = [((p[d] + a * n[d]) + b * u[d]) + c * w[d] for d in range(3)]
+                    if (ijk := voxel(sample)) is not None:
+                        marked.add(ijk)
+    want = sorted(i for i in marked if grid.states[i] == UNKNOWN)
+    centres = grid.origin_world + (np.array(want) + 0.5) * step
+    centres = centres[centres[:, 2] >= 0.01]
+    assert len(got) > 50 and got.tobytes() == centres.tobytes()
+
+    eye = np.array([0.75, 0.1, 0.3])
+    targets = got[:: max(1, len(got) // 40)]
+    blocking = padded_blocking(grid)
+    count = visible_count(grid, eye, targets, blocking)
+    assert count == visible_count(grid, eye, targets)  # the blocking grid is only a cache
+    length = np.linalg.norm(targets - eye, axis=1)
+    dirs = (targets - eye) / length[:, None]
+    # The march starts where the first segment enters the cube.
+    lo, hi = grid.origin_world, grid.origin_world + grid.resolution * step
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1, t2 = (lo - eye) / dirs, (hi - eye) / dirs
+    start = max(float(np.nan_to_num(np.minimum(t1, t2), nan=-np.inf).max(axis=1).min()), 0.0)
+    seen = 0
+    for d, ell in zip(dirs.tolist(), length.tolist(), strict=True):
+        j, blocked = 0, False
+        while (s_m := start + j * step) < ell - 1.5 * step:
+            ijk = voxel([eye[k] + d[k] * s_m for k in range(3)])
+            blocked |= ijk is not None and grid.states[ijk] in (OCCUPIED, UNKNOWN)
+            j += 1
+        seen += not blocked
+    assert 0 < count < len(targets) and count == seen
+
+
 # --- grasp_driven ---------------------------------------------------------------------------
 
 

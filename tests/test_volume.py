@@ -241,6 +241,34 @@ def test_the_padded_lookups_are_the_voxel_index_lookups_everywhere() -> None:
     assert not copy._padded and copy.query(pts).tolist() == want_state.tolist()
 
 
+def test_the_keys_of_columns_are_the_keys_of_rows_in_any_shape_and_any_size() -> None:
+    # padded_keys_xyz (three coordinate arrays, as samples built axis by axis come) against
+    # padded_keys of the same points as rows, inside, on cell faces, outside and NaN; then a
+    # cloud larger than padded_keys' piece, whose keys come piece by piece.
+    rng = np.random.default_rng(5)
+    R, v = 10, 0.0125
+    grid = VoxelGrid(np.array([-0.05, 0.02, 0.01]), v, np.full((R, R, R), np.nan, np.float32))
+    pts = grid.origin_world + rng.uniform(-0.04, 0.17, (3000, 3))
+    pts[:300] = grid.origin_world + rng.integers(-2, R + 3, (300, 3)) * v  # on cell faces
+    pts[300, 1] = np.nan
+    keys = grid.padded_keys(pts)
+    rows = pts.reshape(30, 100, 3)
+    columns = [np.ascontiguousarray(rows[..., axis]) for axis in range(3)]
+    by_columns = grid.padded_keys_xyz(*columns)
+    assert by_columns.shape == (30, 100) and by_columns.reshape(-1).tolist() == keys.tolist()
+    assert grid.padded_keys_xyz(*columns, overwrite=True).reshape(-1).tolist() == keys.tolist()
+    assert not np.array_equal(columns[0], rows[..., 0])  # overwritten, as asked
+    assert keys.min() >= 0 and keys.max() < np.prod(grid.padded_shape)
+    big = grid.origin_world + rng.uniform(-0.04, 0.17, (150_000, 3))
+    assert grid.padded_keys(big).tolist() == grid.padded_keys_xyz(*big.T).tolist()
+    # The centres of a flat padded mask are centers_world's of the inner mask, in its order.
+    inner = rng.random((R, R, R)) < 0.2
+    flat = np.zeros(int(np.prod(grid.padded_shape)), dtype=bool)
+    grid.unpadded(flat)[...] = inner
+    assert grid.padded_centers_world(flat).tobytes() == grid.centers_world(inner).tobytes()
+    assert grid.padded_states()[grid.padded_keys(pts)].tolist() == grid.query(pts).tolist()
+
+
 def test_sdf_between_voxel_centres_is_trilinear_and_unknown_stays_unknown() -> None:
     # A plane at x = 0.1 m: the signed distance of a voxel centre at x is 0.1 - x (in front of
     # the plane, x < 0.1, positive). Trilinear interpolation of a linear field is exact.

@@ -40,6 +40,10 @@ from ..sensor import CameraIntrinsics
 
 FloatArray = npt.NDArray[np.float64]
 
+#: Points per piece in ``VoxelGrid.padded_keys``: 65k rows were 3x faster than one pass over
+#: 400k (the columns of a piece stay in the cache).
+_KEYS_CHUNK = 65_536
+
 #: Voxel states of ``VolumeMap.states`` and ``VolumeMap.query``.
 UNKNOWN: Final = 0
 FREE: Final = 1
@@ -289,15 +293,49 @@ class VoxelGrid:
         border: the same key for points in the same voxel; every point outside the cube falls
         on the border (the voxel index of ``voxel_index``, each axis clipped to [-1, R])."""
         pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
-        q = (pts - self.origin_world) / self.voxel_m
-        np.floor(q, out=q)  # voxel_index's index, as floats (exact integers)
-        # Clipped per axis to [-1, R]; fmax/fmin send NaN to the border too.
-        np.fmax(q, -1.0, out=q)
-        np.fmin(q, np.array(self.states.shape, dtype=np.float64), out=q)
-        # Row-major key in the padded grid: integers below 2**53, exact in any summation order.
+        if len(pts) <= _KEYS_CHUNK:
+            return self.padded_keys_xyz(pts[:, 0], pts[:, 1], pts[:, 2])
+        keys = np.empty(len(pts), dtype=np.int64)
+        for s in range(0, len(pts), _KEYS_CHUNK):  # in pieces that stay in the cache
+            rows = pts[s : s + _KEYS_CHUNK]
+            keys[s : s + _KEYS_CHUNK] = self.padded_keys_xyz(rows[:, 0], rows[:, 1], rows[:, 2])
+        return keys
+
+    def padded_keys_xyz(
+        self,
+        x_world: npt.ArrayLike,
+        y_world: npt.ArrayLike,
+        z_world: npt.ArrayLike,
+        *,
+        overwrite: bool = False,
+    ) -> npt.NDArray[np.int64]:
+        """``padded_keys`` of points given as three same-shape arrays of world coordinates (any
+        shape; the keys have it): for samples built axis by axis, whose contiguous columns
+        make this about twice as fast as the (N, 3) rows (measured on 65k points).
+        ``overwrite``: the three are float64 arrays the caller no longer needs, computed in."""
+        key: FloatArray | None = None
         _, ny, nz = self.padded_shape
-        weights = np.array([float(ny * nz), float(nz), 1.0])
-        return (q @ weights + float(weights.sum())).astype(np.int64)
+        weights = (ny * nz, nz, 1)
+        columns = (x_world, y_world, z_world)
+        for axis, (column, weight) in enumerate(zip(columns, weights, strict=True)):
+            if overwrite:
+                q = np.asarray(column)
+                q -= self.origin_world[axis]
+            else:
+                q = np.asarray(column, dtype=np.float64) - self.origin_world[axis]
+            q /= self.voxel_m
+            np.floor(q, out=q)  # voxel_index's index, as floats (exact integers)
+            # Clipped to [-1, R]; fmax/fmin send NaN to the border too. Weighted row-major and
+            # shifted into the padded grid (by the weights' sum, once): integers below 2**53,
+            # so the key is exact whatever the order of the sum.
+            np.fmax(q, -1.0, out=q)
+            np.fmin(q, float(self.states.shape[axis]), out=q)
+            if weight != 1:
+                q *= float(weight)
+            key = q if key is None else np.add(key, q, out=key)
+        assert key is not None
+        key += float(sum(weights))
+        return key.astype(np.int64)
 
     @property
     def padded_shape(self) -> tuple[int, int, int]:
@@ -335,9 +373,14 @@ class VoxelGrid:
             inside &= (column >= 0) & (column < size)
         return idx, inside
 
+    def padded_states(self) -> npt.NDArray[np.int8]:
+        """``states`` with its one-voxel border (``OUTSIDE``), flat: what ``padded_keys`` index
+        (read-only)."""
+        return self._padded_flat("states")
+
     def query(self, points_world: npt.ArrayLike) -> npt.NDArray[np.int8]:
         """(N,) state of the voxel holding each (N, 3) world point; ``OUTSIDE`` beyond the cube."""
-        return self._padded_flat("states")[self.padded_keys(points_world)]
+        return self.padded_states()[self.padded_keys(points_world)]
 
     def sdf_at(self, points_world: npt.ArrayLike) -> FloatArray:
         """(N,) signed distance to the observed surface at (N, 3) world points, [m], trilinear
@@ -396,3 +439,9 @@ class VoxelGrid:
     def centers_world(self, mask: npt.NDArray[np.bool_]) -> FloatArray:
         """(K, 3) centres of the voxels where the (R, R, R) ``mask`` is True, world frame."""
         return self.origin_world + (np.argwhere(mask) + 0.5) * self.voxel_m
+
+    def padded_centers_world(self, flat: npt.NDArray[np.bool_]) -> FloatArray:
+        """``centers_world`` of a flat mask over the padded grid (``padded_keys``) that is
+        False on the border: the same centres in the same order, without the inner copy."""
+        ijk = np.column_stack(np.unravel_index(np.flatnonzero(flat), self.padded_shape)) - 1
+        return self.origin_world + (ijk + 0.5) * self.voxel_m

@@ -72,8 +72,10 @@ def visible_targets(
     # Distances before each target, counted back from it: t = dist - short - j step.
     back = stop_short_voxels * volume.voxel_m + step * np.arange(int(np.ceil(march_m / step)))
     t = dist[:, None] - back[None, :]
-    samples = eye + dirs[:, None, :] * np.maximum(t, 0.0)[:, :, None]
-    sdf = volume.sdf_nearest(samples.reshape(-1, 3))  # NaN: unseen or outside
+    t_ahead = np.maximum(t, 0.0)
+    columns = [eye[axis] + dirs[:, None, axis] * t_ahead for axis in range(3)]  # world samples
+    # NaN: unseen or outside.
+    sdf = volume.sdf_nearest_keys(volume.padded_keys_xyz(*columns, overwrite=True))
     behind = (sdf.reshape(t.shape) < 0) & (t > 0)  # NaN (unknown) compares False: passable
     seen = ok.copy()
     seen[ok] = ~behind.any(axis=1)

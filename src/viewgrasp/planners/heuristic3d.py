@@ -31,6 +31,7 @@ import numpy.typing as npt
 from .._errors import ConfigError
 from .._validate import require
 from ..geometry import look_at
+from ..perception.fusion import voxel_keys
 from ..perception.volume import OCCUPIED, UNKNOWN, VoxelGrid
 from .base import (
     ExplorationState,
@@ -78,25 +79,42 @@ def useful_unknown(
     # Marked on the map's grid with a one-voxel border (where every outside sample falls).
     in_a_box = np.zeros(int(np.prod(volume.padded_shape)), dtype=bool)
     # A few points at a time, so the samples stay in the cache. Each sample is
-    # ((p + a n) + b u) + c v, summed in that order; the terms are broadcast along the lattice
-    # axes (a slowest), so each product is computed once per point and offset, not per sample.
+    # ((p + a n) + b u) + c v, summed in that order, one world axis at a time (contiguous
+    # columns for ``padded_keys_xyz``); the terms are broadcast along the lattice axes (a
+    # slowest), so each product is computed once per point and offset, not per sample.
     per_point = len(along) * len(across_u) * len(across_v)
-    chunk = max(1, 65_536 // per_point)
+    chunk = max(1, 8_192 // per_point)
     for s in range(0, len(points_world), chunk):
         sl = slice(s, s + chunk)
-        rows = along[None, :, None] * n[sl, None, :] + points_world[sl, None, :]  # (P, A, 3)
-        rows_u = rows[:, :, None, :] + across_u[None, None, :, None] * u[sl, None, None, :]
-        cv = across_v[None, :, None] * v[sl, None, :]  # (P, C, 3)
-        samples = rows_u[:, :, :, None, :] + cv[:, None, None, :, :]  # (P, A, B, C, 3)
-        in_a_box[volume.padded_keys(samples.reshape(-1, 3))] = True
-    centers = volume.centers_world(volume.unpadded(in_a_box) & (volume.states == UNKNOWN))
+        columns = []
+        for axis in range(3):
+            rows = along[None, :] * n[sl, None, axis] + points_world[sl, None, axis]  # (P, A)
+            rows_u = rows[:, :, None] + across_u[None, None, :] * u[sl, None, None, axis]
+            cv = across_v[None, :] * v[sl, None, axis]  # (P, C)
+            columns.append(rows_u[:, :, :, None] + cv[:, None, None, :])  # (P, A, B, C)
+        in_a_box[volume.padded_keys_xyz(*columns, overwrite=True).reshape(-1)] = True
+    in_a_box &= volume.padded_states() == UNKNOWN  # (the border is OUTSIDE)
+    centers = volume.padded_centers_world(in_a_box)
     return np.asarray(centers[centers[:, 2] >= min_z_m], dtype=np.float64)
 
 
-def visible_count(volume: VoxelGrid, eye_world: FloatArray, targets_world: FloatArray) -> int:
+def padded_blocking(volume: VoxelGrid) -> npt.NDArray[np.bool_]:
+    """Flat over the map's padded grid (``padded_keys``): whether a voxel blocks a view
+    (occupied or unknown; the border outside the cube does not)."""
+    states = volume.padded_states()
+    return np.asarray((states == OCCUPIED) | (states == UNKNOWN))
+
+
+def visible_count(
+    volume: VoxelGrid,
+    eye_world: FloatArray,
+    targets_world: FloatArray,
+    blocking: npt.NDArray[np.bool_] | None = None,
+) -> int:
     """How many of the (K, 3) voxel centres a camera at ``eye_world`` would see: the segment to
     each crosses no occupied and no other unknown voxel (its own voxel and the one before it
-    excepted, sampled once per voxel)."""
+    excepted, sampled once per voxel). ``blocking``: ``padded_blocking(volume)``, when a caller
+    counts for several cameras."""
     if not len(targets_world):
         return 0
     step = volume.voxel_m
@@ -113,9 +131,10 @@ def visible_count(volume: VoxelGrid, eye_world: FloatArray, targets_world: Float
     # Sample every voxel along each segment; stop 1.5 voxels short of the target.
     s = start + np.arange(n)[None, :] * step  # (1, n) distances from the eye
     valid = s < (length[:, None] - 1.5 * step)
-    samples = eye_world + dirs[:, None, :] * s[:, :, None]
-    states = volume.query(samples.reshape(-1, 3)).reshape(len(targets_world), n)
-    blocked = valid & ((states == OCCUPIED) | (states == UNKNOWN))
+    columns = [eye_world[axis] + dirs[:, None, axis] * s for axis in range(3)]  # (K, n) each
+    if blocking is None:
+        blocking = padded_blocking(volume)
+    blocked = valid & blocking[volume.padded_keys_xyz(*columns, overwrite=True)]
     return int(np.count_nonzero(~blocked.any(axis=1)))
 
 
@@ -169,8 +188,9 @@ class Heuristic3DPlanner:
         all_pts = np.asarray(state.fused.points_world, dtype=np.float64)
         all_nrm = np.asarray(state.fused.normals_world, dtype=np.float64)
         # One seen point per leaf cell (the first), with its normal.
-        keys = np.floor(all_pts / self.leaf_m).astype(np.int64)
-        _, first = np.unique(keys, axis=0, return_index=True)
+        # (voxel_keys sort as the (x, y, z) cell rows do: the same points in the same order as
+        # a unique over the rows, at a tenth of its time.)
+        _, first = np.unique(voxel_keys(all_pts, self.leaf_m), return_index=True)
         pts, nrm = all_pts[first], all_nrm[first]
         nrm = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
         center = all_pts.mean(axis=0)
@@ -184,8 +204,12 @@ class Heuristic3DPlanner:
         if not ok.any():
             return PlannerDecision(None, "every compass move was taken or is too low")
         volume = state.volume
+        blocking = padded_blocking(volume)
         scores = np.array(
-            [visible_count(volume, m, useful) if k else -1 for m, k in zip(moves, ok, strict=True)]
+            [
+                visible_count(volume, m, useful, blocking) if k else -1
+                for m, k in zip(moves, ok, strict=True)
+            ]
         )
         best = int(np.argmax(scores))
         fallback = ""

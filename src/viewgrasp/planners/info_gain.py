@@ -81,8 +81,9 @@ def rear_side_gain(
     near = max(float(corner_distances.min()) - step, 0.0)
     far = float(corner_distances.max())
     t = np.arange(near, far + step, step)
-    samples = (eye + dirs[:, None, :] * t[None, :, None]).reshape(-1, 3)  # (rays x steps, 3)
-    keys = volume.padded_keys(samples)
+    # The samples' world coordinates axis by axis, (rays x steps,) each.
+    columns = [(eye[axis] + dirs[:, None, axis] * t[None, :]).reshape(-1) for axis in range(3)]
+    keys = volume.padded_keys_xyz(*columns)
     sdf = volume.sdf_nearest_keys(keys).reshape(len(dirs), len(t))  # NaN: unseen or outside
     finite = np.isfinite(sdf)
     crossing = np.zeros(sdf.shape, dtype=bool)
@@ -94,10 +95,10 @@ def rear_side_gain(
     (rear,) = np.nonzero((before & finite & (sdf < 0)).reshape(-1))
     if not len(rear):
         return 0
-    p = samples[rear]
     in_box = np.ones(len(rear), dtype=bool)
     for axis in range(3):
-        in_box &= (p[:, axis] >= box_min_world[axis]) & (p[:, axis] <= box_max_world[axis])
+        p = columns[axis][rear]
+        in_box &= (p >= box_min_world[axis]) & (p <= box_max_world[axis])
     hit = rear[in_box]  # finite sdf: inside the cube
     if not len(hit):
         return 0
