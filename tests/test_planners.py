@@ -635,6 +635,29 @@ def test_grasp_driven_looks_at_the_unknown_space_its_candidates_need() -> None:
     assert abs(azimuth) >= 90.0 - 1e-6 and target[2] >= MIN_HEIGHT
 
 
+def test_grasp_driven_marches_all_views_at_once_as_it_would_one_by_one() -> None:
+    # visible_from_each stacks the views' rays into one march: each view's row must be what
+    # that view alone gives (rows of different views with different counts in the image).
+    from viewgrasp.geometry import look_at
+    from viewgrasp.planners.grasp_driven import visible_from_each, visible_targets
+    from viewgrasp.planners.info_gain import InfoGainPlanner
+
+    points, _ = _box_seen_from_plus_x()
+    grid = _box_seen_from_plus_x_and_above()
+    rng = np.random.default_rng(4)
+    targets = np.array([0.3, 0.0, 0.05]) + rng.uniform(-0.08, 0.08, (60, 3))
+    planner = InfoGainPlanner()
+    center = (points.min(axis=0) + points.max(axis=0)) / 2.0
+    poses = [look_at(v, center) for v in planner.candidates(center)]
+    away = center + np.array([0.5, 0.0, 0.0])
+    poses.append(look_at(away, away + np.array([1.0, 0.0, 0.0])))  # looks away: sees nothing
+    both = visible_from_each(grid, poses, planner.intrinsics, targets)
+    alone = np.array([visible_targets(grid, T, planner.intrinsics, targets) for T in poses])
+    assert both.shape == (len(poses), len(targets)) and (both == alone).all()
+    counts = both.sum(axis=1)
+    assert counts[-1] == 0 and len(set(counts.tolist())) > 3  # views see different targets
+
+
 def test_grasp_driven_falls_back_to_the_rear_side_gain() -> None:
     import dataclasses
 

@@ -56,16 +56,41 @@ def visible_targets(
     """(K,) whether a camera at ``T_world_cam`` would see each (K, 3) target point: inside
     its image, in front of it, and reached without passing behind an observed surface (module
     doc)."""
-    R, eye = T_world_cam[:3, :3], T_world_cam[:3, 3]
-    in_cam = (targets_world - eye) @ R
-    z = in_cam[:, 2]
-    ok = z > 1e-6
-    u = intrinsics.fx_px * in_cam[:, 0] / np.where(ok, z, 1.0) + intrinsics.cx_px
-    v = intrinsics.fy_px * in_cam[:, 1] / np.where(ok, z, 1.0) + intrinsics.cy_px
-    ok &= (u >= 0) & (u < intrinsics.width_px) & (v >= 0) & (v < intrinsics.height_px)
-    if not ok.any():
-        return ok
-    rel = targets_world[ok] - eye
+    options = {"step_voxels": step_voxels, "stop_short_voxels": stop_short_voxels}
+    return visible_from_each(volume, [T_world_cam], intrinsics, targets_world, **options,
+                             march_m=march_m)[0]  # fmt: skip
+
+
+def visible_from_each(
+    volume: VoxelGrid,
+    poses_world_cam: list[FloatArray],
+    intrinsics: CameraIntrinsics,
+    targets_world: FloatArray,
+    *,
+    step_voxels: float = 1.0,
+    stop_short_voxels: float = 1.5,
+    march_m: float = 0.3,
+) -> npt.NDArray[np.bool_]:
+    """(V, K) ``visible_targets`` for each of V camera poses: each view's projection on its
+    own, then one march for the targets every view has in its image (a third of the time of
+    marching view by view, the same bits)."""
+    in_image = np.zeros((len(poses_world_cam), len(targets_world)), dtype=bool)
+    rows: list[FloatArray] = []  # per view: the eye, and each target in its image, from it
+    eyes: list[FloatArray] = []
+    for view, T in enumerate(poses_world_cam):
+        R, eye = T[:3, :3], T[:3, 3]
+        in_cam = (targets_world - eye) @ R
+        z = in_cam[:, 2]
+        ok = z > 1e-6
+        u = intrinsics.fx_px * in_cam[:, 0] / np.where(ok, z, 1.0) + intrinsics.cx_px
+        v = intrinsics.fy_px * in_cam[:, 1] / np.where(ok, z, 1.0) + intrinsics.cy_px
+        ok &= (u >= 0) & (u < intrinsics.width_px) & (v >= 0) & (v < intrinsics.height_px)
+        in_image[view] = ok
+        rows.append(targets_world[ok] - eye)
+        eyes.append(np.broadcast_to(eye, (int(ok.sum()), 3)))
+    if not in_image.any():
+        return in_image
+    rel, eye_rows = np.vstack(rows), np.vstack(eyes)
     dist = np.linalg.norm(rel, axis=1)
     dirs = rel / dist[:, None]
     step = step_voxels * volume.voxel_m
@@ -73,12 +98,12 @@ def visible_targets(
     back = stop_short_voxels * volume.voxel_m + step * np.arange(int(np.ceil(march_m / step)))
     t = dist[:, None] - back[None, :]
     t_ahead = np.maximum(t, 0.0)
-    columns = [eye[axis] + dirs[:, None, axis] * t_ahead for axis in range(3)]  # world samples
+    columns = [eye_rows[:, axis, None] + dirs[:, None, axis] * t_ahead for axis in range(3)]
     # NaN: unseen or outside.
     sdf = volume.sdf_nearest_keys(volume.padded_keys_xyz(*columns, overwrite=True))
-    behind = (sdf.reshape(t.shape) < 0) & (t > 0)  # NaN (unknown) compares False: passable
-    seen = ok.copy()
-    seen[ok] = ~behind.any(axis=1)
+    behind = (sdf < 0) & (t > 0)  # NaN (unknown) compares False: passable
+    seen = in_image.copy()
+    seen[in_image] = ~behind.any(axis=1)  # row-major: view by view, as the rows were stacked
     return seen
 
 
@@ -124,23 +149,16 @@ class GraspDrivenPlanner(InfoGainPlanner):
             targets = np.asarray(targets, dtype=np.float64).reshape(-1, 3)
             if len(targets) > self.max_points:
                 targets = targets[np.linspace(0, len(targets) - 1, self.max_points).astype(int)]
-            gains = np.array(
-                [
-                    np.count_nonzero(
-                        visible_targets(
-                            state.volume,
-                            T,
-                            self.intrinsics,
-                            targets,
-                            step_voxels=self.step_voxels,
-                            stop_short_voxels=self.stop_short_voxels,
-                            march_m=self.march_m,
-                        )
-                    )
-                    for T in poses
-                ],
-                dtype=np.float64,
+            seen = visible_from_each(
+                state.volume,
+                poses,
+                self.intrinsics,
+                targets,
+                step_voxels=self.step_voxels,
+                stop_short_voxels=self.stop_short_voxels,
+                march_m=self.march_m,
             )
+            gains = np.count_nonzero(seen, axis=1).astype(np.float64)
             if gains.any():
                 return gains, {"gain_kind": "grasp", "uncertain_voxels": len(targets)}
         return super().gains(state, poses, box_min_world, box_max_world)
