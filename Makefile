@@ -48,15 +48,16 @@ bench: $(STAMP)
 
 # The planner comparison of the README (73 unnamed YCB objects x 10 poses, seed 0, the arm):
 # the planners' episodes, the oracle's bound, then docs/planners/. Both runs resume after a kill.
-# It was measured with `antipodal`, the default detector before `antipodal2`, and its bound
-# (docs/detectors/feasible_ycb_other.csv); PLANNER_DETECTOR=antipodal-minw0-noload runs it with
-# the detector before its width and load checks (the comparison's previous run).
+# With the default detector and its feasibility bound; PLANNER_DETECTOR=antipodal
+# PLANNER_FEASIBILITY=docs/detectors/feasible_ycb_other.csv runs it as it was measured before
+# antipodal2 became the default.
 PLANNERS ?= fixed,random,info_gain,heuristic3d,grasp_driven,pca_across,info_gain_nocost
-PLANNER_DETECTOR ?= antipodal
+PLANNER_DETECTOR ?= antipodal2
+PLANNER_FEASIBILITY ?= docs/detectors/feasible_ycb_other_antipodal2.csv
 planners: $(STAMP)
 	$(BIN)/viewgrasp benchmark --objects ycb-other --planners $(PLANNERS) --seeds 0 --verify \
 		--no-plots --resume --out runs/planners_s0 --detector $(PLANNER_DETECTOR) \
-		--feasibility docs/detectors/feasible_ycb_other.csv
+		--feasibility $(PLANNER_FEASIBILITY)
 	$(BIN)/python benchmarks/oracle.py --objects ycb-other --seeds 0 --witnesses runs/planners_s0 \
 		--detector $(PLANNER_DETECTOR) --out runs/oracle_s0.csv
 	$(BIN)/python benchmarks/planners.py --bench runs/planners_s0 --oracle runs/oracle_s0.csv \

@@ -718,6 +718,36 @@ def test_pca_across_looks_from_both_ends_of_the_narrow_axis_then_gives_up() -> N
 # --- registry and view sphere --------------------------------------------------------------------
 
 
+def test_a_chain_takes_the_first_planners_views_then_the_seconds_for_good() -> None:
+    # A first planner that gives up at its third decision (and would go on after, if asked):
+    # the chain switches there, records where, and never asks the first planner again.
+    from viewgrasp.planners import ChainedPlanner, PlannerDecision
+
+    class Counting:
+        def __init__(self, name: str, give_up_at: int | None) -> None:
+            self.name, self.give_up_at, self.asked = name, give_up_at, 0
+
+        def next_view(self, state):  # type: ignore[no-untyped-def]
+            self.asked += 1
+            if self.asked == self.give_up_at:
+                return PlannerDecision(None, "nothing left")
+            return PlannerDecision(np.eye(4), info={"n": self.asked})
+
+    first, then = Counting("a", 3), Counting("b", None)
+    chain = ChainedPlanner(first, then, "a_then_b")
+    points, _ = _box_seen_from_plus_x()
+    decided = []
+    for view in range(1, 7):
+        decision = chain.next_view(make_state(points, np.array([0.8, 0.0, 0.3]), (), view))
+        assert decision.T_world_cam is not None
+        decided.append((decision.info["decided_by"], decision.info.get("switched_at_view")))
+    assert decided == [("a", None), ("a", None)] + [("b", 3)] * 4
+    assert first.asked == 3 and then.asked == 4
+    assert not chain.wants_uncertain_space
+    registered = make_planner("pca_across_driven")
+    assert registered.wants_uncertain_space  # type: ignore[attr-defined]  # grasp_driven's
+
+
 def test_make_planner_by_name() -> None:
     names = {"pca", "fixed", "random", "info_gain", "info_gain_nocost", "heuristic3d"}
     names |= {"grasp_driven", "pca_across"}

@@ -1,5 +1,6 @@
 """Next-view planners: one module each (``pca``, ``fixed``, ``random_view``, ``info_gain``,
-``heuristic3d``, ``grasp_driven``, ``pca_across``), one Protocol (``base.Planner``), one
+``heuristic3d``, ``grasp_driven``, ``pca_across``; ``chained``: one planner's views, then
+another's), one Protocol (``base.Planner``), one
 registry (``registry``).
 """
 
@@ -7,6 +8,7 @@ from .base import ExplorationState as ExplorationState
 from .base import Planner as Planner
 from .base import PlannerDecision as PlannerDecision
 from .base import ViewSphere as ViewSphere
+from .chained import ChainedPlanner as ChainedPlanner
 from .fixed import FixedPlanner as FixedPlanner
 from .grasp_driven import GraspDrivenPlanner as GraspDrivenPlanner
 from .heuristic3d import Heuristic3DPlanner as Heuristic3DPlanner

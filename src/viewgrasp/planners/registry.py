@@ -7,6 +7,7 @@ from typing import Final
 
 from .._errors import ConfigError
 from .base import Planner, ViewSphere
+from .chained import ChainedPlanner
 from .fixed import FixedPlanner
 from .grasp_driven import GraspDrivenPlanner
 from .heuristic3d import Heuristic3DPlanner
@@ -28,6 +29,10 @@ PLANNERS: Final[dict[str, Callable[[ViewSphere, int], Planner]]] = {
     # active_grasp's released code: constant motion cost.
     "info_gain_nocost": lambda sphere, seed: InfoGainPlanner(
         sphere=sphere, cost_weight=0.0, name="info_gain_nocost"
+    ),
+    # pca_across's four views, then grasp_driven's (planners/chained.py).
+    "pca_across_driven": lambda sphere, seed: ChainedPlanner(
+        PcaAcrossPlanner(sphere=sphere), GraspDrivenPlanner(sphere=sphere), "pca_across_driven"
     ),
 }
 
