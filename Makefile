@@ -51,7 +51,7 @@ bench: $(STAMP)
 # With the default detector and its feasibility bound; PLANNER_DETECTOR=antipodal
 # PLANNER_FEASIBILITY=docs/detectors/feasible_ycb_other.csv runs it as it was measured before
 # antipodal2 became the default.
-PLANNERS ?= fixed,random,info_gain,heuristic3d,grasp_driven,pca_across,info_gain_nocost
+PLANNERS ?= fixed,random,info_gain,heuristic3d,grasp_driven,pca_across,info_gain_nocost,pca_across_driven
 PLANNER_DETECTOR ?= antipodal2
 PLANNER_FEASIBILITY ?= docs/detectors/feasible_ycb_other_antipodal2.csv
 planners: $(STAMP)
