@@ -12,7 +12,11 @@ from matplotlib.figure import Figure
 
 from .._errors import ViewgraspError
 
-_PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2")
+#: Matplotlib's tab10 without its grey (``FAILED_GREY`` marks failures): nine planners apart.
+_PALETTE = (
+    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf",
+    "#bcbd22",
+)  # fmt: skip
 
 
 FAILED_GREY = "#c8c8c8"
