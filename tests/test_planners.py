@@ -639,7 +639,7 @@ def test_grasp_driven_marches_all_views_at_once_as_it_would_one_by_one() -> None
     # visible_from_each stacks the views' rays into one march: each view's row must be what
     # that view alone gives (rows of different views with different counts in the image).
     from viewgrasp.geometry import look_at
-    from viewgrasp.planners.grasp_driven import visible_from_each, visible_targets
+    from viewgrasp.planners.grasp_driven import visible_from_each
     from viewgrasp.planners.info_gain import InfoGainPlanner
 
     points, _ = _box_seen_from_plus_x()
@@ -652,7 +652,7 @@ def test_grasp_driven_marches_all_views_at_once_as_it_would_one_by_one() -> None
     away = center + np.array([0.5, 0.0, 0.0])
     poses.append(look_at(away, away + np.array([1.0, 0.0, 0.0])))  # looks away: sees nothing
     both = visible_from_each(grid, poses, planner.intrinsics, targets)
-    alone = np.array([visible_targets(grid, T, planner.intrinsics, targets) for T in poses])
+    alone = np.array([visible_from_each(grid, [T], planner.intrinsics, targets)[0] for T in poses])
     assert both.shape == (len(poses), len(targets)) and (both == alone).all()
     counts = both.sum(axis=1)
     assert counts[-1] == 0 and len(set(counts.tolist())) > 3  # views see different targets

@@ -43,24 +43,6 @@ from .info_gain import InfoGainPlanner
 FloatArray = npt.NDArray[np.float64]
 
 
-def visible_targets(
-    volume: VoxelGrid,
-    T_world_cam: FloatArray,
-    intrinsics: CameraIntrinsics,
-    targets_world: FloatArray,
-    *,
-    step_voxels: float = 1.0,
-    stop_short_voxels: float = 1.5,
-    march_m: float = 0.3,
-) -> npt.NDArray[np.bool_]:
-    """(K,) whether a camera at ``T_world_cam`` would see each (K, 3) target point: inside
-    its image, in front of it, and reached without passing behind an observed surface (module
-    doc)."""
-    options = {"step_voxels": step_voxels, "stop_short_voxels": stop_short_voxels}
-    return visible_from_each(volume, [T_world_cam], intrinsics, targets_world, **options,
-                             march_m=march_m)[0]  # fmt: skip
-
-
 def visible_from_each(
     volume: VoxelGrid,
     poses_world_cam: list[FloatArray],
@@ -71,9 +53,10 @@ def visible_from_each(
     stop_short_voxels: float = 1.5,
     march_m: float = 0.3,
 ) -> npt.NDArray[np.bool_]:
-    """(V, K) ``visible_targets`` for each of V camera poses: each view's projection on its
-    own, then one march for the targets every view has in its image (a third of the time of
-    marching view by view, the same bits)."""
+    """(V, K) whether a camera at each of V poses would see each (K, 3) target point: inside
+    its image, in front of it, and reached without passing behind an observed surface (module
+    doc). Each view's projection on its own, then one march for the targets every view has in
+    its image (a third of the time of marching view by view, the same bits)."""
     in_image = np.zeros((len(poses_world_cam), len(targets_world)), dtype=bool)
     rows: list[FloatArray] = []  # per view: the eye, and each target in its image, from it
     eyes: list[FloatArray] = []
@@ -115,7 +98,7 @@ class GraspDrivenPlanner(InfoGainPlanner):
     Attributes:
         max_points: at most this many uncertain voxels are tested per view.
         step_voxels, stop_short_voxels, march_m: the visibility march (see
-            :func:`visible_targets`).
+            :func:`visible_from_each`).
     """
 
     max_points: int = 256
