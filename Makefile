@@ -48,9 +48,9 @@ bench: $(STAMP)
 
 # The planner comparison of the README (73 unnamed YCB objects x 10 poses, seed 0, the arm):
 # the planners' episodes, the oracle's bound, then docs/planners/. Both runs resume after a kill.
-# With the default detector and its feasibility bound; PLANNER_DETECTOR=antipodal
-# PLANNER_FEASIBILITY=docs/detectors/feasible_ycb_other.csv runs it as it was measured before
-# antipodal2 became the default.
+# With the default detector and its feasibility bound (PLANNER_DETECTOR and PLANNER_FEASIBILITY
+# change them; the comparison with antipodal, before antipodal2 became the default, is at commit
+# 8563070, with that commit's docs/detectors/feasible_ycb_other.csv).
 PLANNERS ?= fixed,random,info_gain,heuristic3d,grasp_driven,pca_across,info_gain_nocost,pca_across_driven
 PLANNER_DETECTOR ?= antipodal2
 PLANNER_FEASIBILITY ?= docs/detectors/feasible_ycb_other_antipodal2.csv

@@ -1,14 +1,14 @@
 """Per-view latency of each pipeline stage, on one core, for the report's objects.
 
 Usage: python benchmarks/latency.py [--poses 0,4] [--views 10] [--cores 1]
-    [--detector report|antipodal2|...] [--robot panda|free] [--fingers-in-camera-frame]
+    [--detector report|antipodal2|...] [--robot panda|free] [--fingers-in-world-frame]
 
 Runs PCA episodes that never stop at a grasp (the detector runs and its answer is discarded), so
 every episode fuses the full number of views, and prints the median time per view of each stage
 (render, segment, fuse, map integration, grasp check, next view) and of the total, per object
 and overall, and the median first view (its total: what a user waits for after the arm reaches
-home). ``--fingers-in-camera-frame`` casts the arm's fingers once in the camera's frame
-(``PandaConfig.fingers_in_camera_frame``).
+home). ``--fingers-in-world-frame`` casts the arm's fingers with the other links at every view
+instead of once in the camera's frame (``PandaConfig.fingers_in_camera_frame`` off).
 Pinning to one core uses ``os.sched_setaffinity`` and single-threaded Open3D ray casting.
 """
 
@@ -29,9 +29,9 @@ def main() -> int:
     parser.add_argument("--detector", default="report", help="grasp detector (report)")
     parser.add_argument("--robot", default="panda", help="panda or free (panda)")
     parser.add_argument(
-        "--fingers-in-camera-frame",
+        "--fingers-in-world-frame",
         action="store_true",
-        help="the arm's fingers cast once in the camera's frame (PandaConfig)",
+        help="the arm's fingers cast with the other links at every view (PandaConfig)",
     )
     args = parser.parse_args()
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -45,10 +45,10 @@ def main() -> int:
     from viewgrasp.state_machine import run_episode
 
     def motion_factory(table, obstacles, seed):  # type: ignore[no-untyped-def]
-        config = PandaConfig(fingers_in_camera_frame=True)
+        config = PandaConfig(fingers_in_camera_frame=False)
         return PandaCamera(table=table, obstacles_world=obstacles, config=config, seed=seed)
 
-    factory = motion_factory if args.fingers_in_camera_frame and args.robot == "panda" else None
+    factory = motion_factory if args.fingers_in_world_frame and args.robot == "panda" else None
 
     class NeverStop:
         """Runs the real detector (so it is timed) and reports no grasp."""
@@ -68,7 +68,7 @@ def main() -> int:
     print(
         f"cores available {os.cpu_count()}, pinned to {args.cores}; views per episode {args.views};"
         f" detector {args.detector}; robot {args.robot}"
-        f"{' (fingers cast in the camera frame)' if factory else ''} (move: IK + planning of the"
+        f"{' (fingers cast in the world frame)' if factory else ''} (move: IK + planning of the"
         " move that reached the view, not in total)"
     )
     header = f"{'object':<10}" + "".join(f"{s:>11}" for s in stages) + f"{'fused pts':>11}"

@@ -13,6 +13,7 @@ from viewgrasp import ConfigError
 from viewgrasp.geometry import (
     SPAWN_QUATS_WXYZ,
     angle_between_deg,
+    compose_poses,
     cross3,
     invert_pose,
     look_at,
@@ -247,6 +248,28 @@ def test_transform_points_composes_frames() -> None:
     np.testing.assert_allclose(
         transform_points(T_world_cam, [[0.0, 0.0, 0.6]]), [[0.3, 0.0, 0.0]], atol=1e-12
     )
+
+
+def test_transform_points_and_compose_poses_are_the_matrix_products_in_a_fixed_order() -> None:
+    """Each coordinate is ((x r0 + y r1) + z r2) + t, rounded per operation as IEEE-754 says:
+    the exact same bits as Python floats computing it (no BLAS kernel, no fused multiply-add),
+    and within rounding of numpy's matrix products."""
+    rng = np.random.default_rng(3)
+    A = make_pose(quat_wxyz_to_matrix(rng.normal(size=4)), rng.normal(size=3))
+    B = make_pose(quat_wxyz_to_matrix(rng.normal(size=4)), rng.normal(size=3))
+    p = rng.normal(size=(50, 3))
+    out = transform_points(A, p)
+    by_hand = [
+        [((x * A[i, 0] + y * A[i, 1]) + z * A[i, 2]) + A[i, 3] for i in range(3)]
+        for x, y, z in p.tolist()
+    ]
+    assert out.tolist() == by_hand
+    np.testing.assert_allclose(out, p @ A[:3, :3].T + A[:3, 3], rtol=0, atol=1e-15)
+    AB = compose_poses(A, B)
+    np.testing.assert_allclose(AB, A @ B, rtol=0, atol=1e-15)
+    assert AB[3].tolist() == [0.0, 0.0, 0.0, 1.0]
+    np.testing.assert_array_equal(AB[:3, 3], transform_points(A, B[:3, 3])[0])
+    np.testing.assert_allclose(compose_poses(A, invert_pose(A)), np.eye(4), atol=1e-14)
 
 
 def test_rotate_about_axis_and_angle_between() -> None:

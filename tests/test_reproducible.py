@@ -49,17 +49,17 @@ def test_a_quantised_episode_is_the_same_bits_under_another_blas_kernel(tmp_path
     assert other == here
 
 
-#: Settles the lemon at pose 5 (whose principal axes came out 1 ulp apart under OpenBLAS's
-#: SkylakeX and Haswell kernels, and its rest pose 1e-4 rad apart) and prints the rest pose's
-#: bits; argv[1] == "1" takes the principal axes in Python floats.
+#: Settles objects whose rest poses came out 1e-4 rad apart under OpenBLAS's SkylakeX and
+#: Haswell kernels, and prints their bits: the lemon at pose 5 (LAPACK's principal axes of its
+#: hulls, 1 ulp apart), the mustard bottle at 5 and the windex bottle at 0 (the body frame's
+#: offset, a BLAS matrix-vector product in ``invert_pose``; 17 of the 730 unnamed poses moved).
 _SETTLE = """
-import dataclasses, sys
 from viewgrasp.sim.objects import place_object, resolve_object
 from viewgrasp.sim.physics import on_grid
 from viewgrasp.sim.settle import settle
-cfg = dataclasses.replace(on_grid(), principal_axes_in_python=sys.argv[1] == "1")
-rest = settle(place_object(resolve_object("014_lemon"), 5), seed=0, config=cfg)
-print(rest.status, [float(x).hex() for x in rest.T_world_obj_rest.ravel()])
+for name, pose in (("014_lemon", 5), ("006_mustard_bottle", 5), ("022_windex_bottle", 0)):
+    rest = settle(place_object(resolve_object(name), pose), seed=0, config=on_grid())
+    print(rest.status, [float(x).hex() for x in rest.T_world_obj_rest.ravel()])
 """
 
 
@@ -88,11 +88,11 @@ def _printed(script: str, kernel: str | None, *args: str) -> str:
     return proc.stdout
 
 
-def test_principal_axes_in_python_settle_the_same_bits_under_other_blas_kernels() -> None:
-    here = _printed(_SETTLE, None, "1")
+def test_a_settled_pose_is_the_same_bits_under_other_blas_kernels() -> None:
+    here = _printed(_SETTLE, None)
     assert here.startswith("rest ")
     for kernel in _kernels():
-        assert _printed(_SETTLE, kernel, "1") == here, kernel
+        assert _printed(_SETTLE, kernel) == here, kernel
 
 
 def test_the_pca_planners_axes_are_the_same_bits_under_other_blas_kernels() -> None:

@@ -65,9 +65,12 @@ def spawn_quat_wxyz(pose_index: int) -> tuple[float, float, float, float]:
 def quat_wxyz_to_matrix(quat_wxyz: npt.ArrayLike) -> FloatArray:
     """(3, 3) rotation matrix of a (w, x, y, z) quaternion (normalised first)."""
     q = np.asarray(quat_wxyz, dtype=np.float64)
-    if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) < 1e-12:
+    # The norm in Python floats: np.linalg.norm of a vector is BLAS's dot, whose last bits
+    # follow the CPU's kernel, and PyBullet's poses come back through here (#12).
+    norm = math.sqrt(sum(float(c) * float(c) for c in q.ravel())) if q.shape == (4,) else 0.0
+    if q.shape != (4,) or not np.all(np.isfinite(q)) or norm < 1e-12:
         raise ConfigError(f"a quaternion needs 4 finite values (w, x, y, z), not all 0; got {q}")
-    return Rotation.from_quat(q / np.linalg.norm(q), scalar_first=True).as_matrix()
+    return Rotation.from_quat(q / norm, scalar_first=True).as_matrix()
 
 
 def matrix_to_quat_wxyz(R: npt.ArrayLike) -> tuple[float, float, float, float]:
@@ -118,15 +121,34 @@ def make_pose(R: npt.ArrayLike, t: npt.ArrayLike) -> FloatArray:
 def invert_pose(T_a_b: npt.ArrayLike) -> FloatArray:
     """``T_b_a`` from ``T_a_b`` (rigid inverse, no general matrix inverse)."""
     T = np.asarray(T_a_b, dtype=np.float64)
-    R = T[:3, :3]
-    return make_pose(R.T, -R.T @ T[:3, 3])
+    R, t = T[:3, :3], T[:3, 3]
+    # -R^T t as three products summed in order, not BLAS (see ``transform_points``).
+    return make_pose(R.T, -((R[0] * t[0] + R[1] * t[1]) + R[2] * t[2]))
+
+
+def compose_poses(T_a_b: npt.ArrayLike, T_b_c: npt.ArrayLike) -> FloatArray:
+    """``T_a_c = T_a_b T_b_c`` of two (4, 4) rigid transforms, without BLAS (see
+    ``transform_points``): the same bits on every IEEE-754 machine."""
+    A, B = np.asarray(T_a_b, dtype=np.float64), np.asarray(T_b_c, dtype=np.float64)
+    R = (A[:3, 0:1] * B[0, :3] + A[:3, 1:2] * B[1, :3]) + A[:3, 2:3] * B[2, :3]
+    return make_pose(R, transform_points(A, B[:3, 3])[0])
 
 
 def transform_points(T_a_b: npt.ArrayLike, points_b: npt.ArrayLike) -> FloatArray:
-    """(N, 3) points in frame a from (N, 3) points in frame b."""
+    """(N, 3) points in frame a from (N, 3) points in frame b.
+
+    Each coordinate is three products summed in a fixed order with numpy's elementwise ufuncs,
+    not a BLAS matrix product: OpenBLAS's kernels (chosen for the CPU) round ``p @ R.T`` in other
+    last bits on other machines (#12), while IEEE-754 rounds each product and sum the same
+    everywhere. It is also ~2x faster than the product for a depth image's points (measured).
+    """
     T = np.asarray(T_a_b, dtype=np.float64)
     p = np.asarray(points_b, dtype=np.float64).reshape(-1, 3)
-    return p @ T[:3, :3].T + T[:3, 3]
+    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    out = np.empty(p.shape, dtype=np.float64)
+    for i in range(3):
+        out[:, i] = ((x * T[i, 0] + y * T[i, 1]) + z * T[i, 2]) + T[i, 3]
+    return out
 
 
 def cross3(a: FloatArray, b: FloatArray) -> FloatArray:

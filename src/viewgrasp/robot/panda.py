@@ -75,8 +75,7 @@ class PandaConfig:
             every view with the other links. The fingers fill the lower part of the image and
             are rigid in the camera's frame while exploring; cast at the arm's reported pose (up to
             0.1 mm off the on-grid camera pose) their silhouettes moved by a fraction of a pixel
-            from view to view, so turning this on moves bits of episodes: off until the
-            committed numbers are regenerated with it.
+            from view to view. Off: with the other links, for fingers that move.
     """
 
     ik: IKConfig = field(default_factory=IKConfig)
@@ -89,7 +88,7 @@ class PandaConfig:
     radius_scales: tuple[float, ...] = (0.9, 0.8)
     min_height_m: float = 0.10
     avoid_blocked_views: bool = True
-    fingers_in_camera_frame: bool = False
+    fingers_in_camera_frame: bool = True
 
     def __post_init__(self) -> None:
         for name in ("roll_steps_deg", "sphere_offsets_deg", "radius_scales"):

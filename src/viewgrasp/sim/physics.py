@@ -24,11 +24,13 @@ from .._errors import ConfigError, MeshError
 from .._pybullet import pybullet
 from .._validate import is_number, require, require_float_fields
 from ..geometry import (
+    compose_poses,
     invert_pose,
     make_pose,
     matrix_to_quat_wxyz,
     quat_wxyz_to_matrix,
     symmetric_eig3,
+    transform_points,
 )
 from .collision_shape import CollisionShape, collision_shape
 from .objects import PlacedObject, load_mesh
@@ -84,11 +86,6 @@ class PhysicsConfig:
     fell_off_z_m: float = -0.05
     fell_through_z_m: float = -0.01
     vhacd_resolution: int = 100_000  # see collision_shape
-    #: The body frame's principal axes and moments from ``geometry.symmetric_eig3`` (Python
-    #: floats: the same bits on every machine) instead of LAPACK's ``eigh``, whose last bits
-    #: follow OpenBLAS's kernel for the CPU. Off until the next regeneration of the committed
-    #: numbers, which it moves (#12).
-    principal_axes_in_python: bool = False
     cache_dir: Path | None = None  # None: $VIEWGRASP_CACHE/vhacd or ~/.cache/viewgrasp/vhacd
 
     def __post_init__(self) -> None:
@@ -101,11 +98,6 @@ class PhysicsConfig:
             if not (is_number(value) and 0 <= value <= 1e-2):
                 raise ConfigError(f"PhysicsConfig.{name} is in [0, 0.01] (0: off), got {value!r}")
         require(self, integers=(("vhacd_resolution", 10_000),))
-        if not isinstance(self.principal_axes_in_python, bool):
-            raise ConfigError(
-                "PhysicsConfig.principal_axes_in_python is True or False,"
-                f" got {self.principal_axes_in_python!r}"
-            )
         if self.min_mass_kg > self.max_mass_kg:
             raise ConfigError("PhysicsConfig.min_mass_kg must not exceed max_mass_kg")
         (x0, x1), (y0, y1) = self.table_x_range_m, self.table_y_range_m
@@ -157,13 +149,12 @@ class PhysicsWorld:
         if not mass > 0:
             raise ConfigError(f"an object's mass must be > 0 kg, got {mass_kg!r}")
         whole.density = mass / float(whole.volume)
-        if cfg.principal_axes_in_python:
-            moments, axes = symmetric_eig3(whole.moment_inertia)
-        else:
-            moments, axes = np.linalg.eigh(np.asarray(whole.moment_inertia))
-            axes[:, 2] *= np.sign(np.linalg.det(axes))
+        # The principal axes in Python floats (``symmetric_eig3``), not LAPACK's ``eigh``: its
+        # last bits follow OpenBLAS's kernel for the CPU (1 ulp between SkylakeX and Haswell for
+        # the lemon), and Bullet's contacts grew that into rest poses 1e-4 rad apart (#12).
+        moments, axes = symmetric_eig3(whole.moment_inertia)
         T_obj_body = make_pose(axes, whole.center_mass)
-        T_body_obj, T = invert_pose(T_obj_body), T_world_obj @ T_obj_body
+        T_body_obj, T = invert_pose(T_obj_body), compose_poses(T_world_obj, T_obj_body)
         frame = {"collisionFramePosition": T_body_obj[:3, 3].tolist()}
         frame["collisionFrameOrientation"] = pb_quat(T_body_obj[:3, :3])
         mesh, name = pybullet.GEOM_MESH, str(shape.path)
@@ -200,7 +191,7 @@ def mesh_in_object_frame(placed: PlacedObject) -> trimesh.Trimesh:
     """The mesh in its own frame: the spec's (so cache keys do not depend on the pose), else
     ``mesh_world`` moved back and rounded to 1 nm."""
     T = invert_pose(placed.T_world_obj)
-    back = np.asarray(placed.mesh_world.vertices) @ T[:3, :3].T + T[:3, 3]
+    back = transform_points(T, placed.mesh_world.vertices)
     with contextlib.suppress(MeshError, OSError):
         mesh = load_mesh(placed.spec)
         if mesh.vertices.shape == back.shape and np.allclose(mesh.vertices, back, atol=1e-6):

@@ -12,9 +12,17 @@ from typing import Any, Literal
 import numpy as np
 import numpy.typing as npt
 import trimesh
+from scipy.spatial.transform import Rotation
 
 from .._pybullet import pybullet
-from ..geometry import invert_pose, matrix_to_quat_wxyz, quantise_pose
+from ..geometry import (
+    compose_poses,
+    invert_pose,
+    make_pose,
+    matrix_to_quat_wxyz,
+    quantise_pose,
+    transform_points,
+)
 from .objects import PlacedObject
 from .physics import (
     PhysicsConfig,
@@ -59,6 +67,17 @@ class SettleResult:
         return asdict(self) | {"T_world_obj_rest": self.T_world_obj_rest.tolist()}
 
 
+def _trace_of_product(A: npt.NDArray[np.float64], B: npt.NDArray[np.float64]) -> float:
+    """trace(A^T B) of two (3, 3) matrices, summed in Python floats in a fixed order (no BLAS:
+    the rest test compares it with a threshold, so its bits must not follow the CPU, #12)."""
+    return sum(float(A[i, j]) * float(B[i, j]) for i in range(3) for j in range(3))
+
+
+def _distance(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> float:
+    """|a - b| of two (3,) vectors in Python floats (np.linalg.norm is BLAS's dot)."""
+    return math.sqrt(sum((float(x) - float(y)) ** 2 for x, y in zip(a, b, strict=True)))
+
+
 def settle(placed: PlacedObject, *, seed: int, config: PhysicsConfig | None = None) -> SettleResult:
     """Drop the object from ``placed.T_world_obj`` (perturbed by the seed: :class:`PhysicsConfig`)
     and simulate until it rests or time runs out; failures are recorded, never raised."""
@@ -72,15 +91,19 @@ def settle(placed: PlacedObject, *, seed: int, config: PhysicsConfig | None = No
     (x0, x1), (y0, y1) = cfg.table_x_range_m, cfg.table_y_range_m
     steps, rest_steps = round(cfg.settle_max_time_s / dt), max(1, round(cfg.rest_duration_s / dt))
     status: SettleStatus = "not_at_rest"
-    n, lin, ang = 0, 0.0, 0.0
+    n, lin, cos = 0, 0.0, 1.0
+    cos_rest = math.cos(min(math.pi, cfg.rest_angular_rad_s * rest_steps * dt))
     with physics_world(cfg) as sim:
         uid, T_obj_body = sim.add_object(shape, spawn)
         heading = np.random.default_rng(seed).uniform(0.0, 2.0 * math.pi)
-        axis, com = [math.cos(heading), math.sin(heading), 0.0], (spawn @ T_obj_body)[:3, 3]
-        T0 = trimesh.transformations.rotation_matrix(math.radians(cfg.drop_tilt_deg), axis, com)
-        T0 = T0 @ spawn
-        T0[2, 3] += cfg.drop_height_m - float((points_obj @ T0[2, :3] + T0[2, 3]).min())
-        T_ref = T0 @ T_obj_body
+        axis = np.array([math.cos(heading), math.sin(heading), 0.0])
+        com = transform_points(spawn, T_obj_body[:3, 3])[0]
+        # The tilt about the axis through the centre of mass, without BLAS (#12).
+        tilt = Rotation.from_rotvec(math.radians(cfg.drop_tilt_deg) * axis).as_matrix()
+        T0 = compose_poses(make_pose(tilt, com), make_pose(np.eye(3), -com))
+        T0 = compose_poses(T0, spawn)
+        T0[2, 3] += cfg.drop_height_m - float(transform_points(T0, points_obj)[:, 2].min())
+        T_ref = compose_poses(T0, T_obj_body)
         if cfg.drop_pose_step_m > 0 and cfg.drop_pose_step_rad > 0:
             T_ref = quantise_pose(
                 T_ref, step_m=cfg.drop_pose_step_m, step_rad=cfg.drop_pose_step_rad
@@ -92,25 +115,29 @@ def settle(placed: PlacedObject, *, seed: int, config: PhysicsConfig | None = No
             n += 1
             if n % rest_steps == 0:  # mean speeds over the window
                 T_body, window = sim.pose(uid), rest_steps * dt
-                cos = (np.trace(T_ref[:3, :3].T @ T_body[:3, :3]) - 1.0) / 2.0
-                lin = float(np.linalg.norm(T_body[:3, 3] - T_ref[:3, 3])) / window
-                ang, T_ref = math.acos(min(1.0, max(-1.0, cos))) / window, T_body
-                if lin < cfg.rest_linear_m_s and ang < cfg.rest_angular_rad_s:
+                cos = (_trace_of_product(T_ref[:3, :3], T_body[:3, :3]) - 1.0) / 2.0
+                lin = _distance(T_body[:3, 3], T_ref[:3, 3]) / window
+                T_ref = T_body
+                # Turned less than rest_angular_rad_s x window <=> cos above its cosine: no acos
+                # in the test (glibc's acos differs in its last bit between its FMA and SSE2
+                # paths, and that moved rest poses, #12); the angle is for the message only.
+                if lin < cfg.rest_linear_m_s and cos > cos_rest:
                     status = "rest"
             elif n % 12 == 0:  # every 0.05 s at the default step
                 T_body = sim.pose(uid)
-                T, (cx, cy, cz) = T_body @ T_body_obj, T_body[:3, 3]
+                T, (cx, cy, cz) = compose_poses(T_body, T_body_obj), T_body[:3, 3]
                 inside = x0 <= cx <= x1 and y0 <= cy <= y1 and cz >= cfg.fell_off_z_m
                 if not (np.all(np.isfinite(T)) and inside):
                     status = "fell_off"
-                elif (points_obj @ T[2, :3] + T[2, 3]).min() < cfg.fell_through_z_m:
+                elif transform_points(T, points_obj)[:, 2].min() < cfg.fell_through_z_m:
                     status = "fell_through"
         T_body = sim.pose(uid)
-    T_rest = T_body @ T_body_obj
+    T_rest = compose_poses(T_body, T_body_obj)
     on_grid = cfg.rest_pose_step_m > 0 and cfg.rest_pose_step_rad > 0
     if on_grid and np.all(np.isfinite(T_rest)):  # a body that fell off can come back as NaN
         T_rest = quantise_pose(T_rest, step_m=cfg.rest_pose_step_m, step_rad=cfg.rest_pose_step_rad)
     t, (cx, cy, cz) = n * dt, T_body[:3, 3]
+    ang = math.acos(min(1.0, max(-1.0, cos))) / (rest_steps * dt)
     where = f"after {t:.2f} s, centre of mass at ({cx:.3f}, {cy:.3f}, {cz:.3f}) m"
     reason = {
         "rest": f"at rest after {t:.2f} s",
@@ -121,7 +148,7 @@ def settle(placed: PlacedObject, *, seed: int, config: PhysicsConfig | None = No
     if shape.kind == "convex_hull":
         reason += "; the collision shape is the convex hull (V-HACD gave no hull)"
     vertices = np.asarray(mesh_in_object_frame(placed).vertices)
-    clearance = float((vertices @ T_rest[2, :3] + T_rest[2, 3]).min())
+    clearance = float(transform_points(T_rest, vertices)[:, 2].min())
     wall = time.perf_counter() - start
     return SettleResult(status, reason, T_rest, t, wall, shape.kind, mass, clearance, seed)
 
@@ -129,8 +156,8 @@ def settle(placed: PlacedObject, *, seed: int, config: PhysicsConfig | None = No
 def rested(placed: PlacedObject, result: SettleResult) -> PlacedObject:
     """A new ``PlacedObject`` like ``placed`` but at ``result.T_world_obj_rest``."""
     T = np.array(result.T_world_obj_rest, dtype=np.float64)
-    move = T @ invert_pose(placed.T_world_obj)
-    vertices = np.asarray(placed.mesh_world.vertices) @ move[:3, :3].T + move[:3, 3]
+    move = compose_poses(T, invert_pose(placed.T_world_obj))
+    vertices = transform_points(move, placed.mesh_world.vertices)
     mesh = trimesh.Trimesh(vertices, np.array(placed.mesh_world.faces), process=False)
     return PlacedObject(placed.spec, placed.pose_index, placed.spawn_quat_wxyz, T, mesh)
 

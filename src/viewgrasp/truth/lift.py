@@ -13,9 +13,10 @@ import numpy as np
 import numpy.typing as npt
 import pybullet_data
 
+from .._errors import ConfigError
 from .._pybullet import pybullet
-from .._validate import require_float_fields
-from ..geometry import invert_pose, make_pose
+from .._validate import is_number, require_float_fields
+from ..geometry import invert_pose, make_pose, quantise_pose, transform_points
 from ..grasp.base import Grasp
 from ..grasp.gripper import GripperSpec
 from ..sim.masses import published_mass_kg
@@ -56,7 +57,11 @@ class LiftConfig:
     ``shake_distance_m`` out and back in ``shake_period_s`` (a raised cosine: peak acceleration
     ``shake_distance_m / 2 * (2 pi / shake_period_s)^2`` = 3.2 m/s^2, 0.32 g, by default; the
     Panda's Cartesian limit is 13 m/s^2), then holds ``settle_after_shake_s``. The object must
-    still be up and between the fingers after it."""
+    still be up and between the fingers after it.
+    Hand pose: the grasp pose the hand is sent to is taken on a ``hand_pose_step_m`` /
+    ``hand_pose_step_rad`` grid (0.1 mm / 0.1 mrad, the Panda's repeatability; 0: off), so that
+    the last bits of the detector's arithmetic, which follow the CPU's BLAS kernel, do not reach
+    the contact dynamics (#12)."""
 
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     gripper: GripperSpec = field(default_factory=GripperSpec)
@@ -80,11 +85,17 @@ class LiftConfig:
     shake_distance_m: float = 0.04  # 0 turns the shake off
     shake_period_s: float = 0.5
     settle_after_shake_s: float = 0.25
+    hand_pose_step_m: float = 1e-4
+    hand_pose_step_rad: float = 1e-4
 
     def __post_init__(self) -> None:
         positive = ("approach_time_s", "finger_force_n", "close_speed_m_s", "max_close_time_s")
         extra = ("lift_time_s", "hand_max_force_n", "reach_tolerance_m", "shake_period_s")
         require_float_fields(self, (*positive, *extra))
+        for name in ("hand_pose_step_m", "hand_pose_step_rad"):
+            value = getattr(self, name)
+            if not (is_number(value) and 0 <= value <= 1e-2):
+                raise ConfigError(f"LiftConfig.{name} is in [0, 0.01] (0: off), got {value!r}")
 
     @property
     def shake_peak_acceleration_m_s2(self) -> float:
@@ -213,7 +224,10 @@ def lift_test(
     shape = object_collision_shape(placed_rest, cfg.physics)
     if isinstance(shape, str):
         return result("shape_failed", shape)
-    R_hand, p_hand = grasp.T_world_hand[:3, :3], grasp.T_world_hand[:3, 3]
+    T_hand = np.array(grasp.T_world_hand, dtype=np.float64)
+    if cfg.hand_pose_step_m > 0 and cfg.hand_pose_step_rad > 0:
+        T_hand = quantise_pose(T_hand, step_m=cfg.hand_pose_step_m, step_rad=cfg.hand_pose_step_rad)
+    R_hand, p_hand = T_hand[:3, :3], T_hand[:3, 3]
     p_pre = p_hand - cfg.pregrasp_distance_m * R_hand[:, 2]
     times = (cfg.settle_time_s, cfg.approach_time_s, cfg.max_close_time_s, cfg.lift_time_s)
     n_settle, n_approach, n_close, n_lift = (max(1, round(t / dt)) for t in times)
@@ -291,7 +305,7 @@ def _still_held(
     held: both fingers touch it or its centre of mass is between the pads."""
     q, _ = grip.joints()
     com = sim.pose(obj)[:3, 3]
-    p = invert_pose(sim.pose(grip.uid)) @ np.append(com, 1.0)
+    p = transform_points(invert_pose(sim.pose(grip.uid)), com)[0]
     g = cfg.gripper
     in_gap = -q[1] <= p[1] <= q[0] and abs(p[0]) <= g.finger_width_m / 2.0
     in_gap = in_gap and g.finger_base_z_m <= p[2] <= g.finger_base_z_m + g.finger_length_m
