@@ -481,12 +481,12 @@ def test_the_fingers_cast_in_the_camera_frame_match_the_world_frame_cast(
     the world-frame cast but for sub-pixel silhouette differences (the arm's reported pose is
     up to 0.1 mm off its on-grid one)."""
 
-    mounted = PandaCamera(
+    mounted = PandaCamera(table=TableSpec(), obstacles_world=[pitcher])  # the default
+    world = PandaCamera(
         table=TableSpec(),
         obstacles_world=[pitcher],
-        config=PandaConfig(fingers_in_camera_frame=True),
+        config=PandaConfig(fingers_in_camera_frame=False),
     )
-    world = PandaCamera(table=TableSpec(), obstacles_world=[pitcher])
     try:
         T = look_at(np.array(HOME_POSITION_WORLD), PITCHER_CENTRE)
         for arm in (mounted, world):
