@@ -15,7 +15,7 @@ import trimesh
 
 from clouds import hand_grasp
 from viewgrasp import ConfigError, MeshError
-from viewgrasp.geometry import make_pose, quantise_pose
+from viewgrasp.geometry import make_pose, matrix_to_quat_wxyz, quantise_pose, quat_wxyz_to_matrix
 from viewgrasp.sim.collision_shape import collision_shape, collision_shape_path
 from viewgrasp.sim.objects import ObjectSpec, PlacedObject, placed_at, resolve_object
 from viewgrasp.sim.physics import PhysicsConfig, on_grid
@@ -131,6 +131,14 @@ def test_grasp_across_two_faces_lifts_and_repeats(
     same = [f.name for f in dataclasses.fields(LiftResult) if f.name != "wall_time_s"]
     assert all(getattr(result, k) == getattr(again, k) for k in same)
     json.dumps(result.to_dict())
+    # A grasp pose a few ulps away (another CPU's BLAS kernel) is sent to the same point of the
+    # hand's 0.1 mm / 0.1 mrad grid: the same lift, bit for bit.
+    T = grasp.T_world_grasp.copy()
+    T[:3, 3] += 3e-15
+    T[:3, :3] = quat_wxyz_to_matrix(np.array(matrix_to_quat_wxyz(T[:3, :3])) + 1e-15)
+    nudged = lift_test(standing_box, dataclasses.replace(grasp, T_world_grasp=T), seed=0,
+                       config=lift_config)  # fmt: skip
+    assert all(getattr(result, k) == getattr(nudged, k) for k in same)
 
 
 def test_palm_on_the_top_face_blocks_the_approach(
@@ -325,6 +333,10 @@ def test_configs_check_their_ranges() -> None:
         PhysicsConfig(min_mass_kg=2.0)
     with pytest.raises(ConfigError, match="finger_force_n"):
         LiftConfig(finger_force_n=0.0)
+    with pytest.raises(ConfigError, match=r"hand_pose_step_m is in \[0, 0.01\]"):
+        LiftConfig(hand_pose_step_m=0.5)
+    with pytest.raises(ConfigError, match="hand_pose_step_rad"):
+        LiftConfig(hand_pose_step_rad=float("nan"))
     assert PhysicsConfig(fell_off_z_m=-1.0).fell_off_z_m == -1.0
     with pytest.raises(ConfigError, match="rest_pose_step_m"):
         PhysicsConfig(rest_pose_step_m=-1e-4)
