@@ -220,6 +220,27 @@ def test_a_grid_stores_one_row_per_key_and_the_summary_matches(baseline: Path) -
     assert "95% CI" in text and "024_bowl" in text and "max_views=3" in text
 
 
+def test_resume_refuses_episodes_of_other_code_unless_told(tmp_path: Path, baseline: Path) -> None:
+    """The folder records the code that ran it (``source_digest``, also in every episode's
+    versions); resuming with other code would mix their numbers, so it is refused by name."""
+    from viewgrasp._version import source_digest
+
+    out = tmp_path / "bench"
+    shutil.copytree(baseline, out)
+    meta = json.loads((out / "benchmark.json").read_text())
+    assert meta["source"] == source_digest() and len(source_digest()) == 16
+    episode = json.loads(_rows(out)[0]["episode_json"])
+    assert episode["versions"]["source"] == source_digest()
+    (out / "benchmark.json").write_text(json.dumps({**meta, "source": "0123456789abcdef"}))
+    with pytest.raises(BenchmarkError, match=r"12 episode\(s\) run by other code \(source 0123"):
+        run_benchmark(out, **GRID, settings=SETTINGS, workers=1, resume=True, quiet=True)
+    before = _outcomes(out)
+    run_benchmark(out, **GRID, settings=SETTINGS, workers=1, resume=True, other_code=True,
+                  quiet=True)  # fmt: skip
+    assert _outcomes(out) == before  # nothing was missing, nothing ran again
+    assert json.loads((out / "benchmark.json").read_text())["source"] == source_digest()
+
+
 def test_resume_runs_only_what_is_missing(tmp_path: Path, baseline: Path) -> None:
     out = tmp_path / "bench"
     run_benchmark(out, **{**GRID, "poses": (0,)}, settings=SETTINGS, workers=1, quiet=True)

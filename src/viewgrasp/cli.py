@@ -136,6 +136,11 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument(
         "--retry-errors", action="store_true", help="with --resume, re-run episodes that raised"
     )
+    bench.add_argument(
+        "--resume-other-code",
+        action="store_true",
+        help="with --resume, go on although other code (another source digest) ran the folder",
+    )
     bench.add_argument("--no-noise", action="store_true", help="switch the depth noise off")
     bench.add_argument("--quiet", action="store_true", help="no progress lines")
     _robot_argument(bench)
@@ -325,6 +330,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         workers=args.workers,
         resume=args.resume,
         retry_errors=args.retry_errors,
+        other_code=args.resume_other_code,
         backend=args.backend,
         address=args.address,
         quiet=args.quiet,

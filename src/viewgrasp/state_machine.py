@@ -21,7 +21,7 @@ import numpy as np
 import trimesh
 from threadpoolctl import threadpool_limits
 
-from ._version import __version__
+from ._version import __version__, source_digest
 from .episode import EpisodeConfig, EpisodeResult, StopReason, Transition, ViewRecord
 from .explorer import Explorer, ExplorerStep
 from .geometry import look_at
@@ -374,6 +374,7 @@ def _versions() -> dict[str, str]:
     )
     return {
         "viewgrasp": __version__,
+        "source": source_digest(),
         "numpy": np.__version__,
         "scipy": scipy.__version__,
         "open3d": open3d.__version__,

@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any, Final, Literal, NamedTuple
 
 from .._errors import ConfigError
+from .._version import source_digest
 from ..episode import EpisodeConfig, EpisodeResult, cloud_path, write_bytes_atomic
 from ..planners.registry import PLANNERS
 from ..sim.objects import REPORT_OBJECTS, catalogue, resolve_object
@@ -377,10 +378,14 @@ class _Store:
         self.con.close()
 
 
-def _check_folder(folder: Path, store: _Store, settings: BenchmarkSettings, resume: bool) -> None:
-    """Refuse a folder of other settings (naming them), or of these settings with results but
-    without ``resume``."""
-    old, new = read_meta(folder).get("settings"), settings.to_dict()
+def _check_folder(
+    folder: Path, store: _Store, settings: BenchmarkSettings, resume: bool, other_code: bool
+) -> None:
+    """Refuse a folder of other settings (naming them), of these settings with results but
+    without ``resume``, or whose episodes other code ran (``source_digest``) unless
+    ``other_code``."""
+    meta = read_meta(folder)
+    old, new = meta.get("settings"), settings.to_dict()
     if old is not None and (diffs := settings_differences(old, new, asked="asked")):
         raise BenchmarkError(
             f"'{folder}' holds a benchmark with other settings ({'; '.join(diffs)}); use"
@@ -390,6 +395,13 @@ def _check_folder(folder: Path, store: _Store, settings: BenchmarkSettings, resu
         raise BenchmarkError(
             f"'{folder}' already holds {done} finished episode(s) of this benchmark; pass"
             " --resume (resume=True) to run only the missing ones, or use another --out folder"
+        )
+    ran_by, this = meta.get("source"), source_digest()
+    if done and ran_by is not None and ran_by != this and not other_code:
+        raise BenchmarkError(
+            f"'{folder}' holds {done} episode(s) run by other code (source {ran_by}; this is"
+            f" {this}): resumed, its numbers would mix the two. Use another --out folder, or"
+            " pass --resume-other-code (other_code=True) if the change cannot move a result"
         )
 
 
@@ -444,6 +456,7 @@ def run_benchmark(
     workers: int | None = None,
     resume: bool = False,
     retry_errors: bool = False,
+    other_code: bool = False,
     backend: Backend = "process",
     address: str | None = None,
     quiet: bool = False,
@@ -459,7 +472,9 @@ def run_benchmark(
         workers: local processes (default ``os.cpu_count()``); Ray schedules one task per
             episode on its cluster.
         resume: run only the cells without a stored row (needed when the folder has some);
-            ``retry_errors``: the cells stored as errors too.
+            ``retry_errors``: the cells stored as errors too; ``other_code``: also when the
+            folder's episodes were run by other code (its ``benchmark.json`` ``source``, the
+            ``source_digest`` of the code that ran it last; refused otherwise).
         backend: ``process`` or ``ray`` (``address``: the cluster; None: the Ray instance of
             this process, or a new local one).
         quiet: no progress lines on stderr; ``progress`` is called after every episode anyway.
@@ -479,11 +494,12 @@ def run_benchmark(
     with io_errors(folder):
         (folder / "episodes").mkdir(parents=True, exist_ok=True)
     with contextlib.closing(_Store(folder)) as store:
-        _check_folder(folder, store, settings, resume)
+        _check_folder(folder, store, settings, resume, other_code)
         axes = {
             f"{a}s": list(dict.fromkeys(getattr(k, a) for k in grid)) for a in EpisodeKey._fields
         }
         meta = {"schema": 1, "settings": settings.to_dict(), "settings_hash": settings.hash}
+        meta["source"] = source_digest()  # the code of the episodes run from now on
         write_text_atomic(folder / "benchmark.json", json.dumps({**meta, "grid": axes}, indent=1))
         for stale in (folder / "episodes").glob(".tmp-*"):  # left by a killed write
             stale.unlink(missing_ok=True)
