@@ -1,0 +1,32 @@
+"""benchmarks/journal.py: a killed script's finished jobs are reused by the same settings and
+the same code only."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import journal
+
+
+def test_a_journal_is_reused_by_the_same_settings_and_code_only(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path, settings = tmp_path / "rows.partial.jsonl", {"objects": "report", "seed": 0}
+    assert journal.finished(path, settings) == []
+    with journal.appending(path, settings, new=True) as fh:
+        journal.append(fh, {"object": "024_bowl", "pose": 0})
+    with journal.appending(path, settings, new=False) as fh:
+        journal.append(fh, {"object": "024_bowl", "pose": 1})
+    assert journal.finished(path, settings) == [
+        {"object": "024_bowl", "pose": 0},
+        {"object": "024_bowl", "pose": 1},
+    ]
+    other = journal.finished(path, {**settings, "seed": 1})
+    assert isinstance(other, str) and "other settings" in other and "'seed': 1" in other
+    monkeypatch.setattr(journal, "source_digest", lambda: "0123456789abcdef")
+    changed = journal.finished(path, settings)
+    assert isinstance(changed, str) and "'source': '0123456789abcdef'" in changed
