@@ -7,7 +7,8 @@ For each episode key the oracle (``viewgrasp.truth.oracle``: it knows the true o
 the arm's views from 8 candidates, exhaustively to depth two and greedily beyond, for the fewest
 views after which the default detector's stop holds (verified on the true mesh and lifted). One
 CSV row per key is appended as soon as it is done, so a killed run resumes where it stopped
-(keys already in ``--out`` are skipped). ``benchmarks/planners.py`` compares planners with it.
+(keys already in ``--out`` are skipped; only with the same code: ``OUT.source`` holds the digest
+of the code that began it). ``benchmarks/planners.py`` compares planners with it.
 
 ``--witnesses``: a benchmark folder of the same keys (``viewgrasp benchmark ... --verify``). The
 bound is the least of the oracle's views and the views of every episode that held there, so a
@@ -63,6 +64,23 @@ def read_done(path: Path) -> set[tuple[str, int, int]]:
         return {(r["object"], int(r["pose"]), int(r["seed"])) for r in reader}
 
 
+def check_source(out: Path) -> Path:
+    """``OUT.source``, the digest of the code that began ``out`` (``source_digest``).
+
+    Raises:
+        SystemExit: ``out`` was begun by other code; resumed, it would mix the two codes' rows.
+    """
+    from viewgrasp._version import source_digest
+
+    side = out.with_name(out.name + ".source")
+    if out.exists() and side.exists() and (theirs := side.read_text().strip()) != source_digest():
+        raise SystemExit(
+            f"{out} was begun by other code (source {theirs}; this is {source_digest()}):"
+            " give another --out, or delete it and its .source file"
+        )
+    return side
+
+
 def witness_views(bench: str) -> dict[tuple[str, int, int], int]:
     """The fewest views of an episode that held, per key of the benchmark folder ``bench``."""
     from viewgrasp.bench.bound import bound_views
@@ -92,6 +110,7 @@ def main() -> int:
     seeds = parse_int_range(args.seeds, name="--seeds", minimum=0)
     names = [resolve_object(o, scale=1.0).name for o in parse_objects(args.objects)]
     out = Path(args.out)
+    side = check_source(out)
     done = read_done(out)
     from viewgrasp.truth.oracle import OracleConfig
 
@@ -111,6 +130,10 @@ def main() -> int:
     )
     out.parent.mkdir(parents=True, exist_ok=True)
     new_file = not out.exists()
+    if new_file:
+        from viewgrasp._version import source_digest
+
+        side.write_text(source_digest() + "\n")
     t0 = time.perf_counter()
     with out.open("a", newline="") as fh, ProcessPoolExecutor(args.workers) as pool:
         writer = csv.DictWriter(fh, fieldnames=COLUMNS)

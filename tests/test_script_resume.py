@@ -1,5 +1,5 @@
-"""benchmarks/journal.py: a killed script's finished jobs are reused by the same settings and
-the same code only."""
+"""The benchmark scripts' resume files (benchmarks/journal.py, oracle.py's CSV): a killed
+script's finished jobs are reused by the same settings and the same code only."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import journal
+import oracle
 
 
 def test_a_journal_is_reused_by_the_same_settings_and_code_only(
@@ -30,3 +31,17 @@ def test_a_journal_is_reused_by_the_same_settings_and_code_only(
     monkeypatch.setattr(journal, "source_digest", lambda: "0123456789abcdef")
     changed = journal.finished(path, settings)
     assert isinstance(changed, str) and "'source': '0123456789abcdef'" in changed
+
+
+def test_the_oracles_csv_is_resumed_by_the_code_that_began_it_only(tmp_path: Path) -> None:
+    from viewgrasp._version import source_digest
+
+    out = tmp_path / "oracle.csv"
+    side = oracle.check_source(out)  # nothing yet: nothing to refuse
+    assert side.name == "oracle.csv.source"
+    out.write_text("object,pose\n")
+    side.write_text(source_digest() + "\n")
+    oracle.check_source(out)
+    side.write_text("0123456789abcdef\n")
+    with pytest.raises(SystemExit, match=r"begun by other code \(source 0123456789abcdef"):
+        oracle.check_source(out)
