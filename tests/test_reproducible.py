@@ -14,6 +14,9 @@ import pytest
 
 from viewgrasp.cli import main
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import variants
+
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
 
@@ -64,9 +67,11 @@ for name, pose in (("014_lemon", 5), ("006_mustard_bottle", 5), ("022_windex_bot
 
 
 def _kernels() -> list[str]:
-    """OpenBLAS kernels this CPU can run besides its own (Haswell needs AVX2 and FMA)."""
-    flags = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").exists() else ""
-    return ["Prescott", *(["Haswell"] if " avx2" in flags and " fma" in flags else [])]
+    """OpenBLAS kernels this CPU can run besides its own: Prescott (SSE3) always, Haswell when
+    the CPU has what ``benchmarks/variants.py`` says it needs (AVX2 and FMA)."""
+    flags = variants._cpu_flags()
+    haswell = all(f in flags for f in variants.NEEDS["openblas-haswell"])
+    return ["Prescott", *(["Haswell"] if haswell else [])]
 
 
 #: The PCA planner's axes of a 5000-point cloud, as bits (their matrix product and LAPACK's
