@@ -27,6 +27,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
+from viewgrasp._version import source_digest
+
 COLUMNS = (
     *("object", "pose", "seed", "max_views", "views", "sequence", "reason"),
     *("sequences", "referee_checks", "candidates", "wall_time_s"),
@@ -70,8 +72,6 @@ def check_source(out: Path) -> Path:
     Raises:
         SystemExit: ``out`` was begun by other code; resumed, it would mix the two codes' rows.
     """
-    from viewgrasp._version import source_digest
-
     side = out.with_name(out.name + ".source")
     if out.exists() and side.exists() and (theirs := side.read_text().strip()) != source_digest():
         raise SystemExit(
@@ -131,8 +131,6 @@ def main() -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     new_file = not out.exists()
     if new_file:
-        from viewgrasp._version import source_digest
-
         side.write_text(source_digest() + "\n")
     t0 = time.perf_counter()
     with out.open("a", newline="") as fh, ProcessPoolExecutor(args.workers) as pool:

@@ -23,7 +23,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from variants import NEEDS, VARIANTS, _cpu_flags
+from variants import VARIANTS, runnable
 
 #: Settles OBJECTS x POSES (argv[1], argv[2]) and prints one line of bits per rest pose.
 _SETTLE = """
@@ -64,21 +64,16 @@ def main() -> int:
     unknown = [v for v in names if v not in VARIANTS]
     if unknown:
         raise SystemExit(f"unknown variant(s) {unknown}; valid: {', '.join(VARIANTS)}")
-    flags = _cpu_flags()
-    runnable = []
-    for name in dict.fromkeys(["base", *names]):
-        missing = [f for f in NEEDS.get(name, ()) if f not in flags]
-        if missing:
-            print(f"{name}: left out, this CPU lacks {' '.join(missing)}", flush=True)
-        else:
-            runnable.append(name)
+    kept, left_out = runnable(list(dict.fromkeys(["base", *names])))
+    for name, missing in left_out.items():
+        print(f"{name}: left out, this CPU lacks {', '.join(missing)}", flush=True)
     with ThreadPoolExecutor(max(1, args.jobs)) as pool:
-        jobs = {n: pool.submit(_settle, VARIANTS[n], args.objects, args.poses) for n in runnable}
+        jobs = {n: pool.submit(_settle, VARIANTS[n], args.objects, args.poses) for n in kept}
         done = {n: job.result() for n, job in jobs.items()}
     base, _ = done["base"]
     print("| variant | environment | rest poses | differ from base | seconds |")
     print("|---|---|---|---|---|")
-    for name in runnable:
+    for name in kept:
         rows, seconds = done[name]
         differ = sorted(k for k in base if rows.get(k) != base[k])
         env = " ".join(f"{k}={v}" for k, v in VARIANTS[name].items()) or "-"

@@ -60,6 +60,14 @@ NEEDS: dict[str, tuple[str, ...]] = {
 }
 
 
+def runnable(names: list[str]) -> tuple[list[str], dict[str, list[str]]]:
+    """The variants of ``names`` this CPU can run, in order, and the others with the flags they
+    lack (``NEEDS``): without them OpenBLAS would stop on an illegal instruction."""
+    flags = _cpu_flags()
+    lacking = {n: sorted(set(NEEDS.get(n, ())) - flags) for n in names}
+    return [n for n in names if not lacking[n]], {n: f for n, f in lacking.items() if f}
+
+
 def _cpu_flags() -> set[str]:
     try:
         text = Path("/proc/cpuinfo").read_text()
@@ -117,11 +125,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"unknown variant(s) {unknown}; valid: {', '.join(VARIANTS)}")
     if "base" not in names:
         names.insert(0, "base")
-    flags = _cpu_flags()
-    for name in [n for n in names if not set(NEEDS.get(n, ())) <= flags]:
-        missing = sorted(set(NEEDS[name]) - flags)
+    names, left_out = runnable(names)
+    for name, missing in left_out.items():
         print(f"  {name}: left out, this CPU lacks {', '.join(missing)}")
-        names.remove(name)
     args.out.mkdir(parents=True, exist_ok=True)
     print(f"{len(names)} variants of the report grid in {args.out} "
           f"({'--no-quantise' if args.no_quantise else 'default settings'}), {args.jobs} at a time")

@@ -69,9 +69,8 @@ for name, pose in (("014_lemon", 5), ("006_mustard_bottle", 5), ("022_windex_bot
 def _kernels() -> list[str]:
     """OpenBLAS kernels this CPU can run besides its own: Prescott (SSE3) always, Haswell when
     the CPU has what ``benchmarks/variants.py`` says it needs (AVX2 and FMA)."""
-    flags = variants._cpu_flags()
-    haswell = all(f in flags for f in variants.NEEDS["openblas-haswell"])
-    return ["Prescott", *(["Haswell"] if haswell else [])]
+    kept, _ = variants.runnable(["openblas-haswell"])
+    return ["Prescott", *(["Haswell"] if kept else [])]
 
 
 #: The PCA planner's axes of a 5000-point cloud, as bits (their matrix product and LAPACK's

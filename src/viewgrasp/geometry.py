@@ -62,12 +62,16 @@ def spawn_quat_wxyz(pose_index: int) -> tuple[float, float, float, float]:
     return SPAWN_QUATS_WXYZ[int(pose_index)]
 
 
+def vector_norm(v: npt.ArrayLike) -> float:
+    """|v| summed in Python floats in order: np.linalg.norm of a vector is BLAS's dot, whose last
+    bits follow the CPU's kernel (#12)."""
+    return math.sqrt(sum(float(c) * float(c) for c in np.asarray(v, dtype=np.float64).ravel()))
+
+
 def quat_wxyz_to_matrix(quat_wxyz: npt.ArrayLike) -> FloatArray:
     """(3, 3) rotation matrix of a (w, x, y, z) quaternion (normalised first)."""
     q = np.asarray(quat_wxyz, dtype=np.float64)
-    # The norm in Python floats: np.linalg.norm of a vector is BLAS's dot, whose last bits
-    # follow the CPU's kernel, and PyBullet's poses come back through here (#12).
-    norm = math.sqrt(sum(float(c) * float(c) for c in q.ravel())) if q.shape == (4,) else 0.0
+    norm = vector_norm(q) if q.shape == (4,) else 0.0  # PyBullet's poses come back through here
     if q.shape != (4,) or not np.all(np.isfinite(q)) or norm < 1e-12:
         raise ConfigError(f"a quaternion needs 4 finite values (w, x, y, z), not all 0; got {q}")
     return Rotation.from_quat(q / norm, scalar_first=True).as_matrix()

@@ -22,6 +22,7 @@ from ..geometry import (
     matrix_to_quat_wxyz,
     quantise_pose,
     transform_points,
+    vector_norm,
 )
 from .objects import PlacedObject
 from .physics import (
@@ -73,11 +74,6 @@ def _trace_of_product(A: npt.NDArray[np.float64], B: npt.NDArray[np.float64]) ->
     return sum(float(A[i, j]) * float(B[i, j]) for i in range(3) for j in range(3))
 
 
-def _distance(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> float:
-    """|a - b| of two (3,) vectors in Python floats (np.linalg.norm is BLAS's dot)."""
-    return math.sqrt(sum((float(x) - float(y)) ** 2 for x, y in zip(a, b, strict=True)))
-
-
 def settle(placed: PlacedObject, *, seed: int, config: PhysicsConfig | None = None) -> SettleResult:
     """Drop the object from ``placed.T_world_obj`` (perturbed by the seed: :class:`PhysicsConfig`)
     and simulate until it rests or time runs out; failures are recorded, never raised."""
@@ -116,7 +112,7 @@ def settle(placed: PlacedObject, *, seed: int, config: PhysicsConfig | None = No
             if n % rest_steps == 0:  # mean speeds over the window
                 T_body, window = sim.pose(uid), rest_steps * dt
                 cos = (_trace_of_product(T_ref[:3, :3], T_body[:3, :3]) - 1.0) / 2.0
-                lin = _distance(T_body[:3, 3], T_ref[:3, 3]) / window
+                lin = vector_norm(T_body[:3, 3] - T_ref[:3, 3]) / window
                 T_ref = T_body
                 # Turned less than rest_angular_rad_s x window <=> cos above its cosine: no acos
                 # in the test (glibc's acos differs in its last bit between its FMA and SSE2
