@@ -16,11 +16,13 @@ from viewgrasp.geometry import invert_pose, look_at, make_pose, transform_points
 from viewgrasp.sensor import CameraIntrinsics, DepthFrame, DepthNoise, ray_dirs_cam
 from viewgrasp.sim.depth_camera import D435_DEPTH_UNIT_M, DepthCamera
 from viewgrasp.sim.objects import place_object, resolve_object
+from viewgrasp.sim.rasterize import rasterize_depth
 from viewgrasp.sim.raycast import (
     OCCLUDER_NEAR_PLANE_M,
     RenderScene,
     _box_corners,
-    _clipped_mesh_window,
+    _cast_pixels,
+    _raycasting_scene,
     cast_occluders,
 )
 from viewgrasp.workspace import TableSpec
@@ -397,8 +399,6 @@ def test_a_link_beside_the_camera_that_never_enters_the_image_casts_no_ray(
     )
     vertices_cam = transform_points(invert_pose(T), np.asarray(link.vertices))
     assert vertices_cam[:, 2].min() < OCCLUDER_NEAR_PLANE_M < vertices_cam[:, 2].max()
-    rows, cols = _clipped_mesh_window(vertices_cam, link.faces, intr)
-    assert rows.stop <= rows.start or cols.stop <= cols.start
     idx, t_hit = cast_occluders([link], T, intr)
     assert len(idx) == 0 and len(t_hit) == 0
     frame = cam.render(mug_scene, T, rng=np.random.default_rng(3), occluders=[link])
@@ -416,9 +416,6 @@ def test_occluder_straddling_the_near_plane_renders_where_visible() -> None:
     bar = box_in_camera_frame(T, (0.05, -0.05, -0.05), (0.15, 0.05, 0.4))
     vertices_cam = transform_points(invert_pose(T), np.asarray(bar.vertices))
     assert vertices_cam[:, 2].min() < 0 < OCCLUDER_NEAR_PLANE_M < vertices_cam[:, 2].max()
-    rows, cols = _clipped_mesh_window(vertices_cam, bar.faces, intr)
-    assert cols.start > intr.cx_px and cols.stop == intr.width_px  # not the full image
-    assert (rows.start, rows.stop) == (0, intr.height_px)
     _, layers = cam.render_layers(
         RenderScene([], table=None), T, rng=np.random.default_rng(0), occluders=[bar]
     )
@@ -473,3 +470,67 @@ def test_bad_intrinsics_are_refused_saying_what_is_valid(
 ) -> None:
     with pytest.raises(ConfigError, match=message):
         CameraIntrinsics(**change)  # type: ignore[arg-type]
+
+
+def _occluder_meshes(rng: np.random.Generator, T_world_cam: np.ndarray) -> list[trimesh.Trimesh]:
+    """Link-like meshes around the camera's view: boxes, capsules and an open box (a face
+    missing, so its back faces can be seen), some crossing the near plane, world frame."""
+    shapes = [
+        trimesh.creation.box(extents=(0.06, 0.05, 0.2)),
+        trimesh.creation.capsule(height=0.15, radius=0.04, count=[12, 12]),
+        trimesh.creation.cylinder(radius=0.03, height=0.3, sections=16),
+    ]
+    open_box = trimesh.creation.box(extents=(0.08, 0.08, 0.08))
+    open_box.update_faces(np.arange(len(open_box.faces)) >= 2)  # one side missing
+    shapes.append(open_box)
+    meshes = []
+    for shape in shapes:
+        # Anywhere from just behind the camera to 0.5 m in front, mostly in the image.
+        centre_cam = np.array([rng.uniform(-0.15, 0.15), rng.uniform(-0.1, 0.1), 0.0])
+        centre_cam[2] = rng.uniform(-0.02, 0.5)
+        R = trimesh.transformations.random_rotation_matrix(rng.random(3))[:3, :3]
+        mesh = shape.copy()
+        mesh.apply_transform(T_world_cam @ make_pose(R, centre_cam))
+        meshes.append(mesh)
+    return meshes
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_scanned_occluders_match_a_ray_cast_of_every_pixel(seed: int) -> None:
+    # The occluders are scan converted, their undecided pixels ray cast: the same pixels hit as
+    # a ray cast of the whole image from the near plane, the same range decisions, and depths
+    # within the ray caster's float32 error.
+    rng = np.random.default_rng(seed)
+    intr = CameraIntrinsics()
+    T = look_at(np.array([0.3, 0.1, 0.5]), np.array([0.5, 0.0, 0.0]))
+    meshes = _occluder_meshes(rng, T)
+    idx, depth = cast_occluders(meshes, T, intr, nthreads=1)
+    scanned = np.full(intr.width_px * intr.height_px, np.inf, dtype=np.float32)
+    scanned[idx] = depth
+    every = np.arange(intr.width_px * intr.height_px)
+    scene = _raycasting_scene(meshes)
+    cast = _cast_pixels(scene, T, intr, every, 1, OCCLUDER_NEAR_PLANE_M)
+    hit = np.isfinite(cast)
+    assert hit.sum() > 5_000  # the meshes cover part of the image
+    np.testing.assert_array_equal(np.isfinite(scanned), hit)
+    np.testing.assert_allclose(scanned[hit], cast[hit], rtol=0, atol=5e-5)
+    for limit in (intr.min_range_m, intr.max_range_m):
+        np.testing.assert_array_equal(scanned >= limit, cast >= limit)
+
+
+def test_scan_marks_edge_and_range_pixels_uncertain() -> None:
+    # One triangle whose edge runs exactly through a column of pixel centres, at the range
+    # limit's depth on one part: those pixels are uncertain, the inner ones are not.
+    intr = CameraIntrinsics()
+    z = intr.min_range_m
+    u0 = 300.0  # the edge x = (300 - cx) / fx * z passes through column 300's centres
+    x0 = (u0 - intr.cx_px) / intr.fx_px * z
+    vertices = np.array([[x0, -0.05, z], [x0, 0.05, z], [x0 + 0.05, 0.0, z]])
+    raster = rasterize_depth([(vertices, np.array([[0, 1, 2]]))], intr, near_m=0.01)
+    image = raster.uncertain.reshape(intr.height_px, intr.width_px)
+    assert image[int(intr.cy_px), 300]  # on the edge
+    assert image[int(intr.cy_px), 320]  # inside, but at the near range limit
+    far = np.array([[x0, -0.05, 0.5], [x0, 0.05, 0.5], [x0 + 0.05, 0.0, 0.5]]) * [0.5 / z, 1, 1]
+    raster = rasterize_depth([(far, np.array([[0, 1, 2]]))], intr, near_m=0.01)
+    inside = np.isfinite(raster.depth_m) & ~raster.uncertain
+    assert inside.sum() > 100 and raster.uncertain.sum() < 0.2 * inside.sum()

@@ -5,18 +5,16 @@ finite rectangle, intersected in closed form. Only the rays inside the image rec
 meshes' bounding box are cast: a ray that misses the box cannot hit a mesh, so the image is exact
 and the cast, the costly part, shrinks to the part of the image the object can cover.
 
-Occluders (the robot arm's link meshes, world frame, a new pose every view) are cast into the same
-image: one ``RaycastingScene`` per render holds all of them, and only the rays inside the union of
-the per-link image windows are cast. A link wholly in front of the near plane z =
-``OCCLUDER_NEAR_PLANE_M`` (camera frame) gets the rectangle of its projected vertices; a link
-crossing the plane gets the rectangles of its triangles clipped against the plane, those that meet
-the image, so a link beside the camera does not force a full-image cast; a link wholly behind the
-plane casts nothing. Occluder
-rays start on the near plane: occluder geometry closer to the camera than it is ignored, as by a
-renderer's near clip plane, and the rest is exact. The observed depth is the nearest of scene
-meshes, table and occluders, so an occluder closer than ``min_range_m`` gives no return and hides
-what lies behind it. The scene meshes keep their own window, so a render without occluders is
-unchanged. ``DepthCamera.render_layers`` also returns the noise-free depth of each layer.
+Occluders (the robot arm's link meshes, world frame, a new pose every view) are drawn into the
+same image by scan conversion (``rasterize``: a few thousand large triangles over tens of
+thousands of pixels, 4.4 times faster than casting their pixels), clipped at the near plane z =
+``OCCLUDER_NEAR_PLANE_M`` (camera frame): occluder geometry closer to the camera than it is
+ignored, as by a renderer's near clip plane. The few pixels the scan leaves undecided (on a
+triangle's edge, or at a range limit) are ray cast, with rays starting on the near plane, in one
+``RaycastingScene`` of all the occluders, so every pixel's coverage and range are decided as the
+ray caster decides them. The observed depth is the nearest of scene meshes, table and
+occluders, so an occluder closer than ``min_range_m`` gives no return and hides what lies behind
+it. ``DepthCamera.render_layers`` also returns the noise-free depth of each layer.
 """
 
 from __future__ import annotations
@@ -33,6 +31,7 @@ from .._o3d import o3d
 from ..geometry import invert_pose, transform_points
 from ..sensor import CameraIntrinsics, ray_dirs_cam
 from ..workspace import TableSpec
+from .rasterize import rasterize_depth
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -61,64 +60,6 @@ def _window_of_points_cam(points_cam: FloatArray, intr: CameraIntrinsics) -> tup
     r0 = int(np.clip(np.floor(v.min()) - 1, 0, intr.height_px))
     r1 = int(np.clip(np.ceil(v.max()) + 2, 0, intr.height_px))
     return (slice(r0, r1), slice(c0, c1))
-
-
-def _clipped_mesh_window(
-    vertices_cam: FloatArray,
-    faces: npt.NDArray[np.integer[Any]],
-    intr: CameraIntrinsics,
-    near_m: float = OCCLUDER_NEAR_PLANE_M,
-) -> tuple[slice, slice]:
-    """Image window of the part of a mesh in front of the plane z = ``near_m`` (camera frame).
-
-    Each triangle is clipped against the plane: the clipped polygon's vertices are its corners with
-    z >= ``near_m`` and the intersections of its edges with the plane, and its image lies in the
-    rectangle of their projections. The window bounds the rectangles that meet the image, so a
-    link beside the camera, whose clipped triangles all project outside the image, casts nothing.
-    (Clipping the link's bounding box instead gave the full image for 6 of the pitcher episode's
-    10 views with the arm, whose link6 crosses the plane beside the camera and is never seen: 48 ms
-    a view for its rays, against 0 now.) Empty slices when nothing in front meets the image.
-
-    Args:
-        vertices_cam: (N, 3) mesh vertices, camera frame, [m].
-        faces: (F, 3) triangle vertex indices.
-        intr: the camera's intrinsics.
-        near_m: the near plane, [m], > 0.
-    """
-    empty = (slice(0, 0), slice(0, 0))
-    tri = vertices_cam[np.asarray(faces)]  # (F, 3 corners, 3)
-    z = tri[:, :, 2]
-    tri = tri[np.any(z >= near_m, axis=1)]
-    if len(tri) == 0:
-        return empty
-    z = tri[:, :, 2]
-    # Candidate polygon vertices per triangle: its 3 corners, then the cuts of its 3 edges.
-    a, b = tri, np.roll(tri, -1, axis=1)
-    za, zb = z, np.roll(z, -1, axis=1)
-    crossing = (za - near_m) * (zb - near_m) < 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(crossing, (near_m - za) / (zb - za), 0.0)
-    cut = a + s[..., None] * (b - a)
-    cut[..., 2] = near_m  # exactly on the plane, whatever the rounding
-    points = np.concatenate([tri, cut], axis=1)  # (F', 6, 3)
-    valid = np.concatenate([z >= near_m, crossing], axis=1)
-    zs = np.where(valid, points[..., 2], 1.0)
-    u = intr.fx_px * points[..., 0] / zs + intr.cx_px
-    v = intr.fy_px * points[..., 1] / zs + intr.cy_px
-    # Per triangle, the rectangle of _window_of_points_cam (one pixel of margin), unclipped.
-    c0 = np.floor(np.where(valid, u, np.inf).min(axis=1)) - 1
-    c1 = np.ceil(np.where(valid, u, -np.inf).max(axis=1)) + 2
-    r0 = np.floor(np.where(valid, v, np.inf).min(axis=1)) - 1
-    r1 = np.ceil(np.where(valid, v, -np.inf).max(axis=1)) + 2
-    c0, c1 = np.clip(c0, 0, intr.width_px), np.clip(c1, 0, intr.width_px)
-    r0, r1 = np.clip(r0, 0, intr.height_px), np.clip(r1, 0, intr.height_px)
-    meets = (c1 > c0) & (r1 > r0)
-    if not np.any(meets):
-        return empty
-    return (
-        slice(int(r0[meets].min()), int(r1[meets].max())),
-        slice(int(c0[meets].min()), int(c1[meets].max())),
-    )
 
 
 def _raycasting_scene(meshes: Sequence[trimesh.Trimesh]) -> Any:
@@ -172,35 +113,41 @@ def cast_occluders(
     nthreads: int = 0,
     near_m: float = OCCLUDER_NEAR_PLANE_M,
 ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.float32]]:
-    """Camera-z depth of the occluders on the pixels inside the union of their windows.
+    """Camera-z depth of the occluders wherever they may be seen (see the module doc).
 
     Returns:
-        (K,) flat (row-major) pixel indices that were cast, and their (K,) float32 depths, [m],
-        ``inf`` where the ray misses; pixels outside the windows see no occluder.
+        (K,) flat (row-major) pixel indices, and their (K,) float32 depths, [m], ``inf`` where
+        a ray cast missed; pixels not listed see no occluder.
     """
-    empty = (np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.float32))
     meshes = [m for m in occluders if len(m.faces) > 0]
     if not meshes:
-        return empty
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.float32)
     T_cam_world = invert_pose(T_world_cam)
-    mask = np.zeros((intr.height_px, intr.width_px), dtype=bool)
-    for mesh in meshes:
-        vertices_cam = transform_points(T_cam_world, np.asarray(mesh.vertices))
-        z = vertices_cam[:, 2]
-        if np.all(z < near_m):
-            continue  # wholly behind the near plane
-        if np.all(z >= near_m):
-            # The image of the triangles lies in the hull of their projected vertices: tighter
-            # than the world-frame box of a rotated link.
-            rows, cols = _window_of_points_cam(vertices_cam, intr)
-        else:
-            rows, cols = _clipped_mesh_window(vertices_cam, mesh.faces, intr, near_m)
-        mask[rows, cols] = True
-    idx = np.flatnonzero(mask)
-    if len(idx) == 0:
-        return empty
-    t_hit = _cast_pixels(_raycasting_scene(meshes), T_world_cam, intr, idx, nthreads, near_m)
-    return idx, t_hit
+    meshes_cam = [(transform_points(T_cam_world, np.asarray(m.vertices)), m.faces) for m in meshes]
+    raster = rasterize_depth(meshes_cam, intr, near_m=near_m, closed=[_closed(m) for m in meshes])
+    depth = raster.depth_m
+    (uncertain,) = np.nonzero(raster.uncertain)
+    if len(uncertain):
+        scene = _raycasting_scene(meshes)
+        depth[uncertain] = _cast_pixels(scene, T_world_cam, intr, uncertain, nthreads, near_m)
+    idx = np.flatnonzero(np.isfinite(depth) | raster.uncertain)
+    return idx, depth[idx]
+
+
+def _closed(mesh: trimesh.Trimesh) -> bool:
+    """Whether a mesh is closed with outward faces (its vertices merged), computed once per
+    faces array and vertex count: a link's mesh keeps its faces from view to view."""
+    faces = np.ascontiguousarray(mesh.faces)
+    key = (faces.tobytes(), len(mesh.vertices))
+    if key not in _CLOSED:
+        merged = trimesh.Trimesh(np.asarray(mesh.vertices), faces, process=True)
+        closed = merged.is_watertight and merged.is_winding_consistent and merged.volume > 0
+        _CLOSED[key] = bool(closed)
+    return _CLOSED[key]
+
+
+#: ``_closed`` of the meshes seen so far (a handful: the arm's links).
+_CLOSED: dict[tuple[bytes, int], bool] = {}
 
 
 @dataclass
@@ -291,4 +238,3 @@ class RenderScene:
         if np.any(pc[:, 2] <= 1e-6):
             return full  # the box reaches behind the camera: cast everything
         return _window_of_points_cam(pc, intr)
-
