@@ -12,7 +12,14 @@ import trimesh
 
 from viewgrasp import ConfigError
 from viewgrasp._o3d import o3d
-from viewgrasp.geometry import invert_pose, look_at, make_pose, transform_points
+from viewgrasp.geometry import (
+    CLOSED_OUTWARD,
+    invert_pose,
+    is_closed_outward,
+    look_at,
+    make_pose,
+    transform_points,
+)
 from viewgrasp.sensor import CameraIntrinsics, DepthFrame, DepthNoise, ray_dirs_cam
 from viewgrasp.sim.depth_camera import D435_DEPTH_UNIT_M, DepthCamera
 from viewgrasp.sim.objects import place_object, resolve_object
@@ -472,9 +479,15 @@ def test_bad_intrinsics_are_refused_saying_what_is_valid(
         CameraIntrinsics(**change)  # type: ignore[arg-type]
 
 
-def _occluder_meshes(rng: np.random.Generator, T_world_cam: np.ndarray) -> list[trimesh.Trimesh]:
-    """Link-like meshes around the camera's view: boxes, capsules and an open box (a face
-    missing, so its back faces can be seen), some crossing the near plane, world frame."""
+def _occluder_meshes(
+    rng: np.random.Generator,
+    T_world_cam: np.ndarray,
+    z_range_m: tuple[float, float] = (-0.02, 0.5),
+    spread_m: float = 0.15,
+) -> list[trimesh.Trimesh]:
+    """Link-like meshes around the camera's view: a box, a capsule and a cylinder, marked closed
+    (their back faces are skipped), and an open box (a face missing, so its back faces can be
+    seen), centred at camera z in ``z_range_m``, some crossing the near plane, world frame."""
     shapes = [
         trimesh.creation.box(extents=(0.06, 0.05, 0.2)),
         trimesh.creation.capsule(height=0.15, radius=0.04, count=[12, 12]),
@@ -486,51 +499,94 @@ def _occluder_meshes(rng: np.random.Generator, T_world_cam: np.ndarray) -> list[
     meshes = []
     for shape in shapes:
         # Anywhere from just behind the camera to 0.5 m in front, mostly in the image.
-        centre_cam = np.array([rng.uniform(-0.15, 0.15), rng.uniform(-0.1, 0.1), 0.0])
-        centre_cam[2] = rng.uniform(-0.02, 0.5)
+        centre_cam = np.array(
+            [rng.uniform(-spread_m, spread_m), rng.uniform(-0.7 * spread_m, 0.7 * spread_m), 0]
+        )
+        centre_cam[2] = rng.uniform(*z_range_m)
         R = trimesh.transformations.random_rotation_matrix(rng.random(3))[:3, :3]
         mesh = shape.copy()
         mesh.apply_transform(T_world_cam @ make_pose(R, centre_cam))
+        mesh.metadata[CLOSED_OUTWARD] = is_closed_outward(mesh)
         meshes.append(mesh)
+    assert [m.metadata[CLOSED_OUTWARD] for m in meshes] == [True, True, True, False]
     return meshes
 
 
-@pytest.mark.parametrize("seed", range(12))
-def test_scanned_occluders_match_a_ray_cast_of_every_pixel(seed: int) -> None:
-    # The occluders are scan converted, their undecided pixels ray cast: the same pixels hit as
-    # a ray cast of the whole image from the near plane, the same range decisions, and depths
-    # within the ray caster's float32 error.
-    rng = np.random.default_rng(seed)
-    intr = CameraIntrinsics()
-    T = look_at(np.array([0.3, 0.1, 0.5]), np.array([0.5, 0.0, 0.0]))
-    meshes = _occluder_meshes(rng, T)
+def _full_cast(meshes: list[trimesh.Trimesh], T: np.ndarray, intr: CameraIntrinsics) -> np.ndarray:
+    """Every pixel's occluder depth by the ray caster, from the near plane (the reference)."""
+    every = np.arange(intr.width_px * intr.height_px)
+    return _cast_pixels(_raycasting_scene(meshes), T, intr, every, 1, OCCLUDER_NEAR_PLANE_M)
+
+
+def _scanned(meshes: list[trimesh.Trimesh], T: np.ndarray, intr: CameraIntrinsics) -> np.ndarray:
     idx, depth = cast_occluders(meshes, T, intr, nthreads=1)
     scanned = np.full(intr.width_px * intr.height_px, np.inf, dtype=np.float32)
     scanned[idx] = depth
-    every = np.arange(intr.width_px * intr.height_px)
-    scene = _raycasting_scene(meshes)
-    cast = _cast_pixels(scene, T, intr, every, 1, OCCLUDER_NEAR_PLANE_M)
-    hit = np.isfinite(cast)
-    assert hit.sum() > 5_000  # the meshes cover part of the image
+    return scanned
+
+
+@pytest.mark.parametrize("seed", range(32))
+def test_scanned_occluders_match_a_ray_cast_of_every_pixel(seed: int) -> None:
+    # The occluders are scan converted, their undecided pixels ray cast: the same pixels hit as
+    # a ray cast of the whole image from the near plane, the same range decisions, and depths
+    # within the ray caster's float32 error. Half the scenes crowd the near plane, seen by a
+    # camera ~1 m from the world origin, as on the arm.
+    rng = np.random.default_rng(seed)
+    intr = CameraIntrinsics()
+    crowd = seed % 2 == 1
+    eye = np.array([0.6, 0.3, 0.7]) if crowd else np.array([0.3, 0.1, 0.5])
+    T = look_at(eye, eye + np.array([0.2, -0.1, -0.5]))
+    for _ in range(20):  # until the meshes cover part of the image
+        if crowd:
+            meshes = _occluder_meshes(rng, T, (-0.03, 0.05), spread_m=0.04)
+        else:
+            meshes = _occluder_meshes(rng, T)
+        cast = _full_cast(meshes, T, intr)
+        hit = np.isfinite(cast)
+        if hit.sum() > 5_000:
+            break
+    assert hit.sum() > 5_000
+    scanned = _scanned(meshes, T, intr)
     np.testing.assert_array_equal(np.isfinite(scanned), hit)
     np.testing.assert_allclose(scanned[hit], cast[hit], rtol=0, atol=5e-5)
     for limit in (intr.min_range_m, intr.max_range_m):
         np.testing.assert_array_equal(scanned >= limit, cast >= limit)
 
 
-def test_scan_marks_edge_and_range_pixels_uncertain() -> None:
-    # One triangle whose edge runs exactly through a column of pixel centres, at the range
-    # limit's depth on one part: those pixels are uncertain, the inner ones are not.
+@pytest.mark.parametrize("side", [-1.0, 1.0])
+@pytest.mark.parametrize("edge_row", [240.0, 240.0004, 239.9996])
+def test_a_horizontal_edge_on_or_beside_a_pixel_row_is_decided_as_the_ray_cast(
+    edge_row: float, side: float
+) -> None:
+    # A triangle with a horizontal edge exactly on row 240's centres or 4e-4 px off, the
+    # triangle above it or below it: each pixel of rows 239-241 covered as the ray caster
+    # covers it.
     intr = CameraIntrinsics()
-    z = intr.min_range_m
-    u0 = 300.0  # the edge x = (300 - cx) / fx * z passes through column 300's centres
-    x0 = (u0 - intr.cx_px) / intr.fx_px * z
-    vertices = np.array([[x0, -0.05, z], [x0, 0.05, z], [x0 + 0.05, 0.0, z]])
-    raster = rasterize_depth([(vertices, np.array([[0, 1, 2]]))], intr, near_m=0.01)
-    image = raster.uncertain.reshape(intr.height_px, intr.width_px)
-    assert image[int(intr.cy_px), 300]  # on the edge
-    assert image[int(intr.cy_px), 320]  # inside, but at the near range limit
-    far = np.array([[x0, -0.05, 0.5], [x0, 0.05, 0.5], [x0 + 0.05, 0.0, 0.5]]) * [0.5 / z, 1, 1]
-    raster = rasterize_depth([(far, np.array([[0, 1, 2]]))], intr, near_m=0.01)
-    inside = np.isfinite(raster.depth_m) & ~raster.uncertain
-    assert inside.sum() > 100 and raster.uncertain.sum() < 0.2 * inside.sum()
+    T = np.eye(4)
+    z = 0.4
+    y0 = (edge_row - intr.cy_px) / intr.fy_px * z
+    vertices = np.array([[-0.05, y0, z], [0.05, y0, z], [0.0, y0 + side * 0.05, z]])
+    mesh = trimesh.Trimesh(vertices, [[0, 1, 2]], process=False)
+    scanned = _scanned([mesh], T, intr).reshape(intr.height_px, intr.width_px)
+    cast = _full_cast([mesh], T, intr).reshape(intr.height_px, intr.width_px)
+    assert np.isfinite(cast[239:242]).sum() > 50
+    np.testing.assert_array_equal(np.isfinite(scanned[239:242]), np.isfinite(cast[239:242]))
+
+
+def test_scan_marks_edge_and_range_pixels_uncertain() -> None:
+    # A triangle whose edge runs exactly through column 300's pixel centres: those pixels are
+    # uncertain, the inner ones are not; the same triangle at the near range limit: all are.
+    intr = CameraIntrinsics()
+    row = int(intr.cy_px)
+
+    def triangle_at(z: float) -> np.ndarray:
+        x0 = (300.0 - intr.cx_px) / intr.fx_px * z
+        vertices = np.array([[x0, -0.05, z], [x0, 0.05, z], [x0 + 0.05, 0.0, z]]) * [1, z, 1]
+        raster = rasterize_depth([(vertices, np.array([[0, 1, 2]]))], intr, near_m=0.01)
+        return raster.uncertain.reshape(intr.height_px, intr.width_px)
+
+    far = triangle_at(0.5)
+    assert far[row, 300] and not far[row, 320] and not far[row, 299]
+    assert far.sum() < 500  # the edges only
+    near = triangle_at(intr.min_range_m)
+    assert near[row, 300] and near[row, 320]

@@ -16,7 +16,7 @@ import trimesh
 
 from viewgrasp import ConfigError, EpisodeConfig
 from viewgrasp._o3d import o3d
-from viewgrasp.geometry import angle_between_deg, look_at
+from viewgrasp.geometry import CLOSED_OUTWARD, angle_between_deg, look_at
 from viewgrasp.perception.segmentation import segment
 from viewgrasp.perception.self_filter import filter_robot_pixels
 from viewgrasp.robot import HOME_POSITION_WORLD, CameraMotion, make_motion
@@ -520,3 +520,13 @@ def test_the_fingers_cast_in_the_camera_frame_match_the_world_frame_cast(
     finally:
         mounted.close()
         world.close()
+
+
+def test_link_meshes_carry_whether_they_are_closed(checker: PandaModel) -> None:
+    # The renderer skips back faces only of meshes marked closed: every link's collision mesh
+    # is, but panda_link6's (not watertight), and the flag travels with the moved meshes.
+    moved = [*checker.body_meshes_world(whole_arm=True), *checker.mounted_meshes_cam()]
+    flags = [m.metadata[CLOSED_OUTWARD] for m in moved]
+    assert flags.count(False) == 1 and len(flags) == 13
+    faces = [len(m.faces) for m in moved]
+    assert faces[flags.index(False)] == 1308

@@ -12,6 +12,7 @@ from typing import Final
 
 import numpy as np
 import numpy.typing as npt
+import trimesh
 from scipy.spatial.transform import Rotation
 
 from ._errors import ConfigError
@@ -277,3 +278,16 @@ def symmetric_eig3(A: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
     columns.append([x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0])
     values = np.array([a[i][i] for i in order])
     return values, np.array(columns).T
+
+
+#: ``trimesh.Trimesh.metadata`` key: True on a mesh known to be closed with outward faces, whose
+#: back faces a renderer may skip when it sees the mesh from outside (``sim.rasterize``). Set by
+#: whoever builds the mesh and knows its shape (the robot, for its links); absent means unknown.
+CLOSED_OUTWARD: Final = "closed_outward"
+
+
+def is_closed_outward(mesh: trimesh.Trimesh) -> bool:
+    """Whether a mesh, its coincident vertices merged, is watertight with consistent winding and
+    positive volume (faces outward). For a mesh that keeps its shape, compute it once."""
+    merged = trimesh.Trimesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), process=True)
+    return bool(merged.is_watertight and merged.is_winding_consistent and merged.volume > 0)

@@ -43,7 +43,14 @@ from scipy.spatial.transform import Rotation
 from .._errors import ConfigError
 from .._pybullet import pybullet
 from .._validate import require
-from ..geometry import invert_pose, make_pose, matrix_to_quat_wxyz, perpendicular
+from ..geometry import (
+    CLOSED_OUTWARD,
+    invert_pose,
+    is_closed_outward,
+    make_pose,
+    matrix_to_quat_wxyz,
+    perpendicular,
+)
 from ..workspace import TableSpec
 
 FloatArray = npt.NDArray[np.float64]
@@ -133,7 +140,8 @@ class IKResult:
 
 @functools.cache
 def _urdf_collision_meshes() -> dict[int, trimesh.Trimesh]:
-    """Collision meshes of the links in their link frames, keyed by PyBullet index."""
+    """Collision meshes of the links in their link frames, keyed by PyBullet index, each with
+    ``metadata[CLOSED_OUTWARD]`` (all are closed but panda_link6's, which is not watertight)."""
     root = Path(pybullet_data.getDataPath()) / "franka_panda"
     links = [link for link in ET.parse(root / "panda.urdf").getroot().iter("link")]
     out: dict[int, trimesh.Trimesh] = {}
@@ -151,8 +159,16 @@ def _urdf_collision_meshes() -> dict[int, trimesh.Trimesh]:
             xyz = [float(v) for v in origin.get("xyz", "0 0 0").split()]
             rpy = [float(v) for v in origin.get("rpy", "0 0 0").split()]
             mesh.apply_transform(make_pose(Rotation.from_euler("xyz", rpy).as_matrix(), xyz))
+        mesh.metadata[CLOSED_OUTWARD] = is_closed_outward(mesh)
         out[index] = mesh
     return out
+
+
+def _moved(mesh: trimesh.Trimesh, vertices: FloatArray) -> trimesh.Trimesh:
+    """A link's mesh at new (N, 3) vertex positions (a rigid motion): its faces and its
+    ``CLOSED_OUTWARD`` flag kept."""
+    closed = {CLOSED_OUTWARD: mesh.metadata[CLOSED_OUTWARD]}
+    return trimesh.Trimesh(vertices, mesh.faces, process=False, metadata=closed)
 
 
 def _rotation_error(
@@ -481,7 +497,7 @@ class PandaModel:
                 continue
             T = self._link_pose(link)
             vertices = mesh.vertices @ T[:3, :3].T + T[:3, 3]
-            meshes.append(trimesh.Trimesh(vertices, mesh.faces, process=False))
+            meshes.append(_moved(mesh, vertices))
         return meshes
 
     def mounted_meshes_cam(self) -> tuple[trimesh.Trimesh, ...]:
@@ -495,7 +511,7 @@ class PandaModel:
                 T = T_cam_world @ self._link_pose(link)
                 mesh = _urdf_collision_meshes()[link]
                 vertices = mesh.vertices @ T[:3, :3].T + T[:3, 3]
-                meshes.append(trimesh.Trimesh(vertices, mesh.faces, process=False))
+                meshes.append(_moved(mesh, vertices))
             self._mounted_cam = tuple(meshes)
         return self._mounted_cam
 

@@ -15,14 +15,16 @@ caster's rays starting on that plane), projected, and filled row by row: on row 
 inside are those on the inner side of all three edges, an interval of columns found from the
 edges' lines. A pixel's depth is where its ray meets the triangle's plane (float64). The nearest
 triangle wins (``np.minimum.at``). Triangles facing away from the camera are skipped for meshes
-the caller marks closed: the nearest surface of a closed mesh seen from outside faces the camera.
+the caller marks closed that lie wholly in front of the near plane: every ray then starts outside
+the mesh, and the nearest surface of a closed mesh seen from outside faces the camera.
 
 Pixels the scan cannot decide as a ray caster would are returned as **uncertain**, for the caller
 to ray cast: those within ``edge_eps_px`` of an edge (a ray caster working in float32 may put
-them on the other side) and those whose depth lies within ``range_eps_m`` of a range limit (a
-ray caster's last bits decide there whether the camera gets a return). Everything is numpy's
-elementwise arithmetic in a fixed order (no BLAS, no einsum): the same bits on any IEEE-754
-machine.
+them on the other side), those whose depth lies within ``range_eps_m`` of a range limit (a
+ray caster's last bits decide there whether the camera gets a return) and those with a surface
+within ``NEAR_EPS_M`` of the near plane (a ray starting there may or may not see it).
+Everything is numpy's elementwise arithmetic in a fixed order (no BLAS, no einsum): the same
+bits on any IEEE-754 machine.
 """
 
 from __future__ import annotations
@@ -37,12 +39,17 @@ from ..sensor import CameraIntrinsics
 
 FloatArray = npt.NDArray[np.float64]
 
-#: Pixels this close to a triangle's edge, in pixels, are uncertain (Embree's float32
-#: ray-triangle test, with rays from ~1 m away, errs by ~1e-5 px).
+#: Pixels this close to a triangle's edge, in pixels, are uncertain. What a ray caster errs by is
+#: the float32 rounding of world coordinates, about fx |p_world| 2^-24 / z pixels: 2e-5 px for
+#: the arm's links (world coordinates within ~1 m, edges beyond ~5 cm of the camera), past
+#: 1e-3 px only for an edge within ~1.5 cm of a camera ~2 m from the world origin.
 EDGE_EPS_PX = 1e-3
 #: Depths this close to a range limit, [m], are uncertain (the two methods differ by <= 1.3e-5 m
 #: on the measured views).
 RANGE_EPS_M = 1e-4
+#: Depths this close to the near plane, [m], are uncertain: the ray caster's rays start on it
+#: from float32 world coordinates, ~1e-7 m off, so there a ray may or may not see a surface.
+NEAR_EPS_M = 1e-6
 
 
 @dataclass(frozen=True)
@@ -111,8 +118,8 @@ def _clip_near(tri: FloatArray, near_m: float) -> tuple[FloatArray, npt.NDArray[
 def _runs(
     starts: npt.NDArray[np.int64], lengths: npt.NDArray[np.int64]
 ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.int64]]:
-    """For runs of ``lengths`` consecutive integers from ``starts``: each element's run and
-    value."""
+    """Runs of ``lengths`` consecutive integers from ``starts``, concatenated: each element's
+    run and its integer."""
     first = np.cumsum(lengths) - lengths
     run = np.repeat(np.arange(len(lengths)), lengths)
     return run, np.repeat(starts - first, lengths) + np.arange(len(run))
@@ -133,17 +140,26 @@ def rasterize_depth(
         meshes_cam: (vertices (N, 3) in the camera's optical frame [m], faces (F, 3)) pairs.
         intr: the camera's intrinsics (its range limits decide the uncertain depths).
         near_m: the near clip plane, camera z, [m], > 0.
-        closed: per mesh, whether it is closed with outward faces (its back faces are skipped);
-            None: none is.
+        closed: per mesh, whether it is closed with outward faces (its back faces are skipped
+            when it lies wholly in front of the near plane); None: none is.
+        edge_eps_px: pixels this close to an edge are uncertain, [px].
+        range_eps_m: depths this close to ``intr``'s range limits are uncertain, [m].
+
+    Returns:
+        The depth image and the uncertain pixels, flat.
     """
     H, W = intr.height_px, intr.width_px
     depth = np.full(H * W, np.inf)
     uncertain = np.zeros(H * W, dtype=bool)
     parts = []
-    for k, (vertices, faces) in enumerate(meshes_cam):
+    flags = [False] * len(meshes_cam) if closed is None else list(closed)
+    # The scan's near plane lies NEAR_EPS_M in front of the ray caster's: what is nearer than
+    # its plane + NEAR_EPS_M is uncertain (below), and a culled mesh clears it by that much.
+    near_scan = near_m - NEAR_EPS_M
+    for (vertices, faces), is_closed in zip(meshes_cam, flags, strict=True):
         tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
-        tri = tri[np.any(tri[:, :, 2] >= near_m, axis=1)]
-        if closed is not None and closed[k] and len(tri) and np.all(tri[:, :, 2] >= near_m):
+        tri = tri[np.any(tri[:, :, 2] >= near_scan, axis=1)]
+        if is_closed and len(tri) and np.all(tri[:, :, 2] >= near_m + NEAR_EPS_M):
             # Wholly in front of the near plane, so every ray starts outside it: its nearest
             # surface faces the camera (normal . vertex < 0 for outward normals).
             normal = _cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -154,7 +170,7 @@ def rasterize_depth(
         return RasterDepth(depth.astype(np.float32), uncertain)
     normal = _cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     offset = _dot3(normal, tri[:, 0])  # the plane: normal . p = offset
-    clipped, source = _clip_near(tri, near_m)
+    clipped, source = _clip_near(tri, near_scan)
     u = intr.fx_px * clipped[:, :, 0] / clipped[:, :, 2] + intr.cx_px
     v = intr.fy_px * clipped[:, :, 1] / clipped[:, :, 2] + intr.cy_px
     e = edge_eps_px
@@ -208,20 +224,19 @@ def rasterize_depth(
     slope = n[:, 0] / intr.fx_px
     base = n[:, 1] * ((y - intr.cy_px) / intr.fy_px) + n[:, 2] - slope * intr.cx_px
     plane = offset[source[tri_of_row]]
-    count = sure1 - sure0
-    first = np.cumsum(count) - count
-    step = np.arange(int(count.sum()))
-    col = np.repeat((sure0 - first).astype(np.float64), count) + step
+    span, col = _runs(sure0, sure1 - sure0)
+    x = col.astype(np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):
-        z = np.repeat(plane, count) / (np.repeat(slope, count) * col + np.repeat(base, count))
-    pixel = np.repeat(row * W + sure0 - first, count) + step
+        z = plane[span] / (slope[span] * x + base[span])
+    pixel = row[span] * W + col
     np.minimum.at(depth, pixel, z)
-    # A pixel's depth is one of its z: those near a range limit make it uncertain.
+    # A pixel's depth is one of its z: those near a range limit or the near plane make it
+    # uncertain.
     near_limit = np.abs(z - intr.min_range_m) < range_eps_m
     near_limit |= np.abs(z - intr.max_range_m) < range_eps_m
+    near_limit |= z < near_m + NEAR_EPS_M
     uncertain[pixel[near_limit]] = True
     for lo, hi in ((c0, sure0), (sure1, c1)):
-        count = hi - lo
-        first = np.cumsum(count) - count
-        uncertain[np.repeat(row * W + lo - first, count) + np.arange(int(count.sum()))] = True
+        span, col = _runs(lo, hi - lo)
+        uncertain[row[span] * W + col] = True
     return RasterDepth(depth.astype(np.float32), uncertain)

@@ -28,7 +28,7 @@ import numpy.typing as npt
 import trimesh
 
 from .._o3d import o3d
-from ..geometry import invert_pose, transform_points
+from ..geometry import CLOSED_OUTWARD, invert_pose, transform_points
 from ..sensor import CameraIntrinsics, ray_dirs_cam
 from ..workspace import TableSpec
 from .rasterize import rasterize_depth
@@ -113,41 +113,27 @@ def cast_occluders(
     nthreads: int = 0,
     near_m: float = OCCLUDER_NEAR_PLANE_M,
 ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.float32]]:
-    """Camera-z depth of the occluders wherever they may be seen (see the module doc).
+    """Camera-z depth of the occluders wherever they are seen (see the module doc). A mesh
+    whose ``metadata[CLOSED_OUTWARD]`` is True has its back faces skipped.
 
     Returns:
-        (K,) flat (row-major) pixel indices, and their (K,) float32 depths, [m], ``inf`` where
-        a ray cast missed; pixels not listed see no occluder.
+        (K,) flat (row-major) indices of the pixels an occluder covers, and their (K,) float32
+        depths, [m]; pixels not listed see no occluder.
     """
     meshes = [m for m in occluders if len(m.faces) > 0]
     if not meshes:
         return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.float32)
     T_cam_world = invert_pose(T_world_cam)
     meshes_cam = [(transform_points(T_cam_world, np.asarray(m.vertices)), m.faces) for m in meshes]
-    raster = rasterize_depth(meshes_cam, intr, near_m=near_m, closed=[_closed(m) for m in meshes])
+    closed = [m.metadata.get(CLOSED_OUTWARD) is True for m in meshes]
+    raster = rasterize_depth(meshes_cam, intr, near_m=near_m, closed=closed)
     depth = raster.depth_m
     (uncertain,) = np.nonzero(raster.uncertain)
     if len(uncertain):
         scene = _raycasting_scene(meshes)
         depth[uncertain] = _cast_pixels(scene, T_world_cam, intr, uncertain, nthreads, near_m)
-    idx = np.flatnonzero(np.isfinite(depth) | raster.uncertain)
+    idx = np.flatnonzero(np.isfinite(depth))
     return idx, depth[idx]
-
-
-def _closed(mesh: trimesh.Trimesh) -> bool:
-    """Whether a mesh is closed with outward faces (its vertices merged), computed once per
-    faces array and vertex count: a link's mesh keeps its faces from view to view."""
-    faces = np.ascontiguousarray(mesh.faces)
-    key = (faces.tobytes(), len(mesh.vertices))
-    if key not in _CLOSED:
-        merged = trimesh.Trimesh(np.asarray(mesh.vertices), faces, process=True)
-        closed = merged.is_watertight and merged.is_winding_consistent and merged.volume > 0
-        _CLOSED[key] = bool(closed)
-    return _CLOSED[key]
-
-
-#: ``_closed`` of the meshes seen so far (a handful: the arm's links).
-_CLOSED: dict[tuple[bytes, int], bool] = {}
 
 
 @dataclass
