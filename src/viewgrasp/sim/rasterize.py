@@ -1,10 +1,11 @@
 """Depth of a few large triangles at every pixel centre by scan conversion (a z-buffer).
 
 The arm's links are a few thousand triangles that cover tens of thousands of pixels of a view:
-ray casting pays a BVH traversal per pixel, a rasteriser pays per triangle row. Measured on the
-arm views of ``benchmarks/latency.py``'s episodes (174 views, one core, CPU time):
-Open3D's ``RaycastingScene.cast_rays`` over the links' pixel windows took 4.4 times as long as
-this, with the same hit pixels and depths within 1.3e-5 m (median 1.5e-8 m). OpenGL
+ray casting pays a BVH traversal per pixel, a rasteriser pays per triangle row. Measured on 174
+arm views of episodes (one core, CPU time): Open3D's ``RaycastingScene.cast_rays`` over the
+links' pixel windows took 4.4 times as long as this scan, and 2.7 times as long as the scan with
+its uncertain pixels ray cast (``sim.raycast.cast_occluders``), with the same hit pixels and
+depths within 1.3e-5 m (median 1.5e-8 m). OpenGL
 rasterisers (pyrender, moderngl, Open3D's Filament renderer) need a GPU or an EGL/OSMesa
 system library, which these machines do not have, so it is written here.
 
@@ -59,10 +60,13 @@ class RasterDepth:
     Attributes:
         depth_m: (H*W,) float32 camera-z depth of the nearest triangle, [m], ``inf`` where none.
         uncertain: (H*W,) bool, True where a ray cast should decide (see the module doc).
+        meshes_at_uncertain: (M,) bool per input mesh, True where one of its triangles covers
+            or may cover an uncertain pixel: the meshes a ray cast of those pixels needs.
     """
 
     depth_m: npt.NDArray[np.float32]
     uncertain: npt.NDArray[np.bool_]
+    meshes_at_uncertain: npt.NDArray[np.bool_]
 
 
 def _dot3(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -151,7 +155,8 @@ def rasterize_depth(
     H, W = intr.height_px, intr.width_px
     depth = np.full(H * W, np.inf)
     uncertain = np.zeros(H * W, dtype=bool)
-    parts = []
+    parts: list[FloatArray] = []
+    mesh_of: list[npt.NDArray[np.intp]] = []
     flags = [False] * len(meshes_cam) if closed is None else list(closed)
     # The scan's near plane lies NEAR_EPS_M in front of the ray caster's: what is nearer than
     # its plane + NEAR_EPS_M is uncertain (below), and a culled mesh clears it by that much.
@@ -165,9 +170,12 @@ def rasterize_depth(
             normal = _cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
             tri = tri[_dot3(normal, tri[:, 0]) < 0]
         parts.append(tri)
+        mesh_of.append(np.full(len(tri), len(mesh_of)))
+    needed = np.zeros(len(meshes_cam), dtype=bool)
     tri = np.concatenate(parts) if parts else np.zeros((0, 3, 3))
     if len(tri) == 0:
-        return RasterDepth(depth.astype(np.float32), uncertain)
+        return RasterDepth(depth.astype(np.float32), uncertain, needed)
+    mesh_of_tri = np.concatenate(mesh_of)
     normal = _cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     offset = _dot3(normal, tri[:, 0])  # the plane: normal . p = offset
     clipped, source = _clip_near(tri, near_scan)
@@ -236,7 +244,10 @@ def rasterize_depth(
     near_limit |= np.abs(z - intr.max_range_m) < range_eps_m
     near_limit |= z < near_m + NEAR_EPS_M
     uncertain[pixel[near_limit]] = True
+    mesh_of_row = mesh_of_tri[source[tri_of_row]]
     for lo, hi in ((c0, sure0), (sure1, c1)):
-        span, col = _runs(lo, hi - lo)
-        uncertain[row[span] * W + col] = True
-    return RasterDepth(depth.astype(np.float32), uncertain)
+        edge_span, edge_col = _runs(lo, hi - lo)
+        uncertain[row[edge_span] * W + edge_col] = True
+        needed[mesh_of_row[edge_span]] = True
+    needed[mesh_of_row[span[uncertain[pixel]]]] = True
+    return RasterDepth(depth.astype(np.float32), uncertain, needed)

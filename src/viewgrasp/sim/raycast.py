@@ -130,7 +130,11 @@ def cast_occluders(
     depth = raster.depth_m
     (uncertain,) = np.nonzero(raster.uncertain)
     if len(uncertain):
-        scene = _raycasting_scene(meshes)
+        # Only the meshes that may cover those pixels: a ray's hit on a triangle does not
+        # depend on what else is in the scene (the same bits as a scene of all the meshes,
+        # checked on 5,358 uncertain rays of 175 arm views), and the scene is built per view.
+        needed = [m for m, need in zip(meshes, raster.meshes_at_uncertain, strict=True) if need]
+        scene = _raycasting_scene(needed)
         depth[uncertain] = _cast_pixels(scene, T_world_cam, intr, uncertain, nthreads, near_m)
     idx = np.flatnonzero(np.isfinite(depth))
     return idx, depth[idx]
