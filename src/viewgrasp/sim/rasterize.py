@@ -74,18 +74,6 @@ def _dot3(a: FloatArray, b: FloatArray) -> FloatArray:
     return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
 
 
-def _cross3(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Row-wise cross products of (N, 3) arrays, elementwise."""
-    return np.stack(
-        [
-            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
-            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
-        ],
-        axis=1,
-    )
-
-
 def _clip_near(tri: FloatArray, near_m: float) -> tuple[FloatArray, npt.NDArray[np.intp]]:
     """The parts of (T, 3, 3) triangles at z >= ``near_m`` as triangles, and for each the index
     of the triangle it came from: one vertex in front gives one triangle, two give two."""
@@ -156,6 +144,7 @@ def rasterize_depth(
     depth = np.full(H * W, np.inf)
     uncertain = np.zeros(H * W, dtype=bool)
     parts: list[FloatArray] = []
+    normals: list[FloatArray] = []  # np.cross: elementwise products and differences, no BLAS
     mesh_of: list[npt.NDArray[np.intp]] = []
     flags = [False] * len(meshes_cam) if closed is None else list(closed)
     # The scan's near plane lies NEAR_EPS_M in front of the ray caster's: what is nearer than
@@ -164,19 +153,21 @@ def rasterize_depth(
     for (vertices, faces), is_closed in zip(meshes_cam, flags, strict=True):
         tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
         tri = tri[np.any(tri[:, :, 2] >= near_scan, axis=1)]
+        normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         if is_closed and len(tri) and np.all(tri[:, :, 2] >= near_m + NEAR_EPS_M):
             # Wholly in front of the near plane, so every ray starts outside it: its nearest
             # surface faces the camera (normal . vertex < 0 for outward normals).
-            normal = _cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-            tri = tri[_dot3(normal, tri[:, 0]) < 0]
+            facing = _dot3(normal, tri[:, 0]) < 0
+            tri, normal = tri[facing], normal[facing]
         parts.append(tri)
+        normals.append(normal)
         mesh_of.append(np.full(len(tri), len(mesh_of)))
     needed = np.zeros(len(meshes_cam), dtype=bool)
     tri = np.concatenate(parts) if parts else np.zeros((0, 3, 3))
     if len(tri) == 0:
         return RasterDepth(depth.astype(np.float32), uncertain, needed)
     mesh_of_tri = np.concatenate(mesh_of)
-    normal = _cross3(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normal = np.concatenate(normals)
     offset = _dot3(normal, tri[:, 0])  # the plane: normal . p = offset
     clipped, source = _clip_near(tri, near_scan)
     u = intr.fx_px * clipped[:, :, 0] / clipped[:, :, 2] + intr.cx_px

@@ -7,12 +7,13 @@ and the cast, the costly part, shrinks to the part of the image the object can c
 
 Occluders (the robot arm's link meshes, world frame, a new pose every view) are drawn into the
 same image by scan conversion (``rasterize``: a few thousand large triangles over tens of
-thousands of pixels, 4.4 times faster than casting their pixels), clipped at the near plane z =
-``OCCLUDER_NEAR_PLANE_M`` (camera frame): occluder geometry closer to the camera than it is
-ignored, as by a renderer's near clip plane. The few pixels the scan leaves undecided (on a
-triangle's edge, or at a range limit) are ray cast, with rays starting on the near plane, in one
-``RaycastingScene`` of all the occluders, so every pixel's coverage and range are decided as the
-ray caster decides them. The observed depth is the nearest of scene meshes, table and
+thousands of pixels; 2.7 times less CPU than casting their pixels, the ray cast below
+included), clipped at the near plane z = ``OCCLUDER_NEAR_PLANE_M`` (camera frame): occluder
+geometry closer to the camera than it is ignored, as by a renderer's near clip plane. The few
+pixels the scan leaves undecided (on a triangle's edge, at a range limit or at the near plane)
+are ray cast, with rays starting on the near plane, in one ``RaycastingScene`` of the occluders
+that may cover them, so every pixel's coverage and range are decided as the ray caster decides
+them. The observed depth is the nearest of scene meshes, table and
 occluders, so an occluder closer than ``min_range_m`` gives no return and hides what lies behind
 it. ``DepthCamera.render_layers`` also returns the noise-free depth of each layer.
 """
