@@ -91,3 +91,21 @@ def test_a_heavy_bar_is_gripped_near_its_centre_and_a_light_one_anywhere() -> No
 def test_load_config_validation(kwargs: dict[str, float]) -> None:
     with pytest.raises(ConfigError):
         LoadConfig(**kwargs)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_hull_is_trimeshs_hull_of_the_points_and_their_footprint(seed: int) -> None:
+    # Our fan of tetrahedra over the points and their 2D hull on the table against trimesh's
+    # repaired hull mesh over the points and every footprint point (some points lie below the
+    # table, as noisy points next to it do).
+    trimesh = pytest.importorskip("trimesh")
+    rng = np.random.default_rng(seed)
+    points = rng.normal(size=(300, 3)) * [0.05, 0.02, 0.04] + [0.3, 0.0, 0.05]
+    points[:5, 2] = -0.001
+    foot = points.copy()
+    foot[:, 2] = 0.0
+    hull = trimesh.convex.convex_hull(np.vstack([points, foot]))
+    load = estimate_load(points, 0.0, LoadConfig(density_prior_kg_m3=1.0))
+    assert load is not None
+    assert load.mass_kg == pytest.approx(hull.volume, rel=1e-12)
+    np.testing.assert_allclose(load.com_world, hull.center_mass, rtol=0, atol=1e-12)

@@ -131,7 +131,9 @@ class DepthNoise:
             z = z.astype(np.float64)
         if self.model == "none":
             return np.zeros_like(z)
-        return z * z * z.dtype.type(self.subpixel / (fx_px * self.baseline_m))
+        sigma = z * z
+        sigma *= z.dtype.type(self.subpixel / (fx_px * self.baseline_m))  # in place: same bits
+        return sigma
 
 
 @dataclass(frozen=True)

@@ -274,10 +274,15 @@ def segment(
         du = ((np.arange(intr.width_px) - intr.cx_px) / intr.fx_px).astype(np.float32)
         dv = ((np.arange(intr.height_px) - intr.cy_px) / intr.fy_px).astype(np.float32)
         ray_dot_n = (n_cam[0] * du)[None, :] + (n_cam[1] * dv + n_cam[2])[:, None]
-        z = np.where(valid, depth, 0).astype(np.float32).reshape(ray_dot_n.shape)
-        height = z * ray_dot_n + np.float32(n_world @ T[:3, 3] + plane[3])
-        band = noise.sigma_m(z, intr.fx_px) * np.float32(cfg.plane_band_sigmas)
-        above = (height > band + np.float32(cfg.plane_band_min_m)).reshape(-1) & valid
+        # In place where a temporary would be made: the same bits, fewer passes over the image.
+        z = np.where(valid, depth, 0).astype(np.float32, copy=False).reshape(ray_dot_n.shape)
+        height = z * ray_dot_n
+        height += np.float32(n_world @ T[:3, 3] + plane[3])
+        band = noise.sigma_m(z, intr.fx_px)
+        band *= np.float32(cfg.plane_band_sigmas)
+        band += np.float32(cfg.plane_band_min_m)
+        above = (height > band).reshape(-1)
+        above &= valid
         keep_idx = np.flatnonzero(above)
         counts["num_table"] = int(len(valid_idx) - len(keep_idx))
     else:

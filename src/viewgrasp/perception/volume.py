@@ -175,7 +175,8 @@ class VolumeMap:
     ) -> None:
         """Fuse one (H, W) depth image [m] (0 or non-finite = no return: carves nothing) taken
         from ``T_world_cam`` (optical frame) into the map."""
-        depth = np.where(np.isfinite(depth_m) & (depth_m > 0), depth_m, 0.0).astype(np.float32)
+        depth = np.where(np.isfinite(depth_m) & (depth_m > 0), depth_m, 0.0)
+        depth = depth.astype(np.float32, copy=False)
         intr = intrinsics
         if depth.shape != (intr.height_px, intr.width_px):
             raise PerceptionError(

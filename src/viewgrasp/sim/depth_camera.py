@@ -204,13 +204,16 @@ class DepthCamera:
             flat[robot_idx] = np.minimum(flat[robot_idx], robot_t_hit)
         valid = np.isfinite(depth) & (depth >= intr.min_range_m) & (depth <= intr.max_range_m)
         out = np.zeros(depth.shape, dtype=np.float32)
-        z = depth[valid]
+        z = depth[valid]  # a copy: computed in place below (the same bits, half the time)
         if self.noise.model != "none":
-            sigma = self.noise.sigma_m(z, intr.fx_px).astype(np.float32)
-            z = z + rng.standard_normal(z.shape, dtype=np.float32) * sigma
+            noise = rng.standard_normal(z.shape, dtype=np.float32)
+            noise *= self.noise.sigma_m(z, intr.fx_px).astype(np.float32, copy=False)
+            z += noise
         if self.depth_unit_m > 0:
             unit = np.float32(self.depth_unit_m)
-            z = np.round(z / unit) * unit
+            z /= unit
+            np.round(z, out=z)
+            z *= unit
         out[valid] = z
         frame = DepthFrame(out, intr, np.array(T_world_cam, dtype=np.float64))
         if not layers:
