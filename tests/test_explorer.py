@@ -141,3 +141,96 @@ def test_the_simulated_episode_runs_through_the_explorer(monkeypatch: pytest.Mon
     monkeypatch.setattr(Explorer, "observe", spy)
     result = run_episode(EpisodeConfig(object="mug", pose=1, max_views=3, robot="free"))
     assert seen == list(range(1, result.views + 1)) and result.views >= 1
+
+
+class _Scripted:
+    """A detector that returns, at its k-th call, grasps centred at ``script[k]`` (best first)."""
+
+    name = "scripted"
+
+    def __init__(self, script: list[list[tuple[float, float, float]]]) -> None:
+        self.script = script
+        self.calls = 0
+
+    def detect(self, cloud: object, volume: object = None) -> list[viewgrasp.Grasp]:
+        centres = self.script[min(self.calls, len(self.script) - 1)]
+        self.calls += 1
+        return [_grasp_at(np.asarray(c)) for c in centres]
+
+
+def _grasp_at(centre: npt.NDArray[np.float64]) -> viewgrasp.Grasp:
+    half = np.array([0.0, 0.02, 0.0])
+    T = np.eye(4)
+    T[:3, 3] = centre
+    y = np.array([0.0, 1.0, 0.0])
+    return viewgrasp.Grasp(centre - half, centre + half, -y, y, 0.04, 0.9, T, 0.05)
+
+
+_C = (0.30, 0.0, 0.05)
+_NEAR = (0.303, 0.004, 0.05)  # 5 mm from _C: within the default 1 cm
+_FAR = (0.30, 0.05, 0.05)
+
+
+def _stops(home_png: Path, script, planner: str = "random", **kwargs) -> tuple[int, ExplorerStep]:  # type: ignore[no-untyped-def]
+    explorer = Explorer(planner=planner, detector=_Scripted(script), **kwargs)
+    depth = read_png(home_png).astype(np.float32) * 0.001
+    for _ in range(explorer.max_views):
+        step = explorer.observe(depth, K, HOME)
+        if step.stop_reason is not None:
+            return step.view, step
+    raise AssertionError("the explorer never stopped")
+
+
+def test_the_report_rule_stops_at_the_first_grasp(home_png: Path) -> None:
+    view, step = _stops(home_png, [[_C]])
+    assert (view, step.stop_reason) == (1, "grasp_found")
+
+
+def test_a_stable_stop_waits_for_the_grasp_to_be_accepted_again_nearby(home_png: Path) -> None:
+    view, step = _stops(home_png, [[_C], [_NEAR]], stable_views=2)
+    assert (view, step.stop_reason) == (2, "grasp_found")
+    np.testing.assert_allclose(step.grasps[0].T_world_grasp[:3, 3], _NEAR)
+    # A grasp that moved is a new one: it must be accepted again; three views in a row, too.
+    assert _stops(home_png, [[_C], [_FAR], [_FAR]], stable_views=2)[0] == 3
+    assert _stops(home_png, [[_C], [_NEAR], [], [_C], [_C], [_C]], stable_views=3)[0] == 6
+    assert _stops(home_png, [[_C], [_FAR]], stable_views=2, stable_distance_m=0.06)[0] == 2
+
+
+def test_the_stable_grasp_is_taken_even_when_a_better_one_is_new(home_png: Path) -> None:
+    _, step = _stops(home_png, [[_C], [_FAR, _NEAR]], stable_views=2)
+    np.testing.assert_allclose(step.grasps[0].T_world_grasp[:3, 3], _NEAR)
+    np.testing.assert_allclose(step.grasps[1].T_world_grasp[:3, 3], _FAR)
+
+
+def test_at_the_view_limit_the_last_grasp_is_taken_unconfirmed(home_png: Path) -> None:
+    view, step = _stops(home_png, [[_C], [_FAR]], stable_views=2, max_views=2)
+    assert (view, step.stop_reason) == (2, "grasp_found")
+    assert "not yet accepted in 2 frames" in step.stop_detail
+    view, step = _stops(home_png, [[_C], []], stable_views=2, max_views=2)
+    assert (view, step.stop_reason) == (2, "view_limit")
+
+
+def test_when_the_planner_has_no_view_left_the_last_grasp_is_taken(home_png: Path) -> None:
+    # The fixed path has five views (home and four corners), then gives up.
+    script = [[_C], [_FAR], [_C], [_FAR], [_C]]
+    view, step = _stops(home_png, script, planner="fixed", stable_views=2)
+    assert (view, step.stop_reason) == (5, "grasp_found")
+    assert "planner's last view" in step.stop_detail
+
+
+@pytest.mark.parametrize("bad", [0, True, 1.5, "2"])
+def test_a_bad_stop_rule_is_a_config_error(bad: object) -> None:
+    with pytest.raises(viewgrasp.ConfigError, match="stable_views"):
+        Explorer(stable_views=bad)  # type: ignore[arg-type]
+    with pytest.raises(viewgrasp.ConfigError, match="stable_views"):
+        EpisodeConfig(object="mug", pose=0, stable_views=bad)  # type: ignore[arg-type]
+    with pytest.raises(viewgrasp.ConfigError, match="stable_distance_m"):
+        Explorer(stable_distance_m=-0.01)
+
+
+def test_the_default_stop_rule_leaves_episodes_and_benchmark_keys_as_before() -> None:
+    from viewgrasp.bench.grid import BenchmarkSettings
+
+    assert "stable_views" not in BenchmarkSettings().to_dict()
+    assert BenchmarkSettings(stable_views=2).to_dict()["stable_views"] == 2
+    assert BenchmarkSettings().hash != BenchmarkSettings(stable_views=2).hash

@@ -24,13 +24,14 @@ def test_the_hull_down_to_the_table_fills_the_unseen_sides() -> None:
     np.testing.assert_allclose(load.com_world, [0.3, 0.0, BAR[2] / 2], atol=0.002)
 
 
+_ON_TABLE = np.array([[0.3, 0.0, 0.0], [0.35, 0.0, 0.0], [0.3, 0.05, 0.0], [0.36, 0.04, 0.0]])
 _WALL = np.column_stack([np.full(20, 0.3), np.linspace(0, 0.1, 20), np.linspace(0.01, 0.1, 20)])
 
 
 @pytest.mark.parametrize(
     "points",
-    [np.zeros((3, 3)), np.full((10, 3), np.nan), _WALL],
-    ids=["three_points", "all_nan", "one_vertical_plane"],
+    [np.zeros((3, 3)), np.full((10, 3), np.nan), _WALL, _ON_TABLE],
+    ids=["three_points", "all_nan", "one_vertical_plane", "all_on_the_table"],
 )
 def test_points_that_span_no_volume_give_no_estimate(points: np.ndarray) -> None:
     assert estimate_load(points, 0.0, LoadConfig()) is None
@@ -94,7 +95,9 @@ def test_load_config_validation(kwargs: dict[str, float]) -> None:
 
 
 @pytest.mark.parametrize("seed", range(5))
-def test_the_hull_is_trimeshs_hull_of_the_points_and_their_footprint(seed: int) -> None:
+def test_the_hull_is_trimeshs_hull_of_the_points_and_their_footprint(
+    seed: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
     # Our fan of tetrahedra over the points and their 2D hull on the table against trimesh's
     # repaired hull mesh over the points and every footprint point (some points lie below the
     # table, as noisy points next to it do).
@@ -105,6 +108,11 @@ def test_the_hull_is_trimeshs_hull_of_the_points_and_their_footprint(seed: int) 
     foot = points.copy()
     foot[:, 2] = 0.0
     hull = trimesh.convex.convex_hull(np.vstack([points, foot]))
+
+    def no_trimesh(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a cloud with volume took the trimesh fallback")
+
+    monkeypatch.setattr(trimesh.convex, "convex_hull", no_trimesh)
     load = estimate_load(points, 0.0, LoadConfig(density_prior_kg_m3=1.0))
     assert load is not None
     assert load.mass_kg == pytest.approx(hull.volume, rel=1e-12)

@@ -22,6 +22,10 @@ NO_QUANTISE_HELP = (
     "keep depth and poses as floats instead of the D435's 1 mm units and the arm's 0.1 mm / "
     "0.1 mrad grid (the episode then differs between machines in its last bits, and grows apart)"
 )
+STABLE_VIEWS_HELP = (
+    "stop rule: 1 (the report's) stops at the first grasp; N stops on a grasp accepted in each"
+    " of the last N views, as active_grasp does (1)"
+)
 DETECTOR_HELP = (
     f"grasp detector ({DEFAULT_DETECTOR}; report: the report's 300 deg rule; antipodal: the"
     f" default before antipodal2; antipodal2-OPT[-OPT] changes options, OPT in"
@@ -88,6 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="keep the static placement instead of letting the object fall to rest (physics)",
     )
     run.add_argument("--no-quantise", action="store_true", help=NO_QUANTISE_HELP)
+    run.add_argument("--stable-views", type=_positive_int, default=1, help=STABLE_VIEWS_HELP)
     run.add_argument(
         "--verify",
         action="store_true",
@@ -119,6 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--no-settle", action="store_true", help="static placement, no physics")
     bench.add_argument("--no-quantise", action="store_true", help=NO_QUANTISE_HELP)
+    bench.add_argument("--stable-views", type=_positive_int, default=1, help=STABLE_VIEWS_HELP)
     bench.add_argument(
         "--verify", action="store_true", help="check each grasp on the true mesh and lift it"
     )
@@ -256,6 +262,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         detector=args.detector,
         settle=not args.no_settle,
         quantise=not args.no_quantise,
+        stable_views=args.stable_views,
         robot=args.robot,
     )
     print(f"object {args.object}  pose {args.pose}  planner {args.planner}  seed {args.seed}")
@@ -314,6 +321,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         detector=args.detector,
         settle=not args.no_settle,
         quantise=not args.no_quantise,
+        stable_views=args.stable_views,
         noise=not args.no_noise,
         verify=args.verify,
         robot=args.robot,

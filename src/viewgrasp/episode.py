@@ -56,6 +56,8 @@ class EpisodeConfig:
             reports on a 0.1 mm / 0.1 mrad grid (the Panda's repeatability), the settled rest
             pose on the same grid (and the drop pose handed to Bullet on a 1 um / 1 urad one).
             False gives the float episode of before (#12), which differs between machines.
+        stable_views: the stop rule (``Explorer``): 1, the report's, stops at the first grasp;
+            N > 1 stops on a grasp accepted in each of the last N views (active_grasp's rule).
     """
 
     object: str
@@ -71,8 +73,12 @@ class EpisodeConfig:
     step_deg: float = 10.0
     settle: bool = True
     quantise: bool = True
+    stable_views: int = 1
 
     def __post_init__(self) -> None:
+        sv = self.stable_views
+        if isinstance(sv, bool) or not isinstance(sv, int) or sv < 1:
+            raise ConfigError(f"stable_views must be an integer >= 1, got {sv!r}")
         if not isinstance(self.quantise, bool):
             raise ConfigError(f"quantise must be True or False, got {self.quantise!r}")
         if isinstance(self.max_views, bool) or not isinstance(self.max_views, int):
@@ -192,6 +198,8 @@ class EpisodeResult:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict with the schema version and the field names of DESIGN.md."""
         cfg = asdict(self.config)
+        if cfg["stable_views"] == 1:  # the default: episodes read the same as before it existed
+            del cfg["stable_views"]
         return {
             "schema": SCHEMA_VERSION,
             "object": self.object_name,

@@ -239,6 +239,15 @@ class Explorer:
         rng: generator of the table plane's RANSAC sample; a seed or None for seed 0 (the
             simulated episode passes its own generator so that one seed drives the episode).
             An integer seed also seeds a planner given by name (``random``); otherwise 0.
+        stable_views: the stop rule. 1 (the report's, and the default): stop at the first
+            frame whose fused cloud gives a grasp. N > 1: stop only on a grasp that was
+            accepted, within ``stable_distance_m`` of where it is now, in each of the last N
+            frames, as active_grasp does (``NextBestView.best_grasp_prediction_is_stable``:
+            the best grasp's voxel scored in each of its last T views), so that a grasp the
+            next view refutes is not taken. At the view limit, or when the planner has no view
+            left, the best grasp of the last frame is taken even if it is not stable yet.
+        stable_distance_m: how far the centre of a grasp may move between the frames that
+            accept it, [m] (one leaf of the fused cloud, 4 mm, is the order of its noise).
     """
 
     def __init__(
@@ -254,9 +263,20 @@ class Explorer:
         depth_noise: DepthNoise | None = None,
         volume: VolumeMapConfig | None = None,
         rng: np.random.Generator | int | None = None,
+        stable_views: int = 1,
+        stable_distance_m: float = 0.01,
     ) -> None:
         if isinstance(max_views, bool) or not isinstance(max_views, int) or max_views < 1:
             raise ConfigError(f"max_views must be an integer >= 1, got {max_views!r}")
+        if isinstance(stable_views, bool) or not isinstance(stable_views, int) or stable_views < 1:
+            raise ConfigError(f"stable_views must be an integer >= 1, got {stable_views!r}")
+        if not (is_number(stable_distance_m) and stable_distance_m >= 0):
+            raise ConfigError(
+                f"stable_distance_m must be a number >= 0 [m], got {stable_distance_m!r}"
+            )
+        self.stable_views = stable_views
+        self.stable_distance_m = float(stable_distance_m)
+        self._recent_grasp_centres: list[FloatArray] = []
         planner_seed = rng if isinstance(rng, int) and not isinstance(rng, bool) else 0
         self.planner: Planner = (
             make_planner(planner, sphere=sphere, seed=planner_seed)
@@ -351,6 +371,31 @@ class Explorer:
                 depth[mask] = 0.0
         return self._step(DepthFrame(depth, intr, T), robot)
 
+    def _first_stable(self, grasps: tuple[Grasp, ...]) -> int | None:
+        """Index of the first grasp (best first) that the stop rule takes now, or None; and
+        remembers this frame's grasps for the next frames (``stable_views``)."""
+        centres = np.array([(g.contact_a_world + g.contact_b_world) / 2.0 for g in grasps])
+        need = self.stable_views - 1  # earlier frames that must have accepted it too
+        earlier = self._recent_grasp_centres[-need:] if need else []
+        self._recent_grasp_centres = [*earlier, centres.reshape(-1, 3)]
+        if not grasps or len(earlier) < need:
+            return None
+        for i, centre in enumerate(centres):
+            near = (
+                len(seen)
+                and np.min(np.linalg.norm(seen - centre, axis=1)) <= self.stable_distance_m
+                for seen in earlier
+            )
+            if all(near):
+                return i
+        return None
+
+    def _unstable_detail(self, when: str) -> str:
+        return (
+            f"taken at {when}: not yet accepted in {self.stable_views} frames in a row"
+            f" (stable_views)"
+        )
+
     def _step(self, frame: DepthFrame, robot_pixels: int) -> ExplorerStep:
         view = self.views + 1
         stages: list[Stage] = []
@@ -393,6 +438,9 @@ class Explorer:
             )
             grasps = tuple(found)
         timings["grasp"] = stage("CHECK_GRASPQUALITY", t, f"{len(grasps)}")
+        stable = self._first_stable(grasps)
+        if stable:  # the stable grasp first: it is the one the episode takes
+            grasps = (grasps[stable], *grasps[:stable], *grasps[stable + 1 :])
         self._visited.append(T[:3, 3].copy())
         self._lost = self._lost + 1 if len(seg.points_world) == 0 else 0
 
@@ -402,7 +450,7 @@ class Explorer:
         detail = ""
         next_T = look_at = None
         info: dict[str, Any] = {}
-        if grasps:
+        if grasps and stable is not None:
             stage("DONE", time.perf_counter())
             reason = "grasp_found"
         elif outside > 0.5 * len(self.fused):
@@ -417,6 +465,9 @@ class Explorer:
             )
             reason, detail = "object_lost", f"object {what} (segmentation: {seg.status})"
             stage("FAILED", time.perf_counter(), reason)
+        elif view == self.max_views and grasps:
+            reason, detail = "grasp_found", self._unstable_detail("the view limit")
+            stage("DONE", time.perf_counter(), detail)
         elif view == self.max_views:
             reason, detail = "view_limit", f"no grasp in {view} views"
             stage("FAILED", time.perf_counter(), reason)
@@ -438,7 +489,11 @@ class Explorer:
             stages.append(Stage("COMPUTE_NEXTACTION", t, planned_ms))
             timings["next_view"] = planned_ms
             info = decision.info
-            if decision.T_world_cam is None:
+            if decision.T_world_cam is None and grasps:
+                reason = "grasp_found"
+                detail = self._unstable_detail(f"the planner's last view ({decision.reason})")
+                stage("DONE", time.perf_counter(), detail)
+            elif decision.T_world_cam is None:
                 reason, detail = "planner_gave_up", decision.reason
                 stage("FAILED", time.perf_counter(), reason)
             else:

@@ -182,6 +182,7 @@ def _run_episode(
                 segmentation=seg_cfg,
                 depth_noise=cam.noise,
                 rng=rng,
+                stable_views=config.stable_views,
             )
             outcome = _explore(
                 config, explorer, cam, motion, scene, rng, rec, views, on_view, on_step

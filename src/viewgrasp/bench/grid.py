@@ -162,6 +162,8 @@ class BenchmarkSettings:
         robot: camera motion, ``panda`` (the arm) or ``free`` (a free-flying camera).
         quantise: ``EpisodeConfig.quantise``; a folder written before it existed holds float
             episodes and is refused (its settings lack it).
+        stable_views: ``EpisodeConfig.stable_views``, the stop rule; left out of the settings'
+            dict (and hash) at its default 1, so folders written before it existed resume.
     """
 
     max_views: int = 10
@@ -173,6 +175,7 @@ class BenchmarkSettings:
     radius_m: float = float(_EPISODE_DEFAULTS["radius_m"])  # type: ignore[arg-type]
     robot: str = str(_EPISODE_DEFAULTS["robot"])
     quantise: bool = True
+    stable_views: int = 1
 
     def __post_init__(self) -> None:
         for flag in ("settle", "noise", "verify", "quantise"):
@@ -192,12 +195,15 @@ class BenchmarkSettings:
             object=object, pose=pose, planner=planner, seed=seed, max_views=self.max_views,
             noise=self.noise, detector=self.detector, settle=self.settle,
             radius_m=self.radius_m, step_deg=self.step_deg, robot=self.robot,
-            quantise=self.quantise,
+            quantise=self.quantise, stable_views=self.stable_views,
         )  # fmt: skip
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict of every setting (``BenchmarkSettings(**d)`` reads it back)."""
-        return dataclasses.asdict(self)
+        settings = dataclasses.asdict(self)
+        if settings["stable_views"] == 1:
+            del settings["stable_views"]
+        return settings
 
     @property
     def hash(self) -> str:
