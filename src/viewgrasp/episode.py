@@ -13,6 +13,7 @@ from typing import Any, Final, Literal
 import numpy as np
 
 from ._errors import ConfigError, ViewgraspError
+from ._validate import require
 from .geometry import spawn_quat_wxyz
 from .grasp.registry import DEFAULT_DETECTOR, check_detector_name
 from .perception.fusion import FusedCloud
@@ -76,9 +77,7 @@ class EpisodeConfig:
     stable_views: int = 1
 
     def __post_init__(self) -> None:
-        sv = self.stable_views
-        if isinstance(sv, bool) or not isinstance(sv, int) or sv < 1:
-            raise ConfigError(f"stable_views must be an integer >= 1, got {sv!r}")
+        require(self, integers=(("stable_views", 1),))
         if not isinstance(self.quantise, bool):
             raise ConfigError(f"quantise must be True or False, got {self.quantise!r}")
         if isinstance(self.max_views, bool) or not isinstance(self.max_views, int):

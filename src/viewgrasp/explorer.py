@@ -35,7 +35,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ._errors import ConfigError, FrameError
-from ._validate import is_number
+from ._validate import is_number, require
 from .grasp.base import Grasp, GraspDetector, UncertainSpace
 from .grasp.registry import DEFAULT_DETECTOR, make_detector
 from .perception.fusion import FusedCloud
@@ -268,14 +268,9 @@ class Explorer:
     ) -> None:
         if isinstance(max_views, bool) or not isinstance(max_views, int) or max_views < 1:
             raise ConfigError(f"max_views must be an integer >= 1, got {max_views!r}")
-        if isinstance(stable_views, bool) or not isinstance(stable_views, int) or stable_views < 1:
-            raise ConfigError(f"stable_views must be an integer >= 1, got {stable_views!r}")
-        if not (is_number(stable_distance_m) and stable_distance_m >= 0):
-            raise ConfigError(
-                f"stable_distance_m must be a number >= 0 [m], got {stable_distance_m!r}"
-            )
         self.stable_views = stable_views
-        self.stable_distance_m = float(stable_distance_m)
+        self.stable_distance_m = stable_distance_m
+        require(self, nonnegative=("stable_distance_m",), integers=(("stable_views", 1),))
         self._recent_grasp_centres: list[FloatArray] = []
         planner_seed = rng if isinstance(rng, int) and not isinstance(rng, bool) else 0
         self.planner: Planner = (
@@ -374,9 +369,11 @@ class Explorer:
     def _first_stable(self, grasps: tuple[Grasp, ...]) -> int | None:
         """Index of the first grasp (best first) that the stop rule takes now, or None; and
         remembers this frame's grasps for the next frames (``stable_views``)."""
-        centres = np.array([(g.contact_a_world + g.contact_b_world) / 2.0 for g in grasps])
         need = self.stable_views - 1  # earlier frames that must have accepted it too
-        earlier = self._recent_grasp_centres[-need:] if need else []
+        if not need:  # the report's rule: the first grasp, nothing to remember
+            return 0 if grasps else None
+        centres = np.array([(g.contact_a_world + g.contact_b_world) / 2.0 for g in grasps])
+        earlier = self._recent_grasp_centres[-need:]
         self._recent_grasp_centres = [*earlier, centres.reshape(-1, 3)]
         if not grasps or len(earlier) < need:
             return None
