@@ -48,12 +48,13 @@ bench: $(STAMP)
 
 # The planner comparison of the README (73 unnamed YCB objects x 10 poses, seed 0, the arm):
 # the planners' episodes, the oracle's bound, then docs/planners/. Both runs resume after a kill.
-# With the default detector and its feasibility bound (PLANNER_DETECTOR and PLANNER_FEASIBILITY
+# With the default detector and the poses where a holding grasp exists (the search on the true
+# mesh or the default's bound; PLANNER_DETECTOR and PLANNER_FEASIBILITY
 # change them; the comparison with antipodal, before antipodal2 became the default, is at commit
 # 8563070, with that commit's docs/detectors/feasible_ycb_other.csv).
 PLANNERS ?= fixed,random,info_gain,heuristic3d,grasp_driven,pca_across,info_gain_nocost,pca_across_driven
 PLANNER_DETECTOR ?= antipodal2
-PLANNER_FEASIBILITY ?= docs/detectors/feasible_ycb_other_antipodal2.csv
+PLANNER_FEASIBILITY ?= docs/detectors/feasible_ycb_other_search.csv
 planners: $(STAMP)
 	$(BIN)/viewgrasp benchmark --objects ycb-other --planners $(PLANNERS) --seeds 0 --verify \
 		--no-plots --resume --out runs/planners_s0 --detector $(PLANNER_DETECTOR) \
