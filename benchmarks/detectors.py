@@ -17,8 +17,8 @@ before it) and their variants ``antipodal2-OPT[-OPT...]`` (``viewgrasp.grasp.reg
 the pads seat), ``seataxis`` / ``seatnormals`` / ``seatreferee`` (what the seat's line is judged
 against), ``noload`` (no load check), ``loadRHO`` (density prior RHO kg/m^3), ``muX`` (friction
 coefficient X assumed by the detector, the referee keeping its 0.5), ``minwMM`` (no grasp
-narrower than MM mm; ``minw0``: no limit) and ``inconeX`` (a patch's share of normals in the
-cone).
+narrower than MM mm; ``minw0``: no limit), ``inconeX`` (a patch's share of normals in the
+cone) and ``tipsMM`` (the hand held back up to MM mm where every approach reaches the table).
 
 With ``--rows``, each finished episode is also appended to ``ROWS.partial.jsonl`` at once: a
 killed run started again with the same arguments goes on where it stopped (the file is removed

@@ -456,8 +456,12 @@ def test_variants_by_name_change_only_their_options() -> None:
     cfg = combined.config
     assert (cfg.check_seat, cfg.friction_coef, cfg.check_load) == (False, 0.35, True)
     assert (cfg.load.density_prior_kg_m3, cfg.min_width_m) == (600.0, 0.012)
+    tips = make_detector("antipodal2-tips6")
+    assert isinstance(tips, AntipodalDetector)
+    assert tips.config.tip_offsets_m == (0.001, 0.002, 0.003, 0.004, 0.005, 0.006)
     assert base_detector("antipodal-noseat") == "antipodal" and base_detector("report") == "report"
-    for bad in ("antipodal-bogus", "antipodal-mux", "antipodal-", "report-noseat", "nope"):
+    bad_names = ("antipodal-bogus", "antipodal-mux", "antipodal-tipsx", "antipodal-tips0")
+    for bad in (*bad_names, "antipodal-", "report-noseat", "nope"):
         with pytest.raises(ConfigError, match="valid"):
             make_detector(bad)
     with pytest.raises(ConfigError):
@@ -501,3 +505,43 @@ def test_the_two_antipodal_presets_and_their_options() -> None:
         make_detector("antipodal2-incone1.5")
     with pytest.raises(ConfigError, match="seat_reference"):
         AntipodalDetectorConfig(seat_reference="pads")  # type: ignore[arg-type]
+
+
+def test_a_flat_bar_is_also_taken_with_the_hand_held_back_when_the_target_is_too_low() -> None:
+    """With ``tip_offsets_m``, a pair whose approaches all reach the table with the contacts on
+    the grasp target is tried with the hand held back: the contacts near the fingertips."""
+    cloud = box_cloud((0.05, 0.08, 0.014), spacing=0.002)
+    grip = GripperSpec()
+    plain = AntipodalDetector(AntipodalDetectorConfig(min_patch_in_cone=0.5)).detect(cloud)
+    tips = AntipodalDetector(
+        AntipodalDetectorConfig(min_patch_in_cone=0.5, tip_offsets_m=(0.006,))
+    ).detect(cloud)
+    assert plain and tips
+
+    def back_m(g: Grasp) -> float:
+        mid = (g.contact_a_world + g.contact_b_world) / 2
+        return float((mid - g.T_world_grasp[:3, 3]) @ g.T_world_grasp[:3, 2])
+
+    assert all(back_m(g) == pytest.approx(0.0, abs=1e-12) for g in plain)
+    held_back = [g for g in tips if back_m(g) == pytest.approx(0.006, abs=1e-12)]
+    assert held_back
+    plain_pairs = {tuple(np.round(g.contact_a_world, 6)) for g in plain}
+    for g in held_back:
+        # A pair the plain detector could not pose, now clear of the cloud and the table.
+        assert tuple(np.round(g.contact_a_world, 6)) not in plain_pairs
+        clear = gripper_collides(
+            g.T_world_grasp,
+            opening_m=g.opening_m,
+            gripper=grip,
+            points_world=cloud.points_world,
+            table_clearance_m=0.002,
+        )
+        assert clear is None
+        assert g.contact_a_world[2] < 0.0072  # the contacts below the fingertips' reach
+        assert float(np.dot(g.T_world_grasp[:3, 1], closing_axis(g))) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("offsets", [(0.0,), (-0.006,), (0.03,), (float("nan"),)])
+def test_tip_offsets_must_be_small_positive_lengths(offsets: tuple[float, ...]) -> None:
+    with pytest.raises(ConfigError, match=r"tip_offsets_m needs offsets in \(0, 0.02\) m"):
+        AntipodalDetectorConfig(tip_offsets_m=offsets)

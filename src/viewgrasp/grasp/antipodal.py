@@ -182,6 +182,12 @@ class AntipodalDetectorConfig:
             often (379); with the width limit, precision 91 % (``antipodal-noload``
             against the default in ``benchmarks/detectors.py``).
         load: the grip's capacity and the density prior of the load check.
+        tip_offsets_m: when every approach of a pair reaches below the table with the
+            contacts on the grasp target, the hand is held back by each of these in turn, [m]
+            (the contacts nearer the fingertips, which end 7.2 mm beyond the target on the
+            Panda): an object lying flat and a few millimetres thick is held only by the tips of
+            the pads (the search on the true mesh, ``truth/grasp_search.py``, found 78 such
+            poses). Empty: not tried.
     """
 
     friction_coef: float = 0.5
@@ -221,6 +227,7 @@ class AntipodalDetectorConfig:
     seat_reference: Literal["axis", "normals", "referee"] = "axis"
     check_load: bool = True
     load: LoadConfig = field(default_factory=LoadConfig)
+    tip_offsets_m: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         require(
@@ -241,6 +248,13 @@ class AntipodalDetectorConfig:
                 *(("max_grasps", 1), ("num_approaches", 1)),
             ),
         )
+        offsets = tuple(self.tip_offsets_m)
+        if not all(is_number(v) and 0 < v < 0.02 for v in offsets):
+            raise ConfigError(
+                "AntipodalDetectorConfig.tip_offsets_m needs offsets in (0, 0.02) m, got"
+                f" {self.tip_offsets_m!r}"
+            )
+        object.__setattr__(self, "tip_offsets_m", tuple(float(v) for v in offsets))
         if self.seat_reference not in ("axis", "normals", "referee"):
             raise ConfigError(
                 "AntipodalDetectorConfig.seat_reference must be 'axis', 'normals' or 'referee',"
@@ -473,6 +487,16 @@ class AntipodalDetector:
                 prep.voxel_of,
                 accept,
             )
+            # Every approach reached the table: held back, the pads' tips may reach the pair.
+            for back in () if screened else cfg.tip_offsets_m:
+                T, held_back_screened = self._report.first_clear_pose(
+                    *(pa, pb, cand.closing_world[k], opening, mean_vp, prep.down, prep.points),
+                    *(prep.voxel_of, accept),
+                    back_m=back,
+                )
+                screened |= held_back_screened
+                if T is not None:
+                    break
             checked += screened
             if T is not None:
                 na, nb = cand.normal_a_world[k], cand.normal_b_world[k]

@@ -20,7 +20,9 @@ changed, for ablations and to reproduce results measured with an earlier default
 - ``noload`` / ``load`` / ``loadRHO``: the load check off / on / on with density prior RHO kg/m^3;
 - ``muX``: friction coefficient X assumed by the detector;
 - ``minwMM``: no grasp narrower than MM millimetres;
-- ``inconeX``: a patch needs a share X in [0, 1] of its normals inside the friction cone.
+- ``inconeX``: a patch needs a share X in [0, 1] of its normals inside the friction cone;
+- ``tipsMM``: where every approach reaches the table, the hand held back 1, 2, ... up to MM
+  millimetres, the least that clears it (the contacts nearer the fingertips: ``tip_offsets_m``).
 
 An option may be given once.
 """
@@ -65,7 +67,7 @@ QUALITY_UNITS: Final[dict[str, str]] = {
 ANTIPODAL_OPTIONS: Final = (
     *("nomap", "noseat", "seataxis", "seatnormals", "seatreferee", "noload", "load"),
     "loadRHO",
-    *("muX", "minwMM", "inconeX"),
+    *("muX", "minwMM", "inconeX", "tipsMM"),
 )
 
 
@@ -109,6 +111,10 @@ def _antipodal_option(base: AntipodalDetectorConfig, option: str) -> dict[str, A
             return {"friction_coef": float(option.removeprefix("mu"))}
         if option.startswith("minw"):
             return {"min_width_m": float(option.removeprefix("minw")) / 1000.0}
+        if option.startswith("tips"):
+            most_mm = int(option.removeprefix("tips"))
+            if most_mm >= 1:
+                return {"tip_offsets_m": tuple(k / 1000.0 for k in range(1, most_mm + 1))}
         if option.startswith("incone"):
             return {"min_patch_in_cone": float(option.removeprefix("incone"))}
     except ValueError:

@@ -331,10 +331,13 @@ class ReportDetector:
         points_world: FloatArray,
         voxel_of: IndexArray,
         accept: Callable[[FloatArray], bool] | None = None,
+        back_m: float = 0.0,
     ) -> tuple[FloatArray | None, bool]:
         """The first ``T_world_grasp`` among the ordered approaches that collides with nothing
         (and that ``accept`` takes, when given), and whether any approach cleared the table (so
-        the cloud had to be checked).
+        the cloud had to be checked). ``back_m`` > 0 holds the hand that far back along the
+        approach from the contacts' midpoint (the pose's origin, the grasp target, is there):
+        the contacts then lie nearer the fingertips.
 
         Exact against every point of ``points_world`` (N, 3), but fast: a point lies within
         ``leaf_m * sqrt(3)`` of its voxel's centroid (``centroids_world[voxel_of]``), so only the
@@ -346,6 +349,8 @@ class ReportDetector:
         zs = self.approaches(y, mid - mean_viewpoint_world)
         xs = _cross(y, zs)
         centers, halves = self.gripper.boxes_grasp(opening_m)
+        if back_m:  # the same boxes about the midpoint as those about the held-back target
+            centers = centers - np.array([0.0, 0.0, back_m])
         corners = box_corners(centers, halves)
         # World z of every corner for every approach; row 2 of R is (x_z, y_z, z_z).
         corner_z = np.outer(xs[:, 2], corners[:, 0]) + np.outer(zs[:, 2], corners[:, 2])
@@ -376,7 +381,7 @@ class ReportDetector:
                 close = points_world[near[voxel_of]] - mid
                 if _any_point_in_boxes(close @ R, centers, halves):
                     continue
-            pose = make_pose(R, mid)
+            pose = make_pose(R, mid - back_m * R[:, 2] if back_m else mid)
             if accept is None or accept(pose):
                 return pose, True
         return None, True
