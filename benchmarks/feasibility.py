@@ -24,7 +24,6 @@ import csv
 import sys
 import time
 from collections import defaultdict
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +40,13 @@ def _job(job: tuple[str, int, int, str]) -> dict[str, Any]:
 
     name, pose, seed, detector = job
     return check_feasible(name, pose, seed=seed, detector_name=detector).to_dict()
+
+
+def _progress(row: dict[str, Any]) -> str:
+    return (
+        f"{row['object']} pose {row['pose']}: feasible {row['feasible']} ({row['holding']}"
+        f"/{row['checked']} checked held; {' '.join(row['reasons'])})"
+    )
 
 
 def main() -> int:
@@ -84,29 +90,14 @@ def main() -> int:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         path = Path(args.out).with_suffix(".partial.jsonl")
         settings = {"detector": detector, "seed": args.seed}
-        records = journal.finished(path, settings)
-        if isinstance(records, str):
-            print(records, file=sys.stderr)
+        got = journal.run_pool(
+            path, settings, jobs, _job, key=lambda r: (r["object"], r["pose"], r["seed"]),
+            job_key=lambda j: j[:3], workers=args.workers, describe=_progress,
+        )  # fmt: skip
+        if isinstance(got, str):
+            print(got, file=sys.stderr)
             return 2
-        done = {(r["object"], r["pose"], r["seed"]): r for r in records}
-        todo = [j for j in jobs if (j[0], j[1], j[2]) not in done]
-        if done:
-            print(f"resuming: {len(jobs) - len(todo)} of {len(jobs)} poses read from {path}",
-                  file=sys.stderr)  # fmt: skip
-        with ProcessPoolExecutor(args.workers) as pool, journal.appending(
-            path, settings, new=not done
-        ) as fh:
-            for i, row in enumerate(pool.map(_job, todo), len(jobs) - len(todo) + 1):
-                journal.append(fh, row)
-                done[(row["object"], row["pose"], row["seed"])] = row
-                print(
-                    f"[{i}/{len(jobs)}] {row['object']} pose {row['pose']}: feasible"
-                    f" {row['feasible']} ({row['holding']}/{row['checked']} checked held;"
-                    f" {' '.join(row['reasons'])})",
-                    file=sys.stderr,
-                    flush=True,
-                )
-        rows = [done[(o, p, seed)] for o, p, seed, _ in jobs]
+        rows = got
     with open(args.out, "w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(KEYS)

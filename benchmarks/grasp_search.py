@@ -29,7 +29,6 @@ import csv
 import sys
 import time
 from collections import defaultdict
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +56,13 @@ def _job(job: tuple[str, int, int]) -> dict[str, Any]:
     result = search_holding_grasp(placed, seed=seed).to_dict()
     row.update(result, wall_time_s=time.perf_counter() - start)
     return row
+
+
+def _progress(row: dict[str, Any]) -> str:
+    return (
+        f"{row['object']} pose {row['pose']}: holds {row['holds']} ({row['checked']} checked,"
+        f" {row['verified']} verified, {row['lifted']} lifted; {row['wall_time_s']:.1f} s)"
+    )
 
 
 def _csv_row(r: dict[str, Any]) -> list[Any]:
@@ -112,30 +118,13 @@ def main() -> int:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         path = Path(args.out).with_suffix(".partial.jsonl")
         settings = {"search": "mesh", "seed": args.seed}
-        records = journal.finished(path, settings)
-        if isinstance(records, str):
-            print(records, file=sys.stderr)
+        rows = journal.run_pool(
+            path, settings, jobs, _job, key=lambda r: (r["object"], r["pose"], r["seed"]),
+            job_key=lambda j: j, workers=args.workers, describe=_progress,
+        )  # fmt: skip
+        if isinstance(rows, str):
+            print(rows, file=sys.stderr)
             return 2
-        done = {(r["object"], r["pose"], r["seed"]): r for r in records}
-        todo = [j for j in jobs if j not in done]
-        if done:
-            print(f"resuming: {len(jobs) - len(todo)} of {len(jobs)} poses read from {path}",
-                  file=sys.stderr)  # fmt: skip
-        with (
-            ProcessPoolExecutor(args.workers) as pool,
-            journal.appending(path, settings, new=not done) as fh,
-        ):
-            for i, row in enumerate(pool.map(_job, todo), len(jobs) - len(todo) + 1):
-                journal.append(fh, row)
-                done[(row["object"], row["pose"], row["seed"])] = row
-                print(
-                    f"[{i}/{len(jobs)}] {row['object']} pose {row['pose']}: holds {row['holds']}"
-                    f" ({row['checked']} checked, {row['verified']} verified, {row['lifted']}"
-                    f" lifted; {row['wall_time_s']:.1f} s)",
-                    file=sys.stderr,
-                    flush=True,
-                )
-        rows = [done[j] for j in jobs]
         with open(args.out, "w", newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow(KEYS)

@@ -1,12 +1,15 @@
 """A killed benchmark script's finished jobs, kept so that a new run with the same settings goes
 on where it stopped: ``PATH`` holds the run's settings on its first line, then one JSON record
-per finished job, each appended and flushed at once (detectors.py, feasibility.py). The settings
+per finished job, each appended and flushed at once (detectors.py, feasibility.py,
+grasp_search.py). The settings
 line also holds the code's ``source_digest``: a journal of other code is not reused."""
 
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+import sys
+from collections.abc import Callable, Hashable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, TextIO
@@ -46,3 +49,35 @@ def append(fh: TextIO, record: Any) -> None:
     """One finished job's record, on disk at once (a killed run keeps it)."""
     fh.write(json.dumps(record) + "\n")
     fh.flush()
+
+
+def run_pool(
+    path: Path,
+    settings: dict[str, Any],
+    jobs: Sequence[Any],
+    work: Callable[[Any], dict[str, Any]],
+    *,
+    key: Callable[[dict[str, Any]], Hashable],
+    job_key: Callable[[Any], Hashable],
+    workers: int,
+    describe: Callable[[dict[str, Any]], str],
+) -> list[dict[str, Any]] | str:
+    """Every job's record, in the order of ``jobs``: those of a killed run with these settings
+    read back from the journal at ``path``, the rest computed by ``work`` in a pool of
+    ``workers`` processes, each appended at once and printed (``[i/n] describe(record)``) to
+    stderr. The caller removes the journal once it has written what it makes of the records. A
+    sentence instead when the journal holds another run (``finished``)."""
+    records = finished(path, settings)
+    if isinstance(records, str):
+        return records
+    done = {key(r): r for r in records}
+    todo = [j for j in jobs if job_key(j) not in done]
+    if done:
+        print(f"resuming: {len(jobs) - len(todo)} of {len(jobs)} jobs read from {path}",
+              file=sys.stderr)  # fmt: skip
+    with ProcessPoolExecutor(workers) as pool, appending(path, settings, new=not done) as fh:
+        for i, record in enumerate(pool.map(work, todo), len(jobs) - len(todo) + 1):
+            append(fh, record)
+            done[key(record)] = record
+            print(f"[{i}/{len(jobs)}] {describe(record)}", file=sys.stderr, flush=True)
+    return [done[job_key(j)] for j in jobs]

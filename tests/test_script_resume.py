@@ -45,3 +45,33 @@ def test_the_oracles_csv_is_resumed_by_the_code_that_began_it_only(tmp_path: Pat
     side.write_text("0123456789abcdef\n")
     with pytest.raises(SystemExit, match=r"begun by other code \(source 0123456789abcdef"):
         oracle.check_source(out)
+
+
+def _square(job: int) -> dict[str, int]:
+    return {"job": job, "square": job * job}
+
+
+def test_a_pool_run_computes_only_the_jobs_a_killed_run_left(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path, settings = tmp_path / "rows.partial.jsonl", {"grid": "squares"}
+    with journal.appending(path, settings, new=True) as fh:  # a run killed after two jobs
+        journal.append(fh, {"job": 3, "square": 9})
+        journal.append(fh, {"job": 1, "square": -1})  # not recomputed: read back as it is
+    rows = journal.run_pool(
+        path, settings, [1, 2, 3, 4], _square, key=lambda r: r["job"], job_key=lambda j: j,
+        workers=1, describe=lambda r: f"job {r['job']}",
+    )  # fmt: skip
+    assert rows == [
+        {"job": 1, "square": -1}, {"job": 2, "square": 4}, {"job": 3, "square": 9},
+        {"job": 4, "square": 16},
+    ]  # fmt: skip
+    err = capsys.readouterr().err
+    assert "resuming: 2 of 4 jobs" in err and "[3/4] job 2" in err and "[4/4] job 4" in err
+    # Everything is in the journal now; another run reads it all back.
+    assert len(journal.finished(path, settings)) == 4
+    other = journal.run_pool(
+        path, {"grid": "cubes"}, [1], _square, key=lambda r: r["job"], job_key=lambda j: j,
+        workers=1, describe=str,
+    )  # fmt: skip
+    assert isinstance(other, str) and "other settings" in other
