@@ -8,7 +8,8 @@
 Each object is settled at each spawn pose as in an episode; antipodal pairs sampled on its true
 mesh, over approaches and grasp depths, go to the referee (the geometric check, then the lift)
 until one holds. Prints the poses with a holding grasp per object and in all, and writes one CSV
-row per object and pose (with the holding grasp's pose, for pictures). Each finished pose is
+row per object and pose (with the holding grasp's pose, for pictures, and how far its hand is
+held back from the contacts). Each finished pose is
 also appended to ``OUT.partial.jsonl`` at once: a killed run started again with the same
 arguments goes on where it stopped. ``--reuse`` reads ``--out`` instead of searching.
 
@@ -38,7 +39,7 @@ import journal
 #: The columns of the search's CSV.
 KEYS = ("object", "pose", "seed", "holds", "pairs", "screened", "checked", "verified", "lifted",
         "reasons", "settle_status", "grasp_position_world", "grasp_quat_wxyz", "grasp_width_m",
-        "grasp_opening_m", "wall_time_s")  # fmt: skip
+        "grasp_opening_m", "grasp_back_m", "wall_time_s")  # fmt: skip
 
 
 def _job(job: tuple[str, int, int]) -> dict[str, Any]:
@@ -65,6 +66,13 @@ def _progress(row: dict[str, Any]) -> str:
     )
 
 
+def _held_back_m(grasp: dict[str, Any]) -> float:
+    """How far the hand is held back from the contacts' midpoint along the approach, [m]."""
+    T = grasp["T_world_grasp"]
+    a, b = grasp["contact_a_world"], grasp["contact_b_world"]
+    return sum(((a[i] + b[i]) / 2.0 - T[i][3]) * T[i][2] for i in range(3))
+
+
 def _csv_row(r: dict[str, Any]) -> list[Any]:
     grasp = r.get("grasp") or {}
     out = dict(r)
@@ -73,6 +81,7 @@ def _csv_row(r: dict[str, Any]) -> list[Any]:
     out["grasp_quat_wxyz"] = " ".join(f"{v:.6f}" for v in grasp.get("quat_wxyz", []))
     out["grasp_width_m"] = f"{grasp['width_m']:.4f}" if grasp else ""
     out["grasp_opening_m"] = f"{grasp['opening_m']:.4f}" if grasp else ""
+    out["grasp_back_m"] = f"{_held_back_m(grasp):.4f}" if grasp else ""
     return [out[k] for k in KEYS]
 
 

@@ -88,9 +88,9 @@ class GraspSearchConfig:
     num_approaches: int = 12
     depth_offsets_m: tuple[float, ...] = (0.0, -0.006)
     screen_points: int = 4000
-    max_checked: int = 300
+    max_checked: int = 600
     checks_per_pair: int = 3
-    max_lifted: int = 10
+    max_lifted: int = 40
     seed: int = 0
     gripper: GripperSpec = field(default_factory=GripperSpec.panda)
 
