@@ -38,9 +38,11 @@ def finished(path: Path, settings: dict[str, Any]) -> list[Any] | str:
 
 @contextmanager
 def appending(path: Path, settings: dict[str, Any], *, new: bool) -> Iterator[TextIO]:
-    """The journal open for appending; a ``new`` one starts with its settings line."""
+    """The journal open for appending; a ``new`` one starts with its settings line (unless the
+    file already holds it: a run killed before its first job finished)."""
+    started = path.exists() and path.stat().st_size > 0
     with open(path, "a") as fh:
-        if new:
+        if new and not started:
             fh.write(json.dumps({"settings": _keyed(settings)}) + "\n")
         yield fh
 

@@ -460,9 +460,12 @@ def test_variants_by_name_change_only_their_options() -> None:
     assert isinstance(tips, AntipodalDetector)
     assert tips.config.tip_offsets_m == (0.001, 0.002, 0.003, 0.004, 0.005, 0.006)
     assert base_detector("antipodal-noseat") == "antipodal" and base_detector("report") == "report"
-    bad_names = ("antipodal-bogus", "antipodal-mux", "antipodal-tipsx", "antipodal-tips0")
+    bad_names = ("antipodal-bogus", "antipodal-mux", "antipodal-tipsx", "antipodal-tips+6")
     for bad in (*bad_names, "antipodal-", "report-noseat", "nope"):
         with pytest.raises(ConfigError, match="valid"):
+            make_detector(bad)
+    for bad in ("antipodal2-tips0", "antipodal2-tips20"):
+        with pytest.raises(ConfigError, match=r"held back 1 to 19 mm at most \(tips1 ... tips19\)"):
             make_detector(bad)
     with pytest.raises(ConfigError):
         make_detector("antipodal-mu-1")  # a value out of range: the config's own check

@@ -141,3 +141,22 @@ def test_the_script_counts_the_union_and_writes_it_as_a_feasibility_file(
     }  # fmt: skip
     assert "| a | 2 | 1 | 1 | 1 | 2 |" in table.read_text()
     assert "| all | 4 | 1 | 1 | 2 | 3 |" in table.read_text()
+
+
+def test_a_mesh_whose_winding_does_not_say_outward_still_gives_its_pairs() -> None:
+    box = trimesh.creation.box((0.05, 0.03, 0.12))
+    box.apply_translation([0.3, 0.0, 0.06])
+    faces = np.array(box.faces)
+    faces[0] = faces[0][::-1]  # one triangle wound the other way: no consistent outside
+    truth = TrueObject(trimesh.Trimesh(box.vertices, faces, process=False), seed=0)
+    assert not truth.normals_oriented
+    cfg = GraspSearchConfig(num_points=500)
+    a, b, n_a, n_b, angle_b = antipodal_pairs(truth, cfg, default_geometric_config())
+    assert len(a) > 10
+    y = (b - a) / np.linalg.norm(b - a, axis=1)[:, None]
+    # Both signs of each normal were tried; the kept pairs close into the material and each
+    # far normal is turned to point out along the closing line.
+    assert np.allclose(np.einsum("ij,ij->i", n_a, y), -1.0, atol=1e-6)
+    assert np.all(np.einsum("ij,ij->i", n_b, y) > 0.99) and np.all(angle_b < 1.0)
+    width = np.linalg.norm(b - a, axis=1)
+    assert np.all(np.isclose(width, 0.03, atol=1e-4) | np.isclose(width, 0.05, atol=1e-4))

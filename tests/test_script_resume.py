@@ -75,3 +75,13 @@ def test_a_pool_run_computes_only_the_jobs_a_killed_run_left(
         workers=1, describe=str,
     )  # fmt: skip
     assert isinstance(other, str) and "other settings" in other
+
+
+def test_a_run_killed_before_its_first_job_resumes_more_than_once(tmp_path: Path) -> None:
+    path, settings = tmp_path / "rows.partial.jsonl", {"grid": "squares"}
+    with journal.appending(path, settings, new=True):
+        pass  # killed before any job finished: the settings line only
+    for _ in range(2):
+        with journal.appending(path, settings, new=not journal.finished(path, settings)) as fh:
+            journal.append(fh, {"job": 1, "square": 1})
+    assert journal.finished(path, settings) == [{"job": 1, "square": 1}] * 2

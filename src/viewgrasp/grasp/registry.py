@@ -111,12 +111,18 @@ def _antipodal_option(base: AntipodalDetectorConfig, option: str) -> dict[str, A
             return {"friction_coef": float(option.removeprefix("mu"))}
         if option.startswith("minw"):
             return {"min_width_m": float(option.removeprefix("minw")) / 1000.0}
-        if option.startswith("tips"):
+        if option.startswith("tips") and option.removeprefix("tips").isdigit():
             most_mm = int(option.removeprefix("tips"))
-            if most_mm >= 1:
-                return {"tip_offsets_m": tuple(k / 1000.0 for k in range(1, most_mm + 1))}
+            if not 1 <= most_mm <= 19:
+                raise ConfigError(
+                    f"antipodal detector option '{option}': the hand is held back 1 to 19 mm"
+                    " at most (tips1 ... tips19)"
+                )
+            return {"tip_offsets_m": tuple(k / 1000.0 for k in range(1, most_mm + 1))}
         if option.startswith("incone"):
             return {"min_patch_in_cone": float(option.removeprefix("incone"))}
+    except ConfigError:
+        raise
     except ValueError:
         pass
     raise ConfigError(

@@ -120,7 +120,8 @@ class GraspSearchResult:
     Attributes:
         holds: a grasp held (verified on the true mesh and lifted).
         pairs: antipodal pairs after the cell-and-axis thinning.
-        screened: poses that cleared the table-and-collision screen.
+        screened: poses that cleared the table-and-collision screen (at most
+            ``checks_per_pair`` counted per pair).
         checked: geometric checks run; ``verified`` of them passed; ``lifted`` lift tests run.
         reasons: the geometric checks' and lifts' failure reasons, counted.
         grasp: the holding grasp's record (``Grasp.to_dict``), or None.
