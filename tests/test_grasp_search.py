@@ -160,3 +160,15 @@ def test_a_mesh_whose_winding_does_not_say_outward_still_gives_its_pairs() -> No
     assert np.all(np.einsum("ij,ij->i", n_b, y) > 0.99) and np.all(angle_b < 1.0)
     width = np.linalg.norm(b - a, axis=1)
     assert np.all(np.isclose(width, 0.03, atol=1e-4) | np.isclose(width, 0.05, atol=1e-4))
+
+
+def test_a_tube_gives_pairs_across_one_wall_and_across_both() -> None:
+    tube = trimesh.creation.annulus(r_min=0.02, r_max=0.025, height=0.08)
+    tube.apply_translation([0.3, 0.0, 0.04])
+    truth = TrueObject(tube, seed=0)
+    a, b, *_ = antipodal_pairs(truth, GraspSearchConfig(), default_geometric_config())
+    width = np.linalg.norm(b - a, axis=1)
+    assert np.any(np.abs(width - 0.005) < 1e-3)  # across one wall, from the outside
+    # Across the whole tube (the inner wall left, the far wall entered and left): its diameter.
+    assert np.any(np.abs(width - 0.05) < 1e-3)
+    assert np.all(width <= 0.078 + 1e-9)

@@ -186,7 +186,7 @@ class AntipodalDetectorConfig:
             contacts on the grasp target, the hand is held back by each of these in turn, [m]
             (the contacts nearer the fingertips, which end 7.2 mm beyond the target on the
             Panda): an object lying flat and a few millimetres thick is held only by the tips of
-            the pads (the search on the true mesh, ``truth/grasp_search.py``, found 82 such
+            the pads (the search on the true mesh, ``truth/grasp_search.py``, found 98 such
             poses). Empty: not tried.
     """
 

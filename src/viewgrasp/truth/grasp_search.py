@@ -11,9 +11,10 @@ decide every candidate:
 1. ``num_points`` area-uniform samples of the true surface, each with its outward face normal
    (both signs where the mesh's winding does not say which is outward).
 2. From each, a ray into the material along the inward normal; where it leaves is the second
-   contact. A pair is kept when the two contacts are at most ``max_opening - width_margin_m``
-   apart and the second face's normal lies inside the friction cone about the closing line
-   (the first lies on it by construction).
+   contact, and where it leaves again after entering the object once more (across a cup's two
+   walls, a handle's loop) a second candidate. A pair is kept when the two contacts are at most
+   ``max_opening - width_margin_m`` apart and the second face's normal lies inside the
+   friction cone about the closing line (the first lies on it by construction).
 3. One pair per cell of ``cell_m`` (of the contacts' midpoint) and per closing-axis bin, the one
    whose far normal is best aligned; pairs are tried in order of the distance from their
    closing line to the mesh's centroid (a grasp far off the centre of mass fails by torque in
@@ -165,8 +166,23 @@ def antipodal_pairs(
     inward = -normals
     t, faces = truth.cast(points + _RAY_START_M * inward, inward)
     width = t + _RAY_START_M
+    # Where the ray leaves a wall and enters the object again (a cup, a handle), the pair
+    # across both walls too: the contact where it leaves the second time.
+    outer, faces_out = np.full(len(width), np.inf), np.full(len(width), -1)
+    left = np.flatnonzero(np.isfinite(width))
+    gap, _ = truth.cast(points[left] + (width[left] + _RAY_START_M)[:, None] * inward[left],
+                        inward[left])  # fmt: skip
+    back_in = width[left] + _RAY_START_M + gap
+    again = np.isfinite(back_in)
+    left, back_in = left[again], back_in[again]
+    t_out, faces_out[left] = truth.cast(
+        points[left] + (back_in + _RAY_START_M)[:, None] * inward[left], inward[left]
+    )
+    outer[left] = back_in + _RAY_START_M + t_out
     max_width = geometric.gripper.max_opening_m - config.width_margin_m
-    keep = np.isfinite(t) & (width >= config.min_width_m) & (width <= max_width)
+    points, normals, inward = (np.vstack([v, v]) for v in (points, normals, inward))
+    width, faces = np.concatenate([width, outer]), np.concatenate([faces, faces_out])
+    keep = np.isfinite(width) & (width >= config.min_width_m) & (width <= max_width)
     a, n_a, y, width, faces = points[keep], normals[keep], inward[keep], width[keep], faces[keep]
     n_b = truth.face_normals_world[faces]
     cos_b = np.einsum("ij,ij->i", n_b, y)
