@@ -66,14 +66,10 @@ def _progress(row: dict[str, Any]) -> str:
     )
 
 
-def _held_back_m(grasp: dict[str, Any]) -> float:
-    """How far the hand is held back from the contacts' midpoint along the approach, [m]."""
-    T = grasp["T_world_grasp"]
-    a, b = grasp["contact_a_world"], grasp["contact_b_world"]
-    return sum(((a[i] + b[i]) / 2.0 - T[i][3]) * T[i][2] for i in range(3))
-
-
 def _csv_row(r: dict[str, Any]) -> list[Any]:
+    from viewgrasp.grasp.base import Grasp
+    from viewgrasp.truth.grasp_search import held_back_m
+
     grasp = r.get("grasp") or {}
     out = dict(r)
     out["reasons"] = " ".join(f"{k}:{v}" for k, v in sorted(r["reasons"].items()))
@@ -81,7 +77,7 @@ def _csv_row(r: dict[str, Any]) -> list[Any]:
     out["grasp_quat_wxyz"] = " ".join(f"{v:.6f}" for v in grasp.get("quat_wxyz", []))
     out["grasp_width_m"] = f"{grasp['width_m']:.4f}" if grasp else ""
     out["grasp_opening_m"] = f"{grasp['opening_m']:.4f}" if grasp else ""
-    out["grasp_back_m"] = f"{_held_back_m(grasp):.4f}" if grasp else ""
+    out["grasp_back_m"] = f"{held_back_m(Grasp.from_dict(grasp)):.4f}" if grasp else ""
     return [out[k] for k in KEYS]
 
 

@@ -178,3 +178,22 @@ def test_objects_piped_into_head_has_no_traceback() -> None:
     proc.wait(timeout=120)
     assert "Traceback" not in err
     assert "BrokenPipeError" not in err
+
+
+def test_graspable_answers_pose_by_pose_and_writes_its_results(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    box, cube = tmp_path / "box.stl", tmp_path / "cube.stl"
+    trimesh.creation.box(extents=(0.05, 0.03, 0.12)).export(box)
+    trimesh.creation.box(extents=(0.12, 0.12, 0.12)).export(cube)
+    out = tmp_path / "box.json"
+    code, text, _ = run_cli(["graspable", str(box), "--poses", "0", "--json", str(out)], capsys)
+    assert code == 0 and "a holding grasp in 1 of 1 pose(s)" in text
+    assert text.splitlines()[1].split()[:2] == ["0", "yes"]
+    (row,) = json.loads(out.read_text())
+    assert row["holds"] is True and row["pose"] == 0 and row["grasp"]["width_m"] < 0.06
+    code, text, _ = run_cli(["graspable", str(cube), "--poses", "0"], capsys)
+    assert code == 0 and "a holding grasp in 0 of 1 pose(s)" in text
+    assert text.splitlines()[1].split()[:3] == ["0", "no", "-"]
+    code, _, err = run_cli(["graspable", str(box), "--poses", "10"], capsys)
+    assert code == 2 and "--poses" in err and "valid: 0-9" in err

@@ -1,4 +1,4 @@
-"""Command line: ``viewgrasp run | objects | verify | benchmark | summary | show``.
+"""Command line: ``viewgrasp run | objects | verify | graspable | benchmark | summary | show``.
 
 Parses flags, builds a config, calls the library, prints.
 """
@@ -204,6 +204,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     verify.add_argument("episode", help="an episode JSON written by `viewgrasp run`")
     verify.add_argument("--no-lift", action="store_true", help="geometric check only")
+
+    graspable = sub.add_parser(
+        "graspable",
+        help="does any grasp of the Panda gripper hold on this object, pose by pose? (a search"
+        " on its true mesh, checked by the referee: truth/grasp_search.py)",
+    )
+    graspable.add_argument("object", help="catalogue name, alias or mesh file")
+    graspable.add_argument("--poses", default="0-9", help="spawn poses, e.g. 0-9 or 0,4 (0-9)")
+    graspable.add_argument(
+        "--scale", type=_positive_float, default=1.0, help="mesh scale, 0.001 for mm (1)"
+    )
+    graspable.add_argument("--seed", type=_seed, default=0, help="settling and lift seed (0)")
+    graspable.add_argument("--json", default="", help="also write the results to this file")
 
     objects = sub.add_parser("objects", help="list the object catalogue with sizes")
     objects.add_argument(
@@ -450,6 +463,48 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_graspable(args: argparse.Namespace) -> int:
+    import json
+
+    from .bench.grid import parse_int_range
+    from .grasp.base import Grasp
+    from .sim.objects import resolve_object
+    from .truth.feasibility import settled_object
+    from .truth.grasp_search import held_back_m, search_holding_grasp
+
+    poses = parse_int_range(args.poses, name="--poses", minimum=0, maximum=9)
+    resolve_object(args.object, scale=args.scale)  # a wrong name or mesh fails before any work
+    rows = []
+    print(f"{'pose':>4}  {'holds':<5}  {'width':>7}  {'held back':>9}  {'checked':>7}"
+          f"  {'lifted':>6}  {'time':>6}  settling")  # fmt: skip
+    for pose in poses:
+        spec, placed, status = settled_object(args.object, pose, args.seed, scale=args.scale)
+        row: dict[str, Any] = {"object": spec.name, "pose": pose, "settle_status": status}
+        if placed is None:
+            print(f"{pose:>4}  {'-':<5}" + "".join(f"  {'-':>{w}}" for w in (7, 9, 7, 6, 6))
+                  + f"  {status}")  # fmt: skip
+            rows.append({**row, "holds": None})
+            continue
+        found = search_holding_grasp(placed, seed=args.seed).to_dict()
+        row.update(found)
+        rows.append(row)
+        grasp = found["grasp"]
+        width = f"{grasp['width_m'] * 100:.1f} cm" if grasp else "-"
+        back = f"{held_back_m(Grasp.from_dict(grasp)) * 1000:.0f} mm" if grasp else "-"
+        print(
+            f"{pose:>4}  {'yes' if found['holds'] else 'no':<5}  {width:>7}  {back:>9}"
+            f"  {found['checked']:>7}  {found['lifted']:>6}  {found['wall_time_s']:5.1f}s"
+            f"  {status}",
+            flush=True,
+        )
+    held = sum(bool(r.get("holds")) for r in rows)
+    print(f"{spec.name}: a holding grasp in {held} of {len(rows)} pose(s)")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")
+        print(f"results written to {args.json}")
+    return 0
+
+
 def _cmd_objects(args: argparse.Namespace) -> int:
     from .sim.objects import ALIASES, catalogue, object_size_m
 
@@ -476,6 +531,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_run(args)
         commands = {
             "verify": _cmd_verify,
+            "graspable": _cmd_graspable,
             "benchmark": _cmd_benchmark,
             "summary": _cmd_summary,
             "show": _cmd_show,

@@ -102,12 +102,12 @@ class FeasibilityResult:
 
 
 def settled_object(
-    object_name: str, pose: int, seed: int, *, quantise: bool = True
+    object_name: str, pose: int, seed: int, *, quantise: bool = True, scale: float = 1.0
 ) -> tuple[ObjectSpec, PlacedObject | None, str]:
-    """The catalogue object at a spawn pose, settled on the table as an episode settles it
-    (``quantise``: as ``EpisodeConfig.quantise``): (its spec, the placement at rest or None when
-    settling gave nothing usable, the status)."""
-    spec = resolve_object(object_name, scale=1.0)
+    """The catalogue object (or mesh file, times ``scale``) at a spawn pose, settled on the
+    table as an episode settles it (``quantise``: as ``EpisodeConfig.quantise``): (its spec, the
+    placement at rest or None when settling gave nothing usable, the status)."""
+    spec = resolve_object(object_name, scale=scale)
     placed = place_object(spec, pose)
     settled = settle(placed, seed=seed, config=on_grid() if quantise else None)
     if settled.status not in ("rest", "not_at_rest"):

@@ -143,6 +143,14 @@ class GraspSearchResult:
         return asdict(self)
 
 
+def held_back_m(grasp: Grasp) -> float:
+    """How far the hand is held back along the approach from the contacts' midpoint, [m] (0
+    for a grasp whose contacts are on its grasp target)."""
+    T = grasp.T_world_grasp
+    mid = (grasp.contact_a_world + grasp.contact_b_world) / 2.0
+    return float((mid - T[:3, 3]) @ T[:3, 2])
+
+
 def antipodal_pairs(
     truth: TrueObject, config: GraspSearchConfig, geometric: GeometricCheckConfig
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
