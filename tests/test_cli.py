@@ -197,3 +197,7 @@ def test_graspable_answers_pose_by_pose_and_writes_its_results(
     assert text.splitlines()[1].split()[:3] == ["0", "no", "-"]
     code, _, err = run_cli(["graspable", str(box), "--poses", "10"], capsys)
     assert code == 2 and "--poses" in err and "valid: 0-9" in err
+    nowhere = str(tmp_path / "no" / "such" / "dir" / "out.json")
+    code, text, err = run_cli(["graspable", str(box), "--poses", "0", "--json", nowhere], capsys)
+    assert code == 2 and "cannot write --json" in err and "printed above" in err
+    assert "a holding grasp in 1 of 1 pose(s)" in text

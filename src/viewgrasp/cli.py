@@ -500,7 +500,12 @@ def _cmd_graspable(args: argparse.Namespace) -> int:
     held = sum(bool(r.get("holds")) for r in rows)
     print(f"{spec.name}: a holding grasp in {held} of {len(rows)} pose(s)")
     if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")
+        try:
+            Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")
+        except OSError as exc:
+            raise ConfigError(
+                f"cannot write --json {args.json}: {exc.strerror} (the results are printed above)"
+            ) from None
         print(f"results written to {args.json}")
     return 0
 
