@@ -31,12 +31,10 @@ check and the lift test judge alike, and the reasons where they differ.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
 import statistics
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +45,13 @@ DETECTOR_NAMES = ("report", "antipodal2", "antipodal")
 _GEOMETRIC_KEYS: tuple[str, ...] = ("cone_angle_a_deg", "cone_angle_b_deg", "pad_angle_a_deg")
 _GEOMETRIC_KEYS += ("pad_angle_b_deg",)
 _GEOMETRIC_KEYS += ("seated_width_m",)
+
+
+def _progress(got: list[dict[str, Any]]) -> str:
+    """One episode's detectors, for the progress line."""
+    return f"{got[0]['object']} pose {got[0]['pose']} {got[0]['planner']}: " + ", ".join(
+        f"{r['detector']} {r['views']} {r['verified_reason']}/{r['lifted_reason']}" for r in got
+    )
 
 
 def _episode(job: tuple[str, int, str, int, str, tuple[str, ...]]) -> list[dict[str, Any]]:
@@ -228,32 +233,15 @@ def main() -> int:
     t0 = time.perf_counter()
     settings = {"seed": args.seed, "robot": args.robot, "detectors": list(detector_names)}
     path = Path(args.rows).with_suffix(".partial.jsonl") if args.rows else None
-    records = journal.finished(path, settings) if path else []
-    if isinstance(records, str):
-        print(records, file=sys.stderr)
+    found = journal.run_pool(
+        path, settings, jobs, _episode,
+        key=lambda got: (got[0]["object"], got[0]["pose"], got[0]["planner"]),
+        job_key=lambda j: j[:3], workers=args.workers, describe=_progress,
+    )  # fmt: skip
+    if isinstance(found, str):
+        print(found, file=sys.stderr)
         return 2
-    done = {(got[0]["object"], got[0]["pose"], got[0]["planner"]): got for got in records}
-    todo = [j for j in jobs if j[:3] not in done]
-    if done:
-        print(f"resuming: {len(jobs) - len(todo)} of {len(jobs)} episodes read from {path}",
-              file=sys.stderr)  # fmt: skip
-    log = journal.appending(path, settings, new=not done) if path else contextlib.nullcontext()
-    with ProcessPoolExecutor(args.workers) as pool, log as fh:
-        for i, got in enumerate(pool.map(_episode, todo), len(jobs) - len(todo) + 1):
-            done[(got[0]["object"], got[0]["pose"], got[0]["planner"])] = got
-            if fh is not None:
-                journal.append(fh, got)
-            print(
-                f"[{i}/{len(jobs)}] {got[0]['object']} pose {got[0]['pose']} "
-                f"{got[0]['planner']}: "
-                + ", ".join(
-                    f"{r['detector']} {r['views']} {r['verified_reason']}/{r['lifted_reason']}"
-                    for r in got
-                ),
-                file=sys.stderr,
-                flush=True,
-            )
-    rows = [r for o, p, pl, *_ in jobs for r in done[(o, p, pl)]]
+    rows = [r for got in found for r in got]
     text = _tables(rows)
     geo = [r["geometric_ms"] for r in rows if "geometric_ms" in r]
     lift = [r["lift_ms"] for r in rows if "lift_ms" in r]

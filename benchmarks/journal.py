@@ -1,7 +1,7 @@
 """A killed benchmark script's finished jobs, kept so that a new run with the same settings goes
 on where it stopped: ``PATH`` holds the run's settings on its first line, then one JSON record
 per finished job, each appended and flushed at once (detectors.py, feasibility.py,
-grasp_search.py). The settings
+grasp_search.py, all through ``run_pool``). The settings
 line also holds the code's ``source_digest``: a journal of other code is not reused."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import json
 import sys
 from collections.abc import Callable, Hashable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -37,12 +37,12 @@ def finished(path: Path, settings: dict[str, Any]) -> list[Any] | str:
 
 
 @contextmanager
-def appending(path: Path, settings: dict[str, Any], *, new: bool) -> Iterator[TextIO]:
-    """The journal open for appending; a ``new`` one starts with its settings line (unless the
-    file already holds it: a run killed before its first job finished)."""
-    started = path.exists() and path.stat().st_size > 0
+def appending(path: Path, settings: dict[str, Any]) -> Iterator[TextIO]:
+    """The journal open for appending; one not begun yet starts with its settings line (one
+    begun holds it already, even when its run was killed before its first job finished)."""
+    begun = path.exists() and path.stat().st_size > 0
     with open(path, "a") as fh:
-        if new and not started:
+        if not begun:
             fh.write(json.dumps({"settings": _keyed(settings)}) + "\n")
         yield fh
 
@@ -54,22 +54,23 @@ def append(fh: TextIO, record: Any) -> None:
 
 
 def run_pool(
-    path: Path,
+    path: Path | None,
     settings: dict[str, Any],
     jobs: Sequence[Any],
-    work: Callable[[Any], dict[str, Any]],
+    work: Callable[[Any], Any],
     *,
-    key: Callable[[dict[str, Any]], Hashable],
+    key: Callable[[Any], Hashable],
     job_key: Callable[[Any], Hashable],
     workers: int,
-    describe: Callable[[dict[str, Any]], str],
-) -> list[dict[str, Any]] | str:
+    describe: Callable[[Any], str],
+) -> list[Any] | str:
     """Every job's record, in the order of ``jobs``: those of a killed run with these settings
     read back from the journal at ``path``, the rest computed by ``work`` in a pool of
     ``workers`` processes, each appended at once and printed (``[i/n] describe(record)``) to
-    stderr. The caller removes the journal once it has written what it makes of the records. A
-    sentence instead when the journal holds another run (``finished``)."""
-    records = finished(path, settings)
+    stderr. ``path`` None: no journal. The caller removes the journal once it has written what it
+    makes of the records. A sentence instead when the journal holds another run
+    (``finished``)."""
+    records = finished(path, settings) if path is not None else []
     if isinstance(records, str):
         return records
     done = {key(r): r for r in records}
@@ -77,9 +78,11 @@ def run_pool(
     if done:
         print(f"resuming: {len(jobs) - len(todo)} of {len(jobs)} jobs read from {path}",
               file=sys.stderr)  # fmt: skip
-    with ProcessPoolExecutor(workers) as pool, appending(path, settings, new=not done) as fh:
+    log = appending(path, settings) if path is not None else nullcontext()
+    with ProcessPoolExecutor(workers) as pool, log as fh:
         for i, record in enumerate(pool.map(work, todo), len(jobs) - len(todo) + 1):
-            append(fh, record)
+            if fh is not None:
+                append(fh, record)
             done[key(record)] = record
             print(f"[{i}/{len(jobs)}] {describe(record)}", file=sys.stderr, flush=True)
     return [done[job_key(j)] for j in jobs]

@@ -18,9 +18,9 @@ def test_a_journal_is_reused_by_the_same_settings_and_code_only(
 ) -> None:
     path, settings = tmp_path / "rows.partial.jsonl", {"objects": "report", "seed": 0}
     assert journal.finished(path, settings) == []
-    with journal.appending(path, settings, new=True) as fh:
+    with journal.appending(path, settings) as fh:
         journal.append(fh, {"object": "024_bowl", "pose": 0})
-    with journal.appending(path, settings, new=False) as fh:
+    with journal.appending(path, settings) as fh:
         journal.append(fh, {"object": "024_bowl", "pose": 1})
     assert journal.finished(path, settings) == [
         {"object": "024_bowl", "pose": 0},
@@ -55,7 +55,7 @@ def test_a_pool_run_computes_only_the_jobs_a_killed_run_left(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     path, settings = tmp_path / "rows.partial.jsonl", {"grid": "squares"}
-    with journal.appending(path, settings, new=True) as fh:  # a run killed after two jobs
+    with journal.appending(path, settings) as fh:  # a run killed after two jobs
         journal.append(fh, {"job": 3, "square": 9})
         journal.append(fh, {"job": 1, "square": -1})  # not recomputed: read back as it is
     rows = journal.run_pool(
@@ -79,9 +79,9 @@ def test_a_pool_run_computes_only_the_jobs_a_killed_run_left(
 
 def test_a_run_killed_before_its_first_job_resumes_more_than_once(tmp_path: Path) -> None:
     path, settings = tmp_path / "rows.partial.jsonl", {"grid": "squares"}
-    with journal.appending(path, settings, new=True):
+    with journal.appending(path, settings):
         pass  # killed before any job finished: the settings line only
     for _ in range(2):
-        with journal.appending(path, settings, new=not journal.finished(path, settings)) as fh:
+        with journal.appending(path, settings) as fh:
             journal.append(fh, {"job": 1, "square": 1})
     assert journal.finished(path, settings) == [{"job": 1, "square": 1}] * 2
