@@ -24,6 +24,7 @@ import csv
 import sys
 import time
 from collections import defaultdict
+from collections.abc import Container
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +41,16 @@ def _job(job: tuple[str, int, int, str]) -> dict[str, Any]:
 
     name, pose, seed, detector = job
     return check_feasible(name, pose, seed=seed, detector_name=detector).to_dict()
+
+
+def detector_episodes(rows_csv: str, keys: Container[tuple[str, int]]) -> list[dict[str, Any]]:
+    """The rows of ``benchmarks/detectors.py --rows`` whose (object, pose) is in ``keys``, each
+    with ``held``: its grasp verified and lifted."""
+    with open(rows_csv, newline="") as fh:
+        episodes = [r for r in csv.DictReader(fh) if (r["object"], int(r["pose"])) in keys]
+    for r in episodes:
+        r["held"] = r["verified"] == "True" and r["lifted"] == "True"
+    return episodes
 
 
 def _progress(row: dict[str, Any]) -> str:
@@ -113,10 +124,7 @@ def main() -> int:
     print(f"objects with no feasible pose ({len(never)}): {', '.join(never) or '-'}")
     if args.detectors_rows:
         bound = {(r["object"], int(r["pose"])): bool(r["feasible"]) for r in rows}
-        with open(args.detectors_rows) as fh:
-            episodes = [r for r in csv.DictReader(fh) if (r["object"], int(r["pose"])) in bound]
-        for r in episodes:
-            r["held"] = r["verified"] == "True" and r["lifted"] == "True"
+        episodes = detector_episodes(args.detectors_rows, bound)
         # A witness: some detector's episode held there, so a holding grasp exists even where
         # the bound's 20 grasps found none.
         witness = {(r["object"], int(r["pose"])) for r in episodes if r["held"]}

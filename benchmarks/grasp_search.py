@@ -35,6 +35,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import journal
+from feasibility import detector_episodes
 
 #: The columns of the search's CSV.
 KEYS = ("object", "pose", "seed", "holds", "pairs", "screened", "checked", "verified", "lifted",
@@ -140,32 +141,27 @@ def main() -> int:
     print(f"poses with a holding grasp on the mesh: {found}/{len(holds)}"
           f" ({time.perf_counter() - t0:.0f} s)")  # fmt: skip
     if args.bound:
-        _compare(
-            holds, args.bound, args.detectors_rows, args.markdown, args.feasible_out, args.seed
-        )
+        from viewgrasp.bench.results import read_feasibility
+
+        found_by = read_feasibility(args.bound)
+        bound = {(o, p): ok for (o, p, seed), ok in found_by.items() if seed == args.seed}
+        _compare(holds, bound, args.detectors_rows, args.markdown, args.feasible_out, args.seed)
         if args.figure:
-            _figure(args.out, args.bound, args.figure, args.seed)
+            _figure(args.out, bound, args.figure, args.seed)
     return 0
 
 
 def _compare(
     mesh: dict[tuple[str, int], bool],
-    bound_csv: str,
+    bound: dict[tuple[str, int], bool],
     rows_csv: str,
     markdown: str,
     feasible_out: str,
     seed: int,
 ) -> None:
     """The search against the detector's bound and the witnesses (see the module doc)."""
-    with open(bound_csv, newline="") as fh:
-        bound = {(r["object"], int(r["pose"])): r["feasible"] == "True" for r in csv.DictReader(fh)}
     keys = [k for k in mesh if k in bound]
-    episodes: list[dict[str, Any]] = []
-    if rows_csv:
-        with open(rows_csv, newline="") as fh:
-            episodes = [r for r in csv.DictReader(fh) if (r["object"], int(r["pose"])) in mesh]
-        for r in episodes:
-            r["held"] = r["verified"] == "True" and r["lifted"] == "True"
+    episodes = detector_episodes(rows_csv, mesh) if rows_csv else []
     witness = {(r["object"], int(r["pose"])) for r in episodes if r["held"]}
     both = sum(mesh[k] and bound[k] for k in keys)
     print(
@@ -218,7 +214,9 @@ def _compare(
         print(f"written to {markdown}")
 
 
-def _figure(search_csv: str, bound_csv: str, out: str, seed: int, panels: int = 8) -> None:
+def _figure(
+    search_csv: str, bound: dict[tuple[str, int], bool], out: str, seed: int, panels: int = 8
+) -> None:
     """Up to ``panels`` holding grasps of the search where the bound found none, one per object:
     the true mesh at rest and the Panda's palm and finger boxes at the grasp."""
     import numpy as np
@@ -230,8 +228,6 @@ def _figure(search_csv: str, bound_csv: str, out: str, seed: int, panels: int = 
     from viewgrasp.truth.feasibility import settled_object
     from viewgrasp.viz.episode_scene import BOX_QUADS, MESH_RGB, decimate_mesh
 
-    with open(bound_csv, newline="") as fh:
-        bound = {(r["object"], int(r["pose"])): r["feasible"] == "True" for r in csv.DictReader(fh)}
     chosen: dict[str, dict[str, str]] = {}
     with open(search_csv, newline="") as fh:
         for r in csv.DictReader(fh):

@@ -65,7 +65,7 @@ def test_pairs_close_along_a_normal_and_meet_the_far_face_inside_the_cone(tmp_pa
 
 
 def test_candidate_poses_turn_about_the_closing_line_from_straight_down() -> None:
-    cfg = GraspSearchConfig(num_approaches=8, depth_offsets_m=(0.0, -0.006))
+    cfg = GraspSearchConfig(num_approaches=8, hand_back_m=(0.0, 0.006))
     a, b = np.array([0.3, -0.02, 0.05]), np.array([0.3, 0.02, 0.05])
     poses, width, opening = candidate_poses(a, b, cfg)
     assert poses.shape == (16, 4, 4) and width == pytest.approx(0.04)
@@ -76,7 +76,7 @@ def test_candidate_poses_turn_about_the_closing_line_from_straight_down() -> Non
         assert np.allclose(R[:, 1], [0.0, 1.0, 0.0])
     assert np.allclose(poses[0, :3, 2], [0.0, 0.0, -1.0])  # the first approach is from above
     assert np.allclose(poses[0, :3, 3], (a + b) / 2)
-    # The second depth holds the hand 6 mm back along the same approaches.
+    # The second hold-back puts the hand 6 mm back along the same approaches.
     assert np.allclose(poses[8:, :3, 3] - poses[:8, :3, 3], -0.006 * poses[:8, :3, 2])
 
 
@@ -84,7 +84,7 @@ def test_the_screen_agrees_with_the_gripper_collision_test() -> None:
     rng = np.random.default_rng(3)
     points = rng.uniform([0.27, -0.03, 0.0], [0.33, 0.03, 0.06], size=(500, 3))
     a, b = np.array([0.3, -0.035, 0.05]), np.array([0.3, 0.035, 0.05])
-    cfg = GraspSearchConfig(num_approaches=12, depth_offsets_m=(0.0, -0.006, 0.008))
+    cfg = GraspSearchConfig(num_approaches=12, hand_back_m=(0.0, 0.006, -0.008))
     poses, _, opening = candidate_poses(a, b, cfg)
     grip = GripperSpec.panda()
     clear = clear_of(poses, opening, grip, points, 0.0)
@@ -100,8 +100,8 @@ def test_the_screen_agrees_with_the_gripper_collision_test() -> None:
     [
         ("num_points", 0, "num_points"),
         ("max_lifted", 1.5, "max_lifted"),
-        ("depth_offsets_m", (0.05,), "within 2 cm"),
-        ("depth_offsets_m", (), "one or more"),
+        ("hand_back_m", (0.05,), "within 2 cm"),
+        ("hand_back_m", (), "one or more"),
         ("cell_m", -1.0, "cell_m"),
     ],
 )
@@ -130,7 +130,8 @@ def test_the_script_counts_the_union_and_writes_it_as_a_feasibility_file(
         "a,0,fixed,d,True,True\na,1,fixed,d,False,\nb,0,fixed,d,True,True\nb,1,fixed,d,,\n"
     )
     union, table = tmp_path / "union.csv", tmp_path / "by_object.md"
-    grasp_search._compare(mesh, str(bound), str(rows), str(table), str(union), 0)
+    by_bound = {(o, p): ok for (o, p, _), ok in read_feasibility(bound).items()}
+    grasp_search._compare(mesh, by_bound, str(rows), str(table), str(union), 0)
     out = capsys.readouterr().out
     assert "the mesh search 1, the detector's bound 1, both 0" in out
     # b pose 0 has a witness only: 3 of the 4 poses show a holding grasp.

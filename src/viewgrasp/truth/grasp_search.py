@@ -19,8 +19,9 @@ decide every candidate:
    whose far normal is best aligned; pairs are tried in order of the distance from their
    closing line to the mesh's centroid (a grasp far off the centre of mass fails by torque in
    the lift), over ``num_approaches`` approaches about each closing line (from straight down
-   first) and the grasp depths ``depth_offsets_m`` (the contacts at the pads' centre line, and
-   nearer the fingertips: a flat object is held by the pads' tips or not at all).
+   first) with the hand held back by each of ``hand_back_m`` (0: the contacts on the grasp
+   target, as the detectors place them; 6 mm: nearer the fingertips, where a flat object is
+   held by the pads' tips or not at all).
 4. Poses whose hand or fingers reach below the table or hold a point of a surface sample are
    screened out; the rest go to the referee's geometric check (:func:`check_grasp`, at most
    ``max_checked``, at most ``checks_per_pair`` per pair), and those that pass to the lift test
@@ -71,9 +72,9 @@ class GraspSearchConfig:
             bin, [m].
         axis_bin: closing axes whose unit components agree to this are one bin.
         num_approaches: approach directions about each closing line, evenly spaced.
-        depth_offsets_m: grasp depths tried, along the approach from the contacts' midpoint
-            to the grasp target (0: the contacts on the grasp target; < 0: the hand held back,
-            the contacts nearer the fingertips), [m].
+        hand_back_m: how far the hand is held back along the approach from the contacts'
+            midpoint, each tried in turn (0: the contacts on the grasp target; > 0: nearer the
+            fingertips; < 0: deeper between the pads; :func:`held_back_m`), [m].
         screen_points: surface samples the table-and-collision screen uses.
         max_checked: geometric checks in all; ``checks_per_pair`` per pair.
         max_lifted: lift tests of grasps that passed the geometric check.
@@ -87,7 +88,7 @@ class GraspSearchConfig:
     cell_m: float = 0.01
     axis_bin: float = 0.25
     num_approaches: int = 12
-    depth_offsets_m: tuple[float, ...] = (0.0, -0.006)
+    hand_back_m: tuple[float, ...] = (0.0, 0.006)
     screen_points: int = 4000
     max_checked: int = 600
     checks_per_pair: int = 3
@@ -105,13 +106,13 @@ class GraspSearchConfig:
                 *(("max_checked", 1), ("checks_per_pair", 1), ("max_lifted", 1), ("seed", 0)),
             ),
         )
-        offsets = tuple(float(v) for v in self.depth_offsets_m)
+        offsets = tuple(float(v) for v in self.hand_back_m)
         if not offsets or not all(math.isfinite(v) and abs(v) < 0.02 for v in offsets):
             raise ConfigError(
-                "GraspSearchConfig.depth_offsets_m needs one or more offsets within 2 cm,"
-                f" got {self.depth_offsets_m!r}"
+                "GraspSearchConfig.hand_back_m needs one or more offsets within 2 cm,"
+                f" got {self.hand_back_m!r}"
             )
-        object.__setattr__(self, "depth_offsets_m", offsets)
+        object.__setattr__(self, "hand_back_m", offsets)
 
 
 @dataclass(frozen=True)
@@ -235,7 +236,7 @@ def _approaches(y: FloatArray, n: int) -> FloatArray:
 def candidate_poses(
     a: FloatArray, b: FloatArray, config: GraspSearchConfig
 ) -> tuple[FloatArray, float, float]:
-    """(C, 4, 4) grasp poses of one pair over every depth and approach (step 3), in order, with
+    """(C, 4, 4) grasp poses of one pair over every hold-back and approach (step 3), in order, with
     the pair's width and opening, [m]; not yet screened."""
     y = (b - a) / np.linalg.norm(b - a)
     width = float(np.linalg.norm(b - a))
@@ -243,10 +244,10 @@ def candidate_poses(
     zs = _approaches(y, config.num_approaches)
     xs = np.cross(y, zs)
     poses = []
-    for depth in config.depth_offsets_m:
+    for back in config.hand_back_m:
         T = np.repeat(np.eye(4)[None], len(zs), axis=0)
         T[:, :3, 0], T[:, :3, 1], T[:, :3, 2] = xs, y, zs
-        T[:, :3, 3] = (a + b) / 2.0 + depth * zs
+        T[:, :3, 3] = (a + b) / 2.0 - back * zs
         poses.append(T)
     return np.concatenate(poses), width, opening
 
