@@ -7,7 +7,10 @@ Runs PCA episodes that never stop at a grasp (the detector runs and its answer i
 every episode fuses the full number of views, and prints the median time per view of each stage
 (render, segment, fuse, map integration, grasp check, next view) and of the total, per object
 and overall, and the median first view (its total: what a user waits for after the arm reaches
-home). ``--fingers-in-world-frame`` casts the arm's fingers with the other links at every view
+home). ``self_filter`` is the part of the render that is the robot's own model depth and pixel
+mask; ``on_robot`` is what a real robot computes per frame, its camera giving the image: the
+total less the simulated camera's render, its self filter kept (self_filter + segment + fuse
++ map + grasp + next_view). ``--fingers-in-world-frame`` casts the arm's fingers with the other links at every view
 instead of once in the camera's frame (``PandaConfig.fingers_in_camera_frame`` off).
 Pinning to one core uses ``os.sched_setaffinity`` and single-threaded Open3D ray casting.
 """
@@ -63,7 +66,8 @@ def main() -> int:
             return []
 
     stages = (
-        *("render", "segment", "fuse", "map", "grasp", "map+grasp", "next_view", "total", "move"),
+        *("render", "self_filter", "segment", "fuse", "map", "grasp", "map+grasp", "next_view"),
+        *("total", "on_robot", "move"),
     )
     print(
         f"cores available {os.cpu_count()}, pinned to {args.cores}; views per episode {args.views};"
@@ -71,11 +75,12 @@ def main() -> int:
         f"{' (fingers cast in the world frame)' if factory else ''} (move: IK + planning of the"
         " move that reached the view, not in total)"
     )
-    header = f"{'object':<10}" + "".join(f"{s:>11}" for s in stages) + f"{'fused pts':>11}"
+    header = f"{'object':<10}" + "".join(f"{s:>12}" for s in stages) + f"{'fused pts':>12}"
     print("median ms per view")
     print(header)
     every: dict[str, list[float]] = {s: [] for s in stages}
     first_views: list[float] = []
+    first_on_robot: list[float] = []
     camera = DepthCamera(nthreads=args.cores)
     for name in args.objects.split(","):
         per: dict[str, list[float]] = {s: [] for s in stages}
@@ -87,27 +92,34 @@ def main() -> int:
             result = run_episode(
                 config, camera=camera, detector=NeverStop(), motion_factory=factory
             )
-            first_views.append(result.view_records[0].timings_ms["total"])
+            first = result.view_records[0].timings_ms
+            first_views.append(first["total"])
+            first_on_robot.append(first["total"] - first["render"] + first.get("self_filter", 0.0))
             for record in result.view_records:
                 for s in stages:
                     if s in record.timings_ms:
                         per[s].append(record.timings_ms[s])
-                if "map" in record.timings_ms and "grasp" in record.timings_ms:
-                    per["map+grasp"].append(record.timings_ms["map"] + record.timings_ms["grasp"])
+                ms = record.timings_ms
+                if "map" in ms and "grasp" in ms:
+                    per["map+grasp"].append(ms["map"] + ms["grasp"])
+                per["on_robot"].append(ms["total"] - ms["render"] + ms.get("self_filter", 0.0))
                 if "ik_ms" in record.motion:
                     per["move"].append(record.motion["ik_ms"] + record.motion["planning_ms"])
                 fused.append(record.fused_points)
         for s in stages:
             every[s] += per[s]
         row = "".join(
-            f"{statistics.median(per[s]) if per[s] else float('nan'):11.1f}" for s in stages
+            f"{statistics.median(per[s]) if per[s] else float('nan'):12.1f}" for s in stages
         )
-        print(f"{name:<10}{row}{max(fused):>11}", flush=True)
+        print(f"{name:<10}{row}{max(fused):>12}", flush=True)
     row = "".join(
-        f"{statistics.median(every[s]) if every[s] else float('nan'):11.1f}" for s in stages
+        f"{statistics.median(every[s]) if every[s] else float('nan'):12.1f}" for s in stages
     )
     print(f"{'all':<10}{row}")
-    print(f"first view: median {statistics.median(first_views):.1f} ms over {len(first_views)}")
+    print(
+        f"first view: median {statistics.median(first_views):.1f} ms over {len(first_views)}"
+        f" (on_robot {statistics.median(first_on_robot):.1f} ms)"
+    )
     compare_variants(camera)
     return 0
 

@@ -119,7 +119,9 @@ class ViewRecord:
         pixels_nonfinite: NaN/inf pixels of the depth image.
         num_grasps: grasps that passed the detector and the collision check.
         best_quality_deg: quality of the best such grasp, or None.
-        timings_ms: stage durations (render, segment, fuse, grasp, next_view, total).
+        timings_ms: stage durations (render, segment, fuse, map, grasp, next_view, total = their
+            sum) and, with a robot, ``self_filter``: the part of the render that is the robot's
+            model depth and pixel mask (in ``render``, not added again to ``total``).
         planner: the planner's info for the move that followed this view.
         motion: the move that brought the camera here (GOHOME for view 1): ``fallback``,
             ``ik_ms``, ``planning_ms``, ``joint_path_rad``, ``camera_path_m``,

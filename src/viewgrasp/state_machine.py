@@ -277,7 +277,8 @@ def _explore(
             rec.transitions.append(
                 Transition(s.state, view, (s.start_s - rec.t0) * 1e3, s.duration_ms, s.note)
             )
-        record = _view_record(T_world_cam, step, render_ms, move_info, occlusion)
+        robot_ms = layers.robot_ms if layers is not None else None
+        record = _view_record(T_world_cam, step, render_ms, move_info, occlusion, robot_ms)
         views.append(record)
         if on_view is not None:
             on_view(record)
@@ -310,9 +311,14 @@ def _view_record(
     render_ms: float,
     motion_info: dict[str, Any],
     occlusion: dict[str, Any],
+    robot_ms: float | None = None,
 ) -> ViewRecord:
     timings = {"render": render_ms, **step.timings_ms}
     timings["total"] = sum(timings.values())
+    if robot_ms is not None:
+        # Part of the render (not added to the total): the robot's own model depth and pixels,
+        # the one piece of the render a real robot computes (its self filter).
+        timings["self_filter"] = robot_ms
     x, y, z = (float(c) for c in T_world_cam[:3, 3])
     best = step.grasp
     return ViewRecord(

@@ -26,7 +26,7 @@ from .._errors import ConfigError, PerceptionError
 from .._o3d import o3d
 from .._validate import is_number
 from ..geometry import transform_points
-from ..sensor import DepthFrame, DepthNoise, ray_dirs_cam
+from ..sensor import DepthFrame, DepthNoise
 from ..workspace import OBJECT_XY_WORLD
 from .fusion import voxel_keys
 
@@ -250,17 +250,29 @@ def segment(
     if len(valid_idx) == 0:
         return result(empty, "no_depth")
     intr, T = frame.intrinsics, frame.T_world_cam
-    dirs_cam = ray_dirs_cam(intr)
     lo, hi = np.asarray(cfg.workspace_min_world), np.asarray(cfg.workspace_max_world)
+    # The rays' x and y per image column and row, as ray_dirs_cam computes them (the same bits):
+    # gathering from these two short tables is ~3x faster than from the (H*W, 3) ray table.
+    ray_u = (np.arange(intr.width_px) - intr.cx_px) / intr.fx_px
+    ray_v = (np.arange(intr.height_px) - intr.cy_px) / intr.fy_px
 
     def to_world(idx: npt.NDArray[np.intp]) -> FloatArray:
-        return transform_points(T, dirs_cam[idx] * depth[idx, None].astype(np.float64))
+        """World points of the pixels ``idx`` (row-major): each ray times its depth."""
+        z = depth[idx].astype(np.float64)
+        row, col = np.divmod(idx, intr.width_px)
+        return transform_points(T, np.column_stack([ray_u[col] * z, ray_v[row] * z, z]))
+
+    def in_workspace(p: FloatArray) -> npt.NDArray[np.bool_]:
+        inside = (p[:, 0] >= lo[0]) & (p[:, 0] <= hi[0])
+        for i in (1, 2):
+            inside &= (p[:, i] >= lo[i]) & (p[:, i] <= hi[i])
+        return inside
 
     # Plane fit on a sample of the workspace points (3x oversampled: some fall outside the box;
     # drawn with replacement, which is cheaper and does not matter to RANSAC).
     drawn = valid_idx[rng.integers(0, len(valid_idx), size=3 * cfg.plane_sample_size)]
     sample = to_world(drawn)
-    sample = sample[np.all((sample >= lo) & (sample <= hi), axis=1)]
+    sample = sample[in_workspace(sample)]
     if len(sample) == 0:
         return result(empty, "empty_workspace")
     plane = fit_table_plane(sample, cfg, rng)
@@ -288,7 +300,7 @@ def segment(
     else:
         keep_idx = valid_idx
     points = to_world(keep_idx)
-    points = points[np.all((points >= lo) & (points <= hi), axis=1)]
+    points = points[in_workspace(points)]
     counts["num_in_workspace"] = len(points)
     timings["passthrough"] = (time.perf_counter() - t1) * 1e3
     if len(points) == 0:

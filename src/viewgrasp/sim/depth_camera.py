@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import hashlib
 import math
+import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Final
 
 import numpy as np
@@ -39,11 +40,16 @@ class RenderLayers:
         robot_depth_m: (H, W) float32 depth of the occluder meshes alone (geometry closer than
             ``OCCLUDER_NEAR_PLANE_M`` ignored).
         table_depth_m: (H, W) float32 depth of the table alone.
+        robot_ms: time this render spent on the robot: casting its links, merging them into
+            the image and (``render_with_robot``) finding its pixels, [ms]. That is what a real
+            robot's self filter computes per frame from its joint states; the rest of the
+            render is the simulated camera's work.
     """
 
     object_depth_m: npt.NDArray[np.float32]
     robot_depth_m: npt.NDArray[np.float32]
     table_depth_m: npt.NDArray[np.float32]
+    robot_ms: float = 0.0
 
     def nearest_depth_m(self) -> npt.NDArray[np.float32]:
         """(H, W) float32 noise-free depth of the nearest surface, before the range check, [m]."""
@@ -177,8 +183,10 @@ class DepthCamera:
             mounted=self.mounted_cast(mounted_meshes_cam),
         )
         assert layers is not None
+        t = time.perf_counter()
         mask = robot_pixel_mask(frame.depth_m, layers.robot_depth_m, self_filter)
-        return frame, layers, mask
+        robot_ms = layers.robot_ms + (time.perf_counter() - t) * 1e3
+        return frame, replace(layers, robot_ms=robot_ms), mask
 
     def _render(
         self,
@@ -197,11 +205,13 @@ class DepthCamera:
         depth = cast.depth_m
         flat = depth.reshape(-1)  # a view: writes go into depth
         flat[cast.mesh_idx] = np.minimum(flat[cast.mesh_idx], cast.mesh_t_hit)
+        t_robot = time.perf_counter()
         robot_idx, robot_t_hit = cast_occluders(occluders, T, intr, nthreads=self.nthreads)
         if mounted is not None and len(mounted[0]):
             robot_idx, robot_t_hit = _merge_casts(mounted, (robot_idx, robot_t_hit), flat.size)
         if len(robot_idx):
             flat[robot_idx] = np.minimum(flat[robot_idx], robot_t_hit)
+        robot_ms = (time.perf_counter() - t_robot) * 1e3
         valid = np.isfinite(depth) & (depth >= intr.min_range_m) & (depth <= intr.max_range_m)
         out = np.zeros(depth.shape, dtype=np.float32)
         z = depth[valid]  # a copy: computed in place below (the same bits, half the time)
@@ -230,5 +240,6 @@ class DepthCamera:
             object_depth_m=layer(cast.mesh_idx, cast.mesh_t_hit),
             robot_depth_m=layer(robot_idx, robot_t_hit),
             table_depth_m=table,
+            robot_ms=robot_ms,
         )
 
