@@ -193,8 +193,16 @@ def test_json_has_every_field_of_the_design(tmp_path: Path, episodes: list[Episo
             assert len(record["camera_position_world"]) == 3
             assert isinstance(record["points_seen"], int)
             assert isinstance(record["fused_points"], int)
+            ms = record["timings_ms"]
             for stage in ("render", "segment", "fuse", "grasp", "total"):
-                assert record["timings_ms"][stage] >= 0
+                assert ms[stage] >= 0
+            # The total is the stages' sum; the self filter is a part of the render, not added.
+            stages = sum(v for k, v in ms.items() if k not in ("total", "self_filter"))
+            assert ms["total"] == pytest.approx(stages, abs=0.01)
+            if data["robot"] == "panda":
+                assert 0 < ms["self_filter"] <= ms["render"]
+            else:
+                assert "self_filter" not in ms
         if data["success"]:
             assert_grasp_fields(data["grasp"])
         else:
