@@ -10,8 +10,9 @@ and overall, and the median first view (its total: what a user waits for after t
 home). ``self_filter`` is the part of the render that is the robot's own model depth and pixel
 mask; ``on_robot`` is what a real robot computes per frame, its camera giving the image: the
 total less the simulated camera's render, its self filter kept (self_filter + segment + fuse
-+ map + grasp + next_view). ``--fingers-in-world-frame`` casts the arm's fingers with the other links at every view
-instead of once in the camera's frame (``PandaConfig.fingers_in_camera_frame`` off).
++ map + grasp + next_view). ``--fingers-in-world-frame`` casts the arm's fingers with the other
+links at every view instead of once in the camera's frame (``PandaConfig.fingers_in_camera_frame``
+off).
 Pinning to one core uses ``os.sched_setaffinity`` and single-threaded Open3D ray casting.
 """
 
