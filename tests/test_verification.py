@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -194,19 +195,37 @@ def test_material_behind_a_pad_is_not_width() -> None:
     assert check.true_width_m == pytest.approx(0.001, abs=1e-5)
 
 
-def test_closing_line_past_the_object_misses() -> None:
-    # Two outward-facing squares at x = 0.3 -+ 0.025; the contacts lie 1 mm past their y edge.
+def two_squares() -> TrueObject:
+    """Two outward-facing squares at x = 0.3 -+ 0.025, |y| <= 0.025, z from 0 to 0.1."""
     corners = np.array([[0, -1, 0], [0, 1, 0], [0, 1, 1], [0, -1, 1]], float) * [0, 0.025, 0.1]
     left, right = corners + np.array([0.275, 0, 0]), corners + np.array([0.325, 0, 0])
     faces = [[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7]]
     truth = TrueObject(trimesh.Trimesh(np.vstack([left, right]), faces), num_samples=2000)
     assert truth.normals_oriented and not truth.is_watertight
+    return truth
+
+
+def test_a_closing_line_past_the_object_is_measured_across_the_pads() -> None:
+    # The contacts lie 1 mm past the squares' y edge: the closing line through the grasp centre
+    # meets nothing, but the pads (17.4 mm wide, across y) cover the squares with their inner
+    # half, and squeeze them there: the width is measured along the pads' grid.
+    truth = two_squares()
     g = make_grasp((0.275, 0.026, 0.08), (0.325, 0.026, 0.08), (-1, 0, 0), (1, 0, 0))
     check = check_grasp(g, truth, config=CFG)
-    assert check.reason == "misses_object" and check.true_width_m == 0.0
     assert check.contact_distance_a_m == pytest.approx(0.001, abs=1e-6)
+    assert check.reason == "ok", check
+    assert check.true_width_m == pytest.approx(0.05, abs=1e-5)
     on = make_grasp((0.275, 0.02, 0.08), (0.325, 0.02, 0.08), (-1, 0, 0), (1, 0, 0))
     assert check_grasp(on, truth, config=CFG).reason == "ok"
+
+
+def test_pads_that_meet_nothing_miss() -> None:
+    # The same contacts, the hand 2 cm further along y: no line through the pads meets a square.
+    g = make_grasp((0.275, 0.026, 0.08), (0.325, 0.026, 0.08), (-1, 0, 0), (1, 0, 0))
+    T = g.T_world_grasp.copy()
+    T[1, 3] += 0.02
+    check = check_grasp(dataclasses.replace(g, T_world_grasp=T), two_squares(), config=CFG)
+    assert check.reason == "misses_object" and check.true_width_m == 0.0
 
 
 def open_box() -> trimesh.Trimesh:

@@ -16,7 +16,10 @@ the first that fails:
    next to an edge).
 3. ``too_wide``: the object's true extent along the closing line through the grasp centre,
    between the open finger pads, exceeds ``grasp.opening_m`` (or ``opening_m`` exceeds the
-   gripper's maximum); ``misses_object``: that line meets no surface between the pads.
+   gripper's maximum); where that line meets no surface between the pads, the largest extent
+   along the lines through every point of the pads' grid counts (the upper part of the pads
+   alone may squeeze a thin object lying flat, with the hand held back from the table);
+   ``misses_object``: none of those lines meets a surface between the pads.
 4. ``collides_with_table`` / ``collides_with_object``: a palm or finger box at ``T_world_grasp``
    and ``opening_m`` reaches below ``table_z + table_clearance`` or holds true surface points
    (or has its centre inside the object).
@@ -285,8 +288,9 @@ class GeometricCheck:
         cone_half_angle_deg: the friction cone's half-angle atan(mu) they were held to, [deg].
         true_width_m: object extent along the closing line through the grasp centre, [m]:
             from each open pad (``opening_m / 2`` from the centre) inward to the first surface,
-            or out to where the material ends when a pad starts inside it; 0 when the line
-            meets no surface between the pads.
+            or out to where the material ends when a pad starts inside it; where that line
+            meets no surface between the pads, the largest such extent along the lines through
+            the pads' grid; 0 when none of them meets a surface.
         lowest_box_z_m: lowest palm or finger box corner, world z, [m].
         colliding_points: true surface points inside the palm or finger boxes.
         embedded_boxes: boxes whose centre is inside the object (a box wholly inside holds
@@ -393,24 +397,17 @@ def check_grasp(
     if not angles.max() <= limit:
         return done("outside_friction_cone")
 
-    # 3. True width along the closing line: from where each finger pad starts (opening / 2
-    # from the centre) inward to the first surface; through to the material's far end when a
-    # pad starts inside it (material behind the pads is the collision test's business).
-    half = grasp.opening_m / 2.0
-    origins = np.vstack([center - half * y, center + half * y])
-    t = truth.cast(origins, push)[0]
-    inside = truth.inside(origins, push)
-    t_out = np.full(2, 0.0)
-    if inside.any():
-        t_out[inside] = truth.cast(origins[inside], -push[inside])[0]
-    ends: list[float] = []
-    for side, sign in ((0, -1.0), (1, 1.0)):
-        if inside[side]:
-            ends.append(sign * (half + (float(t_out[side]) if np.isfinite(t_out[side]) else 0.0)))
-        elif t[side] <= 2.0 * half:
-            ends.append(sign * (half - float(t[side])))
-    rec["true_width_m"] = float(max(ends) - min(ends)) if ends else 0.0
-    if not ends:
+    # 3. True width along the closing line through the grasp centre; where that line meets
+    # nothing between the pads, along the lines through every point of the pads' grid (the
+    # pads' upper part alone may squeeze a thin object lying flat; a pad that meets nothing
+    # at all misses).
+    width = _true_width(truth, center[None], y, grasp.opening_m)
+    if width is None:
+        right, _ = grip.pad_grid_grasp(grasp.opening_m, cfg.pad_grid)
+        pad_lines = right * np.array([1.0, 0.0, 1.0]) @ R.T + center  # their points at y = 0
+        width = _true_width(truth, pad_lines, y, grasp.opening_m)
+    rec["true_width_m"] = 0.0 if width is None else width
+    if width is None:
         return done("misses_object")
     if (
         rec["true_width_m"] > min(grip.max_opening_m, grasp.opening_m) + _WIDTH_SLACK_M
@@ -463,6 +460,36 @@ def check_grasp(
     if rec["approach_colliding_points"] or rec["approach_lowest_z_m"] < cfg.table_z_m:
         return done("approach_collides")
     return done("ok")
+
+
+def _true_width(
+    truth: TrueObject, line_points: FloatArray, y: FloatArray, opening_m: float
+) -> float | None:
+    """The object's largest extent between the open pads along the closing axis ``y`` through
+    any of the (K, 3) ``line_points``, [m], or None when no such line meets the surface there.
+
+    Along each line: from where each pad starts (``opening_m / 2`` from the point) inward to
+    the first surface; through to the material's far end when a pad starts inside it (material
+    behind the pads is the collision test's business)."""
+    half = opening_m / 2.0
+    k = len(line_points)
+    push = np.vstack([np.repeat(y[None], k, axis=0), np.repeat(-y[None], k, axis=0)])
+    origins = np.vstack([line_points - half * y, line_points + half * y])  # pad a's, then b's
+    t = truth.cast(origins, push)[0]
+    inside = truth.inside(origins, push)
+    t_out = np.zeros(2 * k)
+    if inside.any():
+        t_out[inside] = truth.cast(origins[inside], -push[inside])[0]
+    t_out[~np.isfinite(t_out)] = 0.0
+    sign = np.repeat([-1.0, 1.0], k)
+    met = inside | (t <= 2.0 * half)
+    ends = np.where(inside, sign * (half + t_out), sign * (half - t))
+    widths = [
+        float(ends[side][met[side]].max() - ends[side][met[side]].min())
+        for side in np.column_stack([np.arange(k), np.arange(k) + k])
+        if met[side].any()
+    ]
+    return max(widths) if widths else None
 
 
 def _pad_scale_normal(
