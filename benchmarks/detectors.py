@@ -18,7 +18,8 @@ the pads seat), ``seataxis`` / ``seatnormals`` / ``seatreferee`` (what the seat'
 against), ``noload`` (no load check), ``loadRHO`` (density prior RHO kg/m^3), ``muX`` (friction
 coefficient X assumed by the detector, the referee keeping its 0.5), ``minwMM`` (no grasp
 narrower than MM mm; ``minw0``: no limit), ``inconeX`` (a patch's share of normals in the
-cone) and ``tipsMM`` (the hand held back up to MM mm where every approach reaches the table).
+cone), ``tipsMM`` (the hand held back up to MM mm where every approach reaches the table) and
+``flat`` (pairs across the footprint of an object lying flat, ``grasp/flat.py``).
 
 With ``--rows``, each finished episode is also appended to ``ROWS.partial.jsonl`` at once: a
 killed run started again with the same arguments goes on where it stopped (the file is removed

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from typing import Any
 
 import numpy as np
@@ -22,6 +21,7 @@ from viewgrasp.grasp.antipodal import (
     AntipodalDetectorConfig,
 )
 from viewgrasp.grasp.base import MIN_POINTS, Grasp, GraspDetector
+from viewgrasp.grasp.flat import FlatPairsConfig
 from viewgrasp.grasp.gripper import GripperSpec, gripper_collides
 from viewgrasp.grasp.report import ReportDetector
 from viewgrasp.grasp.surface import smooth_normals
@@ -372,18 +372,18 @@ def test_detector_satisfies_the_protocol() -> None:
 
 
 def test_detect_does_not_enumerate_pairs() -> None:
-    # ~6k points, ~18M pairs. It takes ~10 ms on one core here; the bound is generous.
+    # ~6k points, ~18M pairs: the ray march proposes a few pairs per voxel of the grasp cloud,
+    # and patches are measured for at most max_patch_candidates of them (a count, not a time:
+    # a wall-clock bound fails on a busy machine).
     cloud = box_cloud((0.05, 0.05, 0.10), spacing=0.002)
     assert 4000 < len(cloud) < 6500
     detector = AntipodalDetector()
-    detector.detect(cloud)
-    times = []
-    for _ in range(5):
-        copy = dataclasses.replace(cloud)  # a new cloud: prepared again, not from the cache
-        start = time.perf_counter()
-        assert detector.detect(copy)
-        times.append(time.perf_counter() - start)
-    assert min(times) < 0.1
+    prep = detector._prepare(cloud)
+    assert prep is not None
+    a, _, _ = detector._report.candidates(prep.down, prep.smooth, prep.down_viewpoints)
+    assert 0 < len(a) <= 4 * len(prep.down) < len(cloud) ** 2 / 1000
+    assert 0 < len(detector._pairs(prep)[0]) <= detector.config.max_patch_candidates
+    assert detector.detect(cloud)
 
 
 def test_the_seat_check_on_seen_points() -> None:
@@ -459,6 +459,9 @@ def test_variants_by_name_change_only_their_options() -> None:
     tips = make_detector("antipodal2-tips6")
     assert isinstance(tips, AntipodalDetector)
     assert tips.config.tip_offsets_m == (0.001, 0.002, 0.003, 0.004, 0.005, 0.006)
+    flat = make_detector("antipodal2-flat")
+    assert isinstance(flat, AntipodalDetector) and flat.config.flat == FlatPairsConfig()
+    assert make_detector("antipodal2").config.flat is None  # type: ignore[attr-defined]
     assert base_detector("antipodal-noseat") == "antipodal" and base_detector("report") == "report"
     bad_names = ("antipodal-bogus", "antipodal-mux", "antipodal-tipsx", "antipodal-tips+6")
     for bad in (*bad_names, "antipodal-", "report-noseat", "nope"):

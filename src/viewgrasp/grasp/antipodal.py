@@ -69,6 +69,7 @@ from .._validate import is_number, require
 from ..perception.fusion import FusedCloud, voxel_keys
 from ..perception.volume import UNKNOWN, VoxelGrid
 from .base import MIN_POINTS, TABLE_ONLY_FACTOR, Grasp, downsample_cloud
+from .flat import FlatPairsConfig, flat_pairs
 from .gripper import GripperSpec
 from .load import LoadConfig, LoadEstimate, estimate_load, load_ok
 from .report import ReportDetector, ReportDetectorConfig
@@ -90,6 +91,9 @@ IndexArray = npt.NDArray[np.intp]
 _REFEREE_PAD_GRID = 7
 #: ... and how far beyond a pad's first touch its patch reaches there (``pad_seat_tolerance_m``).
 _REFEREE_SEAT_TOLERANCE_M = 0.001
+#: How many millimetres further than the fingertips need from straight above a flat pair's
+#: hand is held back at most (``_flat_grasps``).
+_FLAT_EXTRA_BACK_MM = 8
 _WEIGHT_NAMES = ("weight_cone", "weight_coverage", "weight_flatness", "weight_width")
 _WEIGHTS = (*_WEIGHT_NAMES, "weight_centre")
 
@@ -188,6 +192,9 @@ class AntipodalDetectorConfig:
             Panda): an object lying flat and a few millimetres thick is held only by the tips of
             the pads (the search on the true mesh, ``truth/grasp_search.py``, found 98 such
             poses). Empty: not tried.
+        flat: where no pair of the cloud gives a grasp, pairs across the footprint of an object
+            lying flat (``grasp/flat.py``: its walls implied by the outline of what is seen from
+            above), with the hand held back as far as the fingertips need; None: not tried.
     """
 
     friction_coef: float = 0.5
@@ -228,6 +235,7 @@ class AntipodalDetectorConfig:
     check_load: bool = True
     load: LoadConfig = field(default_factory=LoadConfig)
     tip_offsets_m: tuple[float, ...] = ()
+    flat: FlatPairsConfig | None = None
 
     def __post_init__(self) -> None:
         require(
@@ -504,6 +512,63 @@ class AntipodalDetector:
                 values = (pa, pb, na, nb, width, q, T, opening)
                 grasps.append(Grasp(*values, grasp_target_z_m=grip.grasp_target_z_m))
             if len(grasps) >= cfg.max_grasps or checked >= cfg.max_candidates:
+                break
+        if not grasps and cfg.flat is not None:
+            grasps = self._flat_grasps(prep, volume)
+        return grasps
+
+    def _flat_grasps(self, prep: _Prepared, volume: VoxelGrid | None) -> list[Grasp]:
+        """Grasps across the footprint of an object lying flat (``config.flat``)."""
+        cfg, grip = self.config, self.gripper
+        assert cfg.flat is not None
+        pairs = flat_pairs(
+            prep.points,
+            table_z_m=cfg.table_z_m,
+            pad_width_m=grip.pad_width_m,
+            min_width_m=cfg.min_width_m,
+            max_width_m=grip.max_opening_m - cfg.width_margin_m,
+            max_wall_tilt_deg=cfg.cone_half_angle_deg,
+            config=cfg.flat,
+        )
+        if prep.load is not None and len(pairs):  # the load check of the cloud's own pairs
+            centres = (pairs.contact_a_world + pairs.contact_b_world) / 2.0
+            carried = load_ok(prep.load, centres, pairs.closing_world, cfg.load)
+        else:
+            carried = np.ones(len(pairs), dtype=bool)
+        gate = None
+        if volume is not None and cfg.use_map:
+            swept = _swept_volume(grip, cfg.swept, volume.voxel_m)
+            gate = functools.partial(_map_ok, volume, swept, cfg.table_z_m)
+        if cfg.check_seat:  # against the closing axis: the walls' normals are not seen
+            seat = functools.partial(_pads_seat, prep.points, None, grip, cfg)
+            gate = seat if gate is None else functools.partial(_both, gate, seat)
+        mean_vp = prep.viewpoints.mean(axis=0)
+        grasps: list[Grasp] = []
+        for k in np.flatnonzero(carried):
+            pa, pb, y = pairs.contact_a_world[k], pairs.contact_b_world[k], pairs.closing_world[k]
+            width = float(pairs.width_m[k])
+            opening = min(width + 2.0 * cfg.finger_clearance_m, grip.max_opening_m)
+            # From straight above, the fingertips end fingertip_z past the contacts: held back
+            # until they clear the table (to the next 0.1 mm), and further, a millimetre at a
+            # time, for the approaches tilted from straight above (their fingers' corners reach
+            # lower) and for the gates.
+            room = float(pa[2]) - cfg.table_z_m - cfg.table_clearance_m
+            back = math.ceil(max(0.0, grip.fingertip_z_grasp_m - room) * 1e4) / 1e4
+            accept = None if gate is None else functools.partial(gate, width, opening)
+            T = None
+            for extra_mm in range(_FLAT_EXTRA_BACK_MM + 1):
+                T, _ = self._report.first_clear_pose(
+                    *(pa, pb, y, opening, mean_vp, prep.down, prep.points, prep.voxel_of),
+                    accept,
+                    back_m=back + extra_mm / 1000.0,
+                )
+                if T is not None:
+                    break
+            if T is not None:
+                quality = 1.0 / (1.0 + (float(pairs.offset_m[k]) / cfg.centre_scale_m) ** 2)
+                values = (pa, pb, -y, y, width, quality, T, opening)
+                grasps.append(Grasp(*values, grasp_target_z_m=grip.grasp_target_z_m))
+            if len(grasps) >= cfg.max_grasps:
                 break
         return grasps
 

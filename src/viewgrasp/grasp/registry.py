@@ -22,7 +22,9 @@ changed, for ablations and to reproduce results measured with an earlier default
 - ``minwMM``: no grasp narrower than MM millimetres;
 - ``inconeX``: a patch needs a share X in [0, 1] of its normals inside the friction cone;
 - ``tipsMM``: where every approach reaches the table, the hand held back 1, 2, ... up to MM
-  millimetres, the least that clears it (the contacts nearer the fingertips: ``tip_offsets_m``).
+  millimetres, the least that clears it (the contacts nearer the fingertips: ``tip_offsets_m``);
+- ``flat``: where no pair of the cloud gives a grasp, pairs across the footprint of an object
+  lying flat (``grasp/flat.py``).
 
 An option may be given once.
 """
@@ -37,6 +39,7 @@ from typing import Any, Final
 from .._errors import ConfigError
 from .antipodal import AntipodalDetector, AntipodalDetectorConfig
 from .base import GraspDetector
+from .flat import FlatPairsConfig
 from .report import ReportDetector
 
 #: The antipodal detectors' settings by name (module doc): ``antipodal`` is the config's
@@ -67,7 +70,7 @@ QUALITY_UNITS: Final[dict[str, str]] = {
 ANTIPODAL_OPTIONS: Final = (
     *("nomap", "noseat", "seataxis", "seatnormals", "seatreferee", "noload", "load"),
     "loadRHO",
-    *("muX", "minwMM", "inconeX", "tipsMM"),
+    *("muX", "minwMM", "inconeX", "tipsMM", "flat"),
 )
 
 
@@ -119,6 +122,8 @@ def _antipodal_option(base: AntipodalDetectorConfig, option: str) -> dict[str, A
                     " at most (tips1 ... tips19)"
                 )
             return {"tip_offsets_m": tuple(k / 1000.0 for k in range(1, most_mm + 1))}
+        if option == "flat":
+            return {"flat": FlatPairsConfig()}
         if option.startswith("incone"):
             return {"min_patch_in_cone": float(option.removeprefix("incone"))}
     except ConfigError:
