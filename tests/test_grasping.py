@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from typing import Any
 
 import numpy as np
@@ -17,7 +16,7 @@ from hypothesis import strategies as st
 from clouds import box_cloud, face_grid
 from viewgrasp._errors import ConfigError, PerceptionError, ViewgraspError
 from viewgrasp.geometry import angle_between_deg, make_pose, quat_wxyz_to_matrix, unit
-from viewgrasp.grasp.base import MIN_POINTS, Grasp, GraspDetector
+from viewgrasp.grasp.base import MIN_POINTS, Grasp, GraspDetector, downsample_cloud
 from viewgrasp.grasp.gripper import GripperSpec, gripper_collides
 from viewgrasp.grasp.report import ReportDetector, ReportDetectorConfig
 from viewgrasp.perception.fusion import FusedCloud
@@ -157,14 +156,17 @@ def test_empty_and_tiny_clouds_give_no_grasp() -> None:
 
 
 def test_detect_does_not_enumerate_pairs() -> None:
-    # ~5k points; all pairs would be ~12M. Generous bound: it takes ~10-20 ms on one core.
+    # ~5k points; all pairs would be ~12M: the ray march along each voxel's inward normal
+    # proposes a few per voxel (a count, not a time: a wall-clock bound fails on a busy machine).
     cloud = box_cloud((0.05, 0.05, 0.10), spacing=0.002)
     assert 4000 < len(cloud) < 6000
     detector = ReportDetector()
-    detector.detect(cloud)
-    start = time.perf_counter()
-    detector.detect(cloud)
-    assert time.perf_counter() - start < 0.5
+    pts = np.asarray(cloud.points_world)
+    nrm, vps = np.asarray(cloud.normals_world), np.asarray(cloud.viewpoints_world)
+    down, normals, down_vps, _ = downsample_cloud(pts, nrm, vps, detector.config.leaf_m)
+    a, _, _ = detector.candidates(down, normals, down_vps)
+    assert 0 < len(a) <= 4 * len(down) < len(cloud) ** 2 / 1000
+    assert detector.detect(cloud)
 
 
 def test_detector_satisfies_the_protocol() -> None:

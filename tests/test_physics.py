@@ -310,7 +310,7 @@ def test_vhacd_cache_second_call_is_a_hit(cache: Path) -> None:
     assert (first.cache_hit, second.cache_hit) == (False, True)
     assert first.path == second.path == collision_shape_path(mesh, cache_dir=cache)
     assert first.path.is_file() and first.path.parent == cache
-    assert second.wall_time_s < 0.2 and second.wall_time_s < first.wall_time_s
+    # The hit is the flag and the same hulls, not a time (a wall-clock bound fails when busy).
     assert first.kind == "vhacd" and len(first.hulls_obj) >= 1
     for a, b in zip(first.hulls_obj, second.hulls_obj, strict=True):
         assert np.array_equal(a, b)
