@@ -218,6 +218,56 @@ def test_when_the_planner_has_no_view_left_the_last_grasp_is_taken(home_png: Pat
     assert "planner's last view" in step.stop_detail
 
 
+class _KeptForTheEnd(_Scripted):
+    """No grasp at any view; one grasp as a last resort (``LastResort``)."""
+
+    def __init__(self) -> None:
+        super().__init__([[]])
+        self.asked_at: list[int] = []
+
+    def last_resort(self, cloud: object, volume: object = None) -> list[viewgrasp.Grasp]:
+        self.asked_at.append(self.calls)
+        return [_grasp_at(np.asarray(_C))]
+
+
+def _run_to_the_end(home_png: Path, detector: _Scripted, **kwargs) -> ExplorerStep:  # type: ignore[no-untyped-def]
+    explorer = Explorer(detector=detector, **kwargs)
+    depth = read_png(home_png).astype(np.float32) * 0.001
+    while True:
+        step = explorer.observe(depth, K, HOME)
+        if step.stop_reason is not None:
+            return step
+
+
+def test_a_last_resort_is_asked_only_when_the_exploration_would_end_without_a_grasp(
+    home_png: Path,
+) -> None:
+    # The fixed path's five views: asked once, after the fifth, when the planner has no view.
+    kept = _KeptForTheEnd()
+    step = _run_to_the_end(home_png, kept, planner="fixed")
+    assert (step.view, step.stop_reason, kept.asked_at) == (5, "grasp_found", [5])
+    assert "last resort at the planner's last view" in step.stop_detail
+    assert [s.state for s in step.stages].count("LAST_RESORT") == 1
+    # At the view limit, likewise; a detector without one ends as before.
+    kept = _KeptForTheEnd()
+    step = _run_to_the_end(home_png, kept, planner="random", max_views=3)
+    assert (step.view, step.stop_reason, kept.asked_at) == (3, "grasp_found", [3])
+    assert "last resort at the view limit" in step.stop_detail
+    step = _run_to_the_end(home_png, _Scripted([[]]), planner="random", max_views=3)
+    assert (step.view, step.stop_reason) == (3, "view_limit")
+
+
+def test_antipodal_detectors_keep_the_flat_pairs_for_the_end_only_when_asked() -> None:
+    from clouds import box_cloud
+    from viewgrasp.grasp.registry import make_detector
+
+    cloud = box_cloud((0.12, 0.015, 0.004), faces=((2, 1),), spacing=0.002)  # a bar from above
+    flat, last = make_detector("antipodal2-flat"), make_detector("antipodal2-flatlast")
+    assert flat.detect(cloud) and flat.last_resort(cloud) == []  # type: ignore[attr-defined]
+    assert last.detect(cloud) == [] and last.last_resort(cloud)  # type: ignore[attr-defined]
+    assert make_detector("antipodal2").last_resort(cloud) == []  # type: ignore[attr-defined]
+
+
 @pytest.mark.parametrize("bad", [0, True, 1.5, "2"])
 def test_a_bad_stop_rule_is_a_config_error(bad: object) -> None:
     with pytest.raises(viewgrasp.ConfigError, match="stable_views"):

@@ -19,7 +19,9 @@ truth checks: the import contract in ``pyproject.toml`` (``make test``) fails if
 Stop rule (the report's state machine): a grasp found -> ``grasp_found``; nothing segmented in
 the first view, or in ``MAX_LOST_VIEWS`` views in a row, or most of the cloud outside the map's
 cube (an object larger than the cube, or one that moved) -> ``object_lost``; the view limit
-reached -> ``view_limit``; the planner has no next view -> ``planner_gave_up``. Reachability is
+reached -> ``view_limit``; the planner has no next view -> ``planner_gave_up``; before those two,
+a detector with grasps kept for the end (``LastResort``) is asked for them, and a grasp it gives
+is taken (``grasp_found``). Reachability is
 the robot's business: a lab whose arm cannot reach ``next_T_world_cam`` ends the episode (or
 sends another pose near ``next_look_at_world``) itself.
 """
@@ -36,11 +38,11 @@ import numpy.typing as npt
 
 from ._errors import ConfigError, FrameError
 from ._validate import is_number, require
-from .grasp.base import Grasp, GraspDetector, UncertainSpace
+from .grasp.base import Grasp, GraspDetector, LastResort, UncertainSpace
 from .grasp.registry import DEFAULT_DETECTOR, make_detector
 from .perception.fusion import FusedCloud
 from .perception.segmentation import SegmentationConfig, SegmentationResult, segment
-from .perception.volume import VolumeMap, VolumeMapConfig
+from .perception.volume import VolumeMap, VolumeMapConfig, VoxelGrid
 from .planners.base import ExplorationState, Planner, ViewSphere
 from .planners.registry import make_planner
 from .sensor import CameraIntrinsics, DepthFrame, DepthNoise
@@ -387,6 +389,20 @@ class Explorer:
                 return i
         return None
 
+    def _last_resort(
+        self, grid: VoxelGrid | None, stages: list[Stage], timings: dict[str, float]
+    ) -> tuple[Grasp, ...]:
+        """The detector's last-resort grasps (``LastResort``), asked when the exploration
+        would end without a grasp; their time goes to the frame's grasp stage."""
+        if not isinstance(self.detector, LastResort) or not len(self.fused):
+            return ()
+        t = time.perf_counter()
+        found = tuple(self.detector.last_resort(self.fused, grid))
+        ms = (time.perf_counter() - t) * 1e3
+        stages.append(Stage("LAST_RESORT", t, ms, f"{len(found)}"))
+        timings["grasp"] = timings.get("grasp", 0.0) + ms
+        return found
+
     def _unstable_detail(self, when: str) -> str:
         return (
             f"taken at {when}: not yet accepted in {self.stable_views} frames in a row"
@@ -465,6 +481,10 @@ class Explorer:
         elif view == self.max_views and grasps:
             reason, detail = "grasp_found", self._unstable_detail("the view limit")
             stage("DONE", time.perf_counter(), detail)
+        elif view == self.max_views and (last := self._last_resort(grid, stages, timings)):
+            grasps = last
+            reason, detail = "grasp_found", "a last resort at the view limit (no grasp before)"
+            stage("DONE", time.perf_counter(), detail)
         elif view == self.max_views:
             reason, detail = "view_limit", f"no grasp in {view} views"
             stage("FAILED", time.perf_counter(), reason)
@@ -489,6 +509,13 @@ class Explorer:
             if decision.T_world_cam is None and grasps:
                 reason = "grasp_found"
                 detail = self._unstable_detail(f"the planner's last view ({decision.reason})")
+                stage("DONE", time.perf_counter(), detail)
+            elif decision.T_world_cam is None and (
+                last := self._last_resort(grid, stages, timings)
+            ):
+                grasps = last
+                reason = "grasp_found"
+                detail = f"a last resort at the planner's last view ({decision.reason})"
                 stage("DONE", time.perf_counter(), detail)
             elif decision.T_world_cam is None:
                 reason, detail = "planner_gave_up", decision.reason

@@ -195,6 +195,8 @@ class AntipodalDetectorConfig:
         flat: where no pair of the cloud gives a grasp, pairs across the footprint of an object
             lying flat (``grasp/flat.py``: its walls implied by the outline of what is seen from
             above), with the hand held back as far as the fingertips need; None: not tried.
+        flat_last_resort: the flat pairs only as a last resort (``last_resort``: when the
+            exploration would end without a grasp), not at every view without a pair.
     """
 
     friction_coef: float = 0.5
@@ -236,6 +238,7 @@ class AntipodalDetectorConfig:
     load: LoadConfig = field(default_factory=LoadConfig)
     tip_offsets_m: tuple[float, ...] = ()
     flat: FlatPairsConfig | None = None
+    flat_last_resort: bool = False
 
     def __post_init__(self) -> None:
         require(
@@ -513,9 +516,18 @@ class AntipodalDetector:
                 grasps.append(Grasp(*values, grasp_target_z_m=grip.grasp_target_z_m))
             if len(grasps) >= cfg.max_grasps or checked >= cfg.max_candidates:
                 break
-        if not grasps and cfg.flat is not None:
+        if not grasps and cfg.flat is not None and not cfg.flat_last_resort:
             grasps = self._flat_grasps(prep, volume)
         return grasps
+
+    def last_resort(self, cloud: FusedCloud, volume: VoxelGrid | None = None) -> list[Grasp]:
+        """The flat pairs' grasps when ``config.flat_last_resort`` (the explorer asks only when
+        it would stop without a grasp); ``[]`` otherwise."""
+        cfg = self.config
+        if cfg.flat is None or not cfg.flat_last_resort:
+            return []
+        prep = self._prepare(cloud)
+        return [] if prep is None else self._flat_grasps(prep, volume)
 
     def _flat_grasps(self, prep: _Prepared, volume: VoxelGrid | None) -> list[Grasp]:
         """Grasps across the footprint of an object lying flat (``config.flat``)."""

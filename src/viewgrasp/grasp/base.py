@@ -137,6 +137,17 @@ class UncertainSpace(Protocol):
         ...
 
 
+@runtime_checkable
+class LastResort(Protocol):
+    """A detector with grasps it proposes only when the exploration would end without one
+    (the planner has no view left, or the view limit): weaker hypotheses that must not
+    pre-empt the grasps a later view would have found."""
+
+    def last_resort(self, cloud: FusedCloud, volume: VoxelGrid | None) -> list[Grasp]:
+        """Grasps to take rather than none, best first; ``[]`` when there is none."""
+        ...
+
+
 #: Pairs whose every approach hits the table are cheap to reject and do not count towards
 #: ``max_candidates``; at most this many times ``max_candidates`` pairs are looked at in all.
 TABLE_ONLY_FACTOR = 10

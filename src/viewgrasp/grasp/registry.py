@@ -24,7 +24,8 @@ changed, for ablations and to reproduce results measured with an earlier default
 - ``tipsMM``: where every approach reaches the table, the hand held back 1, 2, ... up to MM
   millimetres, the least that clears it (the contacts nearer the fingertips: ``tip_offsets_m``);
 - ``flat``: where no pair of the cloud gives a grasp, pairs across the footprint of an object
-  lying flat (``grasp/flat.py``).
+  lying flat (``grasp/flat.py``); ``flatlast``: the same only as a last resort, when the
+  exploration would end without a grasp.
 
 An option may be given once.
 """
@@ -70,7 +71,7 @@ QUALITY_UNITS: Final[dict[str, str]] = {
 ANTIPODAL_OPTIONS: Final = (
     *("nomap", "noseat", "seataxis", "seatnormals", "seatreferee", "noload", "load"),
     "loadRHO",
-    *("muX", "minwMM", "inconeX", "tipsMM", "flat"),
+    *("muX", "minwMM", "inconeX", "tipsMM", "flat", "flatlast"),
 )
 
 
@@ -124,6 +125,8 @@ def _antipodal_option(base: AntipodalDetectorConfig, option: str) -> dict[str, A
             return {"tip_offsets_m": tuple(k / 1000.0 for k in range(1, most_mm + 1))}
         if option == "flat":
             return {"flat": FlatPairsConfig()}
+        if option == "flatlast":
+            return {"flat": FlatPairsConfig(), "flat_last_resort": True}
         if option.startswith("incone"):
             return {"min_patch_in_cone": float(option.removeprefix("incone"))}
     except ConfigError:
