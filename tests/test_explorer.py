@@ -221,6 +221,8 @@ def test_when_the_planner_has_no_view_left_the_last_grasp_is_taken(home_png: Pat
 class _KeptForTheEnd(_Scripted):
     """No grasp at any view; one grasp as a last resort (``LastResort``)."""
 
+    keeps_last_resort = True
+
     def __init__(self) -> None:
         super().__init__([[]])
         self.asked_at: list[int] = []
@@ -255,6 +257,12 @@ def test_a_last_resort_is_asked_only_when_the_exploration_would_end_without_a_gr
     assert "last resort at the view limit" in step.stop_detail
     step = _run_to_the_end(home_png, _Scripted([[]]), planner="random", max_views=3)
     assert (step.view, step.stop_reason) == (3, "view_limit")
+    # One that keeps none is not asked: its episodes' records are as before.
+    kept = _KeptForTheEnd()
+    kept.keeps_last_resort = False  # type: ignore[misc]
+    step = _run_to_the_end(home_png, kept, planner="fixed")
+    assert (step.stop_reason, kept.asked_at) == ("planner_gave_up", [])
+    assert "LAST_RESORT" not in [s.state for s in step.stages]
 
 
 def test_antipodal_detectors_keep_the_flat_pairs_for_the_end_only_when_asked() -> None:
@@ -266,6 +274,8 @@ def test_antipodal_detectors_keep_the_flat_pairs_for_the_end_only_when_asked() -
     assert flat.detect(cloud) and flat.last_resort(cloud) == []  # type: ignore[attr-defined]
     assert last.detect(cloud) == [] and last.last_resort(cloud)  # type: ignore[attr-defined]
     assert make_detector("antipodal2").last_resort(cloud) == []  # type: ignore[attr-defined]
+    keeps = [d.keeps_last_resort for d in (flat, last, make_detector("antipodal2"))]  # type: ignore[attr-defined]
+    assert keeps == [False, True, False]
 
 
 @pytest.mark.parametrize("bad", [0, True, 1.5, "2"])

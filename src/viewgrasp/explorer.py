@@ -20,8 +20,8 @@ Stop rule (the report's state machine): a grasp found -> ``grasp_found``; nothin
 the first view, or in ``MAX_LOST_VIEWS`` views in a row, or most of the cloud outside the map's
 cube (an object larger than the cube, or one that moved) -> ``object_lost``; the view limit
 reached -> ``view_limit``; the planner has no next view -> ``planner_gave_up``; before those two,
-a detector with grasps kept for the end (``LastResort``) is asked for them, and a grasp it gives
-is taken (``grasp_found``). Reachability is
+a detector that keeps grasps for the end (``LastResort.keeps_last_resort``) is asked for them,
+and a grasp it gives is taken (``grasp_found``). Reachability is
 the robot's business: a lab whose arm cannot reach ``next_T_world_cam`` ends the episode (or
 sends another pose near ``next_look_at_world``) itself.
 """
@@ -394,10 +394,13 @@ class Explorer:
     ) -> tuple[Grasp, ...]:
         """The detector's last-resort grasps (``LastResort``), asked when the exploration
         would end without a grasp; their time goes to the frame's grasp stage."""
-        if not isinstance(self.detector, LastResort) or not len(self.fused):
+        detector = self.detector
+        if not isinstance(detector, LastResort) or not detector.keeps_last_resort:
+            return ()
+        if not len(self.fused):
             return ()
         t = time.perf_counter()
-        found = tuple(self.detector.last_resort(self.fused, grid))
+        found = tuple(detector.last_resort(self.fused, grid))
         ms = (time.perf_counter() - t) * 1e3
         stages.append(Stage("LAST_RESORT", t, ms, f"{len(found)}"))
         timings["grasp"] = timings.get("grasp", 0.0) + ms

@@ -520,11 +520,15 @@ class AntipodalDetector:
             grasps = self._flat_grasps(prep, volume)
         return grasps
 
+    @property
+    def keeps_last_resort(self) -> bool:
+        """Whether the flat pairs are kept for the end (``config.flat_last_resort``)."""
+        return self.config.flat is not None and self.config.flat_last_resort
+
     def last_resort(self, cloud: FusedCloud, volume: VoxelGrid | None = None) -> list[Grasp]:
         """The flat pairs' grasps when ``config.flat_last_resort`` (the explorer asks only when
         it would stop without a grasp); ``[]`` otherwise."""
-        cfg = self.config
-        if cfg.flat is None or not cfg.flat_last_resort:
+        if not self.keeps_last_resort:
             return []
         prep = self._prepare(cloud)
         return [] if prep is None else self._flat_grasps(prep, volume)

@@ -143,6 +143,11 @@ class LastResort(Protocol):
     (the planner has no view left, or the view limit): weaker hypotheses that must not
     pre-empt the grasps a later view would have found."""
 
+    @property
+    def keeps_last_resort(self) -> bool:
+        """Whether it keeps any (False: the explorer never asks, and records nothing)."""
+        ...
+
     def last_resort(self, cloud: FusedCloud, volume: VoxelGrid | None) -> list[Grasp]:
         """Grasps to take rather than none, best first; ``[]`` when there is none."""
         ...
