@@ -474,14 +474,7 @@ class AntipodalDetector:
         mean_vp = prep.viewpoints.mean(axis=0)
         grasps: list[Grasp] = []
         checked = 0
-        gate = None
-        if volume is not None and cfg.use_map:
-            swept = _swept_volume(grip, cfg.swept, volume.voxel_m)
-            gate = functools.partial(_map_ok, volume, swept, cfg.table_z_m)
-        if cfg.check_seat:
-            normals = prep.smooth[prep.voxel_of] if cfg.seat_reference != "axis" else None
-            seat = functools.partial(_pads_seat, prep.points, normals, grip, cfg)
-            gate = seat if gate is None else functools.partial(_both, gate, seat)
+        gate = self._gate(prep, volume, seat_on_axis=cfg.seat_reference == "axis")
         for k in range(min(len(cand), TABLE_ONLY_FACTOR * cfg.max_candidates)):
             pa, pb = cand.contact_a_world[k], cand.contact_b_world[k]
             width = float(cand.width_m[k])
@@ -533,6 +526,24 @@ class AntipodalDetector:
         prep = self._prepare(cloud)
         return [] if prep is None else self._flat_grasps(prep, volume)
 
+    def _gate(
+        self, prep: _Prepared, volume: VoxelGrid | None, *, seat_on_axis: bool
+    ) -> Callable[[float, float, FloatArray], bool] | None:
+        """What a pose must pass besides the collision search, as ``gate(width, opening, T)``:
+        the swept volume in the map (with a map and ``use_map``) and the pads' seat on the seen
+        points (``check_seat``; judged against the closing axis, or with ``seat_on_axis``
+        False against the seen normals); None when neither is asked."""
+        cfg, grip = self.config, self.gripper
+        gate = None
+        if volume is not None and cfg.use_map:
+            swept = _swept_volume(grip, cfg.swept, volume.voxel_m)
+            gate = functools.partial(_map_ok, volume, swept, cfg.table_z_m)
+        if cfg.check_seat:
+            normals = None if seat_on_axis else prep.smooth[prep.voxel_of]
+            seat = functools.partial(_pads_seat, prep.points, normals, grip, cfg)
+            gate = seat if gate is None else functools.partial(_both, gate, seat)
+        return gate
+
     def _flat_grasps(self, prep: _Prepared, volume: VoxelGrid | None) -> list[Grasp]:
         """Grasps across the footprint of an object lying flat (``config.flat``)."""
         cfg, grip = self.config, self.gripper
@@ -551,13 +562,7 @@ class AntipodalDetector:
             carried = load_ok(prep.load, centres, pairs.closing_world, cfg.load)
         else:
             carried = np.ones(len(pairs), dtype=bool)
-        gate = None
-        if volume is not None and cfg.use_map:
-            swept = _swept_volume(grip, cfg.swept, volume.voxel_m)
-            gate = functools.partial(_map_ok, volume, swept, cfg.table_z_m)
-        if cfg.check_seat:  # against the closing axis: the walls' normals are not seen
-            seat = functools.partial(_pads_seat, prep.points, None, grip, cfg)
-            gate = seat if gate is None else functools.partial(_both, gate, seat)
+        gate = self._gate(prep, volume, seat_on_axis=True)  # the walls' normals are not seen
         mean_vp = prep.viewpoints.mean(axis=0)
         grasps: list[Grasp] = []
         for k in np.flatnonzero(carried):

@@ -94,6 +94,12 @@ class FlatPairs:
     def __len__(self) -> int:
         return len(self.width_m)
 
+    @classmethod
+    def none(cls) -> FlatPairs:
+        """No pair."""
+        z3, z1 = np.zeros((0, 3)), np.zeros(0)
+        return cls(z3, z3, z3, z1, z1, z1)
+
 
 def wall_tilt_deg(s: FloatArray, t: FloatArray, side: float, strip_m: float = 0.002) -> float:
     """How far the outline at one end of a run turns from perpendicular to the line, [deg]:
@@ -130,9 +136,8 @@ def flat_pairs(
     cfg = config or FlatPairsConfig()
     pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
     pts = pts[np.all(np.isfinite(pts), axis=1)]
-    empty = np.zeros((0, 3)), np.zeros(0)
     if len(pts) < 3:
-        return FlatPairs(empty[0], empty[0], empty[0], empty[1], empty[1], empty[1])
+        return FlatPairs.none()
     height = pts[:, 2] - table_z_m
     centroid = pts.mean(axis=0)
     _, inverse = np.unique(
@@ -159,7 +164,7 @@ def flat_pairs(
         for i, c in enumerate(centres):
             s_c, t_c = float(c @ d), float(c @ e)
             in_band = np.abs(t_sorted - t_c) <= half_pad
-            band_s, band_h = s_sorted[in_band], h_sorted[in_band]
+            band_s, band_t, band_h = s_sorted[in_band], t_sorted[in_band], h_sorted[in_band]
             if len(band_s) < 3:
                 continue
             # The run of the band along the line that holds the centre (gaps joined).
@@ -172,15 +177,14 @@ def flat_pairs(
             if not lo <= s_c <= hi:
                 continue
             run = slice(starts[j], ends[j] + 1)
-            run_s, run_h = band_s[run], band_h[run]
+            run_s, run_t, run_h = band_s[run], band_t[run], band_h[run]
             top = float(run_h.max())
             width = float(hi - lo)
             if top > cfg.max_height_m or not min_width_m <= width <= max_width_m:
                 continue
-            band_t = t_sorted[in_band][run]
-            if wall_tilt_deg(run_s, band_t, -1.0) > max_wall_tilt_deg:
+            if wall_tilt_deg(run_s, run_t, -1.0) > max_wall_tilt_deg:
                 continue
-            if wall_tilt_deg(run_s, band_t, 1.0) > max_wall_tilt_deg:
+            if wall_tilt_deg(run_s, run_t, 1.0) > max_wall_tilt_deg:
                 continue
             # How high the object is at each end: the walls stand there.
             walls = min(
@@ -191,7 +195,7 @@ def flat_pairs(
             offset = abs(float((centroid[:2] @ e) - t_c))
             rows.append((lo, hi, t_c, angle, width, top, offset, walls, i))
     if not rows:
-        return FlatPairs(empty[0], empty[0], empty[0], empty[1], empty[1], empty[1])
+        return FlatPairs.none()
     table = np.array(rows)
     # Per centre, the narrowest direction only: across a bar, the one nearest perpendicular to
     # its walls; an oblique line meets them off their normals.

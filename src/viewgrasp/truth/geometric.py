@@ -482,14 +482,14 @@ def _true_width(
         t_out[inside] = truth.cast(origins[inside], -push[inside])[0]
     t_out[~np.isfinite(t_out)] = 0.0
     sign = np.repeat([-1.0, 1.0], k)
-    met = inside | (t <= 2.0 * half)
-    ends = np.where(inside, sign * (half + t_out), sign * (half - t))
-    widths = [
-        float(ends[side][met[side]].max() - ends[side][met[side]].min())
-        for side in np.column_stack([np.arange(k), np.arange(k) + k])
-        if met[side].any()
-    ]
-    return max(widths) if widths else None
+    met = (inside | (t <= 2.0 * half)).reshape(2, k)  # row 0: pad a's rays, row 1: pad b's
+    ends = np.where(inside, sign * (half + t_out), sign * (half - t)).reshape(2, k)
+    lines = met.any(axis=0)
+    if not lines.any():
+        return None
+    far = np.where(met, ends, -np.inf).max(axis=0)
+    near = np.where(met, ends, np.inf).min(axis=0)
+    return float((far - near)[lines].max())
 
 
 def _pad_scale_normal(
