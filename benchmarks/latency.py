@@ -95,7 +95,7 @@ def main() -> int:
             )
             first = result.view_records[0].timings_ms
             first_views.append(first["total"])
-            first_on_robot.append(first["total"] - first["render"] + first.get("self_filter", 0.0))
+            first_on_robot.append(_on_robot_ms(first))
             for record in result.view_records:
                 for s in stages:
                     if s in record.timings_ms:
@@ -103,7 +103,7 @@ def main() -> int:
                 ms = record.timings_ms
                 if "map" in ms and "grasp" in ms:
                     per["map+grasp"].append(ms["map"] + ms["grasp"])
-                per["on_robot"].append(ms["total"] - ms["render"] + ms.get("self_filter", 0.0))
+                per["on_robot"].append(_on_robot_ms(ms))
                 if "ik_ms" in record.motion:
                     per["move"].append(record.motion["ik_ms"] + record.motion["planning_ms"])
                 fused.append(record.fused_points)
@@ -123,6 +123,11 @@ def main() -> int:
     )
     compare_variants(camera)
     return 0
+
+
+def _on_robot_ms(timings_ms: dict[str, float]) -> float:
+    """A view's compute on a real robot: the total less the render, its self filter kept."""
+    return timings_ms["total"] - timings_ms["render"] + timings_ms.get("self_filter", 0.0)
 
 
 def _median_ms(fn, repeats: int = 7) -> float:  # type: ignore[no-untyped-def]
