@@ -53,7 +53,7 @@ bench: $(STAMP)
 # change them; the comparison with antipodal, before antipodal2 became the default, is at commit
 # 8563070, with that commit's docs/detectors/feasible_ycb_other.csv).
 PLANNERS ?= fixed,random,info_gain,heuristic3d,grasp_driven,pca_across,info_gain_nocost,pca_across_driven
-PLANNER_DETECTOR ?= antipodal2
+PLANNER_DETECTOR ?= antipodal2-tips6
 PLANNER_FEASIBILITY ?= docs/detectors/feasible_ycb_other_search.csv
 planners: $(STAMP)
 	$(BIN)/viewgrasp benchmark --objects ycb-other --planners $(PLANNERS) --seeds 0 --verify \

@@ -1,10 +1,14 @@
 """The grasp detectors by name, and variants of the antipodal detectors by options in the name.
 
 - ``report``: the report's 300 deg rule, as written;
-- ``antipodal2`` (the default): the friction-cone detector with smoothed normals, finger-pad
+- ``antipodal2-tips6`` (the default): ``antipodal2`` with fingertip grasps, the hand held back
+  up to 6 mm where every approach of a pair reaches the table (``tipsMM`` below; README, "Fingertip
+  grasps in the detector": 13 more holds on the 73 unnamed objects, precision 91 %);
+- ``antipodal2``: the friction-cone detector with smoothed normals, finger-pad
   patches, the map, the seat, width and load checks; a patch needs half its normals in the cone
   (``min_patch_in_cone`` 0.5) and the seat check judges the line between the pads' first touches
-  against the patches' seen normals, as the referee does (``seat_reference="normals"``);
+  against the patches' seen normals, as the referee does (``seat_reference="normals"``); the
+  default before fingertip grasps, and the base of the README's ablations;
 - ``antipodal``: the same detector as it was before those two changes (in-cone share 0.8, the
   seat judged against the closing axis), kept because the README's planner comparison was
   measured with it.
@@ -60,8 +64,9 @@ DETECTORS: Final[dict[str, Callable[[], GraspDetector]]] = {
 }
 
 #: The detector of ``run``, ``benchmark`` and ``Explorer`` when none is named: the one whose
-#: grasps hold (README, "Grasp truth"); ``report`` is the report's rule as written.
-DEFAULT_DETECTOR: Final = "antipodal2"
+#: grasps hold (README, "Fingertip grasps in the detector"); ``report`` is the report's rule as
+#: written.
+DEFAULT_DETECTOR: Final = "antipodal2-tips6"
 #: What ``Grasp.quality_deg`` holds for each detector, for printing.
 QUALITY_UNITS: Final[dict[str, str]] = {
     "report": "deg",
