@@ -27,8 +27,9 @@ STABLE_VIEWS_HELP = (
     " of the last N views, as active_grasp does (1)"
 )
 DETECTOR_HELP = (
-    f"grasp detector ({DEFAULT_DETECTOR}; report: the report's 300 deg rule; antipodal: the"
-    f" default before antipodal2; antipodal2-OPT[-OPT] changes options, OPT in"
+    f"grasp detector ({DEFAULT_DETECTOR}; report: the report's 300 deg rule; antipodal2: without"
+    " fingertip grasps; antipodal: the default before antipodal2; antipodal2-OPT[-OPT] changes"
+    " options, OPT in"
     f" {', '.join(ANTIPODAL_OPTIONS)})"
 )
 
