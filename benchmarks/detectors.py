@@ -12,8 +12,8 @@ grasp", and that grasp is checked on the true mesh (geometric) and lifted in phy
 explorer's path does not depend on the detector here, so all see exactly the same views.
 Detectors: ``report`` (the report's rule), ``antipodal2`` (friction cone, pads, the
 map, the seat against the seen normals, the width and load checks; the default is
-``antipodal2-tips6``, the same with fingertip grasps), ``antipodal`` (the default before it)
-and their variants ``antipodal2-OPT[-OPT...]`` (``viewgrasp.grasp.registry``):
+``antipodal2-tips6``, the same with fingertip grasps), ``antipodal`` (the default before
+``antipodal2``) and their variants ``antipodal2-OPT[-OPT...]`` (``viewgrasp.grasp.registry``):
 ``nomap`` (collisions against the points seen only), ``noseat`` (no check on the seen points that
 the pads seat), ``seataxis`` / ``seatnormals`` / ``seatreferee`` (what the seat's line is judged
 against), ``noload`` (no load check), ``loadRHO`` (density prior RHO kg/m^3), ``muX`` (friction

@@ -13,8 +13,8 @@ held back from the contacts). Each finished pose is
 also appended to ``OUT.partial.jsonl`` at once: a killed run started again with the same
 arguments goes on where it stopped. ``--reuse`` reads ``--out`` instead of searching.
 
-With ``--bound`` (the CSV of ``benchmarks/feasibility.py``: the default detector's bound on a
-complete observation) it counts the poses each finds and both; with ``--detectors-rows`` (the
+With ``--bound`` (the CSV of ``benchmarks/feasibility.py``: a detector's bound on a complete
+observation) it counts the poses each finds and both; with ``--detectors-rows`` (the
 ``--rows`` of ``benchmarks/detectors.py``) also the witnesses (an episode held there), and each
 detector and planner's holds over the poses where any of the three shows a holding grasp: the
 most any view planner with any detector could reach, as far as these searches know.
@@ -194,7 +194,7 @@ def _compare(
         objects = list(dict.fromkeys(o for o, _ in keys))
         lines = [
             "Where a holding grasp exists, by object: the search on the true mesh"
-            " (`benchmarks/grasp_search.py`), the default detector's bound on a complete"
+            " (`benchmarks/grasp_search.py`), a detector's bound (`--bound`) on a complete"
             " observation (`benchmarks/feasibility.py`), an episode that held (a witness), and"
             " any of them. Written by `benchmarks/grasp_search.py --reuse --bound BOUND.csv"
             " --detectors-rows ROWS.csv --markdown FILE`.",

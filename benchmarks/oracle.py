@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from viewgrasp._version import source_digest
+from viewgrasp.grasp.registry import DEFAULT_DETECTOR
 
 COLUMNS = (
     *("object", "pose", "seed", "max_views", "views", "sequence", "reason"),
@@ -100,7 +101,9 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="runs/oracle.csv")
     parser.add_argument(
-        "--detector", default="antipodal", help="the episodes' detector, whose stop is bounded"
+        "--detector",
+        default=DEFAULT_DETECTOR,
+        help=f"the episodes' detector, whose stop is bounded ({DEFAULT_DETECTOR})",
     )
     args = parser.parse_args()
     from viewgrasp.bench.grid import parse_int_range, parse_objects

@@ -485,7 +485,7 @@ def test_the_two_antipodal_presets_and_their_options() -> None:
 
     first, second = antipodal_config("antipodal"), antipodal_config("antipodal2")
     assert first == AntipodalDetectorConfig()
-    # The default differs from ``antipodal`` in exactly its in-cone share and seat reference.
+    # antipodal2 differs from ``antipodal`` in exactly its in-cone share and seat reference.
     assert second == dataclasses.replace(first, min_patch_in_cone=0.5, seat_reference="normals")
     assert QUALITY_UNITS["antipodal2"] == "score 0-1"
     # The default is antipodal2 with the hand held back up to 6 mm for fingertip grasps.
@@ -493,7 +493,7 @@ def test_the_two_antipodal_presets_and_their_options() -> None:
     assert antipodal_config(DEFAULT_DETECTOR) == dataclasses.replace(
         second, tip_offsets_m=(0.001, 0.002, 0.003, 0.004, 0.005, 0.006)
     )
-    # An option of the default names the default's other settings: antipodal2-seataxis is
+    # An option of antipodal2 names its other settings: antipodal2-seataxis is
     # antipodal2 with the old seat check, antipodal-incone0.5-seatnormals is antipodal2.
     assert antipodal_config("antipodal2-seataxis") == dataclasses.replace(
         second, seat_reference="axis"

@@ -10,8 +10,8 @@
   against the patches' seen normals, as the referee does (``seat_reference="normals"``); the
   default before fingertip grasps, and the base of the README's ablations;
 - ``antipodal``: the same detector as it was before those two changes (in-cone share 0.8, the
-  seat judged against the closing axis), kept because the README's planner comparison was
-  measured with it.
+  seat judged against the closing axis), kept because an earlier planner comparison of the
+  README was measured with it.
 
 ``antipodal-OPT[-OPT...]`` and ``antipodal2-OPT[-OPT...]`` are those detectors with options
 changed, for ablations and to reproduce results measured with an earlier default
