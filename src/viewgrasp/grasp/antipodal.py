@@ -492,15 +492,11 @@ class AntipodalDetector:
                 accept,
             )
             # Every approach reached the table: held back, the pads' tips may reach the pair.
-            for back in () if screened else cfg.tip_offsets_m:
-                T, held_back_screened = self._report.first_clear_pose(
-                    *(pa, pb, cand.closing_world[k], opening, mean_vp, prep.down, prep.points),
-                    *(prep.voxel_of, accept),
-                    back_m=back,
+            if not screened and cfg.tip_offsets_m:
+                T, screened = self._held_back_pose(
+                    *(prep, pa, pb, cand.closing_world[k], opening, mean_vp, accept),
+                    cfg.tip_offsets_m,
                 )
-                screened |= held_back_screened
-                if T is not None:
-                    break
             checked += screened
             if T is not None:
                 na, nb = cand.normal_a_world[k], cand.normal_b_world[k]
@@ -544,6 +540,32 @@ class AntipodalDetector:
             gate = seat if gate is None else functools.partial(_both, gate, seat)
         return gate
 
+    def _held_back_pose(
+        self,
+        prep: _Prepared,
+        pa: FloatArray,
+        pb: FloatArray,
+        closing: FloatArray,
+        opening: float,
+        mean_vp: FloatArray,
+        accept: Callable[[FloatArray], bool] | None,
+        backs_m: tuple[float, ...],
+    ) -> tuple[FloatArray | None, bool]:
+        """The first clear pose of a pair with the hand held back by each of ``backs_m`` in
+        turn (``ReportDetector.first_clear_pose``), and whether any of those tries cleared the
+        table; ``(None, ...)`` when none gives a pose."""
+        screened = False
+        for back in backs_m:
+            T, cleared = self._report.first_clear_pose(
+                *(pa, pb, closing, opening, mean_vp, prep.down, prep.points, prep.voxel_of),
+                accept,
+                back_m=back,
+            )
+            screened |= cleared
+            if T is not None:
+                return T, screened
+        return None, screened
+
     def _flat_grasps(self, prep: _Prepared, volume: VoxelGrid | None) -> list[Grasp]:
         """Grasps across the footprint of an object lying flat (``config.flat``)."""
         cfg, grip = self.config, self.gripper
@@ -576,15 +598,8 @@ class AntipodalDetector:
             room = float(pa[2]) - cfg.table_z_m - cfg.table_clearance_m
             back = math.ceil(max(0.0, grip.fingertip_z_grasp_m - room) * 1e4) / 1e4
             accept = None if gate is None else functools.partial(gate, width, opening)
-            T = None
-            for extra_mm in range(_FLAT_EXTRA_BACK_MM + 1):
-                T, _ = self._report.first_clear_pose(
-                    *(pa, pb, y, opening, mean_vp, prep.down, prep.points, prep.voxel_of),
-                    accept,
-                    back_m=back + extra_mm / 1000.0,
-                )
-                if T is not None:
-                    break
+            backs = tuple(back + mm / 1000.0 for mm in range(_FLAT_EXTRA_BACK_MM + 1))
+            T, _ = self._held_back_pose(prep, pa, pb, y, opening, mean_vp, accept, backs)
             if T is not None:
                 quality = 1.0 / (1.0 + (float(pairs.offset_m[k]) / cfg.centre_scale_m) ** 2)
                 values = (pa, pb, -y, y, width, quality, T, opening)
