@@ -513,6 +513,11 @@ def test_the_two_antipodal_presets_and_their_options() -> None:
             make_detector(bad)
     with pytest.raises(ConfigError, match=r"min_patch_in_cone must be in \[0, 1\]"):
         make_detector("antipodal2-incone1.5")
+    assert antipodal_config("antipodal2-smooth8") == dataclasses.replace(
+        second, smooth_radius_m=0.008
+    )
+    with pytest.raises(ConfigError, match="smooth_radius_m must be a number > 0"):
+        make_detector("antipodal2-smooth0")
     with pytest.raises(ConfigError, match="seat_reference"):
         AntipodalDetectorConfig(seat_reference="pads")  # type: ignore[arg-type]
 
@@ -555,3 +560,63 @@ def test_a_flat_bar_is_also_taken_with_the_hand_held_back_when_the_target_is_too
 def test_tip_offsets_must_be_small_positive_lengths(offsets: tuple[float, ...]) -> None:
     with pytest.raises(ConfigError, match=r"tip_offsets_m needs offsets in \(0, 0.02\) m"):
         AntipodalDetectorConfig(tip_offsets_m=offsets)
+
+
+def test_a_thin_cylinder_lying_flat_needs_the_fine_normals() -> None:
+    """A 1.7 cm rod lying on the table (a marker), seen as the camera sees it (D435 noise and
+    depth unit, nine views above it): over the 1.5 cm neighbourhood its sides' smoothed normals
+    blend into its top and tilt out of the cone of a pair across it; the fine normals give that
+    pair (``fine_smooth_radius_m``), and only pairs narrower than twice the coarse radius."""
+    import trimesh
+
+    from viewgrasp.explorer import Explorer
+    from viewgrasp.grasp.registry import make_detector
+    from viewgrasp.sim.depth_camera import D435_DEPTH_UNIT_M, DepthCamera
+    from viewgrasp.sim.raycast import RenderScene
+    from viewgrasp.truth import feasibility
+
+    radius = 0.0085
+    rod = trimesh.creation.cylinder(radius=radius, height=0.12, sections=48)
+    rod.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2, [0, 1, 0]))
+    rod.apply_translation([0.3, 0.0, radius])
+    scene, camera = RenderScene([rod]), DepthCamera(depth_unit_m=D435_DEPTH_UNIT_M)
+    rng = np.random.default_rng(0)
+    explorer = Explorer(
+        planner=feasibility._Stay(),
+        detector=feasibility._Collect(),
+        max_views=20,
+        depth_noise=camera.noise,
+        rng=rng,
+    )
+    views = feasibility.FeasibilityConfig(elevations_deg=(25.0, 50.0), azimuths=4)
+    for T in feasibility.view_poses(rod.bounding_box.centroid, views):
+        frame = camera.render(scene, T, rng=rng)
+        explorer.observe(frame.depth_m, camera.intrinsics.K, frame.T_world_cam)
+    assert explorer.volume is not None
+    grid = explorer.volume.grid()
+    assert make_detector("antipodal2-tips6").detect(explorer.fused, grid) == []
+    fine = make_detector("antipodal2-tips6-fine8")
+    grasps = fine.detect(explorer.fused, grid)
+    assert grasps
+    for g in grasps:
+        across = min(angle_between_deg(closing_axis(g), [0.0, s, 0.0]) for s in (1.0, -1.0))
+        assert across < 15.0  # across the rod
+        assert 0.012 < g.width_m < 2 * radius + 0.002
+    assert isinstance(fine, AntipodalDetector)
+    # Only the pairs narrower than twice the coarse radius come from the fine normals: with a
+    # coarse radius under half the pairs' width (1.5 cm), which finds them itself, the fine
+    # normals add none.
+    narrow = dataclasses.replace(fine.config, smooth_radius_m=0.006, fine_smooth_radius_m=0.005)
+    coarse_only = dataclasses.replace(narrow, fine_smooth_radius_m=None)
+
+    def poses(config: AntipodalDetectorConfig) -> list[tuple[float, ...]]:
+        found = AntipodalDetector(config).detect(explorer.fused, grid)
+        return [(g.width_m, *g.T_world_grasp.ravel()) for g in found]
+
+    assert poses(narrow) and poses(narrow) == poses(coarse_only)
+
+
+@pytest.mark.parametrize("fine", [0.0, -0.001, 0.015, 0.02, float("nan")])
+def test_the_fine_radius_is_below_the_coarse_one(fine: float) -> None:
+    with pytest.raises(ConfigError, match="fine_smooth_radius_m"):
+        AntipodalDetectorConfig(fine_smooth_radius_m=fine)

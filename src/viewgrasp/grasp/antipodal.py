@@ -8,6 +8,8 @@ needs to lift the object:
    (``smooth_radius_m``, 1.5 cm) larger than the sensor noise, among neighbours whose normal is
    within ``smooth_max_angle_deg`` of the point's own (so the two faces of a thin wall, and the
    faces meeting at a box edge, are not blended), and kept facing the camera that saw the point.
+   With ``fine_smooth_radius_m``, pairs narrower than twice that radius are also sought with
+   normals smoothed over the smaller radius (an option; README, "Two scales of normals").
 2. **Friction cone.** Both contact normals lie within ``atan(mu)`` of the closing line, facing
    away from each other along it (Coulomb friction, ``mu = 0.5``: 26.6 deg).
 3. **Contact-patch support.** Each finger pad is a disc of radius ``pad_radius_m`` perpendicular
@@ -58,7 +60,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
 import numpy as np
@@ -112,6 +114,12 @@ class AntipodalDetectorConfig:
             right slightly more often but found fewer holding grasps, so the default stays 0.5.
         leaf_m: voxel edge of the grasp cloud (pair search, smoothing, collision screening).
         smooth_radius_m: neighbourhood radius of the smoothed normals (larger than the noise).
+        fine_smooth_radius_m: pairs narrower than twice ``smooth_radius_m`` are also sought
+            with the normals smoothed over this smaller radius (None: not sought). Across an
+            object narrower than twice the radius, a contact's neighbourhood reaches around
+            its edges: the sides of a marker or a spoon's handle lying on the table blend into
+            their tops, and their smoothed normals tilt out of the cone of a pair across them
+            (README, "Two scales of normals").
         smooth_max_angle_deg: neighbours whose fused normal is further than this from the
             point's own are left out of its neighbourhood (other faces, the far side of a wall).
         pad_radius_m: radius of the disc standing for a finger pad (~2 cm x 2 cm pad).
@@ -202,6 +210,7 @@ class AntipodalDetectorConfig:
     friction_coef: float = 0.5
     leaf_m: float = 0.005
     smooth_radius_m: float = 0.015
+    fine_smooth_radius_m: float | None = None
     smooth_max_angle_deg: float = 60.0
     pad_radius_m: float = 0.01
     pad_depth_m: float = 0.004
@@ -266,6 +275,12 @@ class AntipodalDetectorConfig:
                 f" {self.tip_offsets_m!r}"
             )
         object.__setattr__(self, "tip_offsets_m", tuple(float(v) for v in offsets))
+        fine = self.fine_smooth_radius_m
+        if fine is not None and not (is_number(fine) and 0 < fine < self.smooth_radius_m):
+            raise ConfigError(
+                "AntipodalDetectorConfig.fine_smooth_radius_m must be None or a number in"
+                f" (0, smooth_radius_m = {self.smooth_radius_m!r}), got {fine!r}"
+            )
         if self.seat_reference not in ("axis", "normals", "referee"):
             raise ConfigError(
                 "AntipodalDetectorConfig.seat_reference must be 'axis', 'normals' or 'referee',"
@@ -348,6 +363,8 @@ class _Prepared:
     voxel_of: IndexArray  # (N,) centroid of each point
     spacing_m: float  # typical distance between neighbouring fused points
     load: LoadEstimate | None  # the object's estimated mass and centre (``check_load``)
+    #: The same cloud with the normals smoothed over ``fine_smooth_radius_m`` (or None).
+    fine: _Prepared | None = field(default=None, repr=False, compare=False)
     #: ``_pairs`` of this cloud, once computed (``detect`` and ``uncertain_space`` share it).
     pairs: list[tuple[IndexArray, IndexArray, FloatArray]] = field(
         default_factory=list, repr=False, compare=False
@@ -448,7 +465,17 @@ class AntipodalDetector:
         load = estimate_load(down, cfg.table_z_m, cfg.load) if cfg.check_load else None
         for array in (pts, vps, down, down_vps, smooth, voxel_of):
             array.setflags(write=False)  # shared by the calls on this cloud (``_prepare``)
-        return _Prepared(pts, vps, down, down_vps, smooth, voxel_of, spacing, load)
+        fine = None
+        if cfg.fine_smooth_radius_m is not None:
+            fine_smooth = smooth_normals(
+                down,
+                normals,
+                radius_m=cfg.fine_smooth_radius_m,
+                max_angle_deg=cfg.smooth_max_angle_deg,
+            )
+            fine_smooth.setflags(write=False)
+            fine = _Prepared(pts, vps, down, down_vps, fine_smooth, voxel_of, spacing, load)
+        return _Prepared(pts, vps, down, down_vps, smooth, voxel_of, spacing, load, fine)
 
     def candidates(self, cloud: FusedCloud) -> AntipodalCandidates:
         """Pairs passing the friction-cone and patch tests, by quality (no collision check).
@@ -456,7 +483,24 @@ class AntipodalDetector:
         Non-finite points are dropped; fewer than ``MIN_POINTS`` points give no candidate.
         """
         prep = self._prepare(cloud)
-        return _empty_candidates() if prep is None else self._evaluate(prep)
+        return _empty_candidates() if prep is None else self._all_candidates(prep)[0]
+
+    def _all_candidates(self, prep: _Prepared) -> tuple[AntipodalCandidates, npt.NDArray[np.bool_]]:
+        """The candidates of the cloud's normals and, with ``fine_smooth_radius_m``, those
+        narrower than twice ``smooth_radius_m`` of its fine normals, by quality (stable: the
+        first scale's first among equals), and which of them come from the fine normals."""
+        cand = self._evaluate(prep)
+        if prep.fine is None:
+            return cand, np.zeros(len(cand), dtype=bool)
+        fine = self._evaluate(prep.fine)
+        narrow = np.flatnonzero(fine.width_m < 2.0 * self.config.smooth_radius_m)
+        from_fine = np.concatenate([np.zeros(len(cand), bool), np.ones(len(narrow), bool)])
+        order = np.argsort(-np.concatenate([cand.quality, fine.quality[narrow]]), kind="stable")
+        merged = {
+            f.name: np.concatenate([getattr(cand, f.name), getattr(fine, f.name)[narrow]])[order]
+            for f in fields(AntipodalCandidates)
+        }
+        return AntipodalCandidates(**merged), from_fine[order]
 
     def detect(self, cloud: FusedCloud, volume: VoxelGrid | None = None) -> list[Grasp]:
         """Collision-free grasps on the fused cloud, best quality first (see the module doc).
@@ -469,16 +513,20 @@ class AntipodalDetector:
         prep = self._prepare(cloud)
         if prep is None:
             return []
-        cand = self._evaluate(prep)
+        cand, from_fine = self._all_candidates(prep)
         cfg, grip = self.config, self.gripper
         mean_vp = prep.viewpoints.mean(axis=0)
         grasps: list[Grasp] = []
         checked = 0
-        gate = self._gate(prep, volume, seat_on_axis=cfg.seat_reference == "axis")
+        on_axis = cfg.seat_reference == "axis"
+        gates = [self._gate(prep, volume, seat_on_axis=on_axis)]
+        if prep.fine is not None:  # the seat judged against the normals the pair came from
+            gates.append(self._gate(prep.fine, volume, seat_on_axis=on_axis))
         for k in range(min(len(cand), TABLE_ONLY_FACTOR * cfg.max_candidates)):
             pa, pb = cand.contact_a_world[k], cand.contact_b_world[k]
             width = float(cand.width_m[k])
             opening = min(width + 2.0 * cfg.finger_clearance_m, grip.max_opening_m)
+            gate = gates[int(from_fine[k])]
             accept = None if gate is None else functools.partial(gate, width, opening)
             T, screened = self._report.first_clear_pose(
                 pa,

@@ -25,6 +25,9 @@ changed, for ablations and to reproduce results measured with an earlier default
 - ``muX``: friction coefficient X assumed by the detector;
 - ``minwMM``: no grasp narrower than MM millimetres;
 - ``inconeX``: a patch needs a share X in [0, 1] of its normals inside the friction cone;
+- ``smoothMM``: the normals smoothed over MM millimetres (``smooth_radius_m``; 15 by default);
+- ``fineMM``: pairs narrower than twice that radius also sought with normals smoothed over MM
+  millimetres (``fine_smooth_radius_m``);
 - ``tipsMM``: where every approach reaches the table, the hand held back 1, 2, ... up to MM
   millimetres, the least that clears it (the contacts nearer the fingertips: ``tip_offsets_m``);
 - ``flat``: where no pair of the cloud gives a grasp, pairs across the footprint of an object
@@ -76,7 +79,7 @@ QUALITY_UNITS: Final[dict[str, str]] = {
 ANTIPODAL_OPTIONS: Final = (
     *("nomap", "noseat", "seataxis", "seatnormals", "seatreferee", "noload", "load"),
     "loadRHO",
-    *("muX", "minwMM", "inconeX", "tipsMM", "flat", "flatlast"),
+    *("muX", "minwMM", "inconeX", "smoothMM", "fineMM", "tipsMM", "flat", "flatlast"),
 )
 
 
@@ -134,6 +137,10 @@ def _antipodal_option(base: AntipodalDetectorConfig, option: str) -> dict[str, A
             return {"flat": FlatPairsConfig(), "flat_last_resort": True}
         if option.startswith("incone"):
             return {"min_patch_in_cone": float(option.removeprefix("incone"))}
+        if option.startswith("smooth"):
+            return {"smooth_radius_m": float(option.removeprefix("smooth")) / 1000.0}
+        if option.startswith("fine"):
+            return {"fine_smooth_radius_m": float(option.removeprefix("fine")) / 1000.0}
     except ConfigError:
         raise
     except ValueError:
