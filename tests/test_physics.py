@@ -337,6 +337,9 @@ def test_configs_check_their_ranges() -> None:
         LiftConfig(hand_pose_step_m=0.5)
     with pytest.raises(ConfigError, match="hand_pose_step_rad"):
         LiftConfig(hand_pose_step_rad=float("nan"))
+    for bad in (-0.01, 2.0, float("nan")):
+        with pytest.raises(ConfigError, match="LiftConfig.min_mass_kg"):
+            LiftConfig(min_mass_kg=bad)
     assert PhysicsConfig(fell_off_z_m=-1.0).fell_off_z_m == -1.0
     with pytest.raises(ConfigError, match="rest_pose_step_m"):
         PhysicsConfig(rest_pose_step_m=-1e-4)
@@ -415,3 +418,26 @@ def test_a_light_object_stays_in_the_grip(
     result = lift_test(berry, hand_grasp(*SQUEEZE), seed=0, config=lift_config)
     assert (result.reason, result.mass_kg) == ("lifted", pytest.approx(0.018)), result.detail
     assert 0.045 < result.finger_gap_m < 0.056
+
+
+def test_a_dice_squeezed_out_of_the_grip_is_lifted_with_the_mass_floor(
+    tmp_path_factory: pytest.TempPathFactory, lift_config: LiftConfig
+) -> None:
+    """A 1.6 cm cube named as YCB's 5.2 g dice, squeezed across its middle: the 30 N grip
+    throws it out (the fingers close on nothing), which is PyBullet's contact solver, not the
+    load: lifted as if it weighed 50 g (``min_mass_kg``), the same grasp holds through the
+    shake. The floor only raises a mass: the 18 g strawberry's box keeps its 18 g at a 10 g
+    floor."""
+    cube = _box(tmp_path_factory, (0.016, 0.016, 0.016), make_pose(np.eye(3), [0.3, 0.0, 0.008]))
+    dice = dataclasses.replace(cube, spec=ObjectSpec("062_dice", "ycb", cube.spec.path))
+    squeeze = hand_grasp((0.3, 0.0, 0.008), (0.0, 1.0, 0.0), width=0.016, opening=0.036)
+    light = lift_test(dice, squeeze, seed=0, config=lift_config)
+    assert not light.lifted and light.mass_kg == pytest.approx(0.0052), light.detail
+    assert light.finger_gap_m < 0.002  # closed on nothing: thrown out
+    floor = dataclasses.replace(lift_config, min_mass_kg=0.05)
+    floored = lift_test(dice, squeeze, seed=0, config=floor)
+    assert (floored.reason, floored.mass_kg) == ("lifted", pytest.approx(0.05)), floored.detail
+    assert 0.014 < floored.finger_gap_m < 0.02  # closed on the 16 mm cube
+    berry = dataclasses.replace(cube, spec=ObjectSpec("012_strawberry", "ycb", cube.spec.path))
+    kept = lift_test(berry, squeeze, seed=0, config=dataclasses.replace(floor, min_mass_kg=0.01))
+    assert kept.mass_kg == pytest.approx(0.018)

@@ -52,7 +52,13 @@ class LiftConfig:
     lemon and 49 g pear dropped or slipped in 6 that all held with a 960 Hz step and at 30 N
     and 240 Hz; 30 N at 240 Hz agreed with the 960 Hz step in all 16).
     Mass: YCB's published one where it exists (:mod:`viewgrasp.sim.masses`), else the hull
-    estimate of ``physics``.
+    estimate of ``physics``. Light objects: PyBullet's contact solver squeezes an object of a
+    few grams out of the 30 N grip (the 5.2 g dice and the 6.2 g sponge slip or are missed on
+    grasps that lift them as soon as they weigh 30-50 g; at 960 Hz the dice still slips;
+    ``benchmarks/light_lift.py``); with ``min_mass_kg`` an object lighter than that is lifted as
+    if it weighed ``min_mass_kg``, a harder test of the same grasp (more weight and gravity
+    torque for the pads to hold). 0, the default, keeps the published mass: the committed
+    numbers were measured without the floor (README, "Light objects in the lift").
     Disturbance: after the hold the hand shakes: along world x, then y, then z it moves
     ``shake_distance_m`` out and back in ``shake_period_s`` (a raised cosine: peak acceleration
     ``shake_distance_m / 2 * (2 pi / shake_period_s)^2`` = 3.2 m/s^2, 0.32 g, by default; the
@@ -82,6 +88,7 @@ class LiftConfig:
     reach_tolerance_m: float = 0.005  # largest hand position error after the approach
     push_tolerance_m: float = 0.02  # an object moved more than this before the lift was pushed
     use_published_mass: bool = True
+    min_mass_kg: float = 0.0  # lighter objects lifted as if they weighed this (0: off)
     shake_distance_m: float = 0.04  # 0 turns the shake off
     shake_period_s: float = 0.5
     settle_after_shake_s: float = 0.25
@@ -92,6 +99,10 @@ class LiftConfig:
         positive = ("approach_time_s", "finger_force_n", "close_speed_m_s", "max_close_time_s")
         extra = ("lift_time_s", "hand_max_force_n", "reach_tolerance_m", "shake_period_s")
         require_float_fields(self, (*positive, *extra))
+        if not (is_number(self.min_mass_kg) and 0 <= self.min_mass_kg <= 1.0):
+            raise ConfigError(
+                f"LiftConfig.min_mass_kg is in [0, 1] kg (0: off), got {self.min_mass_kg!r}"
+            )
         for name in ("hand_pose_step_m", "hand_pose_step_rad"):
             value = getattr(self, name)
             if not (is_number(value) and 0 <= value <= 1e-2):
@@ -109,7 +120,9 @@ class LiftResult:
     ``"approach_blocked"`` (hand stopped short), ``"pushed_away"``, ``"missed"`` (not both fingers
     on it), ``"slipped"`` (not up after the hold), ``"dropped_in_shake"`` (up after the hold, not
     after the shake) or ``"shape_failed"``; [m], [s]; ``seed`` as passed (nothing random).
-    ``object_rise_m`` is measured at the end (after the shake); ``mass_kg`` is the object's."""
+    ``object_rise_m`` is measured at the end (after the shake); ``mass_kg`` is the mass
+    simulated (the published one, or ``LiftConfig.min_mass_kg`` when that is more; None: the
+    hull estimate)."""
 
     lifted: bool
     reason: str
@@ -214,6 +227,8 @@ def lift_test(
     start, cfg = time.perf_counter(), config or LiftConfig()
     dt = cfg.physics.timestep_s
     mass = published_mass_kg(placed_rest.spec) if cfg.use_published_mass else None
+    if mass is not None and mass < cfg.min_mass_kg:
+        mass = cfg.min_mass_kg  # the solver throws lighter objects out of the grip
 
     def result(reason: str, detail: str, rise: float = 0, gap: float = 0, n: int = 0) -> LiftResult:
         wall, t = time.perf_counter() - start, n * dt

@@ -1,0 +1,120 @@
+"""Light objects in the lift test: does the simulated grip throw them out, and what would a mass
+floor (``LiftConfig.min_mass_kg``) change?
+
+    .venv/bin/python benchmarks/light_lift.py [--cases OBJECT:POSE,...]
+        [--masses 0.0052,0.01,0.015,0.02,0.03,0.05]
+    .venv/bin/python benchmarks/light_lift.py --relift DIR [DIR ...] [--min-mass-kg 0.05]
+        [--planner fixed]
+
+Without ``--relift``: for each case one fixed-path episode runs (the arm, seed 0, the default
+detector), and its grasp is lifted as if the object weighed each of ``--masses`` (at least its
+published mass: the floor of ``LiftConfig.min_mass_kg``), one row per case. A grasp that slips
+at a few grams and holds at 50 g was thrown out by PyBullet's contact solver, not by the load.
+
+With ``--relift``: the stops of a benchmark folder (``viewgrasp benchmark ... --verify``) whose
+grasp was verified on the true mesh and whose object's published mass is under
+``--min-mass-kg`` are lifted again with that floor (the episodes do not depend on the lift, so
+this is what the benchmark would count with it); prints per folder the stops, holds and
+precision before and after, and the changes by object. The other stops keep their outcome.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import sys
+from pathlib import Path
+
+CASES = "062_dice:0,062_dice:3,062_dice:6,026_sponge:0,026_sponge:4,040_large_marker:6,065-e_cups:0"
+MASSES = "0.0052,0.01,0.015,0.02,0.03,0.05"
+
+
+def sweep(cases: str, masses: list[float]) -> None:
+    """One row per case: the lift's outcome at each mass floor."""
+    from viewgrasp import EpisodeConfig
+    from viewgrasp.grasp.base import Grasp
+    from viewgrasp.state_machine import run_episode
+    from viewgrasp.truth.lift import LiftConfig, lift_test
+    from viewgrasp.truth.verify import rest_placement
+
+    print(f"{'case':<22}" + "".join(f"{m * 1000:>18.1f} g" for m in masses))
+    for case in cases.split(","):
+        name, pose = case.split(":")
+        result = run_episode(EpisodeConfig(object=name, pose=int(pose), planner="fixed"))
+        if result.grasp is None:
+            print(f"{case}: no grasp on the fixed path")
+            continue
+        grasp, placed = Grasp.from_dict(result.grasp), rest_placement(result)
+        cells = [
+            lift_test(placed, grasp, seed=0, config=LiftConfig(min_mass_kg=m)).reason
+            for m in masses
+        ]
+        print(f"{case:<22}" + "".join(f"{c:>20}" for c in cells), flush=True)
+
+
+def relift(folder: Path, floor_kg: float, planner: str) -> None:
+    """Re-lift the verified stops of objects lighter than ``floor_kg`` in one folder."""
+    from viewgrasp.episode import read_episode
+    from viewgrasp.grasp.base import Grasp
+    from viewgrasp.sim.masses import YCB_MASS_KG
+    from viewgrasp.truth.lift import LiftConfig, lift_test
+    from viewgrasp.truth.verify import rest_placement
+
+    config = LiftConfig(min_mass_kg=floor_kg)
+    files = sorted((folder / "episodes").glob("*.json"))
+    if not files:
+        raise SystemExit(f"{folder}: no episodes/*.json (a `viewgrasp benchmark` folder?)")
+    stops = before = after = relifted = 0
+    changes: collections.Counter[str] = collections.Counter()
+    for path in files:
+        record = json.loads(path.read_text())
+        if record["planner"] != planner or record["stop_reason"] != "grasp_found":
+            continue
+        stops += 1
+        held = bool(record["grasp_verified"]) and bool(record["grasp_lifted"])
+        before += held
+        mass = YCB_MASS_KG.get(record["object"])
+        if mass is None or mass >= floor_kg or not record["grasp_verified"]:
+            after += held
+            continue
+        episode = read_episode(path)
+        assert episode.grasp is not None
+        outcome = lift_test(
+            rest_placement(episode), Grasp.from_dict(episode.grasp), seed=episode.config.seed,
+            config=config,
+        )  # fmt: skip
+        relifted += 1
+        after += outcome.lifted
+        if outcome.lifted != held:
+            changes[f"{record['object']} {'now lifted' if outcome.lifted else outcome.reason}"] += 1
+    if not stops:
+        print(f"{folder}: no stops of planner {planner}")
+        return
+    print(
+        f"{folder} ({planner}): {stops} stops, {relifted} lifted again (verified, lighter than"
+        f" {floor_kg * 1000:g} g); holds {before} -> {after}, precision"
+        f" {before / stops:.1%} -> {after / stops:.1%}"
+    )
+    for change, count in sorted(changes.items()):
+        print(f"    {change}: {count}")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cases", default=CASES, help="OBJECT:POSE,... for the mass sweep")
+    parser.add_argument("--masses", default=MASSES, help="mass floors of the sweep, [kg]")
+    parser.add_argument("--relift", nargs="+", type=Path, help="benchmark folders to re-lift")
+    parser.add_argument("--min-mass-kg", type=float, default=0.05, help="the floor (0.05)")
+    parser.add_argument("--planner", default="fixed", help="the stops of this planner (fixed)")
+    args = parser.parse_args()
+    if args.relift:
+        for folder in args.relift:
+            relift(folder, args.min_mass_kg, args.planner)
+    else:
+        sweep(args.cases, [float(m) for m in args.masses.split(",")])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
