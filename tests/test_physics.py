@@ -338,7 +338,7 @@ def test_configs_check_their_ranges() -> None:
     with pytest.raises(ConfigError, match="hand_pose_step_rad"):
         LiftConfig(hand_pose_step_rad=float("nan"))
     for bad in (-0.01, 2.0, float("nan")):
-        with pytest.raises(ConfigError, match="LiftConfig.min_mass_kg"):
+        with pytest.raises(ConfigError, match=r"LiftConfig\.min_mass_kg"):
             LiftConfig(min_mass_kg=bad)
     assert PhysicsConfig(fell_off_z_m=-1.0).fell_off_z_m == -1.0
     with pytest.raises(ConfigError, match="rest_pose_step_m"):
