@@ -1,5 +1,7 @@
-"""Light objects in the lift test: does the simulated grip throw them out, and what would a mass
-floor (``LiftConfig.min_mass_kg``) change?
+"""Light objects in the lift test: thrown out of the simulated grip, and a mass floor's effect.
+
+Does the simulated grip throw light objects out, and what would a mass floor
+(``LiftConfig.min_mass_kg``) change?
 
     .venv/bin/python benchmarks/light_lift.py [--cases OBJECT:POSE,...]
         [--masses 0.0052,0.01,0.015,0.02,0.03,0.05]
@@ -14,8 +16,9 @@ at a few grams and holds at 50 g was thrown out by PyBullet's contact solver, no
 With ``--relift``: the stops of a benchmark folder (``viewgrasp benchmark ... --verify``) whose
 grasp was verified on the true mesh and whose object's published mass is under
 ``--min-mass-kg`` are lifted again with that floor (the episodes do not depend on the lift, so
-this is what the benchmark would count with it); prints per folder the stops, holds and
-precision before and after, and the changes by object. The other stops keep their outcome.
+this is what the benchmark would count with it); prints per folder, detector and seed the stops,
+holds and precision before and after, and the changes by object. The other stops keep their
+outcome. A folder without verified stops (run without ``--verify``) is an error.
 """
 
 from __future__ import annotations
@@ -57,7 +60,8 @@ def relift(folder: Path, floor_kg: float, planner: str) -> None:
     """Re-lift the verified stops of objects lighter than ``floor_kg`` in one folder."""
     from viewgrasp.episode import read_episode
     from viewgrasp.grasp.base import Grasp
-    from viewgrasp.sim.masses import YCB_MASS_KG
+    from viewgrasp.sim.masses import published_mass_kg
+    from viewgrasp.sim.objects import resolve_object
     from viewgrasp.truth.lift import LiftConfig, lift_test
     from viewgrasp.truth.verify import rest_placement
 
@@ -65,39 +69,52 @@ def relift(folder: Path, floor_kg: float, planner: str) -> None:
     files = sorted((folder / "episodes").glob("*.json"))
     if not files:
         raise SystemExit(f"{folder}: no episodes/*.json (a `viewgrasp benchmark` folder?)")
-    stops = before = after = relifted = 0
-    changes: collections.Counter[str] = collections.Counter()
+    # (detector, seed) -> [stops, holds before, holds after, lifted again]
+    groups: dict[tuple[str, int], list[int]] = collections.defaultdict(lambda: [0, 0, 0, 0])
+    changes: dict[tuple[str, int], collections.Counter[str]] = collections.defaultdict(
+        collections.Counter
+    )
+    verified_any = False
     for path in files:
         record = json.loads(path.read_text())
         if record["planner"] != planner or record["stop_reason"] != "grasp_found":
             continue
-        stops += 1
+        key = (str(record["detector"]), int(record["seed"]))
+        counts = groups[key]
+        counts[0] += 1
+        verified_any |= record["grasp_verified"] is not None
         held = bool(record["grasp_verified"]) and bool(record["grasp_lifted"])
-        before += held
-        mass = YCB_MASS_KG.get(record["object"])
-        if mass is None or mass >= floor_kg or not record["grasp_verified"]:
-            after += held
+        counts[1] += held
+        if not record["grasp_verified"]:
             continue
         episode = read_episode(path)
-        assert episode.grasp is not None
+        spec = resolve_object(episode.config.object, scale=episode.config.scale)
+        mass = published_mass_kg(spec)
+        if mass is None or mass >= floor_kg or episode.grasp is None:
+            counts[2] += held
+            continue
         outcome = lift_test(
             rest_placement(episode), Grasp.from_dict(episode.grasp), seed=episode.config.seed,
             config=config,
         )  # fmt: skip
-        relifted += 1
-        after += outcome.lifted
+        counts[2] += outcome.lifted
+        counts[3] += 1
         if outcome.lifted != held:
-            changes[f"{record['object']} {'now lifted' if outcome.lifted else outcome.reason}"] += 1
-    if not stops:
+            change = "now lifted" if outcome.lifted else outcome.reason
+            changes[key][f"{record['object']} {change}"] += 1
+    if not groups:
         print(f"{folder}: no stops of planner {planner}")
         return
-    print(
-        f"{folder} ({planner}): {stops} stops, {relifted} lifted again (verified, lighter than"
-        f" {floor_kg * 1000:g} g); holds {before} -> {after}, precision"
-        f" {before / stops:.1%} -> {after / stops:.1%}"
-    )
-    for change, count in sorted(changes.items()):
-        print(f"    {change}: {count}")
+    if not verified_any:
+        raise SystemExit(f"{folder}: no stop was verified (run the benchmark with --verify)")
+    for (detector, seed), (stops, before, after, again) in sorted(groups.items()):
+        print(
+            f"{folder} ({planner}, {detector}, seed {seed}): {stops} stops, {again} lifted again"
+            f" (verified, lighter than {floor_kg * 1000:g} g); holds {before} -> {after},"
+            f" precision {before / stops:.1%} -> {after / stops:.1%}"
+        )
+        for change, count in sorted(changes[(detector, seed)].items()):
+            print(f"    {change}: {count}")
 
 
 def main() -> int:

@@ -518,6 +518,10 @@ def test_the_two_antipodal_presets_and_their_options() -> None:
     )
     with pytest.raises(ConfigError, match="smooth_radius_m must be a number > 0"):
         make_detector("antipodal2-smooth0")
+    assert antipodal_config("antipodal2-tips6-fine8").fine_smooth_radius_m == 0.008
+    assert antipodal_config(DEFAULT_DETECTOR).fine_smooth_radius_m is None
+    with pytest.raises(ConfigError, match="fine_smooth_radius_m must be None or a number in"):
+        make_detector("antipodal2-fine20")  # not below the 15 mm radius
     with pytest.raises(ConfigError, match="seat_reference"):
         AntipodalDetectorConfig(seat_reference="pads")  # type: ignore[arg-type]
 
@@ -562,20 +566,16 @@ def test_tip_offsets_must_be_small_positive_lengths(offsets: tuple[float, ...]) 
         AntipodalDetectorConfig(tip_offsets_m=offsets)
 
 
-def test_a_thin_cylinder_lying_flat_needs_the_fine_normals() -> None:
-    """A 1.7 cm rod lying on the table (a marker), seen as the camera sees it (D435 noise and
-    depth unit, nine views above it): over the 1.5 cm neighbourhood its sides' smoothed normals
-    blend into its top and tilt out of the cone of a pair across it; the fine normals give that
-    pair (``fine_smooth_radius_m``), and only pairs narrower than twice the coarse radius."""
+def seen_rod(radius: float) -> tuple[FusedCloud, Any]:
+    """A 12 cm rod of ``radius`` lying on the table along x, seen as the camera sees it (D435
+    noise and depth unit, nine views above it): its fused cloud and map."""
     import trimesh
 
     from viewgrasp.explorer import Explorer
-    from viewgrasp.grasp.registry import make_detector
     from viewgrasp.sim.depth_camera import D435_DEPTH_UNIT_M, DepthCamera
     from viewgrasp.sim.raycast import RenderScene
     from viewgrasp.truth import feasibility
 
-    radius = 0.0085
     rod = trimesh.creation.cylinder(radius=radius, height=0.12, sections=48)
     rod.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2, [0, 1, 0]))
     rod.apply_translation([0.3, 0.0, radius])
@@ -593,10 +593,21 @@ def test_a_thin_cylinder_lying_flat_needs_the_fine_normals() -> None:
         frame = camera.render(scene, T, rng=rng)
         explorer.observe(frame.depth_m, camera.intrinsics.K, frame.T_world_cam)
     assert explorer.volume is not None
-    grid = explorer.volume.grid()
-    assert make_detector("antipodal2-tips6").detect(explorer.fused, grid) == []
+    return explorer.fused, explorer.volume.grid()
+
+
+def test_a_thin_cylinder_lying_flat_needs_the_fine_normals() -> None:
+    """A 1.7 cm rod lying on the table (a marker), seen as the camera sees it: over the 1.5 cm
+    neighbourhood its sides' smoothed normals blend into its top and tilt out of the cone of a
+    pair across it; the fine normals give that pair (``fine_smooth_radius_m``), and only pairs
+    narrower than twice the coarse radius."""
+    from viewgrasp.grasp.registry import make_detector
+
+    radius = 0.0085
+    fused, grid = seen_rod(radius)
+    assert make_detector("antipodal2-tips6").detect(fused, grid) == []
     fine = make_detector("antipodal2-tips6-fine8")
-    grasps = fine.detect(explorer.fused, grid)
+    grasps = fine.detect(fused, grid)
     assert grasps
     for g in grasps:
         across = min(angle_between_deg(closing_axis(g), [0.0, s, 0.0]) for s in (1.0, -1.0))
@@ -610,10 +621,55 @@ def test_a_thin_cylinder_lying_flat_needs_the_fine_normals() -> None:
     coarse_only = dataclasses.replace(narrow, fine_smooth_radius_m=None)
 
     def poses(config: AntipodalDetectorConfig) -> list[tuple[float, ...]]:
-        found = AntipodalDetector(config).detect(explorer.fused, grid)
+        found = AntipodalDetector(config).detect(fused, grid)
         return [(g.width_m, *g.T_world_grasp.ravel()) for g in found]
 
     assert poses(narrow) and poses(narrow) == poses(coarse_only)
+
+
+def test_two_scales_merge_their_candidates_by_quality_and_seat_each_with_its_normals(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """On a 2.4 cm rod both scales give pairs: the merged candidates are the coarse ones and the
+    fine ones narrower than 3 cm, by quality, each flagged by its scale; ``detect`` judges each
+    pair's seat with the normals it came from."""
+    from viewgrasp.grasp.registry import make_detector
+
+    fused, grid = seen_rod(0.012)
+    detector = make_detector("antipodal2-tips6-fine8")
+    assert isinstance(detector, AntipodalDetector)
+    prep = detector._prepare(fused)
+    assert prep is not None and prep.fine is not None
+    coarse, fine = detector._evaluate(prep), detector._evaluate(prep.fine)
+    merged, from_fine = detector._all_candidates(prep)
+    narrow = fine.width_m < 2 * detector.config.smooth_radius_m
+    assert len(coarse) and narrow.any()
+    assert len(merged) == len(from_fine) == len(coarse) + int(narrow.sum())
+    assert np.all(np.diff(merged.quality) <= 0)
+    for k in range(len(merged)):
+        source = fine if from_fine[k] else coarse
+        same = np.all(source.contact_a_world == merged.contact_a_world[k], axis=1)
+        same &= np.all(source.contact_b_world == merged.contact_b_world[k], axis=1)
+        (rows,) = np.nonzero(same)
+        assert rows.size, k
+        assert source.quality[rows[0]] == merged.quality[k]
+        assert np.array_equal(source.closing_world[rows[0]], merged.closing_world[k])
+    # Every gate asked refuses, and says whose normals it judges with.
+    asked: list[tuple[bool, float]] = []
+
+    def tagged_gate(self: AntipodalDetector, of: Any, volume: Any, *, seat_on_axis: bool) -> Any:
+        def gate(width: float, opening: float, T: FloatArray) -> bool:
+            asked.append((of is prep.fine, width))
+            return False
+
+        return gate
+
+    monkeypatch.setattr(AntipodalDetector, "_gate", tagged_gate)
+    assert detector.detect(fused, grid) == []
+    assert {is_fine for is_fine, _ in asked} == {True, False}
+    for is_fine, width in asked:
+        widths = merged.width_m[from_fine] if is_fine else merged.width_m[~from_fine]
+        assert np.any(widths == width)
 
 
 @pytest.mark.parametrize("fine", [0.0, -0.001, 0.015, 0.02, float("nan")])

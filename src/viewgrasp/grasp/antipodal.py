@@ -119,7 +119,8 @@ class AntipodalDetectorConfig:
             object narrower than twice the radius, a contact's neighbourhood reaches around
             its edges: the sides of a marker or a spoon's handle lying on the table blend into
             their tops, and their smoothed normals tilt out of the cone of a pair across them
-            (README, "Two scales of normals").
+            (README, "Two scales of normals"). ``uncertain_space`` (the ``grasp_driven``
+            planner's) still looks at the pairs of ``smooth_radius_m`` only.
         smooth_max_angle_deg: neighbours whose fused normal is further than this from the
             point's own are left out of its neighbourhood (other faces, the far side of a wall).
         pad_radius_m: radius of the disc standing for a finger pad (~2 cm x 2 cm pad).

@@ -55,8 +55,9 @@ class LiftConfig:
     estimate of ``physics``. Light objects: PyBullet's contact solver squeezes an object of a
     few grams out of the 30 N grip (the 5.2 g dice and the 6.2 g sponge slip or are missed on
     grasps that lift them as soon as they weigh 30-50 g; at 960 Hz the dice still slips;
-    ``benchmarks/light_lift.py``); with ``min_mass_kg`` an object lighter than that is lifted as
-    if it weighed ``min_mass_kg``, a harder test of the same grasp (more weight and gravity
+    ``benchmarks/light_lift.py``); with ``min_mass_kg`` an object whose published mass is less
+    is lifted as if it weighed ``min_mass_kg`` (the hull estimate is clipped at
+    ``physics.min_mass_kg`` already), a harder test of the same grasp (more weight and gravity
     torque for the pads to hold). 0, the default, keeps the published mass: the committed
     numbers were measured without the floor (README, "Light objects in the lift").
     Disturbance: after the hold the hand shakes: along world x, then y, then z it moves
