@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import json
 import sys
 from pathlib import Path
 
@@ -61,7 +60,6 @@ def relift(folder: Path, floor_kg: float, planner: str) -> None:
     from viewgrasp.episode import read_episode
     from viewgrasp.grasp.base import Grasp
     from viewgrasp.sim.masses import published_mass_kg
-    from viewgrasp.sim.objects import resolve_object
     from viewgrasp.truth.lift import LiftConfig, lift_test
     from viewgrasp.truth.verify import rest_placement
 
@@ -76,32 +74,30 @@ def relift(folder: Path, floor_kg: float, planner: str) -> None:
     )
     verified_any = False
     for path in files:
-        record = json.loads(path.read_text())
-        if record["planner"] != planner or record["stop_reason"] != "grasp_found":
+        episode = read_episode(path)
+        if episode.config.planner != planner or episode.stop_reason != "grasp_found":
             continue
-        key = (str(record["detector"]), int(record["seed"]))
+        key = (episode.config.detector, episode.config.seed)
         counts = groups[key]
         counts[0] += 1
-        verified_any |= record["grasp_verified"] is not None
-        held = bool(record["grasp_verified"]) and bool(record["grasp_lifted"])
+        verified_any |= episode.grasp_verified is not None
+        held = bool(episode.grasp_verified) and bool(episode.grasp_lifted)
         counts[1] += held
-        if not record["grasp_verified"]:
+        if not episode.grasp_verified or episode.grasp is None:
             continue
-        episode = read_episode(path)
-        spec = resolve_object(episode.config.object, scale=episode.config.scale)
-        mass = published_mass_kg(spec)
-        if mass is None or mass >= floor_kg or episode.grasp is None:
+        placed = rest_placement(episode)
+        mass = published_mass_kg(placed.spec)
+        if mass is None or mass >= floor_kg:
             counts[2] += held
             continue
         outcome = lift_test(
-            rest_placement(episode), Grasp.from_dict(episode.grasp), seed=episode.config.seed,
-            config=config,
-        )  # fmt: skip
+            placed, Grasp.from_dict(episode.grasp), seed=episode.config.seed, config=config
+        )
         counts[2] += outcome.lifted
         counts[3] += 1
         if outcome.lifted != held:
             change = "now lifted" if outcome.lifted else outcome.reason
-            changes[key][f"{record['object']} {change}"] += 1
+            changes[key][f"{episode.config.object} {change}"] += 1
     if not groups:
         print(f"{folder}: no stops of planner {planner}")
         return

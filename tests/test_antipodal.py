@@ -571,28 +571,14 @@ def seen_rod(radius: float) -> tuple[FusedCloud, Any]:
     noise and depth unit, nine views above it): its fused cloud and map."""
     import trimesh
 
-    from viewgrasp.explorer import Explorer
-    from viewgrasp.sim.depth_camera import D435_DEPTH_UNIT_M, DepthCamera
-    from viewgrasp.sim.raycast import RenderScene
-    from viewgrasp.truth import feasibility
+    from viewgrasp.truth.feasibility import FeasibilityConfig, complete_observation
 
     rod = trimesh.creation.cylinder(radius=radius, height=0.12, sections=48)
     rod.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2, [0, 1, 0]))
     rod.apply_translation([0.3, 0.0, radius])
-    scene, camera = RenderScene([rod]), DepthCamera(depth_unit_m=D435_DEPTH_UNIT_M)
-    rng = np.random.default_rng(0)
-    explorer = Explorer(
-        planner=feasibility._Stay(),
-        detector=feasibility._Collect(),
-        max_views=20,
-        depth_noise=camera.noise,
-        rng=rng,
-    )
-    views = feasibility.FeasibilityConfig(elevations_deg=(25.0, 50.0), azimuths=4)
-    for T in feasibility.view_poses(rod.bounding_box.centroid, views):
-        frame = camera.render(scene, T, rng=rng)
-        explorer.observe(frame.depth_m, camera.intrinsics.K, frame.T_world_cam)
-    assert explorer.volume is not None
+    views = FeasibilityConfig(elevations_deg=(25.0, 50.0), azimuths=4)
+    explorer = complete_observation(rod, seed=0, config=views)
+    assert explorer.views == 9 and explorer.volume is not None
     return explorer.fused, explorer.volume.grid()
 
 

@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
+import trimesh
 
 from .._validate import require
 from ..explorer import Explorer
@@ -150,21 +151,7 @@ def check_feasible(
             spec.name, pose, seed, False, 0, 0, 0, 0, (), status, time.perf_counter() - start
         )
     placed = at_rest
-    unit = D435_DEPTH_UNIT_M if cfg.quantise else 0.0
-    scene, camera = RenderScene([placed.mesh_world]), DepthCamera(depth_unit_m=unit)
-    rng = np.random.default_rng(seed)
-    explorer = Explorer(
-        planner=_Stay(), detector=_Collect(), max_views=10_000, depth_noise=camera.noise, rng=rng
-    )
-    center = placed.mesh_world.bounding_box.centroid
-    poses = view_poses(center, cfg)
-    if cfg.quantise:
-        poses = [quantise_pose(T, step_m=POSE_STEP_M, step_rad=POSE_STEP_RAD) for T in poses]
-    for T in poses:
-        frame = camera.render(scene, T, rng=rng)
-        explorer.observe(frame.depth_m, camera.intrinsics.K, frame.T_world_cam)
-        if explorer.stop_reason is not None:
-            break
+    explorer = complete_observation(placed.mesh_world, seed=seed, config=cfg)
     grid = explorer.volume.grid() if explorer.volume is not None else None
     chosen = bound_detector(detector_name, cfg.max_grasps_checked)
     grasps = chosen.detect(explorer.fused, grid)[: cfg.max_grasps_checked]
@@ -181,6 +168,31 @@ def check_feasible(
         spec.name, pose, seed, holding > 0, explorer.views, len(explorer.fused), len(reasons),
         holding, tuple(reasons), status, time.perf_counter() - start,
     )  # fmt: skip
+
+
+def complete_observation(
+    mesh_world: trimesh.Trimesh, *, seed: int, config: FeasibilityConfig | None = None
+) -> Explorer:
+    """The explorer after seeing ``mesh_world`` from every view of ``view_poses`` about its
+    bounding box's centre (depth unit and camera poses on the grid of an episode with
+    ``config.quantise``; depth noise drawn from ``seed``), each frame fused into its cloud and
+    map; no planner or detector acts."""
+    cfg = config or FeasibilityConfig()
+    unit = D435_DEPTH_UNIT_M if cfg.quantise else 0.0
+    scene, camera = RenderScene([mesh_world]), DepthCamera(depth_unit_m=unit)
+    rng = np.random.default_rng(seed)
+    explorer = Explorer(
+        planner=_Stay(), detector=_Collect(), max_views=10_000, depth_noise=camera.noise, rng=rng
+    )
+    poses = view_poses(mesh_world.bounding_box.centroid, cfg)
+    if cfg.quantise:
+        poses = [quantise_pose(T, step_m=POSE_STEP_M, step_rad=POSE_STEP_RAD) for T in poses]
+    for T in poses:
+        frame = camera.render(scene, T, rng=rng)
+        explorer.observe(frame.depth_m, camera.intrinsics.K, frame.T_world_cam)
+        if explorer.stop_reason is not None:
+            break
+    return explorer
 
 
 class _Collect:
