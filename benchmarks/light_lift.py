@@ -1,7 +1,7 @@
 """Light objects in the lift test: thrown out of the simulated grip, and a mass floor's effect.
 
-Does the simulated grip throw light objects out, and what would a mass floor
-(``LiftConfig.min_mass_kg``) change?
+Does the simulated grip throw light objects out, and what does the lift's mass floor
+(``LiftConfig.min_mass_kg``, 50 g by default since 2026-12-24) change?
 
     .venv/bin/python benchmarks/light_lift.py [--cases OBJECT:POSE,...]
         [--masses 0.0052,0.01,0.015,0.02,0.03,0.05]
@@ -16,7 +16,8 @@ at a few grams and holds at 50 g was thrown out by PyBullet's contact solver, no
 With ``--relift``: the stops of a benchmark folder (``viewgrasp benchmark ... --verify``) whose
 grasp was verified on the true mesh and whose object's published mass is under
 ``--min-mass-kg`` are lifted again with that floor (the episodes do not depend on the lift, so
-this is what the benchmark would count with it); prints per folder, detector and seed the stops,
+this is what the benchmark would count with it: for folders measured before the floor was on,
+or to try another floor); prints per folder, detector and seed the stops,
 holds and precision before and after, and the changes by object. The other stops keep their
 outcome. A folder without verified stops (run without ``--verify``) is an error.
 """

@@ -410,14 +410,18 @@ def test_a_light_object_stays_in_the_grip(
     standing_box: PlacedObject, lift_config: LiftConfig
 ) -> None:
     """The 5 x 5 x 10 cm box named as YCB's 18 g strawberry: the default squeeze lifts it and
-    holds it through the shake (at 70 N PyBullet's 240 Hz solver threw such light objects out
-    of the grip, see LiftConfig)."""
+    holds it through the shake at its own 18 g, without the mass floor (at 70 N PyBullet's
+    240 Hz solver threw such light objects out of the grip, see LiftConfig); by default it is
+    lifted as if it weighed the floor's 50 g, and holds too."""
     berry = dataclasses.replace(
         standing_box, spec=ObjectSpec("012_strawberry", "ycb", standing_box.spec.path)
     )
-    result = lift_test(berry, hand_grasp(*SQUEEZE), seed=0, config=lift_config)
+    no_floor = dataclasses.replace(lift_config, min_mass_kg=0.0)
+    result = lift_test(berry, hand_grasp(*SQUEEZE), seed=0, config=no_floor)
     assert (result.reason, result.mass_kg) == ("lifted", pytest.approx(0.018)), result.detail
     assert 0.045 < result.finger_gap_m < 0.056
+    floored = lift_test(berry, hand_grasp(*SQUEEZE), seed=0, config=lift_config)
+    assert (floored.reason, floored.mass_kg) == ("lifted", pytest.approx(0.05)), floored.detail
 
 
 def test_a_dice_squeezed_out_of_the_grip_is_lifted_with_the_mass_floor(
@@ -426,15 +430,16 @@ def test_a_dice_squeezed_out_of_the_grip_is_lifted_with_the_mass_floor(
     """A 1.6 cm cube named as YCB's 5.2 g dice, squeezed across its middle: the 30 N grip
     throws it out (the fingers close on nothing), which is PyBullet's contact solver, not the
     load: lifted as if it weighed 50 g (``min_mass_kg``), the same grasp holds through the
-    shake. The floor only raises a mass: the 18 g strawberry's box keeps its 18 g at a 10 g
-    floor."""
+    shake (the default; 0 turns the floor off). The floor only raises a mass: the 18 g
+    strawberry's box keeps its 18 g at a 10 g floor."""
     cube = _box(tmp_path_factory, (0.016, 0.016, 0.016), make_pose(np.eye(3), [0.3, 0.0, 0.008]))
     dice = dataclasses.replace(cube, spec=ObjectSpec("062_dice", "ycb", cube.spec.path))
     squeeze = hand_grasp((0.3, 0.0, 0.008), (0.0, 1.0, 0.0), width=0.016, opening=0.036)
-    light = lift_test(dice, squeeze, seed=0, config=lift_config)
+    floor = lift_config
+    assert floor.min_mass_kg == 0.05  # the default, the hull estimate's floor
+    light = lift_test(dice, squeeze, seed=0, config=dataclasses.replace(floor, min_mass_kg=0.0))
     assert not light.lifted and light.mass_kg == pytest.approx(0.0052), light.detail
     assert light.finger_gap_m < 0.002  # closed on nothing: thrown out
-    floor = dataclasses.replace(lift_config, min_mass_kg=0.05)
     floored = lift_test(dice, squeeze, seed=0, config=floor)
     assert (floored.reason, floored.mass_kg) == ("lifted", pytest.approx(0.05)), floored.detail
     assert 0.014 < floored.finger_gap_m < 0.02  # closed on the 16 mm cube

@@ -55,11 +55,10 @@ class LiftConfig:
     estimate of ``physics``. Light objects: PyBullet's contact solver squeezes an object of a
     few grams out of the 30 N grip (the 5.2 g dice and the 6.2 g sponge slip or are missed on
     grasps that lift them as soon as they weigh 30-50 g; at 960 Hz the dice still slips;
-    ``benchmarks/light_lift.py``); with ``min_mass_kg`` an object whose published mass is less
-    is lifted as if it weighed ``min_mass_kg`` (the hull estimate is clipped at
-    ``physics.min_mass_kg`` already), a harder test of the same grasp (more weight and gravity
-    torque for the pads to hold). 0, the default, keeps the published mass: the committed
-    numbers were measured without the floor (README, "Light objects in the lift").
+    ``benchmarks/light_lift.py``): an object whose published mass is less than ``min_mass_kg``
+    (50 g, the floor of the hull estimate, ``physics.min_mass_kg``) is lifted as if it weighed
+    that, a harder test of the same grasp (more weight and gravity torque for the pads to hold;
+    README, "Light objects in the lift"). 0 keeps the published mass, as before 2026-12-24.
     Disturbance: after the hold the hand shakes: along world x, then y, then z it moves
     ``shake_distance_m`` out and back in ``shake_period_s`` (a raised cosine: peak acceleration
     ``shake_distance_m / 2 * (2 pi / shake_period_s)^2`` = 3.2 m/s^2, 0.32 g, by default; the
@@ -89,7 +88,7 @@ class LiftConfig:
     reach_tolerance_m: float = 0.005  # largest hand position error after the approach
     push_tolerance_m: float = 0.02  # an object moved more than this before the lift was pushed
     use_published_mass: bool = True
-    min_mass_kg: float = 0.0  # lighter objects lifted as if they weighed this (0: off)
+    min_mass_kg: float = 0.05  # lighter objects lifted as if they weighed this (0: off)
     shake_distance_m: float = 0.04  # 0 turns the shake off
     shake_period_s: float = 0.5
     settle_after_shake_s: float = 0.25
