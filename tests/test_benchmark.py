@@ -412,6 +412,10 @@ def test_folders_of_two_seeds_pool_into_one_summary(tmp_path: Path, baseline: Pa
     (seed1 / "feasible.csv").write_text("object,pose,seed,feasible\n024_bowl,0,1,True\n")
     both = summarize_pooled([first, seed1])
     assert [g.feasible for g in both.planners] == [2 + 1, 2 + 1]  # pose 0 of bowl and mug; seed 1
+    # A stale bound in another folder that disagrees on a key is refused, not silently taken.
+    (seed1 / "feasible.csv").write_text("object,pose,seed,feasible\n024_bowl,0,0,False\n")
+    with pytest.raises(BenchmarkError, match=r"disagree on 024_bowl pose 0 seed 0 \(False here"):
+        summarize_pooled([first, seed1])
     with pytest.raises(BenchmarkError, match="is in both"):
         summarize_pooled([baseline, baseline])
     other = tmp_path / "other"

@@ -364,8 +364,9 @@ def summarize_pooled(folders: Sequence[str | os.PathLike[str]]) -> Summary:
     count. ``out_dir`` is the first folder, ``pooled_from`` all of them.
 
     Raises:
-        BenchmarkError: no folder, a folder without results, settings that differ, or the same
-            episode in two folders.
+        BenchmarkError: no folder, a folder without results, settings that differ, the same
+            episode in two folders, or two ``feasible.csv`` that disagree on a key (one of them
+            is stale: pooled, the last would silently win).
     """
     if not folders:
         raise BenchmarkError("summarize_pooled: give at least one benchmark folder")
@@ -393,7 +394,14 @@ def summarize_pooled(folders: Sequence[str | os.PathLike[str]]) -> Summary:
                 )
             seen[key] = path
             rows.append(r)
-        bound.update(part_bound)
+        for key, feasible in part_bound.items():
+            if bound.get(key, feasible) != feasible:
+                raise BenchmarkError(
+                    f"the feasibility files of '{path}' and an earlier folder disagree on"
+                    f" {key[0]} pose {key[1]} seed {key[2]} ({feasible} here, {bound[key]}"
+                    " there): attach one file to all (viewgrasp summary DIR --feasibility FILE)"
+                )
+            bound[key] = feasible
     rows.sort(key=lambda r: (r["planner"], r["object"], int(r["pose"]), int(r["seed"])))
     if bound:
         _mark_feasible(rows, bound)
