@@ -394,14 +394,14 @@ def summarize_pooled(folders: Sequence[str | os.PathLike[str]]) -> Summary:
                 )
             seen[key] = path
             rows.append(r)
-        for key, feasible in part_bound.items():
-            if bound.get(key, feasible) != feasible:
+        for cell, feasible in part_bound.items():
+            if bound.get(cell, feasible) != feasible:
                 raise BenchmarkError(
                     f"the feasibility files of '{path}' and an earlier folder disagree on"
-                    f" {key[0]} pose {key[1]} seed {key[2]} ({feasible} here, {bound[key]}"
+                    f" {cell[0]} pose {cell[1]} seed {cell[2]} ({feasible} here, {bound[cell]}"
                     " there): attach one file to all (viewgrasp summary DIR --feasibility FILE)"
                 )
-            bound[key] = feasible
+            bound[cell] = feasible
     rows.sort(key=lambda r: (r["planner"], r["object"], int(r["pose"]), int(r["seed"])))
     if bound:
         _mark_feasible(rows, bound)
