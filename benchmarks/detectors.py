@@ -10,17 +10,17 @@ then run on those same clouds and maps: the first view where it finds a grasp is
 grasp", and that grasp is checked on the true mesh (geometric) and lifted in physics. A grasp
 *holds* when it verifies and lifts; precision is the share of found grasps that hold. The
 explorer's path does not depend on the detector here, so all see exactly the same views.
-Detectors: ``report`` (the report's rule), ``antipodal2`` (friction cone, pads, the
-map, the seat against the seen normals, the width and load checks; the default is
-``antipodal2-tips6``, the same with fingertip grasps), ``antipodal`` (the default before
+Detectors: ``report`` (the report's rule), ``antipodal2`` (friction cone, pads, the map, the seat
+against the seen normals, the width and load checks; the default is ``antipodal2-tips6-smooth10``,
+the same with fingertip grasps and normals smoothed over 10 mm), ``antipodal`` (the default before
 ``antipodal2``) and their variants ``antipodal2-OPT[-OPT...]`` (``viewgrasp.grasp.registry``):
 ``nomap`` (collisions against the points seen only), ``noseat`` (no check on the seen points that
 the pads seat), ``seataxis`` / ``seatnormals`` / ``seatreferee`` (what the seat's line is judged
 against), ``noload`` (no load check), ``loadRHO`` (density prior RHO kg/m^3), ``muX`` (friction
-coefficient X assumed by the detector, the referee keeping its 0.5), ``minwMM`` (no grasp
-narrower than MM mm; ``minw0``: no limit), ``inconeX`` (a patch's share of normals in the
-cone), ``tipsMM`` (the hand held back up to MM mm where every approach reaches the table) and
-``flat`` (pairs across the footprint of an object lying flat, ``grasp/flat.py``).
+coefficient X assumed by the detector, the referee keeping its 0.5), ``minwMM`` (no grasp narrower
+than MM mm; ``minw0``: no limit), ``inconeX`` (a patch's share of normals in the cone), ``tipsMM``
+(the hand held back up to MM mm where every approach reaches the table) and ``flat`` (pairs across
+the footprint of an object lying flat, ``grasp/flat.py``).
 
 With ``--rows``, each finished episode is also appended to ``ROWS.partial.jsonl`` at once: a
 killed run started again with the same arguments goes on where it stopped (the file is removed

@@ -488,10 +488,11 @@ def test_the_two_antipodal_presets_and_their_options() -> None:
     # antipodal2 differs from ``antipodal`` in exactly its in-cone share and seat reference.
     assert second == dataclasses.replace(first, min_patch_in_cone=0.5, seat_reference="normals")
     assert QUALITY_UNITS["antipodal2"] == "score 0-1"
-    # The default is antipodal2 with the hand held back up to 6 mm for fingertip grasps.
-    assert DEFAULT_DETECTOR == "antipodal2-tips6"
+    # The default is antipodal2 with the hand held back up to 6 mm for fingertip grasps and
+    # the normals smoothed over 10 mm.
+    assert DEFAULT_DETECTOR == "antipodal2-tips6-smooth10"
     assert antipodal_config(DEFAULT_DETECTOR) == dataclasses.replace(
-        second, tip_offsets_m=(0.001, 0.002, 0.003, 0.004, 0.005, 0.006)
+        second, tip_offsets_m=(0.001, 0.002, 0.003, 0.004, 0.005, 0.006), smooth_radius_m=0.01
     )
     # An option of antipodal2 names its other settings: antipodal2-seataxis is
     # antipodal2 with the old seat check, antipodal-incone0.5-seatnormals is antipodal2.

@@ -271,7 +271,7 @@ def test_other_settings_are_refused_naming_them(tmp_path: Path) -> None:
         message = str(info.value)
         assert "other settings" in message and str(out) in message
         assert "max_views: 3 there, 2 asked" in message
-        assert "detector: 'antipodal2-tips6' there, 'report' asked" in message
+        assert "detector: 'antipodal2-tips6-smooth10' there, 'report' asked" in message
         assert "settle" not in message
     assert len(_rows(out)) == 1
 

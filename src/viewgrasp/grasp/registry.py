@@ -1,9 +1,13 @@
 """The grasp detectors by name, and variants of the antipodal detectors by options in the name.
 
 - ``report``: the report's 300 deg rule, as written;
-- ``antipodal2-tips6`` (the default): ``antipodal2`` with fingertip grasps, the hand held back
-  up to 6 mm where every approach of a pair reaches the table (``tipsMM`` below; README, "Fingertip
-  grasps in the detector": 13 more holds on the 73 unnamed objects, precision 91 %);
+- ``antipodal2-tips6-smooth10`` (the default): ``antipodal2-tips6`` with the normals smoothed
+  over 10 mm, not 15 (``smoothMM`` below; README, "Two scales of normals": on the 73 unnamed
+  objects, two seeds, 915 holds of 1,460 against 891, 0.32 views fewer to a holding grasp, at the
+  same cost per view);
+- ``antipodal2-tips6``: ``antipodal2`` with fingertip grasps, the hand held back up to 6 mm
+  where every approach of a pair reaches the table (``tipsMM`` below; README, "Fingertip grasps
+  in the detector"); the default before 10 mm normals;
 - ``antipodal2``: the friction-cone detector with smoothed normals, finger-pad
   patches, the map, the seat, width and load checks; a patch needs half its normals in the cone
   (``min_patch_in_cone`` 0.5) and the seat check judges the line between the pads' first touches
@@ -67,9 +71,8 @@ DETECTORS: Final[dict[str, Callable[[], GraspDetector]]] = {
 }
 
 #: The detector of ``run``, ``benchmark`` and ``Explorer`` when none is named: the one whose
-#: grasps hold (README, "Fingertip grasps in the detector"); ``report`` is the report's rule as
-#: written.
-DEFAULT_DETECTOR: Final = "antipodal2-tips6"
+#: grasps hold (README, "Two scales of normals"); ``report`` is the report's rule as written.
+DEFAULT_DETECTOR: Final = "antipodal2-tips6-smooth10"
 #: What ``Grasp.quality_deg`` holds for each detector, for printing.
 QUALITY_UNITS: Final[dict[str, str]] = {
     "report": "deg",
