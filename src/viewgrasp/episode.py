@@ -46,8 +46,7 @@ class EpisodeConfig:
         scale: mesh scale factor to metres (0.001 for a mesh in millimetres).
         detector: grasp detector name (default ``antipodal2-tips6-smooth10``, the antipodal
             detector with the map, fingertip grasps and normals smoothed over 10 mm, whose
-            grasps hold; ``report`` for the report's
-            rule).
+            grasps hold; ``report`` for the report's rule).
         robot: camera motion: ``panda`` (the arm: IK, planning, self-occlusion) or ``free``
             (a free-flying camera that reaches every view).
         radius_m, step_deg: view sphere radius [m] and planner step [deg].

@@ -88,7 +88,8 @@ class LiftConfig:
     reach_tolerance_m: float = 0.005  # largest hand position error after the approach
     push_tolerance_m: float = 0.02  # an object moved more than this before the lift was pushed
     use_published_mass: bool = True
-    min_mass_kg: float = 0.05  # lighter objects lifted as if they weighed this (0: off)
+    # Lighter objects lifted as if they weighed this (0: off); the hull estimate's own floor.
+    min_mass_kg: float = PhysicsConfig.min_mass_kg
     shake_distance_m: float = 0.04  # 0 turns the shake off
     shake_period_s: float = 0.5
     settle_after_shake_s: float = 0.25
