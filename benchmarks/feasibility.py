@@ -2,12 +2,13 @@
 
     .venv/bin/python benchmarks/feasibility.py [--objects ycb-other] [--poses 0-9] [--seed 0]
         [--workers 2] [--out runs/feasible.csv] [--detectors-rows ROWS.csv] [--reuse]
-        [--markdown FILE.md] [--detector antipodal2]
+        [--markdown FILE.md] [--detector antipodal2] [--seat-line centres|best]
 
 Each object is settled at each spawn pose and seen from the whole upper view sphere (25 views,
 free camera, ``viewgrasp.truth.feasibility``); the default detector's best grasps on that
 complete observation are checked by the referee (true mesh and lift); ``--detector`` names
-another antipodal detector whose grasps make the bound. Prints feasible poses per
+another antipodal detector whose grasps make the bound, and ``--seat-line`` the line the
+referee's seat test judges (``GeometricCheckConfig.seat_line``). Prints feasible poses per
 object and in all, and writes one CSV row per object and pose. Each finished pose is also
 appended to ``OUT.partial.jsonl`` at once: a killed run started again with the same arguments
 goes on where it stopped (the file is removed when the bound is complete). With
@@ -36,11 +37,15 @@ KEYS = ("object", "pose", "seed", "feasible", "views", "fused_points", "checked"
         "settle_status", "wall_time_s")  # fmt: skip
 
 
-def _job(job: tuple[str, int, int, str]) -> dict[str, Any]:
+def _job(job: tuple[str, int, int, str, str]) -> dict[str, Any]:
     from viewgrasp.truth.feasibility import check_feasible
+    from viewgrasp.truth.geometric import GeometricCheckConfig
 
-    name, pose, seed, detector = job
-    return check_feasible(name, pose, seed=seed, detector_name=detector).to_dict()
+    name, pose, seed, detector, seat_line = job
+    geometric = GeometricCheckConfig(seat_line=seat_line)  # type: ignore[arg-type]
+    return check_feasible(
+        name, pose, seed=seed, detector_name=detector, geometric=geometric
+    ).to_dict()
 
 
 def detector_episodes(rows_csv: str, keys: Container[tuple[str, int]]) -> list[dict[str, Any]]:
@@ -72,6 +77,12 @@ def main() -> int:
         "--detector", default="", help="the antipodal detector of the bound (the default's)"
     )
     parser.add_argument(
+        "--seat-line",
+        default="centres",
+        choices=("centres", "best"),
+        help="the referee's seat line (GeometricCheckConfig.seat_line; centres)",
+    )
+    parser.add_argument(
         "--reuse", action="store_true", help="read the bound from --out instead of computing it"
     )
     parser.add_argument(
@@ -84,13 +95,14 @@ def main() -> int:
     detector = args.detector or DEFAULT_DETECTOR
     antipodal_config(detector)  # a wrong name fails here, before any work
     poses = parse_int_range(args.poses, name="--poses", minimum=0)
-    jobs = [(o, p, args.seed, detector) for o in parse_objects(args.objects) for p in poses]
+    objects = parse_objects(args.objects)
+    jobs = [(o, p, args.seed, detector, args.seat_line) for o in objects for p in poses]
     rows: list[dict[str, Any]] = []
     t0 = time.perf_counter()
 
     if args.reuse:  # the bound of an earlier run, for the same grid
         with open(args.out, newline="") as fh:
-            wanted = {(o, p) for o, p, _, _ in jobs}
+            wanted = {(o, p) for o, p, *_ in jobs}
             for r in csv.DictReader(fh):
                 if (r["object"], int(r["pose"])) in wanted and int(r["seed"]) == args.seed:
                     rows.append({**r, "pose": int(r["pose"]), "feasible": r["feasible"] == "True"})
@@ -101,6 +113,8 @@ def main() -> int:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         path = Path(args.out).with_suffix(".partial.jsonl")
         settings = {"detector": detector, "seed": args.seed}
+        if args.seat_line != "centres":  # journals of the referee's rule stay valid
+            settings["seat_line"] = args.seat_line
         got = journal.run_pool(
             path, settings, jobs, _job, key=lambda r: (r["object"], r["pose"], r["seed"]),
             job_key=lambda j: j[:3], workers=args.workers, describe=_progress,

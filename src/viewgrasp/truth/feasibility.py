@@ -39,7 +39,7 @@ from ..sim.objects import ObjectSpec, PlacedObject, place_object, resolve_object
 from ..sim.physics import on_grid
 from ..sim.raycast import RenderScene
 from ..sim.settle import rested, settle
-from .geometric import TrueObject, check_grasp
+from .geometric import GeometricCheckConfig, TrueObject, check_grasp
 from .lift import lift_test
 from .verify import default_geometric_config
 
@@ -139,10 +139,11 @@ def check_feasible(
     seed: int = 0,
     config: FeasibilityConfig | None = None,
     detector_name: str = DEFAULT_DETECTOR,
+    geometric: GeometricCheckConfig | None = None,
 ) -> FeasibilityResult:
     """The feasibility bound of one object and spawn pose (see the module doc), from the
     grasps the antipodal detector ``detector_name`` finds without its stop checks
-    (``bound_detector``)."""
+    (``bound_detector``), judged by the referee with ``geometric`` (its default when None)."""
     start = time.perf_counter()
     cfg = config or FeasibilityConfig()
     spec, at_rest, status = settled_object(object_name, pose, seed, quantise=cfg.quantise)
@@ -158,7 +159,7 @@ def check_feasible(
     truth = TrueObject(placed.mesh_world, seed=seed)
     reasons, holding = [], 0
     for grasp in grasps:
-        check = check_grasp(grasp, truth, config=default_geometric_config())
+        check = check_grasp(grasp, truth, config=geometric or default_geometric_config())
         lifted = lift_test(placed, grasp, seed=seed)
         holding += int(check.ok and lifted.lifted)
         reasons.append(f"{check.reason}/{lifted.reason}")

@@ -30,9 +30,10 @@ the first that fails:
    pad there, or an edge of the object such as a thin rim presses into it), else, when only the
    pad's rim touches, the mean true normal of the slope it rests on. The line between the two
    patches' centres must lie inside both friction cones about those normals (two contacts
-   hold only along that line). A bulge beside the centre line that a pad's edge meets first, on
-   its flank, fails here; so do flat pads closing 20 deg off a box's faces, and a pad that
-   meets nothing.
+   hold only along that line; ``GeometricCheckConfig.seat_line = "best"`` takes instead the
+   line between a point of each patch nearest inside both cones). A bulge beside the centre
+   line that a pad's edge meets first, on its flank, fails here; so do flat pads closing
+   20 deg off a box's faces, and a pad that meets nothing.
 6. ``approach_collides``: the palm and finger boxes, open at ``opening_m``, swept from the
    pre-grasp pose (``pregrasp_distance_m`` back along the approach, hand -z) to the grasp pose
    hold true surface points or reach below the table.
@@ -112,6 +113,16 @@ class GeometricCheckConfig:
             Panda's 17.4 x 17.7 mm pads, under the 6 mm surface tolerance.
         pregrasp_distance_m: how far back along the approach the swept volume starts (the lift
             test's pre-grasp distance, and the detector's).
+        seat_line: which line between the two pads' patches ``pads_not_seated`` judges:
+            ``"centres"`` (the default), the line between the patches' centres;
+            ``"best"``, the line between a hit of one patch and a hit of the other that lies
+            nearest inside both cones. Two contacts squeeze along any line through a point of
+            each (the pressure over a patch puts its resultant anywhere inside it), so
+            ``"best"`` is the statics; across a wall a few millimetres thick the centres'
+            line tilts by tens of degrees when the patches lie a few millimetres apart along
+            the pads (a 2 mm cup wall: 2.6 mm tilts it 52 deg), where a line straight across
+            from one patch to the other exists (``benchmarks/referee_seat.py`` counts the
+            verdicts the two give on a benchmark's stops).
     """
 
     surface_tolerance_m: float = 0.006
@@ -122,8 +133,14 @@ class GeometricCheckConfig:
     pad_seat_tolerance_m: float = 0.001
     pad_grid: int = 7
     pregrasp_distance_m: float = 0.10
+    seat_line: Literal["centres", "best"] = "centres"
 
     def __post_init__(self) -> None:
+        if self.seat_line not in ("centres", "best"):
+            raise ConfigError(
+                "GeometricCheckConfig.seat_line must be 'centres' or 'best', got"
+                f" {self.seat_line!r}"
+            )
         require(
             self,
             positive=("surface_tolerance_m", "friction_coefficient", "pad_seat_tolerance_m"),
@@ -439,9 +456,15 @@ def check_grasp(
     if patches is None:
         rec["pad_angle_a_deg"] = rec["pad_angle_b_deg"] = 180.0
         return done("pads_not_seated")
-    (c_a, n_a, t_a), (c_b, n_b, t_b) = patches
-    line = c_b - c_a
-    rec["pad_angle_a_deg"], rec["pad_angle_b_deg"] = _angle_deg(-n_a, line), _angle_deg(n_b, line)
+    (c_a, n_a, t_a, hits_a), (c_b, n_b, t_b, hits_b) = patches
+    if cfg.seat_line == "best":
+        rec["pad_angle_a_deg"], rec["pad_angle_b_deg"] = _best_seat_angles_deg(
+            hits_a, n_a, hits_b, n_b
+        )
+    else:
+        line = c_b - c_a
+        rec["pad_angle_a_deg"] = _angle_deg(-n_a, line)
+        rec["pad_angle_b_deg"] = _angle_deg(n_b, line)
     rec["seated_width_m"] = float(grasp.opening_m - t_a - t_b)
     if not max(rec["pad_angle_a_deg"], rec["pad_angle_b_deg"]) <= limit:
         return done("pads_not_seated")
@@ -527,10 +550,11 @@ def _mean_outward(
 
 def _pad_patches(
     grasp: Grasp, truth: TrueObject, cfg: GeometricCheckConfig
-) -> tuple[tuple[FloatArray, FloatArray, float], ...] | None:
+) -> tuple[tuple[FloatArray, FloatArray, float, FloatArray], ...] | None:
     """Per pad (a: the right pad at -y pushing +y; b: the left pad pushing -y): the centre of the
-    patch it first meets, the patch's mean true outward normal (unit) and how far the pad moved
-    to meet it [m]; None when a pad meets nothing before the middle of the gripper."""
+    patch it first meets, the patch's mean true outward normal (unit), how far the pad moved
+    to meet it [m] and the patch's (K, 3) hits; None when a pad meets nothing before the middle
+    of the gripper."""
     T = grasp.T_world_grasp
     R, center = T[:3, :3], T[:3, 3]
     n = cfg.pad_grid
@@ -558,8 +582,27 @@ def _pad_patches(
             mean = _mean_outward(truth, faces[patch], push)
             unit = -push if mean is None else mean
         hits = origins[patch] + t[patch, None] * push
-        out.append((hits.mean(axis=0), unit, first))
+        out.append((hits.mean(axis=0), unit, first, hits))
     return tuple(out)
+
+
+def _best_seat_angles_deg(
+    hits_a: FloatArray, n_a: FloatArray, hits_b: FloatArray, n_b: FloatArray
+) -> tuple[float, float]:
+    """The two pads' angles (as ``pad_angle_a_deg``, ``pad_angle_b_deg``) of the line between a
+    hit of patch a and one of patch b whose larger angle is the smallest
+    (``GeometricCheckConfig.seat_line = "best"``)."""
+    lines = hits_b[None, :, :] - hits_a[:, None, :]  # (A, B, 3)
+    lengths = np.linalg.norm(lines, axis=2)
+    ok = lengths > 1e-12
+    if not ok.any():
+        return 180.0, 180.0
+    unit = lines[ok] / lengths[ok][:, None]
+    unit_a, unit_b = -n_a / np.linalg.norm(n_a), n_b / np.linalg.norm(n_b)
+    angle_a = np.degrees(np.arccos(np.clip(unit @ unit_a, -1.0, 1.0)))
+    angle_b = np.degrees(np.arccos(np.clip(unit @ unit_b, -1.0, 1.0)))
+    k = int(np.argmin(np.maximum(angle_a, angle_b)))
+    return float(angle_a[k]), float(angle_b[k])
 
 
 def _angle_deg(u: FloatArray, v: FloatArray) -> float:

@@ -1,0 +1,87 @@
+"""The referee's seat test with the line between the pads' patches chosen two ways, on the
+stops of benchmark folders: which verdicts change, and what the lift said of them.
+
+Usage: python benchmarks/referee_seat.py DIR [DIR ...] [--planner fixed]
+
+``pads_not_seated`` (``truth/geometric.py``) asks whether the line between the two patches the
+pads first meet lies inside both friction cones. ``seat_line="centres"`` (the referee's rule)
+takes the line between the patches' centres; ``"best"`` the line between a hit of one patch and a
+hit of the other nearest inside both cones, which is where two patch contacts can squeeze.
+For every stop of ``--planner`` in each folder (``viewgrasp benchmark ... --verify``), the grasp
+is checked again on the true mesh both ways (the first must give the verdict the folder
+recorded); the lift does not depend on the geometric check, so the folder's lift outcome stands.
+Prints per folder the stops, the holds (verified and lifted) and precision under each rule,
+how many verdicts change, how many of the changed lifted, and the changes by object with the
+recorded seated width.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import sys
+from pathlib import Path
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folders", nargs="+", type=Path, help="benchmark folders (--verify)")
+    parser.add_argument("--planner", default="fixed", help="the planner's stops (fixed)")
+    args = parser.parse_args()
+
+    import dataclasses
+
+    from viewgrasp.episode import read_episode
+    from viewgrasp.grasp.base import Grasp
+    from viewgrasp.truth.geometric import GeometricCheckConfig, TrueObject, check_grasp
+    from viewgrasp.truth.verify import rest_placement
+
+    centres = GeometricCheckConfig()
+    best = dataclasses.replace(centres, seat_line="best")
+    for folder in args.folders:
+        files = sorted((folder / "episodes").glob("*.json"))
+        if not files:
+            raise SystemExit(f"{folder}: no episodes/*.json (a `viewgrasp benchmark` folder?)")
+        stops = holds_centres = holds_best = lifted_changed = mismatched = 0
+        changed: list[str] = []
+        by_object: collections.Counter[str] = collections.Counter()
+        for path in files:
+            episode = read_episode(path)
+            if episode.config.planner != args.planner or episode.grasp is None:
+                continue
+            if episode.grasp_verified is None or episode.grasp_lifted is None:
+                raise SystemExit(f"{path}: not verified (run the benchmark with --verify)")
+            stops += 1
+            grasp, placed = Grasp.from_dict(episode.grasp), rest_placement(episode)
+            truth = TrueObject(placed.mesh_world, seed=episode.config.seed)
+            before = check_grasp(grasp, truth, config=centres)
+            after = check_grasp(grasp, truth, config=best)
+            mismatched += before.ok != episode.grasp_verified
+            lifted = bool(episode.grasp_lifted)
+            holds_centres += before.ok and lifted
+            holds_best += after.ok and lifted
+            if after.ok != before.ok:
+                lifted_changed += lifted
+                by_object[episode.config.object] += 1
+                seated = before.seated_width_m
+                changed.append(
+                    f"  {episode.config.object} pose {episode.config.pose}: {before.reason}"
+                    f" -> {after.reason}, width {grasp.width_m * 1000:.1f} mm, seated"
+                    f" {'-' if seated is None else f'{seated * 1000:.1f} mm'},"
+                    f" pad angles {before.pad_angle_a_deg:.0f}/{before.pad_angle_b_deg:.0f} ->"
+                    f" {after.pad_angle_a_deg:.0f}/{after.pad_angle_b_deg:.0f} deg,"
+                    f" {'lifted' if lifted else 'not lifted'}"
+                )
+        print(
+            f"{folder} ({args.planner}): {stops} stops; holds {holds_centres} with the centres'"
+            f" line ({holds_centres / max(stops, 1):.1%} precision), {holds_best} with the best"
+            f" line ({holds_best / max(stops, 1):.1%}); {len(changed)} verdicts change, of which"
+            f" {lifted_changed} lifted; {mismatched} centres' verdicts differ from the folder's"
+        )
+        print("  by object: " + ", ".join(f"{o} {n}" for o, n in by_object.most_common()))
+        print("\n".join(changed), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
