@@ -14,12 +14,13 @@ import trimesh
 
 from clouds import hand_grasp
 from viewgrasp import EpisodeConfig, read_episode, verify_episode
+from viewgrasp._errors import ConfigError
 from viewgrasp.cli import main
 from viewgrasp.geometry import make_pose
 from viewgrasp.grasp.base import Grasp
 from viewgrasp.sim.objects import PlacedObject, placed_at, resolve_object
 from viewgrasp.state_machine import run_episode
-from viewgrasp.truth.geometric import REASONS, TrueObject, check_grasp
+from viewgrasp.truth.geometric import REASONS, GeometricCheckConfig, TrueObject, check_grasp
 
 
 @pytest.fixture(scope="module")
@@ -272,6 +273,9 @@ def test_bad_grasps_fail_with_their_reason(
         assert check.cone_angle_a_deg == pytest.approx(20.0, abs=1e-3)
         assert check.pad_angle_a_deg == pytest.approx(36.3, abs=0.1)  # 20 + atan(17.4 / 59.5)
         assert check.pad_angle_b_deg == pytest.approx(36.3, abs=0.1)
+        # Each pad meets its face along one edge: no line between them is straighter.
+        best = check_grasp(grasp, box_truth, config=GeometricCheckConfig(seat_line="best"))
+        assert (best.ok, best.reason) == (False, "pads_not_seated"), best
     elif name == "palm_in_the_top_face":
         assert check.lowest_box_z_m is not None and check.lowest_box_z_m > 0.0
         assert check.colliding_points is not None and check.colliding_points > 100
@@ -311,6 +315,33 @@ def test_pads_seat_across_a_cylinder_but_not_on_a_bulge_beside_the_centre_line(
     assert check.pad_angle_a_deg is not None and check.pad_angle_a_deg < 10.0
     assert check.pad_angle_b_deg is not None and check.pad_angle_b_deg > 35.0
     assert check.seated_width_m is not None and check.seated_width_m > 0.064  # on the bump
+    # The best line between the patches fails it too: the pad's edge rests on the bump's slope.
+    best = check_grasp(grasp, bulged, config=GeometricCheckConfig(seat_line="best"))
+    assert (best.ok, best.reason) == (False, "pads_not_seated"), best
+
+
+def test_the_seat_line_between_patches_centres_or_the_best_across_a_thin_wall() -> None:
+    # A wall 3 mm thick standing on the table, its +y face thickened by 1.5 mm from 2 mm under
+    # the grasp's height up: pad a meets the whole flat -y face, pad b only the strip (the
+    # rest of its face is 1.5 mm further, beyond the 1 mm seat tolerance). The centres' line
+    # climbs ~4 mm over 4.5 mm; straight across, from a's patch to the strip, it is level.
+    wall = trimesh.creation.box(extents=(0.06, 0.003, 0.06))
+    wall.apply_translation((0.3, 0.0, 0.03))
+    strip = trimesh.creation.box(extents=(0.06, 0.0015, 0.022))
+    strip.apply_translation((0.3, 0.0015 + 0.00075, 0.038 + 0.011))
+    truth = TrueObject(trimesh.util.concatenate([wall, strip]))
+    grasp = hand_grasp((0.3, 0.00075, 0.04), (0.0, 1.0, 0.0), width=0.0045, opening=0.0245)
+    centres = check_grasp(grasp, truth)
+    assert (centres.ok, centres.reason) == (False, "pads_not_seated"), centres
+    assert centres.pad_angle_a_deg is not None and centres.pad_angle_b_deg is not None
+    assert min(centres.pad_angle_a_deg, centres.pad_angle_b_deg) > 30.0
+    best = check_grasp(grasp, truth, config=GeometricCheckConfig(seat_line="best"))
+    assert (best.ok, best.reason) == (True, "ok"), best
+    assert best.pad_angle_a_deg is not None and best.pad_angle_b_deg is not None
+    assert max(best.pad_angle_a_deg, best.pad_angle_b_deg) < 1.0
+    assert centres.seated_width_m == best.seated_width_m  # the same patches
+    with pytest.raises(ConfigError, match="seat_line"):
+        GeometricCheckConfig(seat_line="mean")  # type: ignore[arg-type]
 
 
 def test_an_approach_through_a_shelf_above_collides(box_path: Path) -> None:
