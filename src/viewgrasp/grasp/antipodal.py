@@ -187,6 +187,11 @@ class AntipodalDetectorConfig:
             referee's rule on the seen points: the closing axis where the patch reaches inside
             the pad's face (off the outer ring of the referee's 7 x 7 pad grid), the patch's
             mean seen normal where it touches the rim only.
+        seat_line: the line between the pads' two patches the seat judges: between their
+            centres (``"centres"``, as the referee's default ``GeometricCheckConfig.seat_line``)
+            or between a seen point of each nearest inside both cones (``"best"``, as the
+            referee's ``"best"``: across a thin wall the centres' line tilts with any offset of
+            the patches along the pads).
         check_load: also ask whether the pads can carry the object (``grasp/load.py``): its
             mass and centre of mass estimated from the seen points' hull down to the table, a
             pair is kept when the gravity torque about its closing axis, carried at the shake's
@@ -244,6 +249,7 @@ class AntipodalDetectorConfig:
     seat_margin_m: float = 0.003
     seat_patch_m: float = 0.002
     seat_reference: Literal["axis", "normals", "referee"] = "axis"
+    seat_line: Literal["centres", "best"] = "centres"
     check_load: bool = True
     load: LoadConfig = field(default_factory=LoadConfig)
     tip_offsets_m: tuple[float, ...] = ()
@@ -281,6 +287,11 @@ class AntipodalDetectorConfig:
             raise ConfigError(
                 "AntipodalDetectorConfig.fine_smooth_radius_m must be None or a number in"
                 f" (0, smooth_radius_m = {self.smooth_radius_m!r}), got {fine!r}"
+            )
+        if self.seat_line not in ("centres", "best"):
+            raise ConfigError(
+                "AntipodalDetectorConfig.seat_line must be 'centres' or 'best', got"
+                f" {self.seat_line!r}"
             )
         if self.seat_reference not in ("axis", "normals", "referee"):
             raise ConfigError(
@@ -935,7 +946,7 @@ def _pads_seat(
         ring_z = gripper.pad_length_m / (2.0 * (_REFEREE_PAD_GRID - 1))
         inner = over & (np.abs(q[:, 0]) < gripper.pad_width_m / 2.0 - ring_x)
         inner &= (q[:, 2] < tip - ring_z) & (q[:, 2] > tip - gripper.pad_length_m + ring_z)
-    centres, inward = [], []
+    centres, inward, patches = [], [], []
     for side in (-1.0, 1.0):
         depth = side * q[:, 1]  # towards this pad
         mine = over & (depth > 0.0) & (depth <= opening_m / 2.0)
@@ -946,6 +957,7 @@ def _pads_seat(
             return False  # the pad meets something else first
         patch = mine & (depth >= first - cfg.seat_patch_m)
         centres.append(q[patch].mean(axis=0))
+        patches.append(q[patch])
         tolerance = _REFEREE_SEAT_TOLERANCE_M
         touch = None if inner is None else mine & inner & (depth >= first - tolerance)
         if normals_world is None or (touch is not None and touch.any()):
@@ -954,11 +966,19 @@ def _pads_seat(
         else:
             # The surface's outward normal faces this pad (side * y); the line runs against it.
             inward.append(-(normals_world[patch].mean(axis=0) @ R))
+    cos_min = math.cos(math.radians(cfg.cone_half_angle_deg))
+    units = [n / max(float(np.linalg.norm(n)), 1e-12) for n in inward]
+    if cfg.seat_line == "best":
+        # Every line from a point of the -y pad's patch to one of the +y pad's: one must lie
+        # inside both cones (the pad at -y pushes along +line, the one at +y along -line).
+        lines = (patches[1][None, :, :] - patches[0][:, None, :]).reshape(-1, 3)
+        lengths = np.linalg.norm(lines, axis=1)
+        lines = lines[lengths > 1e-12] / lengths[lengths > 1e-12, None]
+        ok = (lines @ units[0] >= cos_min) & (-(lines @ units[1]) >= cos_min)
+        return bool(ok.any())
     line = centres[1] - centres[0]
     line /= max(float(np.linalg.norm(line)), 1e-12)
-    cos_min = math.cos(math.radians(cfg.cone_half_angle_deg))
-    for side, n in zip((-1.0, 1.0), inward, strict=True):
-        n_unit = n / max(float(np.linalg.norm(n)), 1e-12)
+    for side, n_unit in zip((-1.0, 1.0), units, strict=True):
         # Pad -y pushes along +line, pad +y along -line: each against its surface's normal.
         if not float(-side * (line @ n_unit)) >= cos_min:
             return False

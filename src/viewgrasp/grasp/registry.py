@@ -24,7 +24,9 @@ changed, for ablations and to reproduce results measured with an earlier default
 - ``nomap``: collisions against the seen points only, not the map;
 - ``noseat``: no check on the seen points that the flat pads seat;
 - ``seataxis`` / ``seatnormals`` / ``seatreferee``: the seat's line judged against the closing
-  axis / the seen normals / as the referee judges it (``seat_reference``);
+  axis / the seen normals / as the referee judges it (``seat_reference``); ``seatbest``: the
+  line between a seen point of each pad's patch nearest inside both cones, not the centres'
+  (``seat_line``);
 - ``noload`` / ``load`` / ``loadRHO``: the load check off / on / on with density prior RHO kg/m^3;
 - ``muX``: friction coefficient X assumed by the detector;
 - ``minwMM``: no grasp narrower than MM millimetres;
@@ -80,7 +82,7 @@ QUALITY_UNITS: Final[dict[str, str]] = {
 }
 #: The options of ``antipodal-OPT`` and ``antipodal2-OPT`` names (module doc).
 ANTIPODAL_OPTIONS: Final = (
-    *("nomap", "noseat", "seataxis", "seatnormals", "seatreferee", "noload", "load"),
+    *("nomap", "noseat", "seataxis", "seatnormals", "seatreferee", "seatbest", "noload", "load"),
     "loadRHO",
     *("muX", "minwMM", "inconeX", "smoothMM", "fineMM", "tipsMM", "flat", "flatlast"),
 )
@@ -114,6 +116,8 @@ def _antipodal_option(base: AntipodalDetectorConfig, option: str) -> dict[str, A
             return {"check_seat": False}
         if option in ("seataxis", "seatnormals", "seatreferee"):
             return {"seat_reference": option.removeprefix("seat")}
+        if option == "seatbest":
+            return {"seat_line": "best"}
         if option == "noload":
             return {"check_load": False}
         if option == "load":
