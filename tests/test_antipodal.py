@@ -412,6 +412,32 @@ def test_the_seat_check_on_seen_points() -> None:
     assert not _pads_seat(face + np.array([0, -0.025, 0]), None, grip, cfg, 0.05, 0.07, T)
 
 
+def test_the_seat_line_across_a_thin_wall_on_seen_points() -> None:
+    """A wall seen on both faces: all of the -y face under its pad; on the +y side a strip
+    2.5 mm proud of the face over the pad's tip end (grasp z >= 4 mm; the face behind it is
+    past the 2 mm patch). The patches' centres lie 4.5 mm apart along the pads, 7 mm apart
+    across: a line 33 deg off the axis, outside the 26.6 deg cone; straight across from one
+    patch to the other it is level."""
+    from viewgrasp.grasp.antipodal import _pads_seat
+
+    grip, T = GripperSpec(), np.eye(4)  # grasp frame = world frame: closing along y
+    xs, zs = np.meshgrid(np.linspace(-0.008, 0.008, 9), np.linspace(-0.005, 0.007, 13))
+    x, z = xs.ravel(), zs.ravel()
+    near = np.column_stack([x, np.full(x.size, -0.0035), z])
+    far = np.column_stack([x, np.where(z >= 0.004, 0.0035, 0.001), z])
+    points, width, opening = np.vstack([near, far]), 0.007, 0.027
+    centres = AntipodalDetectorConfig(seat_reference="axis")
+    best = dataclasses.replace(centres, seat_line="best")
+    assert not _pads_seat(points, None, grip, centres, width, opening, T)
+    assert _pads_seat(points, None, grip, best, width, opening, T)
+    # Both faces flat: the two lines are the same and both seat.
+    flat = np.vstack([near, np.column_stack([x, np.full(x.size, 0.0035), z])])
+    assert _pads_seat(flat, None, grip, centres, width, opening, T)
+    assert _pads_seat(flat, None, grip, best, width, opening, T)
+    with pytest.raises(ConfigError, match="seat_line"):
+        AntipodalDetectorConfig(seat_line="mean")  # type: ignore[arg-type]
+
+
 def test_the_seat_check_against_the_seen_normals() -> None:
     """A wedge whose faces slope ``slope`` deg from the closing axis, narrowing upwards: the
     pads first touch its lower rows on both sides, so the line between the touches is the
