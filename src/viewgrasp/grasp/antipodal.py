@@ -192,6 +192,8 @@ class AntipodalDetectorConfig:
             or between a seen point of each nearest inside both cones (``"best"``, as the
             referee's ``"best"``: across a thin wall the centres' line tilts with any offset of
             the patches along the pads).
+        thin_last: pairs narrower than ``min_width_m`` are not left out but tried after every
+            wider pair of the view (a thin wall pinched only where nothing wider clears).
         check_load: also ask whether the pads can carry the object (``grasp/load.py``): its
             mass and centre of mass estimated from the seen points' hull down to the table, a
             pair is kept when the gravity torque about its closing axis, carried at the shake's
@@ -250,6 +252,7 @@ class AntipodalDetectorConfig:
     seat_patch_m: float = 0.002
     seat_reference: Literal["axis", "normals", "referee"] = "axis"
     seat_line: Literal["centres", "best"] = "centres"
+    thin_last: bool = False
     check_load: bool = True
     load: LoadConfig = field(default_factory=LoadConfig)
     tip_offsets_m: tuple[float, ...] = ()
@@ -422,7 +425,7 @@ class AntipodalDetector:
         report_cfg = ReportDetectorConfig(
             leaf_m=cfg.leaf_m,
             quality_threshold_deg=threshold,
-            min_width_m=cfg.min_width_m,
+            min_width_m=0.0 if cfg.thin_last else cfg.min_width_m,
             width_margin_m=cfg.width_margin_m,
             finger_clearance_m=cfg.finger_clearance_m,
             candidate_cell_m=cfg.candidate_cell_m,
@@ -527,6 +530,12 @@ class AntipodalDetector:
             return []
         cand, from_fine = self._all_candidates(prep)
         cfg, grip = self.config, self.gripper
+        if cfg.thin_last:  # the pairs under the width floor after every wider one
+            order = np.argsort(cand.width_m < cfg.min_width_m, kind="stable")
+            cand = AntipodalCandidates(
+                **{f.name: getattr(cand, f.name)[order] for f in fields(AntipodalCandidates)}
+            )
+            from_fine = from_fine[order]
         mean_vp = prep.viewpoints.mean(axis=0)
         grasps: list[Grasp] = []
         checked = 0
@@ -842,7 +851,8 @@ class AntipodalDetector:
         pa, pb = contacts[0::2], contacts[1::2]
         width = np.einsum("ij,ij->i", pb - pa, y)  # both contacts moved along y only
         max_width = grip.max_opening_m - cfg.width_margin_m
-        pair_ok = ok[0::2] & ok[1::2] & (width >= cfg.min_width_m) & (width <= max_width)
+        min_width = 0.0 if cfg.thin_last else cfg.min_width_m
+        pair_ok = ok[0::2] & ok[1::2] & (width >= min_width) & (width <= max_width)
         # Thin walls: the contacts may pass each other by noise; the width is then 0.
         width = np.maximum(width, 0.0)
         offset = _line_distance(prep.points.mean(axis=0), pa, y)

@@ -26,7 +26,8 @@ changed, for ablations and to reproduce results measured with an earlier default
 - ``seataxis`` / ``seatnormals`` / ``seatreferee``: the seat's line judged against the closing
   axis / the seen normals / as the referee judges it (``seat_reference``); ``seatbest``: the
   line between a seen point of each pad's patch nearest inside both cones, not the centres'
-  (``seat_line``);
+  (``seat_line``); ``thinlast``: pairs under the width floor tried after every wider pair,
+  not left out (``thin_last``);
 - ``noload`` / ``load`` / ``loadRHO``: the load check off / on / on with density prior RHO kg/m^3;
 - ``muX``: friction coefficient X assumed by the detector;
 - ``minwMM``: no grasp narrower than MM millimetres;
@@ -82,7 +83,8 @@ QUALITY_UNITS: Final[dict[str, str]] = {
 }
 #: The options of ``antipodal-OPT`` and ``antipodal2-OPT`` names (module doc).
 ANTIPODAL_OPTIONS: Final = (
-    *("nomap", "noseat", "seataxis", "seatnormals", "seatreferee", "seatbest", "noload", "load"),
+    *("nomap", "noseat", "seataxis", "seatnormals", "seatreferee", "seatbest", "thinlast"),
+    *("noload", "load"),
     "loadRHO",
     *("muX", "minwMM", "inconeX", "smoothMM", "fineMM", "tipsMM", "flat", "flatlast"),
 )
@@ -118,6 +120,8 @@ def _antipodal_option(base: AntipodalDetectorConfig, option: str) -> dict[str, A
             return {"seat_reference": option.removeprefix("seat")}
         if option == "seatbest":
             return {"seat_line": "best"}
+        if option == "thinlast":
+            return {"thin_last": True}
         if option == "noload":
             return {"check_load": False}
         if option == "load":
