@@ -148,6 +148,10 @@ class _Gripper:
         self, sim: PhysicsWorld, cfg: LiftConfig, T_world_hand: FloatArray, q_m: float
     ) -> None:
         self.sim, self.cfg, c = sim, cfg, sim.c
+        # The hand's orientation, as PyBullet's quaternion, by the bytes of its rotation matrix:
+        # the moves keep one orientation, and converting it at every step (scipy's Rotation)
+        # took 40 % of a lift (cProfile, 2026-12-24); the same matrix gives the same bits.
+        self._quats: dict[bytes, tuple[float, float, float, float]] = {}
         root = Path(pybullet_data.getDataPath()) / "franka_panda/meshes/collision"
         mesh = {"shapeType": pybullet.GEOM_MESH, **c}
         hand = pybullet.createCollisionShape(fileName=str(root / "hand.obj"), **mesh)
@@ -183,8 +187,12 @@ class _Gripper:
 
     def move_to(self, T_world_hand: FloatArray) -> None:
         """Pull the hand towards this pose (it follows within a few steps)."""
+        R = np.ascontiguousarray(T_world_hand[:3, :3], dtype=np.float64)
+        key = R.tobytes()
+        if key not in self._quats:
+            self._quats[key] = pb_quat(R)
         pose = {"jointChildPivot": T_world_hand[:3, 3].tolist()}
-        pose["jointChildFrameOrientation"] = pb_quat(T_world_hand[:3, :3])
+        pose["jointChildFrameOrientation"] = self._quats[key]
         force = self.cfg.hand_max_force_n
         pybullet.changeConstraint(self.constraint, **pose, maxForce=force, **self.sim.c)
 
