@@ -1,6 +1,7 @@
 """Do two benchmark folders hold the same episodes? Views, stop reason and every camera pose.
 
     .venv/bin/python benchmarks/compare_runs.py BEFORE_DIR AFTER_DIR [--atol-m 0] [--every-field]
+        [--common]
 
 Episodes are matched by object, pose, planner and seed (the episode JSONs under ``episodes/``).
 An episode differs when its number of views or its stop reason differ, or when any view's camera
@@ -8,7 +9,9 @@ pose (``view_records[k].T_world_cam``) differs by more than ``--atol-m`` (defaul
 With ``--every-field`` an episode also differs when any other field of its document differs
 (points seen and fused, grasp, verification, motion, map counts, ...), wall-clock timings and
 ``versions`` (which holds the source digest) aside: for a change that must move no bit.
-Prints one line per differing episode and a total; exits 1 when any differ or are missing.
+Prints one line per differing episode and a total; exits 1 when any differ or are missing
+(with ``--common``, only the episodes both folders hold are compared: a run of more objects or
+planners against one of fewer).
 """
 
 from __future__ import annotations
@@ -83,10 +86,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--every-field", action="store_true", help="every field but timings must be equal"
     )
+    parser.add_argument(
+        "--common", action="store_true", help="compare only the episodes both folders hold"
+    )
     args = parser.parse_args(argv)
     before, after = _episodes(args.before), _episodes(args.after)
+    keys = before.keys() & after.keys() if args.common else before.keys() | after.keys()
     bad = 0
-    for key in sorted(before.keys() | after.keys()):
+    for key in sorted(keys):
         name = f"{key[0]} pose {key[1]} {key[2]} seed {key[3]}"
         if key not in before or key not in after:
             print(f"{name}: only in {'after' if key not in before else 'before'}")
@@ -96,9 +103,9 @@ def main(argv: list[str] | None = None) -> int:
         if why is not None:
             print(f"{name}: {why}")
             bad += 1
-    total = len(before.keys() | after.keys())
     compared = "every field but timings" if args.every_field else "views, stop reason, camera poses"
-    print(f"{bad} of {total} episodes differ ({compared})")
+    common = " held by both" if args.common else ""
+    print(f"{bad} of {len(keys)} episodes{common} differ ({compared})")
     return 1 if bad else 0
 
 

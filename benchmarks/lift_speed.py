@@ -4,10 +4,11 @@ the same outcome to the last bit.
 
 Usage: python benchmarks/lift_speed.py DIR [--planner fixed] [--limit 40]
 
-For the first ``--limit`` stops of ``--planner`` in a benchmark folder, each grasp is lifted
-twice, once each way (which goes first alternates); prints the median wall time of each and
-their ratio, and the stops whose outcome differs in any field but the wall time (reason,
-detail, rise, finger gap, simulated time): there should be none.
+For the first ``--limit`` stops of ``--planner`` in a benchmark folder (``0``: all of them),
+each grasp is lifted twice, once each way (which goes first alternates); prints the median wall
+time of each and their ratio, the stops whose two outcomes differ in any field but the wall time
+(reason, detail, rise, finger gap, simulated time), and those whose outcome differs from the one
+the folder recorded (``--verify``): there should be none.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folder", type=Path, help="a benchmark folder (episodes/*.json)")
     parser.add_argument("--planner", default="fixed")
-    parser.add_argument("--limit", type=int, default=40)
+    parser.add_argument("--limit", type=int, default=40, help="stops to lift (0: all)")
     args = parser.parse_args()
 
     from viewgrasp.episode import read_episode
@@ -45,12 +46,12 @@ def main() -> int:
         episode = read_episode(path)
         if episode.config.planner == args.planner and episode.grasp is not None:
             stops.append(episode)
-        if len(stops) >= args.limit:
+        if args.limit and len(stops) >= args.limit:
             break
     if not stops:
         raise SystemExit(f"{args.folder}: no stops of {args.planner!r}")
     times: dict[str, list[float]] = {"cached": [], "every step": []}
-    differ = []
+    differ, recorded = [], []
     for k, episode in enumerate(stops):
         grasp, placed = Grasp.from_dict(episode.grasp), rest_placement(episode)
         outcomes = {}
@@ -65,15 +66,22 @@ def main() -> int:
             fields = outcome.to_dict()
             fields.pop("wall_time_s")
             outcomes[way] = fields
+        name = f"{episode.config.object} pose {episode.config.pose}"
         if outcomes["cached"] != outcomes["every step"]:
-            differ.append(f"{episode.config.object} pose {episode.config.pose}")
+            differ.append(name)
+        before = dict((episode.verification or {}).get("lift") or {})
+        before.pop("wall_time_s", None)
+        if before and before != outcomes["cached"]:
+            recorded.append(name)
     a, b = statistics.median(times["cached"]), statistics.median(times["every step"])
     print(
         f"{len(stops)} lifts each way: median {a * 1e3:.0f} ms cached, {b * 1e3:.0f} ms at every"
         f" step, ratio {b / a:.2f}x; outcomes that differ: {len(differ)}"
         + (f" ({', '.join(differ)})" if differ else "")
+        + f"; differ from the folder's: {len(recorded)}"
+        + (f" ({', '.join(recorded)})" if recorded else "")
     )
-    return 1 if differ else 0
+    return 1 if differ or recorded else 0
 
 
 if __name__ == "__main__":

@@ -96,3 +96,16 @@ def test_what_each_mode_counts_as_a_difference(
 ) -> None:
     assert _run(tmp_path / "a", change, every_field=False) == int(default_differs)
     assert _run(tmp_path / "b", change, every_field=True) == int(every_field_differs)
+
+
+def test_common_compares_only_the_episodes_both_folders_hold(tmp_path: Path) -> None:
+    before_dir = _folder(tmp_path, "before", _episode())
+    other = {**_episode(), "object": "025_mug"}
+    after_dir = _folder(tmp_path, "after", _episode())
+    (after_dir / "episodes" / "f.json").write_text(json.dumps(other))
+    assert compare_runs.main([str(before_dir), str(after_dir)]) == 1  # the mug: only in after
+    assert compare_runs.main([str(before_dir), str(after_dir), "--common"]) == 0
+    changed = copy.deepcopy(_episode())
+    _camera(changed)
+    (after_dir / "episodes" / "e.json").write_text(json.dumps(changed))
+    assert compare_runs.main([str(before_dir), str(after_dir), "--common"]) == 1
