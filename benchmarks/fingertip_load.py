@@ -59,8 +59,7 @@ def main() -> int:
         # As ``AntipodalDetector._flat_grasps`` holds it: contacts half-way up the wall, the hand
         # held back until the fingertips clear the table (to the next 0.1 mm).
         z_contact = t / 2
-        room = z_contact - detector.table_clearance_m
-        back = math.ceil(max(0.0, grip.fingertip_z_grasp_m - room) * 1e4) / 1e4
+        back = grip.tips_clear_back_m(z_contact - detector.table_clearance_m)
         centre = np.array([0.4 + args.offset_mm / 1000.0, 0.0, z_contact])
         y, z = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, -1.0])
         T = make_pose(np.column_stack([np.cross(y, z), y, z]), centre - back * z)

@@ -72,7 +72,7 @@ from ..perception.fusion import FusedCloud, voxel_keys
 from ..perception.volume import UNKNOWN, VoxelGrid
 from .base import MIN_POINTS, TABLE_ONLY_FACTOR, Grasp, downsample_cloud
 from .flat import FlatPairsConfig, flat_pairs
-from .gripper import GripperSpec
+from .gripper import GripperSpec, patch_lines
 from .load import LoadConfig, LoadEstimate, estimate_load, load_ok
 from .report import ReportDetector, ReportDetectorConfig
 from .surface import pad_patches, smooth_normals
@@ -322,6 +322,12 @@ class AntipodalDetectorConfig:
             )
 
     @property
+    def pair_min_width_m(self) -> float:
+        """The narrowest pair the search keeps: ``min_width_m``, or 0 with ``thin_last`` (the
+        narrower pairs are then ordered last, not left out), [m]."""
+        return 0.0 if self.thin_last else self.min_width_m
+
+    @property
     def cone_half_angle_deg(self) -> float:
         """Half-angle of the friction cone, atan(mu), [deg]."""
         return math.degrees(math.atan(self.friction_coef))
@@ -425,7 +431,7 @@ class AntipodalDetector:
         report_cfg = ReportDetectorConfig(
             leaf_m=cfg.leaf_m,
             quality_threshold_deg=threshold,
-            min_width_m=0.0 if cfg.thin_last else cfg.min_width_m,
+            min_width_m=cfg.pair_min_width_m,
             width_margin_m=cfg.width_margin_m,
             finger_clearance_m=cfg.finger_clearance_m,
             candidate_cell_m=cfg.candidate_cell_m,
@@ -664,8 +670,7 @@ class AntipodalDetector:
             # until they clear the table (to the next 0.1 mm), and further, a millimetre at a
             # time, for the approaches tilted from straight above (their fingers' corners reach
             # lower) and for the gates.
-            room = float(pa[2]) - cfg.table_z_m - cfg.table_clearance_m
-            back = math.ceil(max(0.0, grip.fingertip_z_grasp_m - room) * 1e4) / 1e4
+            back = grip.tips_clear_back_m(float(pa[2]) - cfg.table_z_m - cfg.table_clearance_m)
             accept = None if gate is None else functools.partial(gate, width, opening)
             backs = tuple(back + mm / 1000.0 for mm in range(_FLAT_EXTRA_BACK_MM + 1))
             T, _ = self._held_back_pose(prep, pa, pb, y, opening, mean_vp, accept, backs)
@@ -851,8 +856,7 @@ class AntipodalDetector:
         pa, pb = contacts[0::2], contacts[1::2]
         width = np.einsum("ij,ij->i", pb - pa, y)  # both contacts moved along y only
         max_width = grip.max_opening_m - cfg.width_margin_m
-        min_width = 0.0 if cfg.thin_last else cfg.min_width_m
-        pair_ok = ok[0::2] & ok[1::2] & (width >= min_width) & (width <= max_width)
+        pair_ok = ok[0::2] & ok[1::2] & (width >= cfg.pair_min_width_m) & (width <= max_width)
         # Thin walls: the contacts may pass each other by noise; the width is then 0.
         width = np.maximum(width, 0.0)
         offset = _line_distance(prep.points.mean(axis=0), pa, y)
@@ -981,9 +985,7 @@ def _pads_seat(
     if cfg.seat_line == "best":
         # Every line from a point of the -y pad's patch to one of the +y pad's: one must lie
         # inside both cones (the pad at -y pushes along +line, the one at +y along -line).
-        lines = (patches[1][None, :, :] - patches[0][:, None, :]).reshape(-1, 3)
-        lengths = np.linalg.norm(lines, axis=1)
-        lines = lines[lengths > 1e-12] / lengths[lengths > 1e-12, None]
+        lines = patch_lines(patches[0], patches[1])
         ok = (lines @ units[0] >= cos_min) & (-(lines @ units[1]) >= cos_min)
         return bool(ok.any())
     line = centres[1] - centres[0]

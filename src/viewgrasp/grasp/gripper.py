@@ -8,6 +8,7 @@ the collision meshes of ``pybullet_data``'s ``franka_panda/panda.urdf``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,6 +94,12 @@ class GripperSpec:
         """Grasp-frame z of the fingertips, where the pads end, [m]."""
         return self.finger_base_z_m + self.finger_length_m - self.grasp_target_z_m
 
+    def tips_clear_back_m(self, room_m: float) -> float:
+        """How far the hand is held back along its approach, to the next 0.1 mm, so that from
+        straight above the fingertips stay clear of a surface ``room_m`` below the contacts
+        (0 when they already do), [m]."""
+        return math.ceil(max(0.0, self.fingertip_z_grasp_m - room_m) * 1e4) / 1e4
+
     def pad_grid_grasp(self, opening_m: float, n: int = 7) -> tuple[FloatArray, FloatArray]:
         """(n * n, 3) points on the left (+y) and right (-y) finger pads at ``opening_m``,
         in the grasp frame: an n x n grid over each pad face, edges included, [m]."""
@@ -163,6 +170,16 @@ def gripper_collides(
     if _any_point_in_boxes((pts - T[:3, 3]) @ T[:3, :3], centers, halves):
         return "cloud"
     return None
+
+
+def patch_lines(points_a: FloatArray, points_b: FloatArray) -> FloatArray:
+    """(K, 3) unit lines from each of (A, 3) points of one pad's contact patch to each of (B, 3)
+    of the other's (a-major order; coincident pairs left out): the lines two patch contacts can
+    squeeze along, for the seat tests' ``seat_line = "best"``."""
+    lines = (points_b[None, :, :] - points_a[:, None, :]).reshape(-1, 3)
+    lengths = np.linalg.norm(lines, axis=1)
+    ok = lengths > 1e-12
+    return np.asarray(lines[ok] / lengths[ok, None])
 
 
 def box_corners(centers: FloatArray, halves: FloatArray) -> FloatArray:

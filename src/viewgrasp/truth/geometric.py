@@ -57,7 +57,7 @@ from .._errors import ConfigError, MeshError
 from .._o3d import o3d
 from .._validate import require
 from ..grasp.base import Grasp
-from ..grasp.gripper import GripperSpec, box_corners
+from ..grasp.gripper import GripperSpec, box_corners, patch_lines
 
 __all__ = ["REASONS", "CheckReason", "GeometricCheck", "GeometricCheckConfig", "TrueObject"]
 __all__ += ["check_grasp"]
@@ -592,12 +592,9 @@ def _best_seat_angles_deg(
     """The two pads' angles (as ``pad_angle_a_deg``, ``pad_angle_b_deg``) of the line between a
     hit of patch a and one of patch b whose larger angle is the smallest
     (``GeometricCheckConfig.seat_line = "best"``)."""
-    lines = hits_b[None, :, :] - hits_a[:, None, :]  # (A, B, 3)
-    lengths = np.linalg.norm(lines, axis=2)
-    ok = lengths > 1e-12
-    if not ok.any():
+    unit = patch_lines(hits_a, hits_b)
+    if not len(unit):
         return 180.0, 180.0
-    unit = lines[ok] / lengths[ok][:, None]
     unit_a, unit_b = -n_a / np.linalg.norm(n_a), n_b / np.linalg.norm(n_b)
     angle_a = np.degrees(np.arccos(np.clip(unit @ unit_a, -1.0, 1.0)))
     angle_b = np.degrees(np.arccos(np.clip(unit @ unit_b, -1.0, 1.0)))
