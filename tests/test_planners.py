@@ -462,6 +462,42 @@ def test_info_gain_turns_toward_the_unseen_side_of_a_box(cost_weight: float) -> 
     assert target[2] >= MIN_HEIGHT
 
 
+def test_occlusion_aware_gain_turns_toward_the_unseen_side_of_a_box() -> None:
+    """The box of the test above seen from +x and from above, the space around it carved: only
+    its inside is unknown. Over the seen faces rays stop at them (occupied); from -x they reach
+    the unknown inside through free space. (With the travel cost, cost_weight 1, the nearest
+    view wins here: the gains differ by less than the travels.)"""
+    import dataclasses
+
+    from viewgrasp.perception.volume import VoxelGrid
+    from viewgrasp.planners import InfoGainPlanner
+
+    origin, voxel, res, (x, y, z) = _box_map_cube()
+    sdf = np.full(len(x), 0.02, dtype=np.float32)  # seen and free
+    inside = (np.abs(y) <= 0.03) & (z <= 0.10) & (x >= 0.27) & (x <= 0.33)
+    sdf[inside] = np.nan
+    for band, distance in ((inside & (x > 0.31), x - 0.33), (inside & (z > 0.08), z - 0.10)):
+        sdf[band] = np.fmin(sdf[band], distance[band])  # fmin: a NaN (unseen) takes the band's
+    grid = VoxelGrid(origin, voxel, sdf.reshape(res, res, res))
+    ys, zs = np.meshgrid(np.arange(-0.03, 0.0301, 0.005), np.arange(0.0, 0.1001, 0.005))
+    face = np.column_stack([np.full(ys.size, 0.33), ys.ravel(), zs.ravel()])
+    xs, ys = np.meshgrid(np.arange(0.27, 0.3301, 0.005), np.arange(-0.03, 0.0301, 0.005))
+    top = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, 0.10)])
+    points = np.vstack([face, top])
+    eye = np.array([0.3 + 0.5, 0.0, 0.1])
+    state = dataclasses.replace(make_state(points, eye, [eye]), volume=grid)
+    decision = InfoGainPlanner(cost_weight=0.0, gain="occlusion_aware").next_view(state)
+    assert decision.T_world_cam is not None, decision.reason
+    assert decision.info["gain_kind"] == "occlusion_aware"
+    gains = decision.info["gains"]  # ring by ring, azimuth 0-315
+    for ring in (gains[:8], gains[8:]):
+        assert ring[4] > ring[0]  # from -x more than over the seen face
+    center = (points.min(axis=0) + points.max(axis=0)) / 2.0
+    target = decision.T_world_cam[:3, 3]
+    azimuth = np.degrees(np.arctan2(target[1] - center[1], target[0] - center[0]))
+    assert abs(azimuth) >= 90.0 - 1e-6, (azimuth, gains)
+
+
 def test_info_gain_never_revisits_and_gives_up_when_all_candidates_are_taken() -> None:
     import dataclasses
 
@@ -486,6 +522,41 @@ def test_info_gain_never_revisits_and_gives_up_when_all_candidates_are_taken() -
     )
     with pytest.raises(ConfigError, match="cost_weight"):
         InfoGainPlanner(cost_weight=-1.0)
+    with pytest.raises(ConfigError, match="unknown gain 'entropy'; valid: rear_side"):
+        InfoGainPlanner(gain="entropy")
+    with pytest.raises(ConfigError, match="p_free and p_occupied"):
+        InfoGainPlanner(gain="occlusion_aware", p_free=0.6)
+
+
+def test_occlusion_aware_gain_is_what_the_rays_can_reach() -> None:
+    """An unknown box seen through free space gives bits; an occupied slab between the camera
+    and the box leaves at most (1 - 0.97) / (1 - 0.12) of them; the box seen and free gives
+    fewer; seen through unknown space (1/2 a sample) it gives almost nothing."""
+    from viewgrasp.geometry import look_at
+    from viewgrasp.perception.volume import VoxelGrid
+    from viewgrasp.planners.info_gain import occlusion_aware_gain
+    from viewgrasp.sensor import CameraIntrinsics
+
+    origin, voxel, res, (x, y, z) = _box_map_cube()
+    box_lo, box_hi = np.array([0.25, -0.05, 0.0]), np.array([0.35, 0.05, 0.10])
+    T = look_at(np.array([0.3, 0.0, 0.6]), (box_lo + box_hi) / 2.0)
+
+    def gain(sdf: np.ndarray) -> float:
+        grid = VoxelGrid(origin, voxel, sdf.reshape(res, res, res).astype(np.float32))
+        return occlusion_aware_gain(grid, T, CameraIntrinsics(), box_lo, box_hi)
+
+    centres = np.column_stack([x, y, z])
+    in_box = np.all((centres >= box_lo) & (centres <= box_hi), axis=1)
+    free = np.full(len(x), 0.02)  # seen and free
+    unknown_box = np.where(in_box, np.nan, free)
+    g = gain(unknown_box)
+    assert g > 0.0
+    slab = unknown_box.copy()
+    slab[(z > 0.15) & (z < 0.15 + 4 * voxel)] = -0.001  # seen occupied, above the box
+    assert 0.0 < gain(slab) <= (0.03 / 0.88) * g
+    assert 0.0 < gain(free) < g
+    assert gain(np.full(len(x), np.nan)) < 1e-3 * g
+
 
 
 # --- heuristic3d ------------------------------------------------------------------------------

@@ -14,6 +14,21 @@ Target-Driven Grasping", IROS 2022 (``ethz-asl/active_grasp``, ``nbv.py``), on v
   rays reach before stopping and that lie just behind a seen surface (seen, distance in
   (-truncation, 0)): the rear side of the surface, reached through unknown space. A view that
   would look at the object's unseen back scores high; one that looks at seen surfaces scores 0.
+- **Or the occlusion-aware gain** (``gain="occlusion_aware"``, ``info_gain_oa``), the first of
+  the volumetric gains compared by Delmerico, Isler, Rebecq and Scaramuzza, "A comparison of
+  volumetric information gain metrics for active 3D object reconstruction", Autonomous Robots
+  2018: along the same rays, every sample inside the box adds its voxel's entropy [bits] times
+  the probability that the ray gets there, the product of (1 - P(occupied)) over the samples
+  before it, from where the ray enters the map's cube (unknown space between the camera and
+  the box hides the box). The TSDF has no occupancy probabilities, so each state gets one:
+  unknown 0.5 (1 bit), seen occupied 0.97 (``p_occupied``, OctoMap's upper clamping bound) and
+  seen free 0.03 (``p_free``, the same confidence). OctoMap's lower bound, 0.12, lets 0.88^n of
+  a ray through n seen free samples, and the 25-30 samples between the top of the 0.4 m cube
+  and a 10 cm object on the table leave 3-4 % of it: the gain then counts free space near the
+  cube's edge more than the box (with 0.12, in ``tests/test_planners.py``, an all-free box
+  scored 1.6 times the same box unknown). Unknown space the rays reach first counts most;
+  behind a seen surface almost nothing is reached. Samples are sqrt(3) voxels apart, so no
+  voxel is counted twice along one ray (it can be along two).
 - **Utility** = gain / sum(gains) - ``cost_weight`` x cost / sum(costs), cost = the camera's
   straight-line travel to the candidate [m]. active_grasp's released code uses a constant cost
   (``cost_weight`` 0 here gives the same choice); the default 1 weighs travel as much as gain.
@@ -50,22 +65,46 @@ from .base import (
 FloatArray = npt.NDArray[np.float64]
 
 
-def rear_side_gain(
+@dataclass(frozen=True)
+class _Rays:
+    """The samples of a gain camera's rays through the map (see ``_march``): (rays x steps,)
+    world coordinates axis by axis, their padded voxel keys, and the grid's shape."""
+
+    columns: list[FloatArray]
+    keys: npt.NDArray[np.int64]
+    shape: tuple[int, int]
+
+    def in_box(
+        self, samples: npt.NDArray[np.intp], box_min_world: FloatArray, box_max_world: FloatArray
+    ) -> npt.NDArray[np.bool_]:
+        """Whether each of the (flat) ``samples`` lies inside the box."""
+        inside = np.ones(len(samples), dtype=bool)
+        for axis in range(3):
+            p = self.columns[axis][samples]
+            inside &= (p >= box_min_world[axis]) & (p <= box_max_world[axis])
+        return inside
+
+
+def _march(
     volume: VoxelGrid,
     T_world_cam: FloatArray,
     intrinsics: CameraIntrinsics,
     box_min_world: FloatArray,
     box_max_world: FloatArray,
+    downsample: int,
     *,
-    downsample: int = 10,
-) -> int:
-    """Distinct rear-side voxels inside the box that rays of a camera at ``T_world_cam`` reach
-    (module doc). The camera is a pinhole with ``intrinsics`` divided by ``downsample``."""
+    from_cube: bool = False,
+) -> _Rays | None:
+    """Rays through the pixels of the box's image of a camera at ``T_world_cam`` (a pinhole with
+    ``intrinsics`` divided by ``downsample``), sampled every sqrt(3) voxels from just before the
+    box's nearest corner (``from_cube``: from where the map's cube begins, so that what lies
+    between the camera and the box is sampled too) to its farthest; None when the box reaches
+    behind the camera."""
     R, eye = T_world_cam[:3, :3], T_world_cam[:3, 3]
     corners = np.array(list(itertools.product(*zip(box_min_world, box_max_world, strict=True))))
     in_cam = (corners - eye) @ R  # (8, 3) camera frame
     if np.any(in_cam[:, 2] <= 1e-6):
-        return 0  # the box reaches behind the camera: no sensible image bounds
+        return None  # no sensible image bounds
     f = np.array([intrinsics.fx_px, intrinsics.fy_px]) / downsample
     c = np.array([intrinsics.cx_px, intrinsics.cy_px]) / downsample
     uv = f * in_cam[:, :2] / in_cam[:, 2:3] + c
@@ -79,30 +118,89 @@ def rear_side_gain(
     # map's cube region around the box to the box's far corner.
     corner_distances = np.linalg.norm(corners - eye, axis=1)
     near = max(float(corner_distances.min()) - step, 0.0)
+    if from_cube:
+        cube_lo = volume.origin_world
+        cube_hi = cube_lo + volume.voxel_m * np.array(volume.states.shape)
+        gap = np.maximum(np.maximum(cube_lo - eye, eye - cube_hi), 0.0)
+        near = min(near, float(np.linalg.norm(gap)))
     far = float(corner_distances.max())
     t = np.arange(near, far + step, step)
     # The samples' world coordinates axis by axis, (rays x steps,) each.
     columns = [(eye[axis] + dirs[:, None, axis] * t[None, :]).reshape(-1) for axis in range(3)]
-    keys = volume.padded_keys_xyz(*columns)
-    sdf = volume.sdf_nearest_keys(keys).reshape(len(dirs), len(t))  # NaN: unseen or outside
+    return _Rays(columns, volume.padded_keys_xyz(*columns), (len(dirs), len(t)))
+
+
+def rear_side_gain(
+    volume: VoxelGrid,
+    T_world_cam: FloatArray,
+    intrinsics: CameraIntrinsics,
+    box_min_world: FloatArray,
+    box_max_world: FloatArray,
+    *,
+    downsample: int = 10,
+) -> int:
+    """Distinct rear-side voxels inside the box that rays of a camera at ``T_world_cam`` reach
+    (module doc). The camera is a pinhole with ``intrinsics`` divided by ``downsample``."""
+    rays = _march(volume, T_world_cam, intrinsics, box_min_world, box_max_world, downsample)
+    if rays is None:
+        return 0
+    keys = rays.keys
+    sdf = volume.sdf_nearest_keys(keys).reshape(rays.shape)  # NaN: unseen or outside
+    steps = rays.shape[1]
     finite = np.isfinite(sdf)
     crossing = np.zeros(sdf.shape, dtype=bool)
     crossing[:, 1:] = finite[:, :-1] & finite[:, 1:] & (sdf[:, :-1] * sdf[:, 1:] < 0)
-    stop = np.where(crossing.any(axis=1), np.argmax(crossing, axis=1), len(t))
-    before = np.arange(len(t))[None, :] < stop[:, None]
+    stop = np.where(crossing.any(axis=1), np.argmax(crossing, axis=1), steps)
+    before = np.arange(steps)[None, :] < stop[:, None]
     # Rear-side samples first (few), then the box test on those only: the same samples as
     # testing the box everywhere, at a fraction of the cost.
     (rear,) = np.nonzero((before & finite & (sdf < 0)).reshape(-1))
     if not len(rear):
         return 0
-    in_box = np.ones(len(rear), dtype=bool)
-    for axis in range(3):
-        p = columns[axis][rear]
-        in_box &= (p >= box_min_world[axis]) & (p <= box_max_world[axis])
-    hit = rear[in_box]  # finite sdf: inside the cube
+    hit = rear[rays.in_box(rear, box_min_world, box_max_world)]  # finite sdf: inside the cube
     if not len(hit):
         return 0
     return len(np.unique(keys[hit]))
+
+
+def occlusion_aware_gain(
+    volume: VoxelGrid,
+    T_world_cam: FloatArray,
+    intrinsics: CameraIntrinsics,
+    box_min_world: FloatArray,
+    box_max_world: FloatArray,
+    *,
+    downsample: int = 10,
+    p_free: float = 0.03,
+    p_occupied: float = 0.97,
+) -> float:
+    """The occlusion-aware volumetric information of Delmerico et al. 2018 [bits]: over the
+    samples inside the box of every ray, the entropy of the sample's voxel weighted by the
+    probability that the ray reaches it, the product of (1 - P(occupied)) over the samples
+    before it from where the ray enters the map's cube (module doc). Unknown voxels have
+    P = 0.5, free ones ``p_free``, occupied ones ``p_occupied``; outside the cube nothing
+    occludes (P = 0)."""
+    rays = _march(
+        volume, T_world_cam, intrinsics, box_min_world, box_max_world, downsample, from_cube=True
+    )
+    if rays is None:
+        return 0.0
+    # Per state (OUTSIDE, UNKNOWN, FREE, OCCUPIED = -1, 0, 1, 2): occupancy and its entropy.
+    p = np.array([0.0, 0.5, p_free, p_occupied])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        entropy = -(p * np.log2(p) + (1.0 - p) * np.log2(1.0 - p))
+    entropy[0] = 0.0
+    state = volume.padded_states()[rays.keys].astype(np.intp) + 1
+    transmit = (1.0 - p[state]).reshape(rays.shape)
+    reach = np.ones(rays.shape)
+    np.cumprod(transmit[:, :-1], axis=1, out=reach[:, 1:])  # reached: nothing before it hit
+    (counted,) = np.nonzero(entropy[state] > 0)
+    counted = counted[rays.in_box(counted, box_min_world, box_max_world)]
+    return float(np.dot(reach.reshape(-1)[counted], entropy[state[counted]]))
+
+
+#: The gains ``InfoGainPlanner.gain`` names.
+GAINS = ("rear_side", "occlusion_aware")
 
 
 @dataclass
@@ -119,6 +217,10 @@ class InfoGainPlanner:
             rest of the object lies around what was seen).
         revisit_deg: candidates this close (seen from the centre) to a view taken are dropped.
         intrinsics: the depth camera's (the gain's rays come from them).
+        gain: ``"rear_side"`` (active_grasp's) or ``"occlusion_aware"`` (Delmerico et al.'s
+            entropy weighted by visibility, :func:`occlusion_aware_gain`).
+        p_free, p_occupied: the occupancy the occlusion-aware gain gives a seen free and a seen
+            occupied voxel (module doc).
     """
 
     sphere: ViewSphere = field(default_factory=ViewSphere)
@@ -129,6 +231,9 @@ class InfoGainPlanner:
     box_margin_m: float = 0.02
     revisit_deg: float = 10.0
     intrinsics: CameraIntrinsics = field(default_factory=CameraIntrinsics)
+    gain: str = "rear_side"
+    p_free: float = 0.03
+    p_occupied: float = 0.97
     name: str = "info_gain"
 
     def __post_init__(self) -> None:
@@ -141,6 +246,13 @@ class InfoGainPlanner:
             nonnegative=("cost_weight", "box_margin_m", "revisit_deg"),
             integers=(("downsample", 1),),
         )
+        if self.gain not in GAINS:
+            raise ConfigError(f"unknown gain {self.gain!r}; valid: {', '.join(GAINS)}")
+        if not 0.0 < self.p_free < 0.5 < self.p_occupied < 1.0:
+            raise ConfigError(
+                "p_free and p_occupied must satisfy 0 < p_free < 0.5 < p_occupied < 1 (an"
+                f" unknown voxel's 0.5 between them), got {self.p_free!r}, {self.p_occupied!r}"
+            )
 
     def candidates(self, center_world: FloatArray) -> FloatArray:
         """(K, 3) candidate camera positions about ``center_world``, ring by ring."""
@@ -176,8 +288,8 @@ class InfoGainPlanner:
         info = {
             **extra,
             "candidates": len(views),
-            "gain": int(gains[k]),
-            "gains": [int(g) for g in gains],
+            "gain": _recorded(gains[k]),
+            "gains": [_recorded(g) for g in gains],
             "candidates_world": [[round(float(c), 5) for c in v] for v in views],
             "utility": float(utility[k]),
             "target_world": views[k].tolist(),
@@ -199,8 +311,28 @@ class InfoGainPlanner:
         """(K,) gain of each candidate pose and what kind of gain it is (for the record)."""
         assert state.volume is not None
         volume, intr, n = state.volume, self.intrinsics, self.downsample
-        gains = [
-            rear_side_gain(volume, T, intr, box_min_world, box_max_world, downsample=n)
-            for T in poses
-        ]
-        return np.array(gains, dtype=np.float64), {"gain_kind": "rear_side"}
+        if self.gain == "occlusion_aware":
+            gains = [
+                occlusion_aware_gain(
+                    volume,
+                    T,
+                    intr,
+                    box_min_world,
+                    box_max_world,
+                    downsample=n,
+                    p_free=self.p_free,
+                    p_occupied=self.p_occupied,
+                )
+                for T in poses
+            ]
+        else:
+            gains = [
+                rear_side_gain(volume, T, intr, box_min_world, box_max_world, downsample=n)
+                for T in poses
+            ]
+        return np.array(gains, dtype=np.float64), {"gain_kind": self.gain}
+
+
+def _recorded(gain: float) -> int | float:
+    """A gain as the episode records it: voxel counts as integers, bits to 4 decimals."""
+    return int(gain) if float(gain).is_integer() else round(float(gain), 4)

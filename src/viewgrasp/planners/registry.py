@@ -30,6 +30,10 @@ PLANNERS: Final[dict[str, Callable[[ViewSphere, int], Planner]]] = {
     "info_gain_nocost": lambda sphere, seed: InfoGainPlanner(
         sphere=sphere, cost_weight=0.0, name="info_gain_nocost"
     ),
+    # Delmerico et al. 2018's occlusion-aware gain on the same candidates (planners/info_gain.py).
+    "info_gain_oa": lambda sphere, seed: InfoGainPlanner(
+        sphere=sphere, gain="occlusion_aware", name="info_gain_oa"
+    ),
     # pca_across's four views, then grasp_driven's (planners/chained.py).
     "pca_across_driven": lambda sphere, seed: ChainedPlanner(
         PcaAcrossPlanner(sphere=sphere), GraspDrivenPlanner(sphere=sphere), "pca_across_driven"
