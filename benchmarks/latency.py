@@ -1,7 +1,7 @@
 """Per-view latency of each pipeline stage, on one core, for the report's objects.
 
 Usage: python benchmarks/latency.py [--poses 0,4] [--views 10] [--cores 1]
-    [--detector report|antipodal2|...] [--robot panda|free] [--fingers-in-world-frame]
+    [--detector antipodal2|report|...] [--robot panda|free] [--fingers-in-world-frame]
 
 Runs PCA episodes that never stop at a grasp (the detector runs and its answer is discarded), so
 every episode fuses the full number of views, and prints the median time per view of each stage
@@ -30,7 +30,9 @@ def main() -> int:
     parser.add_argument("--views", type=int, default=10, help="views per episode (10)")
     parser.add_argument("--cores", type=int, default=1, help="cores to pin to (1)")
     parser.add_argument("--objects", default="bowl,pitcher,mug,knife,sugar_box")
-    parser.add_argument("--detector", default="report", help="grasp detector (report)")
+    parser.add_argument(
+        "--detector", default=None, help="grasp detector (the default of run and benchmark)"
+    )
     parser.add_argument("--robot", default="panda", help="panda or free (panda)")
     parser.add_argument(
         "--fingers-in-world-frame",
@@ -44,9 +46,11 @@ def main() -> int:
         os.sched_setaffinity(0, set(sorted(os.sched_getaffinity(0))[: args.cores]))
 
     from viewgrasp import DepthCamera, EpisodeConfig
-    from viewgrasp.grasp.registry import make_detector
+    from viewgrasp.grasp.registry import DEFAULT_DETECTOR, make_detector
     from viewgrasp.robot.panda import PandaCamera, PandaConfig
     from viewgrasp.state_machine import run_episode
+
+    args.detector = args.detector or DEFAULT_DETECTOR
 
     def motion_factory(table, obstacles, seed):  # type: ignore[no-untyped-def]
         config = PandaConfig(fingers_in_camera_frame=False)
@@ -57,7 +61,7 @@ def main() -> int:
     class NeverStop:
         """Runs the real detector (so it is timed) and reports no grasp."""
 
-        name = "report-never-stop"
+        name = "never-stop"
 
         def __init__(self) -> None:
             self.inner = make_detector(args.detector)

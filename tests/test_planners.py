@@ -821,7 +821,7 @@ def test_a_chain_takes_the_first_planners_views_then_the_seconds_for_good() -> N
 
 def test_make_planner_by_name() -> None:
     names = {"pca", "fixed", "random", "info_gain", "info_gain_nocost", "heuristic3d"}
-    names |= {"grasp_driven", "pca_across"}
+    names |= {"grasp_driven", "pca_across", "info_gain_oa"}
     assert set(PLANNERS) >= names
     assert isinstance(make_planner("pca"), PcaPlanner)
     assert isinstance(make_planner("fixed"), FixedPlanner)
