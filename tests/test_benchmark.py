@@ -38,6 +38,7 @@ from viewgrasp.bench.grid import (
     parse_names,
     parse_objects,
     run_benchmark,
+    stored_errors,
 )
 from viewgrasp.bench.results import (
     EPISODE_COLUMNS,
@@ -144,7 +145,8 @@ def test_object_sets_and_names() -> None:
 
 def test_planner_names() -> None:
     assert parse_names("pca,fixed,pca", PLANNERS) == ("pca", "fixed")
-    with pytest.raises(ConfigError, match=r"unknown planner 'pcaa'; did you mean 'pca'\?"):
+    message = r"unknown planner 'pcaa' \(did you mean 'pca'\?\); valid"
+    with pytest.raises(ConfigError, match=message):
         parse_names("pcaa", PLANNERS)
     assert parse_names("random,info_gain", PLANNERS) == ("random", "info_gain")
     with pytest.raises(ConfigError, match="valid: pca, fixed, random"):
@@ -331,10 +333,17 @@ def test_an_episode_that_raises_is_an_error_row_and_the_batch_goes_on(
     out = tmp_path / "bench"
     grid = {"objects": ("mug", str(broken)), "poses": (0,), "planners": ("pca",), "seeds": (0, 1)}
     summary = run_benchmark(out, **grid, settings=SETTINGS, workers=2)
-    lines = capsys.readouterr().err.splitlines()
+    *lines, last = capsys.readouterr().err.splitlines()
     assert len(lines) == 4 and all(re.match(r"\[\d/4\] ", line) for line in lines)
     assert "episodes/s" in lines[0] and " left" in lines[0] and "2 error(s)" in lines[-1]
-    assert sum("broken pose 0 pca seed" in line and "ERROR" in line for line in lines) == 2
+    shown = [line for line in lines if "broken pose 0 pca seed" in line]
+    assert len(shown) == 2 and all("ERROR" in line and "MeshError" in line for line in shown)
+    assert last.startswith("2 episode(s) raised") and "--errors" in last
+    assert "--retry-errors" in last
+    errors = stored_errors(out)
+    names = sorted((Path(k.object).name, k.seed) for k, _ in errors)
+    assert names == [("broken.obj", 0), ("broken.obj", 1)]
+    assert all("Traceback" in text and "broken.obj" in text for _, text in errors)
     rows = {(Path(r["object"]).name, r["seed"]): r for r in _rows(out)}
     assert {k: r["status"] for k, r in rows.items()} == {
         ("025_mug", 0): "ok", ("025_mug", 1): "ok",

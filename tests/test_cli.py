@@ -201,3 +201,42 @@ def test_graspable_answers_pose_by_pose_and_writes_its_results(
     code, text, err = run_cli(["graspable", str(box), "--poses", "0", "--json", nowhere], capsys)
     assert code == 2 and "cannot write --json" in err and "printed above" in err
     assert "a holding grasp in 1 of 1 pose(s)" in text
+
+
+def test_a_flat_mesh_on_the_arm_is_a_recorded_settle_failure(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """A sheet (no thickness) has no convex shape for the arm's collision world either: the
+    episode ends recorded as settle_failed, before the arm is built, not in a traceback."""
+    path = tmp_path / "sheet.stl"
+    corners = [[0, 0, 0], [0.1, 0, 0], [0.1, 0.1, 0], [0, 0.1, 0]]
+    sheet = trimesh.Trimesh(corners, [[0, 1, 2], [0, 2, 3]])
+    sheet.export(path)
+    code, out, err = run_cli(["run", "--object", str(path), "--out", str(tmp_path)], capsys)
+    assert code == 0, err
+    assert "FAILED(settle_failed)" in out and "flat" in out
+    assert "Traceback" not in out + err
+    record = json.loads((tmp_path / "sheet_pose0_pca_seed0.json").read_text())
+    assert record["config"]["object"] == str(path.resolve())  # replays from any folder
+    assert record["motion"] == {"robot": "panda", "moves": 0}
+
+
+def test_files_that_are_not_episodes_or_outputs_that_cannot_be_written(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    binary = tmp_path / "results.sqlite"
+    binary.write_bytes(b"SQLite format 3\x00\xf8\xff")
+    listed = tmp_path / "list.json"
+    listed.write_text("[1, 2]")
+    for path, expected in ((binary, "cannot read episode file"), (listed, "not an episode")):
+        for command in (["export", str(path), "--mcap", str(tmp_path / "x.mcap")],
+                        ["verify", str(path)], ["show", str(path)]):  # fmt: skip
+            code, out, err = run_cli(command, capsys)
+            assert code == 2 and expected in err, (command, err)
+            assert "Traceback" not in out + err
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    code, _, err = run_cli(["run", "--object", "bowl", "--out", str(a_file)], capsys)
+    assert code == 2 and "is a file; give a folder" in err
+    code, _, err = run_cli(["benchmark", "--out", str(a_file)], capsys)
+    assert code == 2 and "is a file; give a folder" in err

@@ -75,6 +75,8 @@ def test_benchmark_then_summary_then_show(
         ("--seeds", "x", "not a whole number"),
         ("--objects", "bwol", "did you mean"),
         ("--planners", "pca,nope", "nope"),
+        ("--objects", "ycb-others", "or a set: report, ycb, ycb-other"),
+        ("--seeds", "0-1000000000", "more than 100,000 values"),
     ],
 )
 def test_benchmark_bad_grid_is_a_clear_error(

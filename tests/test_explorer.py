@@ -108,6 +108,22 @@ def test_bad_frames_are_refused_with_what_is_valid(home_png: Path) -> None:
         explorer.observe(np.zeros((H, W), np.float32), K, HOME, robot_mask=np.zeros((2, 2), bool))
     with pytest.raises(FrameError, match="depth_scale must be"):
         explorer.observe(depth_mm, K, HOME, depth_scale=-1.0)
+    # A scale that leaves the image in another unit: millimetres as metres, metres scaled twice.
+    with pytest.raises(FrameError, match=r"after depth_scale=1\.0 has a median return of"):
+        explorer.observe(depth_mm, K, HOME, depth_scale=1.0)
+    metres = depth_mm.astype(np.float32) / 1000
+    with pytest.raises(FrameError, match="nearer than a depth camera returns"):
+        explorer.observe(metres, K, HOME, depth_scale=0.001)
+    with pytest.raises(FrameError, match="finite"):
+        explorer.observe(metres, np.full((3, 3), np.nan), HOME)
+    far_centre = K.copy()
+    far_centre[0, 2] = 10 * W  # K of another resolution
+    with pytest.raises(FrameError, match=r"principal point .* outside"):
+        explorer.observe(metres, far_centre, HOME)
+    rounded = HOME.copy()
+    rounded[:3, :3] = np.round(rounded[:3, :3], 3)
+    with pytest.raises(FrameError, match=r"Rotation\.from_matrix"):  # |R^T R - I| = 4e-4
+        explorer.observe(metres, K, rounded)
     assert explorer.views == 0  # nothing was fused by a refused frame
 
 
@@ -127,6 +143,10 @@ def test_bad_options_are_config_errors() -> None:
         Explorer(planner="nope")
     with pytest.raises(viewgrasp.ConfigError, match="workspace box"):
         Explorer(workspace_min_world=(1.0, 1.0, 1.0), workspace_max_world=(0.0, 0.0, 0.0))
+    with pytest.raises(viewgrasp.ConfigError, match="sphere must be a ViewSphere"):
+        Explorer(sphere="x")  # type: ignore[arg-type]
+    with pytest.raises(viewgrasp.ConfigError, match="volume must be a VolumeMapConfig"):
+        Explorer(volume=64)  # type: ignore[arg-type]
 
 
 def test_the_simulated_episode_runs_through_the_explorer(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -94,9 +94,18 @@ def test_a_record_that_does_not_replay_is_refused_with_the_reason(
     doc["view_records"][1]["T_world_cam"][0][3] += 0.01  # as if another version had moved
     edited = tmp_path / "edited.json"
     edited.write_text(json.dumps(doc))
-    with pytest.raises(ViewgraspError, match=r"does not replay \(view 2's camera"):
+    # The same versions as this code's: the record was edited, not written by other code.
+    with pytest.raises(ViewgraspError, match=r"does not replay \(view 2's camera.*same versions"):
         export_mcap(read_episode(edited), None, tmp_path / "x.mcap")
     assert not (tmp_path / "x.mcap").exists()
+    doc["view_records"] = []
+    edited.write_text(json.dumps(doc))
+    with pytest.raises(ViewgraspError, match=r"inconsistent: \d+ views but 0 view records"):
+        export_mcap(read_episode(edited), None, tmp_path / "x.mcap")
+    doc["view_records"] = [{"camera_pose": 1}]
+    edited.write_text(json.dumps(doc))
+    with pytest.raises(ViewgraspError, match="not an episode this version can read"):
+        read_episode(edited)
 
 
 def test_the_cli_writes_it_and_explains_bad_input(

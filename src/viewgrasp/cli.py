@@ -111,7 +111,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser(
         "benchmark", help="run the report's experiment grid: objects x poses x planners x seeds"
     )
-    bench.add_argument("--objects", default="report", help="report | ycb | NAME,NAME,... (report)")
+    bench.add_argument(
+        "--objects",
+        default="report",
+        help="report (the report's five) | ycb | ycb-other (YCB but the report's five) |"
+        " NAME,NAME,... names, mesh paths, sets (report)",
+    )
     bench.add_argument("--poses", default="0-9", help="spawn poses, e.g. 0-9 or 0,4 (0-9)")
     bench.add_argument(
         "--planners", default="pca,fixed", help="comma separated, or all (pca,fixed)"
@@ -166,6 +171,9 @@ def build_parser() -> argparse.ArgumentParser:
         " e.g. one seed each): their episodes pooled into one summary, printed",
     )
     summary.add_argument("--plots", action="store_true", help="also (re)draw the plots")
+    summary.add_argument(
+        "--errors", action="store_true", help="print the tracebacks of the episodes that raised"
+    )
     summary.add_argument("--feasibility", default=None, help=feasibility_help)
 
     show = sub.add_parser(
@@ -264,9 +272,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .sim.objects import resolve_object
     from .state_machine import run_episode
 
-    resolve_object(args.object, scale=args.scale)  # fail before printing anything
+    spec = resolve_object(args.object, scale=args.scale)  # fail before printing anything
     config = EpisodeConfig(
-        object=args.object,
+        # A mesh file by its absolute path, so that the record replays from any folder.
+        object=str(spec.path) if spec.source == "file" else args.object,
         pose=args.pose,
         planner=args.planner,
         max_views=args.max_views,
@@ -279,6 +288,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         stable_views=args.stable_views,
         robot=args.robot,
     )
+    _require_writable(args.out, directory=True)
     print(f"object {args.object}  pose {args.pose}  planner {args.planner}  seed {args.seed}")
     print(f"robot {config.robot}")
     print(
@@ -340,6 +350,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         verify=args.verify,
         robot=args.robot,
     )
+    _require_writable(args.out, directory=True)
     if args.feasibility:
         _attach_feasibility(args.out, args.feasibility)
     summary = bm.run_benchmark(
@@ -384,6 +395,15 @@ def _cmd_summary(args: argparse.Namespace) -> int:
     from .bench.results import format_table, summarize, summarize_pooled, write_summary
 
     folder, *more = args.folder
+    if args.errors:
+        from .bench.grid import stored_errors
+
+        for name in args.folder:
+            found = stored_errors(name)
+            print(f"{name}: {len(found)} episode(s) raised")
+            for key, text in found:
+                print(f"\n--- {key.object} pose {key.pose} {key.planner} seed {key.seed}\n{text}")
+        return 0
     if more:
         if args.feasibility or args.plots:
             raise ConfigError(
@@ -437,6 +457,7 @@ def _show_rerun(episode: str, out: str) -> int:
     from .viz.rerun_export import export_rerun
 
     result, cloud, _ = _episode_and_cloud(episode)
+    _require_writable(out)
     print(f"replaying {result.views} view(s) of {episode} for their depth images and maps ...")
     path = export_rerun(result, cloud, out)
     print(f"Rerun recording written to {path}; open it with `rerun {path}`")
@@ -447,6 +468,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from .viz.mcap_export import export_mcap
 
     result, cloud, npz = _episode_and_cloud(args.episode)
+    _require_writable(args.mcap)
     print(f"replaying {result.views} view(s) of {args.episode} for their depth images ...")
     out = export_mcap(result, cloud, args.mcap)
     note = "" if cloud is not None else f" (no fused cloud: {npz} is missing)"
@@ -549,12 +571,38 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"viewgrasp: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("viewgrasp: interrupted", file=sys.stderr)
+        resume = (
+            "; the finished episodes are saved: the same command with --resume goes on"
+            if args.command == "benchmark"
+            else ""
+        )
+        print(f"viewgrasp: interrupted{resume}", file=sys.stderr)
         return 130
     except BrokenPipeError:  # e.g. `viewgrasp objects | head`
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141
+    except OSError as exc:  # a file that cannot be read or written (a full disk, no access)
+        where = f" '{exc.filename}'" if exc.filename else ""
+        print(f"viewgrasp: error: cannot read or write{where}: {exc.strerror or exc}",
+              file=sys.stderr)  # fmt: skip
+        return 2
+
+
+def _require_writable(path: str, *, directory: bool = False) -> None:
+    """Refuse, before any work, an output that cannot be written: ``path`` a file to create
+    (its directory must exist and be writable) or, with ``directory``, a folder (made when
+    missing: its nearest existing parent must be a writable folder)."""
+    target = Path(path)
+    if directory and target.exists() and not target.is_dir():
+        raise ViewgraspError(f"--out '{path}' is a file; give a folder for the episodes")
+    parent = target if directory else target.parent
+    while directory and not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ViewgraspError(f"cannot write '{path}': the folder '{parent}' does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ViewgraspError(f"cannot write '{path}': no permission to write into '{parent}'")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -347,6 +347,20 @@ def read_episode(path: str | os.PathLike[str]) -> EpisodeResult:
     """An episode JSON file written by ``EpisodeResult.write_json``."""
     try:
         data = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ViewgraspError(f"cannot read episode file '{path}': {exc}") from None
-    return EpisodeResult.from_dict(data)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ViewgraspError(
+            f"cannot read episode file '{path}' (an episode .json of `viewgrasp run` or"
+            f" `benchmark`): {exc}"
+        ) from None
+    if not isinstance(data, dict):
+        raise ViewgraspError(
+            f"'{path}' is JSON but not an episode: it holds a {type(data).__name__}"
+        )
+    try:
+        return EpisodeResult.from_dict(data)
+    except (KeyError, TypeError, ValueError) as exc:
+        # A missing, extra or mistyped field: written by other code, or edited.
+        raise ViewgraspError(
+            f"'{path}' is not an episode this version can read (schema {SCHEMA_VERSION}):"
+            f" {type(exc).__name__}: {exc}"
+        ) from None

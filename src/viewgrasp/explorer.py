@@ -56,6 +56,9 @@ MAX_LOST_VIEWS: Final = 2
 #: depth camera of this kind sees 20 m (a D435 is specified to 10 m), while an image in
 #: millimetres has its median in the hundreds.
 MAX_PLAUSIBLE_MEDIAN_DEPTH_M: Final = 20.0
+#: ... and one whose median return is nearer than this is too: a D435 returns nothing nearer
+#: than ~0.1 m, while metres taken for millimetres (scaled twice) have their median near 0.001.
+MIN_PLAUSIBLE_MEDIAN_DEPTH_M: Final = 0.05
 #: Largest deviation of a pose's rotation from orthonormal (``|R^T R - I|``, det = +1) accepted.
 RIGID_TOLERANCE: Final = 1e-6
 
@@ -141,23 +144,40 @@ def _float_depth(depth: npt.NDArray[Any], depth_scale: float | None) -> npt.NDAr
             raise FrameError(
                 f"depth_scale must be a number > 0 (metres per unit), got {depth_scale!r}"
             )
-        return (depth.astype(np.float64) * float(depth_scale)).astype(np.float32)
+        scaled = (depth.astype(np.float64) * float(depth_scale)).astype(np.float32)
+        return _plausible_metres(scaled, f"after depth_scale={depth_scale!r}")
     if kind in "iu":
         raise FrameError(
             f"depth image is {depth.dtype}, not metres: a RealSense 16UC1 image is in millimetres"
             " (its depth unit); pass depth_scale=0.001 (metres per unit) or a float32 image in"
             " metres"
         )
+    return _plausible_metres(depth if depth.dtype == np.float32 else depth.astype(np.float32), "")
+
+
+def _plausible_metres(depth: npt.NDArray[np.float32], how: str) -> npt.NDArray[np.float32]:
+    """``depth`` if its median return is a distance a depth camera of this kind sees, in
+    metres; a ``FrameError`` naming the likely unit otherwise (``how``: the conversion done)."""
     sample = depth[::7, ::7]
     with np.errstate(invalid="ignore"):
         returns = sample[np.isfinite(sample) & (sample > 0)]
-    if len(returns) and float(np.median(returns)) > MAX_PLAUSIBLE_MEDIAN_DEPTH_M:
+    if not len(returns):
+        return depth
+    median = float(np.median(returns))
+    given = f" {how}" if how else ""
+    if median > MAX_PLAUSIBLE_MEDIAN_DEPTH_M:
         raise FrameError(
-            f"depth image has a median return of {float(np.median(returns)):.0f} 'metres', more"
-            f" than any depth camera sees ({MAX_PLAUSIBLE_MEDIAN_DEPTH_M:.0f} m): it is in another"
-            " unit; pass depth_scale (for millimetres 0.001) or convert it to metres"
+            f"depth image{given} has a median return of {median:.4g} 'metres', more than any"
+            f" depth camera sees ({MAX_PLAUSIBLE_MEDIAN_DEPTH_M:.0f} m): it is in another unit;"
+            " pass depth_scale in metres per unit (0.001 for millimetres) or an image in metres"
         )
-    return depth if depth.dtype == np.float32 else depth.astype(np.float32)
+    if median < MIN_PLAUSIBLE_MEDIAN_DEPTH_M:
+        raise FrameError(
+            f"depth image{given} has a median return of {median:.4g} m, nearer than a depth"
+            f" camera returns ({MIN_PLAUSIBLE_MEDIAN_DEPTH_M} m): is it already in metres"
+            " (then drop depth_scale) or in another unit?"
+        )
+    return depth
 
 
 def _takes_map(detector: GraspDetector) -> bool:
@@ -180,14 +200,21 @@ def intrinsics_from_K(K: npt.ArrayLike, width_px: int, height_px: int) -> Camera
             last row (0, 0, 1).
     """
     K_arr = np.asarray(K, dtype=np.float64)
-    if K_arr.shape != (3, 3) or not np.all(np.isfinite(K_arr)):
-        raise FrameError(f"K must be a finite 3x3 camera matrix, got shape {K_arr.shape}")
+    if K_arr.shape != (3, 3):
+        raise FrameError(f"K must be a 3x3 camera matrix, got shape {K_arr.shape}")
+    if not np.all(np.isfinite(K_arr)):
+        raise FrameError(f"K must be finite, got {K_arr.tolist()}")
     fx, fy, cx, cy = K_arr[0, 0], K_arr[1, 1], K_arr[0, 2], K_arr[1, 2]
     if not (fx > 0 and fy > 0):
         raise FrameError(f"K's focal lengths must be > 0 px, got fx = {fx}, fy = {fy}")
     if K_arr[0, 1] != 0 or K_arr[1, 0] != 0 or not np.array_equal(K_arr[2], [0.0, 0.0, 1.0]):
         raise FrameError(
             f"K must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] (no skew), got {K_arr.tolist()}"
+        )
+    if not (0 <= cx <= width_px and 0 <= cy <= height_px):
+        raise FrameError(
+            f"K's principal point ({cx}, {cy}) px lies outside the {width_px}x{height_px} image:"
+            " is K for another resolution, or in other units?"
         )
     # The range limits are the sensor's business: a pixel with a return counts, whatever depth.
     return CameraIntrinsics(
@@ -205,16 +232,20 @@ def intrinsics_from_K(K: npt.ArrayLike, width_px: int, height_px: int) -> Camera
 def rigid_pose(T_world_cam: npt.ArrayLike) -> FloatArray:
     """A (4, 4) float64 copy of a rigid pose, or a ``FrameError`` saying what is wrong."""
     T = np.array(T_world_cam, dtype=np.float64)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise FrameError(f"T_world_cam must be a finite 4x4 matrix, got shape {T.shape}")
+    if T.shape != (4, 4):
+        raise FrameError(f"T_world_cam must be a 4x4 matrix, got shape {T.shape}")
+    if not np.all(np.isfinite(T)):
+        raise FrameError(f"T_world_cam must be finite, got {T.tolist()}")
     if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=RIGID_TOLERANCE, rtol=0):
         raise FrameError(f"T_world_cam's last row must be (0, 0, 0, 1), got {T[3].tolist()}")
     R = T[:3, :3]
     err = float(np.max(np.abs(R.T @ R - np.eye(3))))
     if err > RIGID_TOLERANCE or np.linalg.det(R) < 0:
         raise FrameError(
-            "T_world_cam is not rigid: its rotation must be orthonormal with det +1"
-            f" (|R^T R - I| = {err:.2g}, det = {np.linalg.det(R):.4f})"
+            "T_world_cam is not rigid: its rotation must be orthonormal with det +1 to within"
+            f" {RIGID_TOLERANCE:g} (|R^T R - I| = {err:.2g}, det = {np.linalg.det(R):.4f}); a"
+            " rotation rounded when printed is made orthonormal again by"
+            " scipy.spatial.transform.Rotation.from_matrix(R).as_matrix()"
         )
     return T
 
@@ -274,6 +305,16 @@ class Explorer:
         self.stable_distance_m = stable_distance_m
         require(self, nonnegative=("stable_distance_m",), integers=(("stable_views", 1),))
         self._recent_grasp_centres: list[FloatArray] = []
+        for value, name, kind in (
+            (sphere, "sphere", ViewSphere),
+            (segmentation, "segmentation", SegmentationConfig),
+            (depth_noise, "depth_noise", DepthNoise),
+            (volume, "volume", VolumeMapConfig),
+        ):
+            if value is not None and not isinstance(value, kind):
+                raise ConfigError(
+                    f"{name} must be a {kind.__name__} (or None for the default), got {value!r}"
+                )
         planner_seed = rng if isinstance(rng, int) and not isinstance(rng, bool) else 0
         self.planner: Planner = (
             make_planner(planner, sphere=sphere, seed=planner_seed)

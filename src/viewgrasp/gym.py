@@ -33,6 +33,7 @@ by the policy:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, Final, SupportsFloat
 
 import gymnasium
@@ -40,6 +41,7 @@ import numpy as np
 import numpy.typing as npt
 from gymnasium import spaces
 
+from ._errors import ConfigError
 from .bench.grid import parse_objects
 from .explorer import Explorer, ExplorerStep
 from .geometry import look_at, matrix_to_quat_wxyz
@@ -75,13 +77,14 @@ class _Stay:
 
 class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
     """See the module doc. ``objects``: as ``viewgrasp benchmark --objects`` (``report``,
-    ``ycb``, ``ycb-other`` or names); ``poses``: spawn poses to draw from (0-9)."""
+    ``ycb``, ``ycb-other`` or names, comma-separated or a list); ``poses``: spawn poses to
+    draw from (0-9)."""
 
     metadata = {"render_modes": []}  # noqa: RUF012 (gymnasium.Env's own attribute)
 
     def __init__(
         self,
-        objects: str = "ycb-other",
+        objects: str | Sequence[str] = "ycb-other",
         *,
         poses: tuple[int, ...] = tuple(range(10)),
         robot: str = "panda",
@@ -89,6 +92,12 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
         max_views: int = 10,
         hold_bonus: float = 10.0,
     ) -> None:
+        if not isinstance(objects, str):  # a list of names: joined as the CLI would take them
+            if not all(isinstance(o, str) for o in objects):
+                raise ConfigError(
+                    f"objects must be names or a comma-separated string, got {objects!r}"
+                )
+            objects = ",".join(objects)
         self.objects = parse_objects(objects)
         self.poses = tuple(int(p) for p in poses)
         for p in self.poses:

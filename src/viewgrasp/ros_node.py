@@ -21,6 +21,7 @@ venv's packages) when ``rospy`` is not importable otherwise.
 
 from __future__ import annotations
 
+import os
 import sys
 from dataclasses import dataclass, field
 from typing import Any
@@ -151,11 +152,17 @@ def run_node(
     from sensor_msgs.msg import CameraInfo, Image, PointCloud2, PointField
     from std_msgs.msg import Float32, Header
 
-    rospy.init_node("viewgrasp", anonymous=False)
     kwargs: dict[str, Any] = {"max_views": max_views, "rng": seed}
     if detector is not None:
         kwargs["detector"] = detector
-    handler = FrameHandler(Explorer(planner, **kwargs))
+    handler = FrameHandler(Explorer(planner, **kwargs))  # a bad name fails before ROS is asked
+    try:
+        rospy.init_node("viewgrasp", anonymous=False)
+    except rospy.exceptions.ROSInitException as exc:  # e.g. Ctrl-C while no master answers
+        master = os.environ.get("ROS_MASTER_URI", "(ROS_MASTER_URI unset)")
+        raise ViewgraspError(
+            f"the node could not start: {exc}; is a ROS master (`roscore`) running at {master}?"
+        ) from None
     buffer = tf2_ros.Buffer()
     tf2_ros.TransformListener(buffer)
     next_pub = rospy.Publisher("~next_view", PoseStamped, queue_size=10, latch=True)

@@ -34,7 +34,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Final, Literal, NamedTuple
 
-from .._errors import ConfigError
+from .._errors import ConfigError, UnknownObjectError
 from .._version import source_digest
 from ..episode import EpisodeConfig, EpisodeResult, cloud_path, write_bytes_atomic
 from ..planners.registry import PLANNERS
@@ -84,6 +84,10 @@ def _split(text: str, empty_message: str) -> list[str]:
     return parts
 
 
+#: Values one range may hold (``--seeds 0-1000000000`` would fill the memory with its grid).
+MAX_RANGE_VALUES: Final = 100_000
+
+
 def parse_int_range(
     text: str, *, name: str = "range", minimum: int = 0, maximum: int | None = None
 ) -> tuple[int, ...]:
@@ -102,6 +106,11 @@ def parse_int_range(
         if lo < minimum or (maximum is not None and hi > maximum):
             valid = f"{minimum}-{maximum}" if maximum is not None else f">= {minimum}"
             raise ConfigError(f"{name}: '{part}' is out of range; valid: {valid}")
+        if hi - lo + len(values) >= MAX_RANGE_VALUES:
+            raise ConfigError(
+                f"{name}: {text!r} holds more than {MAX_RANGE_VALUES:,} values; one benchmark"
+                " takes at most that many (a seed takes ~1 s per object, pose and planner)"
+            )
         values.extend(range(lo, hi + 1))
     return tuple(dict.fromkeys(values))
 
@@ -114,7 +123,7 @@ def parse_names(text: str, valid: Collection[str], *, name: str = "planner") -> 
     for n in names:
         if n not in valid:
             close = difflib.get_close_matches(n, list(valid), n=2)
-            hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+            hint = f" (did you mean {', '.join(repr(c) for c in close)}?)" if close else ""
             raise ConfigError(f"unknown {name} '{n}'{hint}; valid: {', '.join(valid)}")
     return tuple(dict.fromkeys(names))
 
@@ -143,7 +152,10 @@ def parse_objects(text: str) -> tuple[str, ...]:
             else:
                 out.extend(n for n in ycb if token == "ycb" or n not in report)
         else:
-            out.append(canonical_object(token))
+            try:
+                out.append(canonical_object(token))
+            except UnknownObjectError as exc:
+                raise UnknownObjectError(f"{exc}, or a set: report, ycb, ycb-other") from None
     return tuple(dict.fromkeys(out))
 
 
@@ -372,6 +384,15 @@ class _Store:
             rows = self.con.execute(sql + ("" if errors else " AND status = 'ok'"), [settings_hash])
             return {EpisodeKey(*r) for r in rows}
 
+    def errors(self) -> list[tuple[EpisodeKey, str]]:
+        """The episodes that raised, with their tracebacks, in the order they finished."""
+        with self.con:
+            rows = self.con.execute(
+                "SELECT object, pose, planner, seed, traceback FROM episodes"
+                " WHERE status = 'error' ORDER BY finished_at"
+            ).fetchall()
+        return [(EpisodeKey(o, int(p), pl, int(s)), tb or "") for o, p, pl, s, tb in rows]
+
     def insert(self, row: dict[str, Any]) -> None:
         """Commit one row (replacing an earlier error row of the same key)."""
         sql = f"INSERT OR REPLACE INTO episodes ({', '.join(_COLUMNS)}) VALUES"
@@ -522,7 +543,7 @@ def run_benchmark(
                 ran, errors = ran + 1, errors + (row["status"] == "error")
                 rate = ran / max(time.perf_counter() - start, 1e-9)
                 if row["status"] == "error":
-                    outcome = "ERROR (traceback stored)"
+                    outcome = f"ERROR {error_line(row.get('traceback'))}"
                 else:
                     outcome = "DONE" if row["success"] else f"FAILED({row['stop_reason']})"
                     outcome += f" after {row['views']} view(s)"
@@ -535,4 +556,26 @@ def run_benchmark(
                     progress(state)
                 if not quiet:
                     print(state.line(), file=sys.stderr, flush=True)
+    if errors:
+        print(
+            f"{errors} episode(s) raised (each one's error above): `viewgrasp summary {folder}"
+            " --errors` prints their tracebacks; fix the cause, then `--resume --retry-errors`"
+            " runs them again",
+            file=sys.stderr,
+        )
     return write_summary(folder)
+
+
+def error_line(traceback_text: str | None) -> str:
+    """The last line of a stored traceback: the exception and its message."""
+    lines = [line for line in (traceback_text or "").splitlines() if line.strip()]
+    return lines[-1].strip() if lines else "(no traceback)"
+
+
+def stored_errors(out_dir: str | os.PathLike[str]) -> list[tuple[EpisodeKey, str]]:
+    """The episodes of a benchmark folder that raised, with their tracebacks."""
+    folder = Path(out_dir)
+    if not (folder / "results.sqlite").exists():
+        raise ConfigError(f"'{folder}' holds no benchmark (no results.sqlite)")
+    with contextlib.closing(_Store(folder)) as store:
+        return store.errors()

@@ -16,7 +16,6 @@ import json
 import os
 import sqlite3
 import statistics
-import tempfile
 from collections import Counter
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -123,12 +122,12 @@ def io_errors(folder: Path) -> Iterator[None]:
 
 
 def write_text_atomic(path: Path, text: str) -> None:
-    """Write atomically: a temporary file in the same folder, then rename."""
+    """Write atomically, as UTF-8: a temporary file in the same folder, then rename (readable
+    by all, as the episode files are)."""
+    from ..episode import write_bytes_atomic  # not at the top: summaries stay light to import
+
     with io_errors(path.parent):
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
-        with os.fdopen(fd, "w", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
+        write_bytes_atomic(path, text.encode("utf-8"))
 
 
 def read_meta(folder: Path) -> dict[str, Any]:

@@ -127,6 +127,8 @@ def resolve_object(name_or_path: str, *, scale: float = 1.0) -> ObjectSpec:
         return ObjectSpec(spec.name, spec.source, spec.path, spec.scale * scale)
     path = Path(name_or_path).expanduser()
     if path.suffix.lower() in MESH_SUFFIXES or path.exists():
+        if path.is_dir() or not str(name_or_path).strip():
+            raise MeshError(f"'{name_or_path}' is not a mesh file: give a catalogue name or a file")
         if not path.is_file():
             raise MeshError(f"mesh file '{path}' does not exist")
         if path.suffix.lower() not in MESH_SUFFIXES:
@@ -137,10 +139,10 @@ def resolve_object(name_or_path: str, *, scale: float = 1.0) -> ObjectSpec:
     known = [*ALIASES, *entries]
     close = difflib.get_close_matches(name_or_path, known, n=3, cutoff=0.5)
     close += [k for k in known if name_or_path.lower() in k.lower() and k not in close][:3]
-    hint = f"; did you mean {', '.join(repr(c) for c in close[:4])}?" if close else ""
+    hint = f" (did you mean {', '.join(repr(c) for c in close[:4])}?)" if close else ""
     raise UnknownObjectError(
-        f"unknown object '{name_or_path}'{hint} see `viewgrasp objects` for the catalogue,"
-        " or pass a mesh file path (.obj/.stl/.ply/.glb, metres)"
+        f"unknown object '{name_or_path}'{hint}: give a name of `viewgrasp objects` or the path"
+        f" of a mesh file ({'/'.join(MESH_SUFFIXES)}, in metres)"
     )
 
 
@@ -175,7 +177,10 @@ def _read_mesh(
     except Exception as exc:  # trimesh raises many kinds for a broken file
         raise MeshError(f"cannot read mesh '{spec.path}': {exc}") from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise MeshError(f"mesh '{spec.path}' has no triangles")
+        raise MeshError(
+            f"mesh '{spec.path}' has no triangles: an empty file, or not a mesh in the format its"
+            f" suffix names ({'/'.join(MESH_SUFFIXES)})"
+        )
     vertices = np.asarray(loaded.vertices, dtype=np.float64) * spec.scale
     if not np.all(np.isfinite(vertices)):
         raise MeshError(f"mesh '{spec.path}' has non-finite vertex coordinates")
@@ -187,7 +192,10 @@ def _read_mesh(
             f" in millimetres: pass --scale 0.001 (scale={spec.scale} now)"
         )
     if extent < 1e-3:
-        raise MeshError(f"mesh '{spec.name}' is {extent:.3g} m across; is it empty or in km?")
+        raise MeshError(
+            f"mesh '{spec.name}' is {extent:.3g} m across (scale {spec.scale} applied), under"
+            " 1 mm: is the scale right, or is the file in km?"
+        )
     out_v, out_f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
     out_v.setflags(write=False)
     out_f.setflags(write=False)

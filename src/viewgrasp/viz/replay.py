@@ -70,9 +70,21 @@ def replay(result: EpisodeResult) -> list[ReplayedView]:
             )
         )
 
+    if len(result.view_records) != result.views:
+        raise ViewgraspError(
+            f"the record is inconsistent: {result.views} views but"
+            f" {len(result.view_records)} view records (was the file edited?)"
+        )
     again = run_episode(result.config, on_step=keep)
     why = _difference(result, again)
     if why is not None:
+        packages = ("viewgrasp", "numpy", "scipy", "open3d", "trimesh")
+        if all(result.versions.get(k) == again.versions.get(k) for k in packages):
+            raise ViewgraspError(
+                f"the episode does not replay ({why}) with the same versions as it was written"
+                " with: the record (its config, its views) was changed after the episode ran;"
+                " run it again (`viewgrasp run`) and export the new record"
+            )
         written = result.versions.get("viewgrasp", "an unknown version")
         raise ViewgraspError(
             f"the episode does not replay ({why}); it was written by viewgrasp {written} "
