@@ -56,7 +56,7 @@ def test_bad_frames_are_refused_with_what_was_wrong(
     assert "not newer" in handler.log[-1]
     metres = (mm.astype(np.float32) * 1000).tobytes()  # 32FC1 in the wrong unit
     assert handler.handle(metres, "32FC1", 640, 480, K, (640, 480), T, 3.0) is None
-    assert "unit" in handler.log[-1]
+    assert "unit" in handler.log[-1] and "REP 118" in handler.log[-1]
     assert handler.explorer.views == 1  # only the good frame counted
 
 

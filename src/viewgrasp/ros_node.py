@@ -73,7 +73,11 @@ class FrameHandler:
                 depth, K, np.asarray(T_world_cam), depth_scale=scale if dtype.kind == "u" else None
             )
         except ViewgraspError as exc:
-            self.log.append(f"frame at {stamp_s:.3f} s refused: {exc}")
+            hint = ""
+            if "depth_scale" in str(exc):  # the Explorer's advice; the node has no such option
+                hint = (" (REP 118: a 16UC1 image is in millimetres, a 32FC1 image in metres;"
+                        f" this {encoding} image is not: fix its publisher)")  # fmt: skip
+            self.log.append(f"frame at {stamp_s:.3f} s refused: {exc}{hint}")
             return None
         self.last_stamp_s = stamp_s
         return step
