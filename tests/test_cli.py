@@ -218,7 +218,7 @@ def test_a_flat_mesh_on_the_arm_is_a_recorded_settle_failure(
     assert "Traceback" not in out + err
     record = json.loads((tmp_path / "sheet_pose0_pca_seed0.json").read_text())
     assert record["config"]["object"] == str(path.resolve())  # replays from any folder
-    assert record["motion"] == {"robot": "panda", "moves": 0}
+    assert record["motion"]["moves"] == 0 and record["motion"]["robot"] == "panda"
 
 
 def test_files_that_are_not_episodes_or_outputs_that_cannot_be_written(
@@ -240,3 +240,20 @@ def test_files_that_are_not_episodes_or_outputs_that_cannot_be_written(
     assert code == 2 and "is a file; give a folder" in err
     code, _, err = run_cli(["benchmark", "--out", str(a_file)], capsys)
     assert code == 2 and "is a file; give a folder" in err
+
+
+def test_outputs_are_checked_before_any_work(tmp_path: Path) -> None:
+    from viewgrasp import ViewgraspError
+    from viewgrasp.cli import _require_writable
+
+    _require_writable(str(tmp_path / "new" / "deeper" / "x.mcap"))  # folders made on the way
+    _require_writable(str(tmp_path / "new" / "runs"), directory=True)
+    _require_writable(".", directory=True)
+    with pytest.raises(ViewgraspError, match="is a folder; give the file"):
+        _require_writable(str(tmp_path))
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    with pytest.raises(ViewgraspError, match="is a file, not a folder"):
+        _require_writable(str(a_file / "x.mcap"))
+    with pytest.raises(ViewgraspError, match="is a file, not a folder"):
+        _require_writable(str(a_file / "runs"), directory=True)

@@ -102,7 +102,7 @@ def test_bad_frames_are_refused_with_what_is_valid(home_png: Path) -> None:
     with pytest.raises(FrameError, match="not rigid"):
         explorer.observe(np.zeros((H, W), np.float32), K, scaled)
     mirrored = HOME @ np.diag([-1.0, 1.0, 1.0, 1.0])
-    with pytest.raises(FrameError, match="det"):
+    with pytest.raises(FrameError, match="reflection"):
         explorer.observe(np.zeros((H, W), np.float32), K, mirrored)
     with pytest.raises(FrameError, match="robot_mask"):
         explorer.observe(np.zeros((H, W), np.float32), K, HOME, robot_mask=np.zeros((2, 2), bool))
@@ -112,8 +112,18 @@ def test_bad_frames_are_refused_with_what_is_valid(home_png: Path) -> None:
     with pytest.raises(FrameError, match=r"after depth_scale=1\.0 has a median return of"):
         explorer.observe(depth_mm, K, HOME, depth_scale=1.0)
     metres = depth_mm.astype(np.float32) / 1000
-    with pytest.raises(FrameError, match="nearer than a depth camera returns"):
+    with pytest.raises(FrameError, match=r"nearer than a depth camera returns.*drop depth_scale"):
         explorer.observe(metres, K, HOME, depth_scale=0.001)
+    with pytest.raises(FrameError, match=r"nearer than a depth camera returns.*another unit"):
+        explorer.observe(metres / 1000, K, HOME)
+    # The robot's own pixels do not count: an arm filling most of the image at 1 cm is masked.
+    close = metres.copy()
+    arm = np.zeros(close.shape, dtype=bool)
+    arm[: 3 * H // 4] = True
+    close[arm] = 0.01
+    masked = Explorer()
+    masked.observe(close, K, HOME, robot_mask=arm)  # no FrameError: the frame is taken
+    assert masked.views == 1
     with pytest.raises(FrameError, match="finite"):
         explorer.observe(metres, np.full((3, 3), np.nan), HOME)
     far_centre = K.copy()

@@ -530,8 +530,9 @@ def test_info_gain_never_revisits_and_gives_up_when_all_candidates_are_taken() -
 
 def test_occlusion_aware_gain_is_what_the_rays_can_reach() -> None:
     """An unknown box seen through free space gives bits; an occupied slab between the camera
-    and the box leaves at most (1 - 0.97) / (1 - 0.12) of them; the box seen and free gives
-    fewer; seen through unknown space (1/2 a sample) it gives almost nothing."""
+    and the box, at least two samples thick along every ray, leaves at most
+    ((1 - 0.97) / (1 - 0.03))^2 of them; the box seen and free gives fewer; seen through
+    unknown space (1/2 a sample) it gives almost nothing."""
     from viewgrasp.geometry import look_at
     from viewgrasp.perception.volume import VoxelGrid
     from viewgrasp.planners.info_gain import occlusion_aware_gain
@@ -553,7 +554,7 @@ def test_occlusion_aware_gain_is_what_the_rays_can_reach() -> None:
     assert g > 0.0
     slab = unknown_box.copy()
     slab[(z > 0.15) & (z < 0.15 + 4 * voxel)] = -0.001  # seen occupied, above the box
-    assert 0.0 < gain(slab) <= (0.03 / 0.88) * g
+    assert 0.0 < gain(slab) <= (0.03 / 0.97) ** 2 * g
     assert 0.0 < gain(free) < g
     assert gain(np.full(len(x), np.nan)) < 1e-3 * g
 

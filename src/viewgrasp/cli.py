@@ -582,6 +582,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141
+    except ConnectionError as exc:  # e.g. --backend ray --address that does not answer
+        print(f"viewgrasp: error: connection failed: {exc}", file=sys.stderr)
+        return 2
     except OSError as exc:  # a file that cannot be read or written (a full disk, no access)
         where = f" '{exc.filename}'" if exc.filename else ""
         print(f"viewgrasp: error: cannot read or write{where}: {exc.strerror or exc}",
@@ -590,17 +593,19 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _require_writable(path: str, *, directory: bool = False) -> None:
-    """Refuse, before any work, an output that cannot be written: ``path`` a file to create
-    (its directory must exist and be writable) or, with ``directory``, a folder (made when
-    missing: its nearest existing parent must be a writable folder)."""
+    """Refuse, before any work, an output that cannot be written: ``path`` a file to create or,
+    with ``directory``, a folder; the folders on the way are made when missing, so the nearest
+    one that exists must be a folder one may write into."""
     target = Path(path)
     if directory and target.exists() and not target.is_dir():
         raise ViewgraspError(f"--out '{path}' is a file; give a folder for the episodes")
+    if not directory and target.is_dir():
+        raise ViewgraspError(f"'{path}' is a folder; give the file to write")
     parent = target if directory else target.parent
-    while directory and not parent.exists() and parent != parent.parent:
+    while not parent.exists() and parent != parent.parent:
         parent = parent.parent
     if not parent.is_dir():
-        raise ViewgraspError(f"cannot write '{path}': the folder '{parent}' does not exist")
+        raise ViewgraspError(f"cannot write '{path}': '{parent}' is a file, not a folder")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise ViewgraspError(f"cannot write '{path}': no permission to write into '{parent}'")
 

@@ -133,7 +133,8 @@ class ExplorerStep:
 
 
 def _float_depth(depth: npt.NDArray[Any], depth_scale: float | None) -> npt.NDArray[np.float32]:
-    """The (H, W) image as float32 metres, or a ``FrameError`` saying how to convert it."""
+    """The (H, W) image as float32 metres (if its unit was given right: ``_plausible_metres``
+    checks), or a ``FrameError`` saying how to convert it."""
     if depth.ndim != 2 or depth.shape[0] < 2 or depth.shape[1] < 2:
         raise FrameError(f"depth image must be a 2-D (H, W) array, got shape {depth.shape}")
     kind = depth.dtype.kind
@@ -144,27 +145,26 @@ def _float_depth(depth: npt.NDArray[Any], depth_scale: float | None) -> npt.NDAr
             raise FrameError(
                 f"depth_scale must be a number > 0 (metres per unit), got {depth_scale!r}"
             )
-        scaled = (depth.astype(np.float64) * float(depth_scale)).astype(np.float32)
-        return _plausible_metres(scaled, f"after depth_scale={depth_scale!r}")
+        return (depth.astype(np.float64) * float(depth_scale)).astype(np.float32)
     if kind in "iu":
         raise FrameError(
             f"depth image is {depth.dtype}, not metres: a RealSense 16UC1 image is in millimetres"
             " (its depth unit); pass depth_scale=0.001 (metres per unit) or a float32 image in"
             " metres"
         )
-    return _plausible_metres(depth if depth.dtype == np.float32 else depth.astype(np.float32), "")
+    return depth if depth.dtype == np.float32 else depth.astype(np.float32)
 
 
-def _plausible_metres(depth: npt.NDArray[np.float32], how: str) -> npt.NDArray[np.float32]:
-    """``depth`` if its median return is a distance a depth camera of this kind sees, in
-    metres; a ``FrameError`` naming the likely unit otherwise (``how``: the conversion done)."""
+def _plausible_metres(depth: npt.NDArray[np.float32], depth_scale: float | None) -> None:
+    """A ``FrameError`` naming the likely unit unless the median return of ``depth`` (the robot's
+    own pixels already 0) is a distance a depth camera of this kind sees, in metres."""
     sample = depth[::7, ::7]
     with np.errstate(invalid="ignore"):
         returns = sample[np.isfinite(sample) & (sample > 0)]
     if not len(returns):
-        return depth
+        return
     median = float(np.median(returns))
-    given = f" {how}" if how else ""
+    given = "" if depth_scale is None else f" after depth_scale={depth_scale!r}"
     if median > MAX_PLAUSIBLE_MEDIAN_DEPTH_M:
         raise FrameError(
             f"depth image{given} has a median return of {median:.4g} 'metres', more than any"
@@ -172,12 +172,15 @@ def _plausible_metres(depth: npt.NDArray[np.float32], how: str) -> npt.NDArray[n
             " pass depth_scale in metres per unit (0.001 for millimetres) or an image in metres"
         )
     if median < MIN_PLAUSIBLE_MEDIAN_DEPTH_M:
+        unit = (
+            "is the image already in metres (then drop depth_scale)?"
+            if depth_scale is not None
+            else "is it in another unit (kilometres?), or a depth_scale missing?"
+        )
         raise FrameError(
             f"depth image{given} has a median return of {median:.4g} m, nearer than a depth"
-            f" camera returns ({MIN_PLAUSIBLE_MEDIAN_DEPTH_M} m): is it already in metres"
-            " (then drop depth_scale) or in another unit?"
+            f" camera returns ({MIN_PLAUSIBLE_MEDIAN_DEPTH_M} m): {unit}"
         )
-    return depth
 
 
 def _takes_map(detector: GraspDetector) -> bool:
@@ -240,7 +243,13 @@ def rigid_pose(T_world_cam: npt.ArrayLike) -> FloatArray:
         raise FrameError(f"T_world_cam's last row must be (0, 0, 0, 1), got {T[3].tolist()}")
     R = T[:3, :3]
     err = float(np.max(np.abs(R.T @ R - np.eye(3))))
-    if err > RIGID_TOLERANCE or np.linalg.det(R) < 0:
+    if np.linalg.det(R) < 0:
+        raise FrameError(
+            "T_world_cam is not rigid: its rotation is a reflection"
+            f" (det = {np.linalg.det(R):.4f}); a camera pose's rotation has det +1: is an axis"
+            " flipped (a left-handed frame)?"
+        )
+    if err > RIGID_TOLERANCE:
         raise FrameError(
             "T_world_cam is not rigid: its rotation must be orthonormal with det +1 to within"
             f" {RIGID_TOLERANCE:g} (|R^T R - I| = {err:.2g}, det = {np.linalg.det(R):.4f}); a"
@@ -407,6 +416,7 @@ class Explorer:
             if robot:
                 depth = np.array(depth, copy=True)
                 depth[mask] = 0.0
+        _plausible_metres(depth, depth_scale)
         return self._step(DepthFrame(depth, intr, T), robot)
 
     def _first_stable(self, grasps: tuple[Grasp, ...]) -> int | None:

@@ -155,6 +155,23 @@ def _run_episode(
             placed = rested(placed, settled)
     scene = RenderScene([placed.mesh_world])
     own_motion = motion is None
+    if motion is None:
+        try:
+            if motion_factory is not None:
+                motion = motion_factory(scene.table, [placed.mesh_world], config.seed)
+            else:
+                motion = make_motion(
+                    config.robot,
+                    table=scene.table,
+                    obstacles_world=[placed.mesh_world],
+                    seed=config.seed,
+                )
+        except Exception:
+            if settled_ok:
+                raise
+            # An object that cannot settle (a flat mesh) may give the arm no collision body
+            # either: its episode ends settle_failed below, recorded, with no robot.
+            motion = None
     rec.record(State.INIT.value, 0, start, settle_info.get("status", "static"))
 
     views: list[ViewRecord] = []
@@ -165,17 +182,7 @@ def _run_episode(
             detail = f"settling: {settle_info.get('status')}: {settle_info.get('reason', '')}"
             outcome = {"reason": "settle_failed", "detail": detail, "grasp": None}
         else:
-            # Built here, not before: an object that cannot settle (a flat mesh) may not give
-            # the arm a collision body either, and its episode ends above, recorded.
-            if motion is None and motion_factory is not None:
-                motion = motion_factory(scene.table, [placed.mesh_world], config.seed)
-            elif motion is None:
-                motion = make_motion(
-                    config.robot,
-                    table=scene.table,
-                    obstacles_world=[placed.mesh_world],
-                    seed=config.seed,
-                )
+            assert motion is not None  # built above for a settled object
             explorer = Explorer(
                 planner,
                 detector,
@@ -196,8 +203,12 @@ def _run_episode(
         }
         rec.record(State.FAILED.value, len(views), time.perf_counter(), "error")
     finally:
-        # No motion: the episode ended before the robot was built (its summary says so).
-        motion_summary = {"robot": config.robot, "moves": 0} if motion is None else motion.summary()
+        # No robot (settle_failed): its summary's common keys, nothing moved.
+        if motion is None:
+            motion_summary = {"robot": config.robot, "moves": 0, "unreachable": 0}
+            motion_summary.update(camera_path_m=0.0, camera_path_deg=0.0)
+        else:
+            motion_summary = motion.summary()
         if own_motion and motion is not None:
             close = getattr(motion, "close", None)
             if close is not None:

@@ -24,7 +24,7 @@ Target-Driven Grasping", IROS 2022 (``ethz-asl/active_grasp``, ``nbv.py``), on v
   unknown 0.5 (1 bit), seen occupied 0.97 (``p_occupied``, OctoMap's upper clamping bound) and
   seen free 0.03 (``p_free``, the same confidence). OctoMap's lower bound, 0.12, lets 0.88^n of
   a ray through n seen free samples, and the 25-30 samples between the top of the 0.4 m cube
-  and a 10 cm object on the table leave 3-4 % of it: the gain then counts free space near the
+  and a 10 cm object on the table leave 2-4 % of it: the gain then counts free space near the
   cube's edge more than the box (with 0.12, in ``tests/test_planners.py``, an all-free box
   scored 1.6 times the same box unknown). Unknown space the rays reach first counts most;
   behind a seen surface almost nothing is reached. Samples are sqrt(3) voxels apart, so no

@@ -78,7 +78,8 @@ def replay(result: EpisodeResult) -> list[ReplayedView]:
     again = run_episode(result.config, on_step=keep)
     why = _difference(result, again)
     if why is not None:
-        packages = ("viewgrasp", "numpy", "scipy", "open3d", "trimesh")
+        # "source": the digest of the code (the version string stays 0.1.0 between commits).
+        packages = ("viewgrasp", "source", "numpy", "scipy", "open3d", "trimesh")
         if all(result.versions.get(k) == again.versions.get(k) for k in packages):
             raise ViewgraspError(
                 f"the episode does not replay ({why}) with the same versions as it was written"
