@@ -92,6 +92,7 @@ def test_empty_or_garbage_mesh_file(
     assert code != 0
     assert "broken.obj" in err
     assert err.startswith("viewgrasp: error:")
+    assert out == ""  # refused before the view table's header
     assert "Traceback" not in err + out
 
 

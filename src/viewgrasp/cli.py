@@ -269,10 +269,11 @@ def _print_view(record: ViewRecord) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .sim.objects import resolve_object
+    from .sim.objects import load_mesh, resolve_object
     from .state_machine import run_episode
 
     spec = resolve_object(args.object, scale=args.scale)  # fail before printing anything
+    load_mesh(spec)  # a broken mesh too (parsed once: the episode's loads reuse the parse)
     config = EpisodeConfig(
         # A mesh file by its absolute path, so that the record replays from any folder.
         object=str(spec.path) if spec.source == "file" else args.object,
