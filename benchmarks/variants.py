@@ -3,6 +3,7 @@ others: other BLAS kernels, SIMD paths and libm variants, each in its own proces
 
     .venv/bin/python benchmarks/variants.py [--no-quantise] [--out runs/variants] [--jobs 2]
         [--variants base,openblas-prescott,...] [--reference docs/benchmark]
+        [--objects report --planners pca,fixed --detector report]
 
 Each variant runs the README's report grid (5 objects x 10 poses x pca, fixed; seed 0, the arm,
 the report's detector, ``--verify``) with one worker in ``OUT/<variant>`` (``--resume``: a
@@ -10,7 +11,10 @@ killed run goes on where it stopped), then every variant is compared with ``base
 episode: the outcome (views, stop reason, verified, lifted) and every camera pose bit for bit
 (``compare_runs.py``), and with the committed ``--reference`` folder's ``episodes.csv`` by
 outcome and by motion (joint and camera paths, execution time: OMPL's paths among them). The
-target (#12) is 0 differences of 100 under every variant.
+target (#12) is 0 differences of 100 under every variant. ``--objects``, ``--planners`` and
+``--detector`` run another grid the same way (all ten poses; for example the default detector
+on unnamed objects); the committed reference is the report grid's, so another grid is compared
+with ``base`` only (``--reference none``, the default for any grid but the report's).
 
 What the variants change, all on the same CPU:
 - ``openblas-*``: ``OPENBLAS_CORETYPE`` picks another OpenBLAS kernel (Prescott: SSE3;
@@ -77,16 +81,21 @@ def _cpu_flags() -> set[str]:
     return set(line.partition(":")[2].split())
 
 
-GRID = [
-    "benchmark", "--objects", "report", "--poses", "0-9", "--planners", "pca,fixed",
-    "--seeds", "0", "--detector", "report", "--verify", "--workers", "1", "--quiet",
-    "--no-plots", "--resume",
-]  # fmt: skip
+#: The report's grid: what ``--objects``, ``--planners`` and ``--detector`` default to.
+REPORT_GRID = {"objects": "report", "planners": "pca,fixed", "detector": "report"}
 
 
-def _run(name: str, out: Path, quantise: bool) -> tuple[str, float, int]:
+def grid_args(objects: str, planners: str, detector: str) -> list[str]:
+    return [
+        "benchmark", "--objects", objects, "--poses", "0-9", "--planners", planners,
+        "--seeds", "0", "--detector", detector, "--verify", "--workers", "1", "--quiet",
+        "--no-plots", "--resume",
+    ]  # fmt: skip
+
+
+def _run(name: str, out: Path, quantise: bool, grid: list[str]) -> tuple[str, float, int]:
     folder = out / name
-    cmd = [str(Path(sys.executable).parent / "viewgrasp"), *GRID, "--out", str(folder)]
+    cmd = [str(Path(sys.executable).parent / "viewgrasp"), *grid, "--out", str(folder)]
     if not quantise:
         cmd.append("--no-quantise")
     env = {**os.environ, **VARIANTS[name]}
@@ -117,8 +126,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-quantise", action="store_true", help="run with --no-quantise")
     parser.add_argument("--jobs", type=int, default=2, help="variants run side by side")
     parser.add_argument("--variants", default=",".join(VARIANTS), help="comma-separated")
-    parser.add_argument("--reference", type=Path, default=Path("docs/benchmark"))
+    parser.add_argument(
+        "--reference", default=None, help="a committed folder (docs/benchmark for the report grid)"
+    )
+    for key, value in REPORT_GRID.items():
+        parser.add_argument(f"--{key}", default=value, help=f"the grid's {key} ({value})")
     args = parser.parse_args(argv)
+    report_grid = all(getattr(args, k) == v for k, v in REPORT_GRID.items())
+    if args.reference is None:
+        args.reference = "docs/benchmark" if report_grid else "none"
+    reference_dir = None if args.reference == "none" else Path(args.reference)
+    grid = grid_args(args.objects, args.planners, args.detector)
     names = [v.strip() for v in args.variants.split(",") if v.strip()]
     unknown = [n for n in names if n not in VARIANTS]
     if unknown:
@@ -129,16 +147,19 @@ def main(argv: list[str] | None = None) -> int:
     for name, missing in left_out.items():
         print(f"  {name}: left out, this CPU lacks {', '.join(missing)}")
     args.out.mkdir(parents=True, exist_ok=True)
-    print(f"{len(names)} variants of the report grid in {args.out} "
+    what = "the report grid" if report_grid else " ".join(grid[1:11])
+    print(f"{len(names)} variants of {what} in {args.out} "
           f"({'--no-quantise' if args.no_quantise else 'default settings'}), {args.jobs} at a time")
     quantise = not args.no_quantise
     with ThreadPoolExecutor(args.jobs) as pool:
-        for name, wall_s, code in pool.map(lambda n: _run(n, args.out, quantise), names):
+        for name, wall_s, code in pool.map(lambda n: _run(n, args.out, quantise, grid), names):
             print(f"  {name}: {'done' if code == 0 else f'exit {code}'} in {wall_s / 60:.1f} min",
                   flush=True)
     base = _episodes(args.out / "base")
-    reference = _outcomes(args.reference / "episodes.csv")
-    reference_motion = _outcomes(args.reference / "episodes.csv", MOTION)
+    reference = reference_motion = {}
+    if reference_dir is not None:
+        reference = _outcomes(reference_dir / "episodes.csv")
+        reference_motion = _outcomes(reference_dir / "episodes.csv", MOTION)
     print(f"\n| variant | environment | episodes | outcome differs from base | any camera pose bit "
           f"differs from base | outcome differs from {args.reference}/episodes.csv | motion"
           " (paths, execution time) differs from it |")
@@ -158,10 +179,13 @@ def main(argv: list[str] | None = None) -> int:
                         doc["grasp_lifted"])
                 )  # fmt: skip
                 outcome += 0 if same else 1
-        mine = _outcomes(args.out / name / "episodes.csv")
-        vs_ref = sum(1 for k, v in reference.items() if mine.get(k) != v)
-        motion = _outcomes(args.out / name / "episodes.csv", MOTION)
-        motion_ref = sum(1 for k, v in reference_motion.items() if motion.get(k) != v)
+        vs_ref: int | str = "-"
+        motion_ref: int | str = "-"
+        if reference_dir is not None:
+            mine = _outcomes(args.out / name / "episodes.csv")
+            vs_ref = sum(1 for k, v in reference.items() if mine.get(k) != v)
+            motion = _outcomes(args.out / name / "episodes.csv", MOTION)
+            motion_ref = sum(1 for k, v in reference_motion.items() if motion.get(k) != v)
         env = " ".join(f"{k}={v}" for k, v in VARIANTS[name].items()) or "-"
         print(f"| {name} | `{env}` | {len(runs)} | {outcome} | {bits} | {vs_ref} | {motion_ref} |")
         if name != "base":
