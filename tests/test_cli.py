@@ -151,6 +151,15 @@ def test_run_with_the_free_camera(capsys: pytest.CaptureFixture[str], tmp_path: 
     data = json.loads(path.read_text())
     assert data["robot"] == "free" and data["occlusion"] == {}
     assert "robot free" in out
+    assert "replaced" not in out
+    # The same file name with another detector: replaced, and said so.
+    again = ["run", "--object", "bowl", "--max-views", "1", "--robot", "free"]
+    again += ["--out", str(tmp_path)]
+    code, out, err = run_cli([*again, "--detector", "report"], capsys)
+    assert code == 0, err
+    assert "replaced an episode of other settings, detector 'antipodal2-tips6-smooth10'" in out
+    code, out, _ = run_cli([*again, "--detector", "report"], capsys)
+    assert "replaced" not in out  # the same settings again
 
 
 def test_shell_user_sees_no_traceback_for_an_unknown_object(tmp_path: Path) -> None:

@@ -6,6 +6,7 @@ Parses flags, builds a config, calls the library, prints.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -301,6 +302,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         from .truth.verify import verify_episode
 
         result = verify_episode(result)
+    replaced = _replaced_settings(Path(args.out) / result.file_name(), config)
     path = result.write_json(args.out)
     grasp = result.grasp
     if result.success and grasp is not None:
@@ -314,6 +316,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.verify:
         _print_verification(result)
     print(f"episode written to {path}")
+    if replaced:  # the file name holds object, pose, planner and seed only
+        print(f"  (it replaced an episode of other settings, {replaced}: give another --out to"
+              " keep both)")  # fmt: skip
     if args.report:
         from .viz.report import write_episode_report
 
@@ -335,6 +340,25 @@ def _print_verification(result: EpisodeResult) -> None:
     else:
         why = v.get("verified_reason") if not result.grasp_verified else v.get("lifted_reason")
         print(f"holds: no (the stop was wrong: {why})")
+
+
+def _replaced_settings(path: Path, config: EpisodeConfig) -> str:
+    """What differs between ``config`` and the episode already at ``path`` ("" if none is, or
+    it is unreadable: it is replaced either way)."""
+    from .episode import read_episode
+
+    if not path.is_file():
+        return ""
+    try:
+        old = read_episode(path).config
+    except ViewgraspError:
+        return ""
+    diffs = [
+        f"{f.name} {getattr(old, f.name)!r}"
+        for f in dataclasses.fields(config)
+        if getattr(old, f.name) != getattr(config, f.name)
+    ]
+    return ", ".join(diffs)
 
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
