@@ -160,6 +160,9 @@ def test_run_with_the_free_camera(capsys: pytest.CaptureFixture[str], tmp_path: 
     assert "replaced an episode of other settings, detector 'antipodal2-tips6-smooth10'" in out
     code, out, _ = run_cli([*again, "--detector", "report"], capsys)
     assert "replaced" not in out  # the same settings again
+    again[again.index("bowl")] = "024_bowl"  # the same object by its catalogue name
+    code, out, _ = run_cli([*again, "--detector", "report"], capsys)
+    assert "replaced" not in out
 
 
 def test_shell_user_sees_no_traceback_for_an_unknown_object(tmp_path: Path) -> None:
@@ -267,3 +270,16 @@ def test_outputs_are_checked_before_any_work(tmp_path: Path) -> None:
         _require_writable(str(a_file / "x.mcap"))
     with pytest.raises(ViewgraspError, match="is a file, not a folder"):
         _require_writable(str(a_file / "runs"), directory=True)
+
+
+def test_a_flat_mesh_placed_without_settling_is_a_clear_error(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    path = tmp_path / "sheet.stl"
+    corners = [[0, 0, 0], [0.1, 0, 0], [0.1, 0.1, 0], [0, 0.1, 0]]
+    trimesh.Trimesh(corners, [[0, 1, 2], [0, 2, 3]]).export(path)
+    code, out, err = run_cli(
+        ["run", "--object", str(path), "--no-settle", "--out", str(tmp_path)], capsys
+    )
+    assert code == 2 and "no convex obstacle" in err and "is it flat?" in err
+    assert "Traceback" not in out + err

@@ -116,6 +116,8 @@ def test_bad_frames_are_refused_with_what_is_valid(home_png: Path) -> None:
         explorer.observe(metres, K, HOME, depth_scale=0.001)
     with pytest.raises(FrameError, match=r"nearer than a depth camera returns.*another unit"):
         explorer.observe(metres / 1000, K, HOME)
+    with pytest.raises(FrameError, match=r"depth_scale too small\? \(0\.001 for millimetres"):
+        explorer.observe(depth_mm, K, HOME, depth_scale=1e-6)
     # The robot's own pixels do not count: an arm filling most of the image at 1 cm is masked.
     close = metres.copy()
     arm = np.zeros(close.shape, dtype=bool)

@@ -274,7 +274,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .state_machine import run_episode
 
     spec = resolve_object(args.object, scale=args.scale)  # fail before printing anything
-    load_mesh(spec)  # a broken mesh too (parsed once: the episode's loads reuse the parse)
     config = EpisodeConfig(
         # A mesh file by its absolute path, so that the record replays from any folder.
         object=str(spec.path) if spec.source == "file" else args.object,
@@ -290,6 +289,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         stable_views=args.stable_views,
         robot=args.robot,
     )
+    # A broken mesh fails here too, before the header; parsed as the episode will resolve it
+    # (by its absolute path), so the episode's loads reuse this parse.
+    load_mesh(resolve_object(config.object, scale=config.scale))
     _require_writable(args.out, directory=True)
     print(f"object {args.object}  pose {args.pose}  planner {args.planner}  seed {args.seed}")
     print(f"robot {config.robot}")
@@ -349,14 +351,19 @@ def _replaced_settings(path: Path, config: EpisodeConfig) -> str:
 
     if not path.is_file():
         return ""
+    from .sim.objects import resolve_object
+
     try:
         old = read_episode(path).config
+        # The object as resolved: `bowl` and `024_bowl` write the same file for the same object.
+        same_object = resolve_object(old.object).name == resolve_object(config.object).name
     except ViewgraspError:
         return ""
     diffs = [
         f"{f.name} {getattr(old, f.name)!r}"
         for f in dataclasses.fields(config)
         if getattr(old, f.name) != getattr(config, f.name)
+        and not (f.name == "object" and same_object)
     ]
     return ", ".join(diffs)
 

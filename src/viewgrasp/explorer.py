@@ -155,9 +155,12 @@ def _float_depth(depth: npt.NDArray[Any], depth_scale: float | None) -> npt.NDAr
     return depth if depth.dtype == np.float32 else depth.astype(np.float32)
 
 
-def _plausible_metres(depth: npt.NDArray[np.float32], depth_scale: float | None) -> None:
+def _plausible_metres(
+    depth: npt.NDArray[np.float32], depth_scale: float | None, *, integer: bool
+) -> None:
     """A ``FrameError`` naming the likely unit unless the median return of ``depth`` (the robot's
-    own pixels already 0) is a distance a depth camera of this kind sees, in metres."""
+    own pixels already 0) is a distance a depth camera of this kind sees, in metres
+    (``integer``: the image came as integers, scaled by ``depth_scale``)."""
     sample = depth[::7, ::7]
     with np.errstate(invalid="ignore"):
         returns = sample[np.isfinite(sample) & (sample > 0)]
@@ -172,11 +175,12 @@ def _plausible_metres(depth: npt.NDArray[np.float32], depth_scale: float | None)
             " pass depth_scale in metres per unit (0.001 for millimetres) or an image in metres"
         )
     if median < MIN_PLAUSIBLE_MEDIAN_DEPTH_M:
-        unit = (
-            "is the image already in metres (then drop depth_scale)?"
-            if depth_scale is not None
-            else "is it in another unit (kilometres?), or a depth_scale missing?"
-        )
+        if depth_scale is None:
+            unit = "is it in another unit (kilometres?)"
+        elif integer:
+            unit = "is depth_scale too small? (0.001 for millimetres)"
+        else:
+            unit = "is the image already in metres (then drop depth_scale)?"
         raise FrameError(
             f"depth image{given} has a median return of {median:.4g} m, nearer than a depth"
             f" camera returns ({MIN_PLAUSIBLE_MEDIAN_DEPTH_M} m): {unit}"
@@ -400,7 +404,8 @@ class Explorer:
                 f"the explorer stopped ({self.stop_reason}) after {self.views} frames;"
                 " make a new Explorer for a new object"
             )
-        depth = _float_depth(np.asarray(depth_m), depth_scale)
+        raw = np.asarray(depth_m)
+        depth = _float_depth(raw, depth_scale)
         H, W = depth.shape
         intr = intrinsics_from_K(K, W, H)
         T = rigid_pose(T_world_cam)
@@ -416,7 +421,7 @@ class Explorer:
             if robot:
                 depth = np.array(depth, copy=True)
                 depth[mask] = 0.0
-        _plausible_metres(depth, depth_scale)
+        _plausible_metres(depth, depth_scale, integer=raw.dtype.kind in "iu")
         return self._step(DepthFrame(depth, intr, T), robot)
 
     def _first_stable(self, grasps: tuple[Grasp, ...]) -> int | None:

@@ -21,6 +21,7 @@ import numpy as np
 import trimesh
 from threadpoolctl import threadpool_limits
 
+from ._errors import ViewgraspError
 from ._version import __version__, source_digest
 from .episode import EpisodeConfig, EpisodeResult, StopReason, Transition, ViewRecord
 from .explorer import Explorer, ExplorerStep
@@ -166,9 +167,13 @@ def _run_episode(
                     obstacles_world=[placed.mesh_world],
                     seed=config.seed,
                 )
-        except Exception:
-            if settled_ok:
-                raise
+        except Exception as exc:
+            if settled_ok:  # with --no-settle a flat mesh gets here: say what, not a traceback
+                raise ViewgraspError(
+                    f"cannot build the {config.robot} robot around '{spec.name}': its mesh gives"
+                    f" the arm no convex obstacle ({type(exc).__name__}: {exc}); is it flat?"
+                    " (settled, a flat mesh ends settle_failed; --robot free has no arm)"
+                ) from exc
             # An object that cannot settle (a flat mesh) may give the arm no collision body
             # either: its episode ends settle_failed below, recorded, with no robot.
             motion = None

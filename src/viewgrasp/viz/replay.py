@@ -109,5 +109,5 @@ def _difference(recorded: EpisodeResult, again: EpisodeResult) -> str | None:
 
 
 def _versions_text(versions: dict[str, str]) -> str:
-    keys = ("numpy", "scipy", "open3d", "trimesh")
+    keys = ("source", "numpy", "scipy", "open3d", "trimesh")
     return ", ".join(f"{k} {versions[k]}" for k in keys if k in versions) or "no versions recorded"
