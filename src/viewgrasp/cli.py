@@ -348,11 +348,10 @@ def _replaced_settings(path: Path, config: EpisodeConfig) -> str:
     """What differs between ``config`` and the episode already at ``path`` ("" if none is, or
     it is unreadable: it is replaced either way)."""
     from .episode import read_episode
+    from .sim.objects import resolve_object
 
     if not path.is_file():
         return ""
-    from .sim.objects import resolve_object
-
     try:
         old = read_episode(path).config
         # The object as resolved: `bowl` and `024_bowl` write the same file for the same object.

@@ -50,6 +50,7 @@ from .results import (
     mean,
     motion_columns,
     read_meta,
+    results_file,
     settings_differences,
     write_summary,
     write_text_atomic,
@@ -575,7 +576,6 @@ def error_line(traceback_text: str | None) -> str:
 def stored_errors(out_dir: str | os.PathLike[str]) -> list[tuple[EpisodeKey, str]]:
     """The episodes of a benchmark folder that raised, with their tracebacks."""
     folder = Path(out_dir)
-    if not (folder / "results.sqlite").exists():
-        raise ConfigError(f"'{folder}' holds no benchmark (no results.sqlite)")
+    results_file(folder)  # a folder without results is an error, not a new empty store
     with contextlib.closing(_Store(folder)) as store:
         return store.errors()

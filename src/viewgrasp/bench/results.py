@@ -280,17 +280,23 @@ def summarize(out_dir: str | os.PathLike[str]) -> Summary:
     return _grouped(folder, meta, rows)
 
 
-def _read_folder(
-    folder: Path,
-) -> tuple[dict[str, Any], list[dict[str, Any]], dict[tuple[str, int, int], bool]]:
-    """A benchmark folder's settings, its episode rows (unmarked) and its feasibility bound
-    (empty without ``feasible.csv``)."""
-    path, meta = folder / "results.sqlite", read_meta(folder)
+def results_file(folder: Path) -> Path:
+    """``folder``'s ``results.sqlite``, or a ``BenchmarkError`` saying it has none."""
+    path = folder / "results.sqlite"
     if not path.is_file():
         raise BenchmarkError(
             f"no benchmark results in '{folder}' (results.sqlite is missing); run"
             f" `viewgrasp benchmark --out {folder}` first"
         )
+    return path
+
+
+def _read_folder(
+    folder: Path,
+) -> tuple[dict[str, Any], list[dict[str, Any]], dict[tuple[str, int, int], bool]]:
+    """A benchmark folder's settings, its episode rows (unmarked) and its feasibility bound
+    (empty without ``feasible.csv``)."""
+    path, meta = results_file(folder), read_meta(folder)
     try:
         with contextlib.closing(sqlite3.connect(path)) as con:
             have = {row[1] for row in con.execute("PRAGMA table_info(episodes)")}

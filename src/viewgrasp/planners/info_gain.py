@@ -39,8 +39,10 @@ arm moves to the nearest reachable view of the same point and records the fallba
 
 from __future__ import annotations
 
+import functools
 import itertools
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -185,11 +187,7 @@ def occlusion_aware_gain(
     )
     if rays is None:
         return 0.0
-    # Per state (OUTSIDE, UNKNOWN, FREE, OCCUPIED = -1, 0, 1, 2): occupancy and its entropy.
-    p = np.array([0.0, 0.5, p_free, p_occupied])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        entropy = -(p * np.log2(p) + (1.0 - p) * np.log2(1.0 - p))
-    entropy[0] = 0.0
+    p, entropy = _occupancy_tables(p_free, p_occupied)
     state = volume.padded_states()[rays.keys].astype(np.intp) + 1
     transmit = (1.0 - p[state]).reshape(rays.shape)
     reach = np.ones(rays.shape)
@@ -197,6 +195,19 @@ def occlusion_aware_gain(
     (counted,) = np.nonzero(entropy[state] > 0)
     counted = counted[rays.in_box(counted, box_min_world, box_max_world)]
     return float(np.dot(reach.reshape(-1)[counted], entropy[state[counted]]))
+
+
+@functools.lru_cache(maxsize=8)
+def _occupancy_tables(p_free: float, p_occupied: float) -> tuple[FloatArray, FloatArray]:
+    """Per state (OUTSIDE, UNKNOWN, FREE, OCCUPIED = -1, 0, 1, 2, shifted by one): occupancy
+    and its entropy [bits], read-only (built once, not per candidate view)."""
+    p = np.array([0.0, 0.5, p_free, p_occupied])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        entropy = -(p * np.log2(p) + (1.0 - p) * np.log2(1.0 - p))
+    entropy[0] = 0.0
+    for table in (p, entropy):
+        table.setflags(write=False)
+    return p, entropy
 
 
 #: The gains ``InfoGainPlanner.gain`` names.
@@ -311,25 +322,14 @@ class InfoGainPlanner:
         """(K,) gain of each candidate pose and what kind of gain it is (for the record)."""
         assert state.volume is not None
         volume, intr, n = state.volume, self.intrinsics, self.downsample
+        gain_of: Callable[..., float] = rear_side_gain
         if self.gain == "occlusion_aware":
-            gains = [
-                occlusion_aware_gain(
-                    volume,
-                    T,
-                    intr,
-                    box_min_world,
-                    box_max_world,
-                    downsample=n,
-                    p_free=self.p_free,
-                    p_occupied=self.p_occupied,
-                )
-                for T in poses
-            ]
-        else:
-            gains = [
-                rear_side_gain(volume, T, intr, box_min_world, box_max_world, downsample=n)
-                for T in poses
-            ]
+            gain_of = functools.partial(
+                occlusion_aware_gain, p_free=self.p_free, p_occupied=self.p_occupied
+            )
+        gains = [
+            gain_of(volume, T, intr, box_min_world, box_max_world, downsample=n) for T in poses
+        ]
         return np.array(gains, dtype=np.float64), {"gain_kind": self.gain}
 
 

@@ -78,9 +78,7 @@ def replay(result: EpisodeResult) -> list[ReplayedView]:
     again = run_episode(result.config, on_step=keep)
     why = _difference(result, again)
     if why is not None:
-        # "source": the digest of the code (the version string stays 0.1.0 between commits).
-        packages = ("viewgrasp", "source", "numpy", "scipy", "open3d", "trimesh")
-        if all(result.versions.get(k) == again.versions.get(k) for k in packages):
+        if all(result.versions.get(k) == again.versions.get(k) for k in ("viewgrasp", *_COMPARED)):
             raise ViewgraspError(
                 f"the episode does not replay ({why}) with the same versions as it was written"
                 " with: the record (its config, its views) was changed after the episode ran;"
@@ -108,6 +106,13 @@ def _difference(recorded: EpisodeResult, again: EpisodeResult) -> str | None:
     return None
 
 
+#: The versions a replay's refusal names and compares ("source": the digest of the code, as the
+#: version string stays 0.1.0 between commits).
+_COMPARED = ("source", "numpy", "scipy", "open3d", "trimesh")
+
+
 def _versions_text(versions: dict[str, str]) -> str:
-    keys = ("source", "numpy", "scipy", "open3d", "trimesh")
-    return ", ".join(f"{k} {versions[k]}" for k in keys if k in versions) or "no versions recorded"
+    return (
+        ", ".join(f"{k} {versions[k]}" for k in _COMPARED if k in versions)
+        or "no versions recorded"
+    )
