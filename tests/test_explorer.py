@@ -87,7 +87,7 @@ def test_float_metres_and_millimetres_with_scale_agree(home_png: Path) -> None:
 def test_bad_frames_are_refused_with_what_is_valid(home_png: Path) -> None:
     depth_mm = read_png(home_png)
     explorer = Explorer()
-    with pytest.raises(FrameError, match=r"depth_scale=0\.001"):
+    with pytest.raises(viewgrasp.DepthUnitError, match=r"depth_scale=0\.001"):
         explorer.observe(depth_mm, K, HOME)  # uint16 millimetres without a scale
     with pytest.raises(FrameError, match="another unit"):
         explorer.observe(depth_mm.astype(np.float32), K, HOME)  # float millimetres
@@ -109,7 +109,8 @@ def test_bad_frames_are_refused_with_what_is_valid(home_png: Path) -> None:
     with pytest.raises(FrameError, match="depth_scale must be"):
         explorer.observe(depth_mm, K, HOME, depth_scale=-1.0)
     # A scale that leaves the image in another unit: millimetres as metres, metres scaled twice.
-    with pytest.raises(FrameError, match=r"after depth_scale=1\.0 has a median return of"):
+    unit = viewgrasp.DepthUnitError  # a FrameError the ROS node can tell apart
+    with pytest.raises(unit, match=r"after depth_scale=1\.0 has a median return of"):
         explorer.observe(depth_mm, K, HOME, depth_scale=1.0)
     metres = depth_mm.astype(np.float32) / 1000
     with pytest.raises(FrameError, match=r"nearer than a depth camera returns.*drop depth_scale"):

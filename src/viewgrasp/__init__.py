@@ -7,6 +7,7 @@ simulator's); ``run_episode`` is one simulated episode, the simulator feeding an
 from __future__ import annotations
 
 from ._errors import ConfigError as ConfigError
+from ._errors import DepthUnitError as DepthUnitError
 from ._errors import FrameError as FrameError
 from ._errors import MeshError as MeshError
 from ._errors import PerceptionError as PerceptionError

@@ -31,3 +31,8 @@ class PerceptionError(ViewgraspError):
 
 class FrameError(ViewgraspError, ValueError):
     """A depth frame, camera matrix or camera pose that cannot be used (shape, unit, not rigid)."""
+
+
+class DepthUnitError(FrameError):
+    """A depth image that is not in metres as given (an integer image without ``depth_scale``,
+    or a median return no depth camera gives): its source's unit is wrong, not its content."""

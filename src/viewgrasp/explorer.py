@@ -36,7 +36,7 @@ from typing import Any, Final, Literal
 import numpy as np
 import numpy.typing as npt
 
-from ._errors import ConfigError, FrameError
+from ._errors import ConfigError, DepthUnitError, FrameError
 from ._validate import is_number, require
 from .grasp.base import Grasp, GraspDetector, LastResort, UncertainSpace
 from .grasp.registry import DEFAULT_DETECTOR, make_detector
@@ -147,7 +147,7 @@ def _float_depth(depth: npt.NDArray[Any], depth_scale: float | None) -> npt.NDAr
             )
         return (depth.astype(np.float64) * float(depth_scale)).astype(np.float32)
     if kind in "iu":
-        raise FrameError(
+        raise DepthUnitError(
             f"depth image is {depth.dtype}, not metres: a RealSense 16UC1 image is in millimetres"
             " (its depth unit); pass depth_scale=0.001 (metres per unit) or a float32 image in"
             " metres"
@@ -158,8 +158,8 @@ def _float_depth(depth: npt.NDArray[Any], depth_scale: float | None) -> npt.NDAr
 def _plausible_metres(
     depth: npt.NDArray[np.float32], depth_scale: float | None, *, integer: bool
 ) -> None:
-    """A ``FrameError`` naming the likely unit unless the median return of ``depth`` (the robot's
-    own pixels already 0) is a distance a depth camera of this kind sees, in metres
+    """A ``DepthUnitError`` naming the likely unit unless the median return of ``depth`` (the
+    robot's own pixels already 0) is a distance a depth camera of this kind sees, in metres
     (``integer``: the image came as integers, scaled by ``depth_scale``)."""
     sample = depth[::7, ::7]
     with np.errstate(invalid="ignore"):
@@ -169,7 +169,7 @@ def _plausible_metres(
     median = float(np.median(returns))
     given = "" if depth_scale is None else f" after depth_scale={depth_scale!r}"
     if median > MAX_PLAUSIBLE_MEDIAN_DEPTH_M:
-        raise FrameError(
+        raise DepthUnitError(
             f"depth image{given} has a median return of {median:.4g} 'metres', more than any"
             f" depth camera sees ({MAX_PLAUSIBLE_MEDIAN_DEPTH_M:.0f} m): it is in another unit;"
             " pass depth_scale in metres per unit (0.001 for millimetres) or an image in metres"
@@ -181,7 +181,7 @@ def _plausible_metres(
             unit = "is depth_scale too small? (0.001 for millimetres)"
         else:
             unit = "is the image already in metres (then drop depth_scale)?"
-        raise FrameError(
+        raise DepthUnitError(
             f"depth image{given} has a median return of {median:.4g} m, nearer than a depth"
             f" camera returns ({MIN_PLAUSIBLE_MEDIAN_DEPTH_M} m): {unit}"
         )

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ._errors import ViewgraspError
+from ._errors import DepthUnitError, ViewgraspError
 from .explorer import Explorer, ExplorerStep
 from .geometry import make_pose, matrix_to_quat_wxyz, quat_wxyz_to_matrix
 
@@ -74,7 +74,7 @@ class FrameHandler:
             )
         except ViewgraspError as exc:
             hint = ""
-            if "depth_scale" in str(exc):  # the Explorer's advice; the node has no such option
+            if isinstance(exc, DepthUnitError):  # its advice names depth_scale; the node has none
                 hint = (" (REP 118: a 16UC1 image is in millimetres, a 32FC1 image in metres;"
                         f" this {encoding} image is not: fix its publisher)")  # fmt: skip
             self.log.append(f"frame at {stamp_s:.3f} s refused: {exc}{hint}")
