@@ -9,7 +9,9 @@ STAMP := $(VENV)/.installed
 # The environment is installed exactly from requirements.lock (every package pinned, with its
 # hashes, for CPython 3.11 on x86_64 Linux); pyproject.toml keeps version ranges for library
 # users. Elsewhere (no wheel in the lock for that platform) `make` falls back to the ranges.
-# `make lock` re-resolves the lock from pyproject.toml with uv (pinned below).
+# `make lock` re-resolves the lock from pyproject.toml with uv (pinned below), keeping every pin
+# the lock already has that pyproject.toml still allows (uv prefers the versions in its output
+# file): a new dependency does not upgrade the others. `make lock UPGRADE=--upgrade` does.
 LOCK := requirements.lock
 UV_VERSION := 0.13.8
 LOCKED_PLATFORM := $(shell [ "$$(uname -sm)" = "Linux x86_64" ] && echo yes)
@@ -29,8 +31,9 @@ endif
 lock:
 	$(PYTHON) -m venv $(VENV)-uv
 	$(VENV)-uv/bin/python -m pip install --quiet uv==$(UV_VERSION)
+	cp $(LOCK) $(LOCK).new
 	$(VENV)-uv/bin/uv pip compile pyproject.toml --extra dev --generate-hashes --no-header \
-		--python-version 3.11 --python-platform x86_64-manylinux_2_35 -o $(LOCK).new
+		--python-version 3.11 --python-platform x86_64-manylinux_2_35 $(UPGRADE) -o $(LOCK).new
 	{ echo '# The exact environment of `make` and CI: `make lock` writes it from pyproject.toml.'; \
 	  cat $(LOCK).new; } > $(LOCK) && rm $(LOCK).new
 
