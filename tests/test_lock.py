@@ -14,8 +14,8 @@ from packaging.utils import canonicalize_name
 from packaging.version import Version
 
 ROOT = Path(__file__).resolve().parents[1]
-LOCKED_PLATFORM = {
-    **default_environment(),
+LOCKED_PLATFORM: dict[str, str] = {
+    **{str(k): str(v) for k, v in default_environment().items()},
     "sys_platform": "linux",
     "platform_machine": "x86_64",
     "python_version": "3.11",
