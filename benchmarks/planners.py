@@ -12,6 +12,7 @@ and the oracle CSV of ``benchmarks/oracle.py`` for the same keys, and writes int
   comparison against ``--reference`` (McNemar's exact test on the same object, pose and seed);
 - ``holds_by_view.png`` / ``.svg``: the cumulative curve with the bound;
 - ``holds_per_object.png`` / ``.svg``: one bar per planner and object, the bound as a tick.
+- ``holds_matrix.png`` / ``.svg``: the same as a matrix, held/episodes per object and planner.
 """
 
 from __future__ import annotations
@@ -37,7 +38,11 @@ def main() -> int:
         read_oracle,
     )
     from viewgrasp.bench.results import format_table, holds_row, paired_comparisons, summarize
-    from viewgrasp.viz.planner_plots import holds_by_view_figure, holds_per_object_figure
+    from viewgrasp.viz.planner_plots import (
+        holds_by_view_figure,
+        holds_matrix_figure,
+        holds_per_object_figure,
+    )
     from viewgrasp.viz.plots import read_episodes_csv
     from viewgrasp.viz.style import save_figure
 
@@ -126,6 +131,7 @@ def main() -> int:
     by_view = holds_by_view_figure(rows, covered, max_views=args.max_views)
     save_figure(by_view, out / "holds_by_view")
     save_figure(holds_per_object_figure(rows, covered), out / "holds_per_object")
+    save_figure(holds_matrix_figure(rows, covered), out / "holds_matrix")
     print("\n".join(lines[:20]))
     print(f"wrote {out / 'comparison.md'} and the figures")
     return 0

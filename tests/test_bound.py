@@ -95,3 +95,34 @@ def test_the_bound_curve_is_never_below_a_planner() -> None:
     for label, values in curves.items():
         assert np.all(ours[0] >= values - 1e-9), label
     assert len(holds_per_object_figure(rows, bound).axes) == 1
+
+
+def test_the_holds_matrix_prints_each_cells_count() -> None:
+    from viewgrasp.viz.planner_plots import holds_matrix_figure
+    from viewgrasp.viz.plots import EpisodeRow
+
+    held = {("a", 0): (True, True), ("a", 1): (True, False), ("b", 0): (False, False)}
+    dicts = [
+        row(obj, pose, planner, 3, ok)
+        for (obj, pose), oks in held.items()
+        for planner, ok in zip(("fixed", "random"), oks, strict=True)
+    ]
+    fields = ("object", "pose", "planner", "seed", "status", "success", "views", "stop_reason")
+    rows = [
+        EpisodeRow(**{f: d[f] for f in fields}, grasp_verified=d["grasp_verified"],
+                   grasp_lifted=d["grasp_lifted"])
+        for d in dicts
+    ]  # fmt: skip
+    bound = bound_views({}, dicts)  # the planners' episodes as the only witnesses
+    ax = holds_matrix_figure(rows, bound).axes[0]
+    cells = {
+        (round(t.get_position()[1]), round(t.get_position()[0])): t.get_text() for t in ax.texts
+    }
+    # Rows a, b; columns fixed, random, bound: a held twice with fixed, once with random, and
+    # the bound holds wherever a planner did.
+    assert cells == {
+        (0, 0): "2/2", (0, 1): "1/2", (0, 2): "2/2",
+        (1, 0): "0/1", (1, 1): "0/1", (1, 2): "0/1",
+    }  # fmt: skip
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["fixed", "random", "bound"]
+    assert len(holds_matrix_figure([], bound).axes) == 1

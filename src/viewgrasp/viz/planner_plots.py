@@ -6,8 +6,10 @@
   dashed curve, marked as a bound.
 - ``holds_per_object_figure``: per object, the share of its episodes that held, one bar per
   planner, and the bound's share as a black tick.
+- ``holds_matrix_figure``: the same numbers as a matrix, objects by planners and the bound, each
+  cell "held/episodes" on a colour of its share: the figure to read 9 planners on 73 objects.
 
-Both are built from ``episodes.csv`` rows and a bound mapping only.
+All are built from ``episodes.csv`` rows and a bound mapping only.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+from matplotlib import colormaps
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
@@ -116,4 +119,66 @@ def holds_per_object_figure(
     labels.append(BOUND_LABEL)
     fig.legend(handles, labels, loc="outside lower center", ncol=min(6, len(labels)), fontsize=8)
     fig.suptitle("Holds per object, every planner and the bound", fontsize=10)
+    return fig
+
+
+def holds_matrix_figure(rows: Sequence[EpisodeRow], bound: Mapping[Key, int | None]) -> Figure:
+    """Objects (rows) by planners and the bound (columns): held/episodes, coloured by share.
+
+    The bound's column counts the object's keys where the bound holds at all (module doc); the
+    planners' columns, their episodes that held. Long catalogues are split into side-by-side
+    panels of at most 40 objects."""
+    if not rows:
+        return empty_figure("Holds per object")
+    planners = unique_in_order(r.planner for r in rows)
+    objects = unique_in_order(r.object for r in rows)
+    columns = [*planners, "bound"]
+    counts = np.zeros((len(objects), len(columns)), dtype=int)
+    totals = np.zeros_like(counts)
+    index = {obj: i for i, obj in enumerate(objects)}
+    for r in rows:
+        j = planners.index(r.planner)
+        counts[index[r.object], j] += _held(r)
+        totals[index[r.object], j] += 1
+    for key in {_key(r) for r in rows}:
+        counts[index[key[0]], -1] += bound.get(key) is not None
+        totals[index[key[0]], -1] += 1
+    panels = -(-len(objects) // 40)
+    per_panel = -(-len(objects) // panels)
+    label_w = 0.075 * max(len(o) for o in objects) + 0.2
+    fig = Figure(
+        figsize=(panels * (label_w + 0.5 * len(columns)) + 0.9, 1.5 + 0.19 * per_panel),
+        layout="constrained",
+    )
+    axes = fig.subplots(1, panels, squeeze=False)[0]
+    cmap = colormaps["viridis"]
+    image = None
+    for p, ax in enumerate(axes):
+        names = objects[p * per_panel : (p + 1) * per_panel]
+        held = counts[p * per_panel : p * per_panel + len(names)]
+        total = totals[p * per_panel : p * per_panel + len(names)]
+        share = np.where(total > 0, 100.0 * held / np.maximum(total, 1), np.nan)
+        image = ax.imshow(share, cmap=cmap, vmin=0, vmax=100, aspect="auto")
+        for i in range(len(names)):
+            for j in range(len(columns)):
+                rgb = cmap(share[i, j] / 100.0)[:3] if total[i, j] else (1.0, 1.0, 1.0)
+                ink = "black" if 0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2] > 0.5 else "white"
+                text = f"{held[i, j]}/{total[i, j]}" if total[i, j] else "-"
+                ax.text(j, i, text, ha="center", va="center", fontsize=5.5, color=ink)
+        ax.set_xticks(range(len(columns)), columns, rotation=60, ha="right", fontsize=7)
+        ax.set_yticks(range(len(names)), names, fontsize=7)
+        ax.set_xticks(np.arange(len(columns) + 1) - 0.5, minor=True)
+        ax.set_yticks(np.arange(len(names) + 1) - 0.5, minor=True)
+        ax.grid(which="minor", color="white", linewidth=0.6)
+        ax.tick_params(which="minor", length=0)
+        # The bound is not a planner: a black rule sets its column apart.
+        ax.axvline(len(planners) - 0.5, color="black", linewidth=1.5)
+    if image is not None:
+        bar = fig.colorbar(image, ax=list(axes), shrink=0.6, pad=0.01)
+        bar.set_label("episodes whose stop grasp holds (%)")
+    fig.suptitle(
+        "Holds per object: episodes whose stop grasp holds / episodes, every planner and the"
+        " bound (the oracle with the planners as witnesses, not a planner)",
+        fontsize=9,
+    )
     return fig
