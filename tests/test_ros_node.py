@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from viewgrasp import Explorer
+from viewgrasp import ConfigError, Explorer
 from viewgrasp.episode import EpisodeConfig
-from viewgrasp.ros_node import FrameHandler, pose_msg_fields
+from viewgrasp.ros_node import FrameHandler, pose_from_fields, pose_msg_fields
 from viewgrasp.state_machine import run_episode
 from viewgrasp.viz.replay import replay
 
@@ -51,13 +51,64 @@ def test_bad_frames_are_refused_with_what_was_wrong(
     assert "bytes" in handler.log[-1]
     assert handler.handle(data, "16UC1", 640, 480, K, (640, 480), None, 1.0) is None
     assert "no camera pose in TF" in handler.log[-1]
+    metres = (mm.astype(np.float32) * 1000).tobytes()  # 32FC1 in the wrong unit
+    assert handler.handle(metres, "32FC1", 640, 480, K, (640, 480), T, 1.0) is None
+    assert "unit" in handler.log[-1] and "REP 118" in handler.log[-1]
+    empty = np.zeros_like(mm).tobytes()  # a camera warming up: skipped, logged once
+    assert handler.handle(empty, "16UC1", 640, 480, K, (640, 480), T, 1.1) is None
+    assert handler.handle(empty, "16UC1", 640, 480, K, (640, 480), T, 1.2) is None
+    assert sum("no depth return" in line for line in handler.log) == 1
     assert handler.handle(data, "16UC1", 640, 480, K, (640, 480), T, 2.0) is not None
     assert handler.handle(data, "16UC1", 640, 480, K, (640, 480), T, 1.5) is None
     assert "not newer" in handler.log[-1]
-    metres = (mm.astype(np.float32) * 1000).tobytes()  # 32FC1 in the wrong unit
-    assert handler.handle(metres, "32FC1", 640, 480, K, (640, 480), T, 3.0) is None
-    assert "unit" in handler.log[-1] and "REP 118" in handler.log[-1]
     assert handler.explorer.views == 1  # only the good frame counted
+
+
+def test_a_stream_counts_one_view_per_requested_pose(
+    frames: list[tuple[np.ndarray, np.ndarray]],
+) -> None:
+    # A camera streams 30 frames a second while the arm stands and moves: only the first frame
+    # (the arm's start) and then a frame at each requested view are views.
+    handler = FrameHandler(Explorer("fixed", rng=0))
+    mm, T = frames[0]
+    data = mm.tobytes()
+    first = handler.handle(data, "16UC1", 640, 480, K, (640, 480), T, 0.0)
+    assert first is not None and first.next_T_world_cam is not None
+    for i in range(1, 31):  # a second at the start pose: not the next view
+        assert handler.handle(data, "16UC1", 640, 480, K, (640, 480), T, i / 30) is None
+    assert handler.explorer.views == 1
+    assert sum("waiting for the camera" in line for line in handler.log) == 1
+    near = first.next_T_world_cam.copy()
+    near[:3, 3] += [0.01, 0.0, 0.0]  # 1 cm off: within the 2 cm tolerance
+    mm2 = frames[1][0]
+    step = handler.handle(mm2.tobytes(), "16UC1", 640, 480, K, (640, 480), near, 2.0)
+    assert step is not None and handler.explorer.views == 2
+    # Infinite tolerances take every new frame, as before.
+    every = FrameHandler(Explorer("fixed", rng=0), view_tolerance_m=np.inf,
+                         view_tolerance_deg=np.inf)  # fmt: skip
+    for i in range(3):
+        every.handle(data, "16UC1", 640, 480, K, (640, 480), T, float(i))
+    assert every.explorer.views == 3
+    with pytest.raises(ConfigError, match="view_tolerance_m"):
+        FrameHandler(Explorer("fixed"), view_tolerance_m=-1.0)
+
+
+def test_a_stopped_explorer_is_logged_once_and_reset_starts_again(
+    frames: list[tuple[np.ndarray, np.ndarray]],
+) -> None:
+    mm, T = frames[0]
+    handler = FrameHandler(Explorer("fixed", max_views=1), factory=lambda: Explorer("fixed"))
+    assert handler.handle(mm.tobytes(), "16UC1", 640, 480, K, (640, 480), T, 0.0) is not None
+    assert handler.explorer.stop_reason is not None  # the view limit of 1
+    for i in range(1, 4):
+        assert handler.handle(mm.tobytes(), "16UC1", 640, 480, K, (640, 480), T, i) is None
+    assert sum("has stopped" in line for line in handler.log) == 1
+    assert "~reset" in handler.log[-1]
+    assert handler.reset()
+    assert handler.explorer.views == 0 and handler.explorer.stop_reason is None
+    assert handler.handle(mm.tobytes(), "16UC1", 640, 480, K, (640, 480), T, 5.0) is not None
+    assert handler.explorer.views == 1
+    assert not FrameHandler(Explorer("fixed")).reset()  # no factory: refused, said so
 
 
 def _free_port() -> int:
@@ -97,6 +148,8 @@ def test_the_node_on_a_real_roscore_suggests_the_offline_views(
             break
         expected.append(step.next_T_world_cam[:3, 3])
     assert expected, "the episode has views to suggest"
+    # The episode's last frame stops on a grasp: the node publishes the hand's pose for it.
+    assert step.grasp is not None and len(frames) == len(expected) + 1
     env = {**os.environ, "ROS_MASTER_URI": f"http://127.0.0.1:{_free_port()}",
            "ROS_HOME": str(tmp_path), "ROS_LOG_DIR": str(tmp_path)}  # fmt: skip
     port = env["ROS_MASTER_URI"].rsplit(":", 1)[1]
@@ -115,6 +168,10 @@ def test_the_node_on_a_real_roscore_suggests_the_offline_views(
         rospy.Subscriber("/viewgrasp/next_view", PoseStamped,
                          lambda m: got.append(np.array([m.pose.position.x, m.pose.position.y,
                                                         m.pose.position.z])))  # fmt: skip
+        grasps: list[np.ndarray] = []
+        rospy.Subscriber("/viewgrasp/grasp", PoseStamped,
+                         lambda m: grasps.append(pose_from_fields(m.pose.position,
+                                                                  m.pose.orientation)))  # fmt: skip
         info_pub = rospy.Publisher("/camera/depth/camera_info", CameraInfo, queue_size=1,
                                    latch=True)  # fmt: skip
         image_pub = rospy.Publisher("/camera/depth/image_rect_raw", Image, queue_size=1)
@@ -124,7 +181,7 @@ def test_the_node_on_a_real_roscore_suggests_the_offline_views(
         deadline = time.time() + 60
         while image_pub.get_num_connections() == 0 and time.time() < deadline:
             time.sleep(0.2)
-        for k, (mm, T) in enumerate(frames[: len(expected)]):
+        for k, (mm, T) in enumerate(frames):
             stamp = rospy.Time.from_sec(10.0 + k)
             tf = TransformStamped()
             tf.header.stamp, tf.header.frame_id = stamp, "world"
@@ -141,11 +198,14 @@ def test_the_node_on_a_real_roscore_suggests_the_offline_views(
             image.header.stamp, image.header.frame_id = stamp, "camera_optical"
             image_pub.publish(image)
             wait = time.time() + 30
-            while len(got) <= k and time.time() < wait:
+            while len(got) + len(grasps) <= k and time.time() < wait:
                 time.sleep(0.1)
         assert len(got) == len(expected)
         for a, b in zip(got, expected, strict=True):
             np.testing.assert_allclose(a, b, atol=1e-9)
+        assert len(grasps) == 1
+        np.testing.assert_allclose(grasps[0], step.grasp.T_world_hand, atol=1e-6)
+        assert np.linalg.norm(grasps[0][:3, 3] - step.grasp.T_world_grasp[:3, 3]) > 0.1
     finally:
         for p in (node, core):
             if p is not None:

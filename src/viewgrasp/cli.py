@@ -199,6 +199,18 @@ def build_parser() -> argparse.ArgumentParser:
     ros.add_argument("--depth-topic", default="/camera/depth/image_rect_raw")
     ros.add_argument("--info-topic", default="/camera/depth/camera_info")
     ros.add_argument("--max-views", type=int, default=10, help="view limit (10)")
+    ros.add_argument(
+        "--view-tolerance-m",
+        type=float,
+        default=0.02,
+        help="a frame counts as the requested view within this distance of it (0.02 m)",
+    )
+    ros.add_argument(
+        "--view-tolerance-deg",
+        type=float,
+        default=5.0,
+        help="... and this angle (5 deg); 'inf' for both: every new frame is a view",
+    )
 
     export = sub.add_parser(
         "export",
@@ -469,6 +481,7 @@ def _cmd_ros(args: argparse.Namespace) -> int:
         planner=args.planner, detector=args.detector, world_frame=args.world_frame,
         camera_frame=args.camera_frame, depth_topic=args.depth_topic,
         info_topic=args.info_topic, max_views=args.max_views,
+        view_tolerance_m=args.view_tolerance_m, view_tolerance_deg=args.view_tolerance_deg,
     )  # fmt: skip
     return 0
 

@@ -7,31 +7,48 @@ and its ``sensor_msgs/CameraInfo``, looks up the camera pose in TF (``world_fram
 
 - ``~next_view`` (``geometry_msgs/PoseStamped``, frame ``world_frame``): where to look next;
 - ``~grasp`` (``geometry_msgs/PoseStamped``) and ``~grasp_width`` (``std_msgs/Float32``, m):
-  the grasp once the stop decision finds one (the Panda hand frame: z approach, y closing);
+  the grasp once the stop decision finds one, as the pose of the Panda hand frame
+  (``panda_hand``, ``Grasp.T_world_hand``: z approach, y closing; the fingertips' contact
+  midpoint lies ``grasp_target_z_m`` = 10.5 cm ahead of it along z);
 - ``~fused_cloud`` (``sensor_msgs/PointCloud2``, x y z float32, frame ``world_frame``).
 
-Bad frames (an encoding other than 16UC1/32FC1, a size that is not the CameraInfo's, no TF at
-the stamp, a frame older than the last one, a frame after the explorer stopped) are logged with
-what was wrong and skipped: the node keeps running. The ROS side is thin: :class:`FrameHandler`
+and listens to ``~reset`` (``std_msgs/Empty``): a new exploration (a new Explorer, same
+settings), for the next object or after a stop.
+
+A camera streams frames at 30 Hz while the arm moves; a view is the first frame taken at the
+pose the node asked for. After the first frame (any pose: the arm's start), a frame counts only
+when its camera lies within ``view_tolerance_m`` and ``view_tolerance_deg`` of the last
+``~next_view``; the others are skipped (logged once per view). A controller that cannot reach
+a view exactly (another pose near the object instead) widens the tolerances; infinite ones take
+every new frame. Frames with no depth return at all (a camera warming up) are skipped, not
+counted. Bad frames (an encoding other than 16UC1/32FC1, a size that is not the CameraInfo's,
+no TF at the stamp, a frame older than the last one, a frame after the explorer stopped) are
+logged with what was wrong and skipped: the node keeps running. The ROS side is thin: :class:`FrameHandler`
 holds all the logic on plain arrays, so a ROS 2 node is a small wrapper (rclpy subscriptions,
 a tf2 buffer, the same handler). Debian's ROS 1 Python packages are built for the system
-Python; ``_import_rospy`` appends ``/usr/lib/python3/dist-packages`` to the path (after the
+Python; ``_import_ros`` appends ``/usr/lib/python3/dist-packages`` to the path (after the
 venv's packages) when ``rospy`` is not importable otherwise.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from ._errors import DepthUnitError, ViewgraspError
+from ._errors import ConfigError, DepthUnitError, ViewgraspError
 from .explorer import Explorer, ExplorerStep
 from .geometry import make_pose, matrix_to_quat_wxyz, quat_wxyz_to_matrix
+
+#: A frame counts as the view the node asked for when its camera is this near it (module doc).
+VIEW_TOLERANCE_M = 0.02
+VIEW_TOLERANCE_DEG = 5.0
 
 __all__ = ["FrameHandler", "run_node"]
 
@@ -43,11 +60,47 @@ ENCODINGS: dict[str, tuple[np.dtype[Any], float]] = {
 
 @dataclass
 class FrameHandler:
-    """Frames in, the explorer's answer out; every refusal is a message, never an exception."""
+    """Frames in, the explorer's answer out; every refusal is a message, never an exception.
+
+    Attributes:
+        explorer: the exploration in progress.
+        factory: makes the next explorer on ``reset`` (None: ``reset`` is refused).
+        view_tolerance_m, view_tolerance_deg: how near the requested view a frame's camera
+            must be to count as it (module doc).
+    """
 
     explorer: Explorer
+    factory: Callable[[], Explorer] | None = None
+    view_tolerance_m: float = VIEW_TOLERANCE_M
+    view_tolerance_deg: float = VIEW_TOLERANCE_DEG
     last_stamp_s: float = -np.inf
     log: list[str] = field(default_factory=list)
+    #: The view the explorer asked for last (None before the first frame and after a stop).
+    requested_T_world_cam: npt.NDArray[np.float64] | None = None
+    #: Kinds of skip logged since the last view (each once: frames come at 30 Hz).
+    _logged: set[str] = field(default_factory=set)
+
+    def _log_once(self, kind: str, message: str) -> None:
+        if kind not in self._logged:
+            self._logged.add(kind)
+            self.log.append(message)
+
+    def __post_init__(self) -> None:
+        for name in ("view_tolerance_m", "view_tolerance_deg"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not value >= 0:
+                raise ConfigError(f"FrameHandler.{name} must be a number >= 0, got {value!r}")
+
+    def reset(self) -> bool:
+        """A new exploration from the next frame (``factory``'s explorer); False without one."""
+        if self.factory is None:
+            self.log.append("reset refused: this handler has no explorer factory")
+            return False
+        self.explorer = self.factory()
+        self.requested_T_world_cam = None
+        self._logged.clear()
+        self.log.append("reset: a new exploration starts with the next frame")
+        return True
 
     def handle(
         self,
@@ -61,16 +114,35 @@ class FrameHandler:
         stamp_s: float,
     ) -> ExplorerStep | None:
         """One frame (the raw image bytes and their fields, the CameraInfo's K and (width,
-        height), the camera pose at the stamp or None when TF had none); None when refused."""
+        height), the camera pose at the stamp or None when TF had none); None when refused or
+        skipped (the reason in ``log``, but a frame away from the requested view: once)."""
+        if self.explorer.stop_reason is not None:
+            again = "; publish to ~reset to explore again" if self.factory else ""
+            self._log_once(
+                "stopped",
+                f"the explorer has stopped ({self.explorer.stop_reason}); frames are ignored"
+                f"{again} (logged once)",
+            )
+            return None
         why = self._refusal(data, encoding, width, height, info_size, T_world_cam, stamp_s)
         if why is not None:
             self.log.append(why)
             return None
         dtype, scale = ENCODINGS[encoding]
         depth = np.frombuffer(data, dtype=dtype).reshape(height, width)
+        if not np.any(depth > 0):  # NaN > 0 is False: all 0, NaN or negative
+            self._log_once(
+                "empty",
+                f"frame at {stamp_s:.3f} s has no depth return (all 0 or NaN: a camera warming"
+                " up?): skipped, not counted as a view (logged once until the next view)",
+            )
+            return None
+        T = np.asarray(T_world_cam, dtype=np.float64)
+        if not self._at_requested_view(T, stamp_s):
+            return None
         try:
             step = self.explorer.observe(
-                depth, K, np.asarray(T_world_cam), depth_scale=scale if dtype.kind == "u" else None
+                depth, K, T, depth_scale=scale if dtype.kind == "u" else None
             )
         except ViewgraspError as exc:
             hint = ""
@@ -80,7 +152,29 @@ class FrameHandler:
             self.log.append(f"frame at {stamp_s:.3f} s refused: {exc}{hint}")
             return None
         self.last_stamp_s = stamp_s
+        self.requested_T_world_cam = step.next_T_world_cam
+        self._logged.clear()
         return step
+
+    def _at_requested_view(self, T_world_cam: npt.NDArray[np.float64], stamp_s: float) -> bool:
+        """Whether the frame's camera is at the requested view (always, before the first)."""
+        target = self.requested_T_world_cam
+        if target is None:
+            return True
+        offset_m = float(np.linalg.norm(T_world_cam[:3, 3] - target[:3, 3]))
+        cos = (np.trace(target[:3, :3].T @ T_world_cam[:3, :3]) - 1.0) / 2.0
+        offset_deg = math.degrees(math.acos(float(np.clip(cos, -1.0, 1.0))))
+        if offset_m <= self.view_tolerance_m and offset_deg <= self.view_tolerance_deg:
+            return True
+        x, y, z = target[:3, 3]
+        self._log_once(
+            "waiting",
+            f"frame at {stamp_s:.3f} s skipped: waiting for the camera at the next view"
+            f" ({x:.3f}, {y:.3f}, {z:.3f}) m; this frame's is {100 * offset_m:.1f} cm and"
+            f" {offset_deg:.1f} deg from it (tolerance {100 * self.view_tolerance_m:g} cm,"
+            f" {self.view_tolerance_deg:g} deg; logged once per view)",
+        )
+        return False
 
     def _refusal(
         self,
@@ -105,8 +199,6 @@ class FrameHandler:
         if stamp_s <= self.last_stamp_s:
             return (f"frame at {stamp_s:.3f} s is not newer than the last one "
                     f"({self.last_stamp_s:.3f} s): skipped")  # fmt: skip
-        if self.explorer.stop_reason is not None:
-            return f"the explorer has stopped ({self.explorer.stop_reason}); frame ignored"
         return None
 
 
@@ -123,19 +215,31 @@ def pose_from_fields(position: Any, orientation: Any) -> np.ndarray:
     return make_pose(quat_wxyz_to_matrix(q), [position.x, position.y, position.z])
 
 
-def _import_rospy() -> Any:
+_ROS_APT = (
+    "Debian: apt-get install ros-base python3-rospy python3-sensor-msgs python3-geometry-msgs"
+    " python3-tf2-ros"
+)
+
+
+def _import_ros() -> dict[str, Any]:
+    """rospy, tf2_ros and the message modules the node uses, or a ViewgraspError naming the
+    missing one and the packages to install."""
+    import importlib
+
+    names = ("rospy", "tf2_ros", "geometry_msgs.msg", "sensor_msgs.msg", "std_msgs.msg")
     try:
-        import rospy
+        import rospy  # noqa: F401
     except ImportError:
         sys.path.append("/usr/lib/python3/dist-packages")  # Debian's ROS, after the venv
+    modules: dict[str, Any] = {}
+    for name in names:
         try:
-            import rospy
-        except ImportError:
+            modules[name] = importlib.import_module(name)
+        except ImportError as exc:
             raise ViewgraspError(
-                "`viewgrasp ros` needs ROS 1's rospy (Debian: apt-get install ros-base "
-                "python3-rospy python3-sensor-msgs python3-geometry-msgs python3-tf2-ros)"
+                f"`viewgrasp ros` needs ROS 1's {name} ({exc}); {_ROS_APT}"
             ) from None
-    return rospy
+    return modules
 
 
 def run_node(
@@ -148,18 +252,33 @@ def run_node(
     info_topic: str = "/camera/depth/camera_info",
     max_views: int = 10,
     seed: int = 0,
+    view_tolerance_m: float = VIEW_TOLERANCE_M,
+    view_tolerance_deg: float = VIEW_TOLERANCE_DEG,
 ) -> None:
     """Run the node until ROS shuts it down (see the module doc)."""
-    rospy = _import_rospy()
-    import tf2_ros
-    from geometry_msgs.msg import PoseStamped
-    from sensor_msgs.msg import CameraInfo, Image, PointCloud2, PointField
-    from std_msgs.msg import Float32, Header
+    ros = _import_ros()
+    rospy, tf2_ros = ros["rospy"], ros["tf2_ros"]
+    PoseStamped = ros["geometry_msgs.msg"].PoseStamped
+    sensor_msgs = ros["sensor_msgs.msg"]
+    CameraInfo, Image = sensor_msgs.CameraInfo, sensor_msgs.Image
+    PointCloud2, PointField = sensor_msgs.PointCloud2, sensor_msgs.PointField
+    std_msgs = ros["std_msgs.msg"]
+    Empty, Float32, Header = std_msgs.Empty, std_msgs.Float32, std_msgs.Header
 
     kwargs: dict[str, Any] = {"max_views": max_views, "rng": seed}
     if detector is not None:
         kwargs["detector"] = detector
-    handler = FrameHandler(Explorer(planner, **kwargs))  # a bad name fails before ROS is asked
+
+    def new_explorer() -> Explorer:
+        return Explorer(planner, **kwargs)
+
+    # A bad name or tolerance fails before ROS is asked.
+    handler = FrameHandler(
+        new_explorer(),
+        factory=new_explorer,
+        view_tolerance_m=view_tolerance_m,
+        view_tolerance_deg=view_tolerance_deg,
+    )
     try:
         rospy.init_node("viewgrasp", anonymous=False)
     except rospy.exceptions.ROSInitException as exc:  # e.g. Ctrl-C while no master answers
@@ -213,7 +332,7 @@ def run_node(
             row_step=12 * len(pts), data=pts.tobytes(), is_dense=True,
         ))  # fmt: skip
         if step.grasp is not None:
-            grasp_pub.publish(pose_stamped(step.grasp.T_world_grasp, msg.header.stamp))
+            grasp_pub.publish(pose_stamped(step.grasp.T_world_hand, msg.header.stamp))
             width_pub.publish(Float32(step.grasp.width_m))
             rospy.loginfo("viewgrasp: grasp found after %d views", handler.explorer.views)
         elif step.next_T_world_cam is not None:
@@ -221,6 +340,12 @@ def run_node(
         else:
             rospy.logwarn("viewgrasp: stopped (%s): %s", step.stop_reason, step.stop_detail)
 
+    def on_reset(_: Any) -> None:
+        handler.reset()
+        while handler.log:
+            rospy.loginfo("viewgrasp: %s", handler.log.pop(0))
+
+    rospy.Subscriber("~reset", Empty, on_reset, queue_size=1)
     rospy.Subscriber(info_topic, CameraInfo, on_info, queue_size=1)
     rospy.Subscriber(depth_topic, Image, on_image, queue_size=1, buff_size=2**24)
     rospy.loginfo("viewgrasp: waiting for %s and TF %s -> %s", depth_topic, world_frame,
