@@ -23,11 +23,11 @@ a view exactly (another pose near the object instead) widens the tolerances; inf
 every new frame. Frames with no depth return at all (a camera warming up) are skipped, not
 counted. Bad frames (an encoding other than 16UC1/32FC1, a size that is not the CameraInfo's,
 no TF at the stamp, a frame older than the last one, a frame after the explorer stopped) are
-logged with what was wrong and skipped: the node keeps running. The ROS side is thin: :class:`FrameHandler`
-holds all the logic on plain arrays, so a ROS 2 node is a small wrapper (rclpy subscriptions,
-a tf2 buffer, the same handler). Debian's ROS 1 Python packages are built for the system
-Python; ``_import_ros`` appends ``/usr/lib/python3/dist-packages`` to the path (after the
-venv's packages) when ``rospy`` is not importable otherwise.
+logged with what was wrong and skipped: the node keeps running. The ROS side is thin:
+:class:`FrameHandler` holds all the logic on plain arrays, so a ROS 2 node is a small wrapper
+(rclpy subscriptions, a tf2 buffer, the same handler). Debian's ROS 1 Python packages are
+built for the system Python; ``_import_ros`` appends ``/usr/lib/python3/dist-packages`` to the
+path (after the venv's packages) when ``rospy`` is not importable otherwise.
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ class FrameHandler:
     last_stamp_s: float = -np.inf
     log: list[str] = field(default_factory=list)
     #: The view the explorer asked for last (None before the first frame and after a stop).
-    requested_T_world_cam: npt.NDArray[np.float64] | None = None
+    requested_T_world_cam: npt.NDArray[np.float64] | None = None  # noqa: N815
     #: Kinds of skip logged since the last view (each once: frames come at 30 Hz).
     _logged: set[str] = field(default_factory=set)
 
