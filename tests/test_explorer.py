@@ -133,6 +133,10 @@ def test_bad_frames_are_refused_with_what_is_valid(home_png: Path) -> None:
     far_centre[0, 2] = 10 * W  # K of another resolution
     with pytest.raises(FrameError, match=r"principal point .* outside"):
         explorer.observe(metres, far_centre, HOME)
+    # K of another image: the image transposed, or at half or double the resolution.
+    for image in (metres.T.copy(), metres[::2, ::2].copy(), np.kron(metres, np.ones((2, 2)))):
+        with pytest.raises(FrameError, match=r"far from the centre.*transposed"):
+            explorer.observe(image, K, HOME)
     rounded = HOME.copy()
     rounded[:3, :3] = np.round(rounded[:3, :3], 3)
     with pytest.raises(FrameError, match=r"Rotation\.from_matrix"):  # |R^T R - I| = 4e-4
@@ -147,6 +151,58 @@ def test_empty_and_nan_frames_end_as_object_lost_not_an_exception() -> None:
         assert step.stop_reason == "object_lost" and step.next_T_world_cam is None
         with pytest.raises(FrameError, match="stopped"):
             explorer.observe(image, K, HOME)
+
+
+def test_a_first_frame_that_shows_nothing_says_what_to_check(home_png: Path) -> None:
+    depth_mm = read_png(home_png)
+    # The pose's inverse puts every point outside the workspace.
+    inverse = Explorer()
+    step = inverse.observe(depth_mm, K, np.linalg.inv(HOME), depth_scale=0.001)
+    assert step.stop_reason == "object_lost"
+    assert "workspace box" in step.stop_detail and "not its inverse" in step.stop_detail
+    assert "0 above it" in step.stop_detail, step.stop_detail
+    # The top of an object larger than the view (a plane 35 cm above the table filling the
+    # image) is fitted as the table: the detail says where.
+    top_z = 0.35
+    u, v = np.meshgrid(np.arange(W), np.arange(H))
+    rays_cam = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones((H, W))])
+    rays_z = np.tensordot(HOME[2, :3], rays_cam, axes=1)  # world z per unit of camera depth
+    depth_top = ((top_z - HOME[2, 3]) / rays_z).astype(np.float32)
+    big = Explorer()
+    step = big.observe(depth_top, K, HOME)
+    assert step.stop_reason == "object_lost"
+    assert "table plane was fitted at z = 0.350 m" in step.stop_detail, step.stop_detail
+    with pytest.raises(FrameError, match="make a new Explorer to explore again"):
+        big.observe(depth_top, K, HOME)
+
+
+def test_an_explorer_pickles_and_goes_on_as_the_original(home_png: Path) -> None:
+    import pickle
+
+    explorer = Explorer(planner="fixed", detector="antipodal", rng=np.int64(3))
+    step = explorer.observe(read_png(home_png), K, HOME, depth_scale=0.001)
+    assert step.next_T_world_cam is not None
+    twin = pickle.loads(pickle.dumps(explorer))
+    T = step.next_T_world_cam
+    frame = render_box_mm(T)[0]
+    a, b = (e.observe(frame, K, T, depth_scale=0.001) for e in (explorer, twin))
+    assert a.fused_points == b.fused_points and a.stop_reason == b.stop_reason
+    assert a.volume == b.volume and a.volume["frames"] == 2
+    assert (a.next_T_world_cam is None) == (b.next_T_world_cam is None)
+    if a.next_T_world_cam is not None:
+        np.testing.assert_array_equal(a.next_T_world_cam, b.next_T_world_cam)
+    assert explorer.volume is not None and twin.volume is not None
+    np.testing.assert_array_equal(explorer.volume.grid().sdf_m, twin.volume.grid().sdf_m)
+
+
+def test_numpy_numbers_and_arrays_are_taken_as_options() -> None:
+    explorer = Explorer(max_views=np.int64(3), rng=np.int64(3),
+                        workspace_min_world=np.array([0.0, -0.3, -0.05]),
+                        workspace_max_world=np.array([0.6, 0.3, 0.6]))  # fmt: skip
+    assert explorer.max_views == 3 and isinstance(explorer.max_views, int)
+    assert explorer.segmentation.workspace_min_world == (0.0, -0.3, -0.05)
+    with pytest.raises(viewgrasp.ConfigError, match="workspace_max_world must be 3 finite"):
+        Explorer(workspace_max_world=np.array([0.6, np.nan, 0.6]))
 
 
 def test_bad_options_are_config_errors() -> None:

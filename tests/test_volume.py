@@ -122,13 +122,18 @@ def test_the_map_is_what_open3d_makes_of_the_frame_as_an_rgbd_image() -> None:
     # A deep copy (the oracle copies explorers) goes on as the original does.
     import copy
 
+    # ... and so does a pickled one (its TSDF travels as the float32 array Open3D stores).
     twin = copy.deepcopy(ours)
-    for volume in (ours, twin):
+    pickled = pickle.loads(pickle.dumps(ours))
+    for volume in (ours, twin, pickled):
         volume.integrate(metres(SIDE_B), INTR, SIDE_B)
-    np.testing.assert_array_equal(
-        np.asarray(ours._volume.extract_volume_tsdf()),
-        np.asarray(twin._volume.extract_volume_tsdf()),
-    )
+    for other in (twin, pickled):
+        np.testing.assert_array_equal(
+            np.asarray(ours._volume.extract_volume_tsdf()),
+            np.asarray(other._volume.extract_volume_tsdf()),
+        )
+        assert other.frames == ours.frames == 3
+    np.testing.assert_array_equal(ours.grid().sdf_m, pickled.grid().sdf_m)
 
 
 def test_the_snapshot_is_immutable_and_checks_its_input() -> None:

@@ -52,6 +52,10 @@ ExplorerStopReason = Literal["grasp_found", "object_lost", "view_limit", "planne
 
 #: Consecutive views with an empty segmentation after which the object counts as lost.
 MAX_LOST_VIEWS: Final = 2
+#: A principal point farther than this share of the image's size from its centre is K of
+#: another image (another resolution, or the image transposed): calibrated depth cameras have
+#: theirs within a few per cent of the centre (a D435's within 1 %).
+PRINCIPAL_POINT_OFF_CENTRE: Final = 0.15
 #: A float depth image whose median return exceeds this many "metres" is in another unit: no
 #: depth camera of this kind sees 20 m (a D435 is specified to 10 m), while an image in
 #: millimetres has its median in the hundreds.
@@ -223,6 +227,17 @@ def intrinsics_from_K(K: npt.ArrayLike, width_px: int, height_px: int) -> Camera
             f"K's principal point ({cx}, {cy}) px lies outside the {width_px}x{height_px} image:"
             " is K for another resolution, or in other units?"
         )
+    centre_x, centre_y = (width_px - 1) / 2.0, (height_px - 1) / 2.0
+    if (
+        abs(cx - centre_x) > PRINCIPAL_POINT_OFF_CENTRE * width_px
+        or abs(cy - centre_y) > PRINCIPAL_POINT_OFF_CENTRE * height_px
+    ):
+        raise FrameError(
+            f"K's principal point ({cx}, {cy}) px is far from the centre ({centre_x},"
+            f" {centre_y}) of the {width_px}x{height_px} image (more than"
+            f" {PRINCIPAL_POINT_OFF_CENTRE:.0%} of its size): is K for another resolution, or"
+            " is the image transposed (pass it as (height, width))?"
+        )
     # The range limits are the sensor's business: a pixel with a return counts, whatever depth.
     return CameraIntrinsics(
         width_px=width_px,
@@ -234,6 +249,18 @@ def intrinsics_from_K(K: npt.ArrayLike, width_px: int, height_px: int) -> Camera
         min_range_m=0.0,
         max_range_m=float("inf"),
     )
+
+
+def _corner(
+    name: str, value: npt.ArrayLike | None, default: tuple[float, float, float]
+) -> tuple[float, float, float]:
+    """A workspace corner given as 3 finite numbers (any sequence or array), or the default."""
+    if value is None:
+        return default
+    corner = np.asarray(value, dtype=np.float64).reshape(-1)
+    if corner.shape != (3,) or not np.all(np.isfinite(corner)):
+        raise ConfigError(f"{name} must be 3 finite numbers (x, y, z) [m], got {value!r}")
+    return (float(corner[0]), float(corner[1]), float(corner[2]))
 
 
 def rigid_pose(T_world_cam: npt.ArrayLike) -> FloatArray:
@@ -312,7 +339,8 @@ class Explorer:
         stable_views: int = 1,
         stable_distance_m: float = 0.01,
     ) -> None:
-        if isinstance(max_views, bool) or not isinstance(max_views, int) or max_views < 1:
+        integer = isinstance(max_views, int | np.integer) and not isinstance(max_views, bool)
+        if not integer or max_views < 1:
             raise ConfigError(f"max_views must be an integer >= 1, got {max_views!r}")
         self.stable_views = stable_views
         self.stable_distance_m = stable_distance_m
@@ -328,7 +356,8 @@ class Explorer:
                 raise ConfigError(
                     f"{name} must be a {kind.__name__} (or None for the default), got {value!r}"
                 )
-        planner_seed = rng if isinstance(rng, int) and not isinstance(rng, bool) else 0
+        seed = isinstance(rng, int | np.integer) and not isinstance(rng, bool)
+        planner_seed = int(rng) if seed else 0  # type: ignore[arg-type]
         self.planner: Planner = (
             make_planner(planner, sphere=sphere, seed=planner_seed)
             if isinstance(planner, str)
@@ -343,17 +372,21 @@ class Explorer:
             seg = SegmentationConfig(
                 **{
                     **seg.__dict__,
-                    "workspace_min_world": tuple(workspace_min_world or seg.workspace_min_world),
-                    "workspace_max_world": tuple(workspace_max_world or seg.workspace_max_world),
+                    "workspace_min_world": _corner(
+                        "workspace_min_world", workspace_min_world, seg.workspace_min_world
+                    ),
+                    "workspace_max_world": _corner(
+                        "workspace_max_world", workspace_max_world, seg.workspace_max_world
+                    ),
                 }
             )
         self.segmentation = seg
         self.depth_noise = depth_noise or DepthNoise()
-        self.max_views = max_views
+        self.max_views = int(max_views)
         if isinstance(rng, np.random.Generator):
             self._rng = rng
-        elif rng is None or (isinstance(rng, int) and not isinstance(rng, bool) and rng >= 0):
-            self._rng = np.random.default_rng(0 if rng is None else rng)
+        elif rng is None or (seed and rng >= 0):
+            self._rng = np.random.default_rng(0 if rng is None else int(rng))
         else:
             raise ConfigError(f"rng must be a numpy Generator or a seed >= 0, got {rng!r}")
         self.fused = FusedCloud(leaf_m=seg.voxel_leaf_m)
@@ -401,8 +434,8 @@ class Explorer:
         """
         if self.stop_reason is not None:
             raise FrameError(
-                f"the explorer stopped ({self.stop_reason}) after {self.views} frames;"
-                " make a new Explorer for a new object"
+                f"the explorer stopped ({self.stop_reason}) after {self.views} frame(s) and takes"
+                " no more; make a new Explorer to explore again (the same object or the next)"
             )
         raw = np.asarray(depth_m)
         depth = _float_depth(raw, depth_scale)
@@ -461,6 +494,40 @@ class Explorer:
         stages.append(Stage("LAST_RESORT", t, ms, f"{len(found)}"))
         timings["grasp"] = timings.get("grasp", 0.0) + ms
         return found
+
+    def _never_seen_hint(self, seg: SegmentationResult) -> str:
+        """What a first frame that shows no object says about its inputs: where its points
+        went, and what to check."""
+        cfg = self.segmentation
+        lo, hi = (
+            tuple(round(float(v), 3) for v in corner)
+            for corner in (cfg.workspace_min_world, cfg.workspace_max_world)
+        )
+        check = (
+            "; check that the object stands in the workspace box and that T_world_cam is the"
+            " camera's pose in the world frame (its optical frame, in metres), not its inverse"
+        )
+        if seg.status == "empty_workspace":
+            return f": no point of the frame lies in the workspace box {lo}-{hi} m{check}"
+        if seg.status != "no_object":
+            return ""
+        where = ""
+        if seg.plane_world is not None and abs(seg.plane_world[2]) > 0.9:
+            _, _, c, d = seg.plane_world
+            table_z = -d / c  # at x = y = 0: the plane is near horizontal
+            where = f" (fitted at z = {table_z:.3f} m)"
+            floor = float(cfg.workspace_min_world[2])
+            if table_z > floor + 0.10:
+                check = (
+                    f": the table plane was fitted at z = {table_z:.3f} m, {table_z - floor:.2f}"
+                    f" m above the workspace's floor (z = {floor} m): the top of an object"
+                    " larger than the view, taken for the table?"
+                )
+        return (
+            f": of {seg.num_pixels_valid} pixels with a return, {seg.num_table} lie on the table"
+            f" plane{where} and {seg.num_in_workspace} above it in the workspace box {lo}-{hi}"
+            f" m{check}"
+        )
 
     def _unstable_detail(self, when: str) -> str:
         return (
@@ -536,6 +603,8 @@ class Explorer:
                 "never seen" if len(self.fused) == 0 else f"not seen in the last {self._lost} views"
             )
             reason, detail = "object_lost", f"object {what} (segmentation: {seg.status})"
+            if len(self.fused) == 0:
+                detail += self._never_seen_hint(seg)
             stage("FAILED", time.perf_counter(), reason)
         elif view == self.max_views and grasps:
             reason, detail = "grasp_found", self._unstable_detail("the view limit")

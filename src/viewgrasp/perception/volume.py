@@ -27,6 +27,7 @@ the cube (an object larger than the cube, or one that moved).
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from typing import Any, Final
 
@@ -107,15 +108,7 @@ class VolumeMap:
         if origin.shape != (3,) or not np.all(np.isfinite(origin)):
             raise PerceptionError(f"map origin must be 3 finite numbers, got {origin_world!r}")
         self.origin_world = origin
-        cfg = self.config
-        integration = o3d.pipelines.integration
-        self._volume = integration.UniformTSDFVolume(
-            length=cfg.side_m,
-            resolution=cfg.resolution,
-            sdf_trunc=cfg.sdf_trunc_m,
-            color_type=integration.TSDFVolumeColorType.NoColor,
-            origin=origin.reshape(3, 1),
-        )
+        self._volume = self._new_volume()
         self._snapshot: VoxelGrid | None = None
         self._rgbd: Any = None
         self._rgbd_shape: tuple[int, ...] = ()
@@ -160,12 +153,44 @@ class VolumeMap:
     def voxel_m(self) -> float:
         return self.config.voxel_m
 
+    def __deepcopy__(self, memo: dict[int, Any]) -> VolumeMap:
+        """A copy with Open3D's own copy of the TSDF (the oracle deep-copies explorers); the
+        reused RGBD image is left out (the next ``integrate`` makes a new one)."""
+        new = type(self).__new__(type(self))
+        memo[id(self)] = new
+        for name, value in self.__dict__.items():
+            if name not in ("_rgbd", "_rgbd_shape"):
+                new.__dict__[name] = copy.deepcopy(value, memo)
+        new._rgbd, new._rgbd_shape = None, ()
+        return new
+
     def __getstate__(self) -> dict[str, Any]:
-        """Copies and pickles leave the reused RGBD image out (Open3D cannot pickle one; the
-        next ``integrate`` makes a new one): the oracle deep-copies explorers."""
+        """A pickle holds the TSDF as its (tsdf, weight) array, which Open3D stores in float32
+        (Open3D's volume and RGBD image cannot be pickled): the unpickled map is the same bit
+        for bit (tests/test_volume.py)."""
         state = self.__dict__.copy()
         state["_rgbd"], state["_rgbd_shape"] = None, ()
+        state["_volume"] = np.asarray(self._volume.extract_volume_tsdf(), dtype=np.float32)
         return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        tsdf_weight = state.pop("_volume")
+        self.__dict__.update(state)
+        self._volume = self._new_volume()
+        self._volume.inject_volume_tsdf(
+            o3d.utility.Vector2dVector(np.asarray(tsdf_weight, dtype=np.float64))
+        )
+
+    def _new_volume(self) -> Any:
+        cfg = self.config
+        integration = o3d.pipelines.integration
+        return integration.UniformTSDFVolume(
+            length=cfg.side_m,
+            resolution=cfg.resolution,
+            sdf_trunc=cfg.sdf_trunc_m,
+            color_type=integration.TSDFVolumeColorType.NoColor,
+            origin=self.origin_world.reshape(3, 1),
+        )
 
     def integrate(
         self,
