@@ -65,3 +65,32 @@ def test_the_cli_writes_it(
     assert main(["show", str(episode), "--rerun", str(out)]) == 0
     assert "Rerun recording written to" in capsys.readouterr().out
     assert out.stat().st_size > 10_000 and not out.with_name("cli.rrd.part").exists()
+
+
+def test_an_output_that_is_the_input_or_cannot_be_written_is_refused(
+    episode: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import shutil
+
+    copy = tmp_path / episode.name
+    shutil.copy(episode, copy)
+    shutil.copy(episode.with_suffix(".cloud.npz"), copy.with_suffix(".cloud.npz"))
+    before = copy.read_bytes(), copy.with_suffix(".cloud.npz").read_bytes()
+    for command in (
+        ["show", str(copy), "--rerun", str(copy)],
+        ["show", str(copy), "--rerun", str(copy.with_suffix(".cloud.npz"))],
+        ["export", str(copy), "--mcap", str(copy)],
+    ):
+        assert main(command) == 2, command
+        assert "would overwrite it" in capsys.readouterr().err
+    assert (copy.read_bytes(), copy.with_suffix(".cloud.npz").read_bytes()) == before
+    assert main(["export", str(copy), "--mcap", ""]) == 2
+    assert "output path is empty" in capsys.readouterr().err
+    # Rerun's file sink raises a RuntimeError where it cannot write: a clear error, exit 2.
+    assert main(["show", str(copy), "--rerun", "/proc/viewgrasp_test.rrd"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot write" in err and "Traceback" not in err
+    not_episode = tmp_path / "other.json"
+    not_episode.write_text('{"a": 1}')
+    assert main(["show", str(not_episode), "--rerun", str(tmp_path / "x.rrd")]) == 2
+    assert "not an episode record" in capsys.readouterr().err

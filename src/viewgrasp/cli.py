@@ -500,10 +500,14 @@ def _episode_and_cloud(episode: str) -> tuple[EpisodeResult, dict[str, Any] | No
 def _show_rerun(episode: str, out: str) -> int:
     from .viz.rerun_export import export_rerun
 
-    result, cloud, _ = _episode_and_cloud(episode)
+    result, cloud, npz = _episode_and_cloud(episode)
     _require_writable(out)
+    _require_not_input(out, episode, npz)
     print(f"replaying {result.views} view(s) of {episode} for their depth images and maps ...")
-    path = export_rerun(result, cloud, out)
+    try:
+        path = export_rerun(result, cloud, out)
+    except RuntimeError as exc:  # rerun-sdk's file sink says so when it cannot write
+        raise ViewgraspError(f"cannot write the Rerun recording '{out}': {exc}") from None
     print(f"Rerun recording written to {path}; open it with `rerun {path}`")
     return 0
 
@@ -513,6 +517,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
     result, cloud, npz = _episode_and_cloud(args.episode)
     _require_writable(args.mcap)
+    _require_not_input(args.mcap, args.episode, npz)
     print(f"replaying {result.views} view(s) of {args.episode} for their depth images ...")
     out = export_mcap(result, cloud, args.mcap)
     note = "" if cloud is not None else f" (no fused cloud: {npz} is missing)"
@@ -640,6 +645,8 @@ def _require_writable(path: str, *, directory: bool = False) -> None:
     """Refuse, before any work, an output that cannot be written: ``path`` a file to create or,
     with ``directory``, a folder; the folders on the way are made when missing, so the nearest
     one that exists must be a folder one may write into."""
+    if not str(path).strip():
+        raise ViewgraspError("the output path is empty; give a file or folder to write")
     target = Path(path)
     if directory and target.exists() and not target.is_dir():
         raise ViewgraspError(f"--out '{path}' is a file; give a folder for the episodes")
@@ -652,6 +659,18 @@ def _require_writable(path: str, *, directory: bool = False) -> None:
         raise ViewgraspError(f"cannot write '{path}': '{parent}' is a file, not a folder")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise ViewgraspError(f"cannot write '{path}': no permission to write into '{parent}'")
+
+
+def _require_not_input(out: str, *inputs: str | Path) -> None:
+    """Refuse an output that would overwrite one of the command's inputs (the episode record
+    or its fused cloud)."""
+    target = Path(out).resolve()
+    for source in inputs:
+        if Path(source).resolve() == target:
+            raise ViewgraspError(
+                f"'{out}' is the input '{source}': writing there would overwrite it; give"
+                " another file"
+            )
 
 
 if __name__ == "__main__":  # pragma: no cover

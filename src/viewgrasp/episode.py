@@ -242,6 +242,11 @@ class EpisodeResult:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> EpisodeResult:
         """Read back what ``to_dict`` wrote (schema 1)."""
+        if "schema" not in data:
+            raise ViewgraspError(
+                "not an episode record: it has no 'schema' field (`viewgrasp run` and"
+                " `viewgrasp benchmark` write episode records)"
+            )
         if data.get("schema") != SCHEMA_VERSION:
             raise ViewgraspError(
                 f"episode schema {data.get('schema')!r} is not supported; this version reads"

@@ -40,7 +40,7 @@ import pybullet_data
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from .._errors import ConfigError
+from .._errors import ConfigError, MeshError
 from .._pybullet import pybullet
 from .._validate import require
 from ..geometry import (
@@ -52,6 +52,10 @@ from ..geometry import (
     perpendicular,
 )
 from ..workspace import TableSpec
+
+#: An obstacle mesh thinner than this along its thinnest axis is flat (no convex hull):
+#: the simulator's own limit for collision shapes (``sim.collision_shape.FLAT_THICKNESS_M``).
+FLAT_OBSTACLE_M: Final = 1e-4
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -254,7 +258,17 @@ class PandaModel:
 
     def _add_mesh(self, mesh: trimesh.Trimesh) -> int:
         # The convex hull, not the triangle mesh: conservative, and measured on the pitcher a
-        # check took 4 ms against its 16k-triangle concave mesh.
+        # check took 4 ms against its 16k-triangle concave mesh. A flat mesh has none (its
+        # hull is a polygon: trimesh returns it degenerate where it can repair it, raises where
+        # it cannot); said so, whichever trimesh does.
+        vertices = np.asarray(mesh.vertices, dtype=np.float64)
+        centred = vertices - vertices.mean(axis=0) if len(vertices) else vertices.reshape(0, 3)
+        thin = np.linalg.svd(centred, full_matrices=False)[2][-1] if len(vertices) >= 3 else None
+        if thin is None or float(np.ptp(centred @ thin)) < FLAT_OBSTACLE_M:
+            raise MeshError(
+                f"an obstacle mesh of {len(vertices)} vertices is flat (thinner than"
+                f" {FLAT_OBSTACLE_M} m): it has no convex hull to collide with"
+            )
         hull = np.asarray(mesh.convex_hull.vertices, dtype=np.float64)
         shape = pybullet.createCollisionShape(pybullet.GEOM_MESH, vertices=hull.tolist(), **self._c)
         return int(pybullet.createMultiBody(0.0, shape, **self._c))
