@@ -21,6 +21,11 @@ def test_it_is_registered_and_passes_the_env_checker() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the checker warns about what it finds doubtful
         check_env(env.unwrapped, skip_render_check=True)
+    rendering = gymnasium.make(ENV_ID, objects="sugar_box", robot="free", render_mode="rgb_array")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(rendering.unwrapped)
+    rendering.close()
     env.close()
 
 
@@ -66,12 +71,60 @@ def test_a_random_policy_plays_episodes_to_their_end_with_the_arm() -> None:
 
 def test_bad_actions_and_poses_are_refused_with_what_is_valid() -> None:
     env = NextBestViewEnv(objects="sugar_box", robot="free")
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(0)  # before reset
     env.reset(seed=0)
-    with pytest.raises(ValueError, match="0-7"):
-        env.step(8)
+    for bad in (8, -1, 1.7, np.float64(2), "3", True, np.nan, None, np.array([1, 2])):
+        with pytest.raises(ValueError, match="integer 0-7"):
+            env.step(bad)  # type: ignore[arg-type]
+    env.step(np.int64(2))  # numpy integers and 0-d arrays are actions
+    env.step(np.array(3))
+    with pytest.raises(ValueError, match="unknown reset options"):
+        env.reset(options={"pos": 3})
+    with pytest.raises(ValueError, match="not one of"):
+        env.reset(options={"object": "mug"})
     env.close()
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(0)  # after close
     with pytest.raises(viewgrasp.ConfigError, match="0-9"):
         NextBestViewEnv(objects="sugar_box", poses=(12,))
+    for kwargs, match in (
+        ({"poses": ()}, "non-empty list"),
+        ({"robot": "ur5"}, "unknown robot"),
+        ({"detector": "nope"}, "detector"),
+        ({"max_views": 2.9}, "max_views"),
+        ({"hold_bonus": float("nan")}, "hold_bonus"),
+        ({"render_mode": "human"}, "render_mode"),
+    ):
+        with pytest.raises(viewgrasp.ConfigError, match=match):
+            NextBestViewEnv(objects="sugar_box", **kwargs)  # type: ignore[arg-type]
+
+
+def test_an_episode_over_at_home_ends_at_the_first_step_and_then_refuses_steps() -> None:
+    # max_views=1: the home view is the last; the first step says so (truncated, no view's
+    # cost), and the next step is an error until reset.
+    env = NextBestViewEnv(objects="sugar_box", robot="free", max_views=1)
+    _, info = env.reset(seed=0)
+    assert info["stop_reason"] is not None and info["views"] == 1
+    _, reward, terminated, truncated, info = env.step(0)
+    stopped_on_grasp = info["stop_reason"] == "grasp_found"
+    assert (terminated, truncated) == (stopped_on_grasp, not stopped_on_grasp)
+    assert reward == (env.hold_bonus if info.get("holds") else 0.0)
+    assert "holds" in info or not stopped_on_grasp  # a grasp at home is checked and rewarded
+    with pytest.raises(RuntimeError, match="episode is over"):
+        env.step(0)
+    env.reset(seed=1)  # and a new episode plays again
+    env.close()
+
+
+def test_reset_options_pick_the_object_and_pose_and_render_shows_the_depth() -> None:
+    env = gymnasium.make(ENV_ID, objects="sugar_box,mug", robot="free", render_mode="rgb_array")
+    _, info = env.reset(seed=0, options={"object": "mug", "pose": 3})
+    assert (info["object"], info["pose"]) == ("025_mug", 3)
+    picture = env.render()
+    assert picture.dtype == np.uint8 and picture.shape == (480, 640, 3)
+    assert picture.max() > 200 and (picture == 0).all(axis=2).any()  # near bright, none black
+    env.close()
 
 
 def test_objects_may_be_a_list_and_a_bad_name_says_which() -> None:

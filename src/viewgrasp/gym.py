@@ -28,7 +28,13 @@ by the policy:
 - **reward**: -1 per step, and ``hold_bonus`` (10) when the stop decision's grasp holds on the
   true object (verified on the true mesh and lifted in physics); ``info["holds"]`` tells.
 - **end**: ``terminated`` when the explorer stops (a grasp, or the object lost); ``truncated`` at
-  ``max_views`` views (10, the report's limit) or as many steps.
+  ``max_views`` views (10, the report's limit) or as many steps. An episode that ends at its
+  home view, in ``reset`` (a grasp there, or ``max_views=1``), ends at the first step, with its
+  truth check and bonus and no view's cost; stepping an ended episode is an error (reset it).
+- **reset options**: ``{"object": name, "pose": p}`` picks the object (one of ``objects``) or
+  the spawn pose (one of ``poses``) instead of drawing them, for evaluating a policy on a grid.
+- **render**: ``render_mode="rgb_array"`` returns the last depth image as an (H, W, 3) uint8
+  picture (near bright, no return black).
 """
 
 from __future__ import annotations
@@ -42,14 +48,16 @@ import numpy.typing as npt
 from gymnasium import spaces
 
 from ._errors import ConfigError
+from ._validate import is_number
 from .bench.grid import parse_objects
 from .explorer import Explorer, ExplorerStep
 from .geometry import look_at, matrix_to_quat_wxyz
-from .grasp.registry import DEFAULT_DETECTOR
+from .grasp.registry import DEFAULT_DETECTOR, make_detector
 from .perception.volume import FREE, OCCUPIED, UNKNOWN
 from .planners.base import ExplorationState, PlannerDecision, ViewSphere
 from .planners.heuristic3d import COMPASS, Heuristic3DPlanner
 from .robot import HOME_POSITION_WORLD, CameraMotion, make_motion
+from .robot.registry import ROBOTS
 from .sim.depth_camera import DepthCamera
 from .sim.objects import PlacedObject, place_object, resolve_object
 from .sim.physics import on_grid
@@ -80,17 +88,19 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
     ``ycb``, ``ycb-other`` or names, comma-separated or a list); ``poses``: spawn poses to
     draw from (0-9)."""
 
-    metadata = {"render_modes": []}  # noqa: RUF012 (gymnasium.Env's own attribute)
+    #: ``render_fps``: the depth camera's frame rate (a rendering is the last view's image).
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}  # noqa: RUF012 (gymnasium's)
 
     def __init__(
         self,
         objects: str | Sequence[str] = "ycb-other",
         *,
-        poses: tuple[int, ...] = tuple(range(10)),
+        poses: Sequence[int] = tuple(range(10)),
         robot: str = "panda",
         detector: str = DEFAULT_DETECTOR,
         max_views: int = 10,
         hold_bonus: float = 10.0,
+        render_mode: str | None = None,
     ) -> None:
         if not isinstance(objects, str):  # a list of names: joined as the CLI would take them
             if not all(isinstance(o, str) for o in objects):
@@ -99,9 +109,23 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
                 )
             objects = ",".join(objects)
         self.objects = parse_objects(objects)
+        if isinstance(poses, str | bytes) or not len(poses) or not all(_is_int(p) for p in poses):
+            raise ConfigError(f"poses must be a non-empty list of spawn poses 0-9, got {poses!r}")
         self.poses = tuple(int(p) for p in poses)
         for p in self.poses:
             place_object(resolve_object(self.objects[0]), p)  # ConfigError for a bad pose
+        if robot not in ROBOTS:
+            raise ConfigError(f"unknown robot {robot!r}; valid: {', '.join(ROBOTS)}")
+        make_detector(detector)  # an unknown detector fails here, not at the first reset
+        if not _is_int(max_views) or max_views < 1:
+            raise ConfigError(f"max_views must be an integer >= 1, got {max_views!r}")
+        if not (is_number(hold_bonus) and np.isfinite(hold_bonus)):
+            raise ConfigError(f"hold_bonus must be a finite number, got {hold_bonus!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(
+                f"render_mode {render_mode!r} is not supported; valid: None or 'rgb_array'"
+            )
+        self.render_mode = render_mode
         self.robot, self.detector_name = robot, detector
         self.max_views, self.hold_bonus = int(max_views), float(hold_bonus)
         self.sphere = ViewSphere()
@@ -120,17 +144,22 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
         self._moves = Heuristic3DPlanner(sphere=self.sphere)
         self._motion: CameraMotion | None = None
         self._camera = DepthCamera()
+        self._last: ExplorerStep | None = None  # None before the first reset
+        self._over = False  # the last step returned terminated or truncated
+        self._depth_m: npt.NDArray[np.float32] | None = None
 
     # -- gymnasium ---------------------------------------------------------------------------
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
+        chosen = self._options(options)
         self._close_motion()
         rng = self.np_random
         name = self.objects[int(rng.integers(len(self.objects)))]
         pose = self.poses[int(rng.integers(len(self.poses)))]
         episode_seed = int(rng.integers(2**31))
+        name, pose = chosen.get("object", name), chosen.get("pose", pose)
         placed = place_object(resolve_object(name), pose)
         settled = settle(placed, seed=episode_seed, config=on_grid())
         if settled.status in ("rest", "not_at_rest"):
@@ -155,23 +184,84 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
         step = self._observe()
         info = {"object": name, "pose": pose, "seed": episode_seed, "settle": settled.status}
         self._last = step
+        self._over = False
         return self._obs(step), {**info, **self._step_info(step)}
 
     def step(
         self, action: np.int64 | int
     ) -> tuple[dict[str, np.ndarray], SupportsFloat, bool, bool, dict[str, Any]]:
-        if not self.action_space.contains(np.int64(action)):
-            raise ValueError(
-                f"action must be one of 0-{len(COMPASS) - 1} (compass moves), got {action!r}"
-            )
-        if self._last.stop_reason is not None:  # already over (e.g. a grasp at the home view)
-            return self._obs(self._last), 0.0, True, False, self._step_info(self._last)
+        index = self._action_index(action)
+        if self._last is None or self._motion is None:
+            raise RuntimeError("call reset() before step() (and after close())")
+        if self._over:
+            raise RuntimeError("the episode is over (terminated or truncated); call reset()")
+        if self._last.stop_reason is not None:  # over at the home view, in reset: end it now
+            return self._end(self._last, 0.0, {**self._step_info(self._last), "move": "none"})
         self._steps += 1
-        reward = -1.0
-        move_note = self._move(int(action))
+        move_note = self._move(index)
         step = self._observe() if move_note == "moved" else self._last
         self._last = step
-        info = {**self._step_info(step), "move": move_note}
+        return self._end(step, -1.0, {**self._step_info(step), "move": move_note})
+
+    def render(self) -> npt.NDArray[np.uint8] | None:
+        """The last depth image as an (H, W, 3) uint8 picture (``render_mode="rgb_array"``)."""
+        if self.render_mode is None:
+            return None
+        if self._depth_m is None:
+            raise RuntimeError("nothing to render before reset()")
+        depth = np.nan_to_num(self._depth_m.astype(np.float64), nan=0.0)
+        seen = depth > 0
+        picture = np.zeros((*depth.shape, 3), dtype=np.uint8)
+        if seen.any():
+            near, far = np.percentile(depth[seen], [1, 99])
+            shade = 1.0 - np.clip((depth - near) / max(far - near, 1e-6), 0.0, 1.0)
+            picture[seen] = (40 + 215 * shade[seen, None]).astype(np.uint8)
+        return picture
+
+    def close(self) -> None:
+        self._close_motion()
+        super().close()
+
+    # -- the episode --------------------------------------------------------------------------
+    def _action_index(self, action: object) -> int:
+        """A compass move's index; anything else (a float, a bool, a string, NaN) refused."""
+        value = action.item() if isinstance(action, np.ndarray) and action.ndim == 0 else action
+        n = len(COMPASS)
+        if not isinstance(value, int | np.integer) or isinstance(value, bool) or not (
+            0 <= int(value) < n
+        ):
+            raise ValueError(
+                f"action must be an integer 0-{n - 1} (compass moves), got {action!r}"
+            )
+        return int(value)
+
+    def _options(self, options: dict[str, Any] | None) -> dict[str, Any]:
+        """reset's options: an object of ``objects`` and a pose of ``poses`` (module doc)."""
+        if options is None:
+            return {}
+        unknown = set(options) - {"object", "pose"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; valid: object, pose")
+        chosen = dict(options)
+        if "object" in chosen:
+            name = parse_objects(str(chosen["object"]))
+            if len(name) != 1 or name[0] not in self.objects:
+                raise ValueError(
+                    f"reset option object {chosen['object']!r} is not one of this"
+                    f" environment's objects {list(self.objects)}"
+                )
+            chosen["object"] = name[0]
+        if "pose" in chosen and (not _is_int(chosen["pose"]) or chosen["pose"] not in self.poses):
+            raise ValueError(
+                f"reset option pose {chosen['pose']!r} is not one of {list(self.poses)}"
+            )
+        return chosen
+
+    def _end(
+        self, step: ExplorerStep, reward: float, info: dict[str, Any]
+    ) -> tuple[dict[str, np.ndarray], SupportsFloat, bool, bool, dict[str, Any]]:
+        """The step's reward and end flags: the hold bonus when the explorer stopped on a grasp
+        that holds; the view limit (or as many steps) truncates."""
         terminated = step.stop_reason is not None and step.stop_reason != "view_limit"
         truncated = not terminated and (
             step.stop_reason == "view_limit" or self._steps >= self.max_views
@@ -180,13 +270,9 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
             holds = self._holds(step)
             info["holds"] = holds
             reward += self.hold_bonus if holds else 0.0
+        self._over = terminated or truncated
         return self._obs(step), reward, terminated, truncated, info
 
-    def close(self) -> None:
-        self._close_motion()
-        super().close()
-
-    # -- the episode --------------------------------------------------------------------------
     def _move(self, action: int) -> str:
         fused = self._explorer.fused
         if len(fused.points_world) == 0:
@@ -212,6 +298,8 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
             mounted_meshes_cam=self._motion.mounted_meshes_cam(),
         )
         K = self._camera.intrinsics.K
+        depth = frame.depth_m if mask is None else np.where(mask, 0.0, frame.depth_m)
+        self._depth_m = np.asarray(depth, dtype=np.float32)
         return self._explorer.observe(frame.depth_m, K, frame.T_world_cam, robot_mask=mask)
 
     def _holds(self, step: ExplorerStep) -> bool:
@@ -248,6 +336,10 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
         if close is not None:
             close()
         self._motion = None
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool)
 
 
 def _downsample(states: npt.NDArray[np.int8], cells: int) -> npt.NDArray[np.int8]:
