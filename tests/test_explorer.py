@@ -383,3 +383,35 @@ def test_the_default_stop_rule_leaves_episodes_and_benchmark_keys_as_before() ->
     assert "stable_views" not in BenchmarkSettings().to_dict()
     assert BenchmarkSettings(stable_views=2).to_dict()["stable_views"] == 2
     assert BenchmarkSettings().hash != BenchmarkSettings(stable_views=2).hash
+
+
+def test_a_part_that_raises_part_way_leaves_an_explorer_that_says_so(home_png: Path) -> None:
+    class Raises:
+        name = "raises-once"
+
+        def __init__(self) -> None:
+            self.calls = 0
+
+        def detect(self, cloud, volume=None):  # type: ignore[no-untyped-def]
+            self.calls += 1
+            raise RuntimeError("a bug in a custom detector")
+
+    explorer = Explorer(planner="fixed", detector=Raises())  # type: ignore[arg-type]
+    frame = read_png(home_png)
+    with pytest.raises(RuntimeError, match="a bug"):
+        explorer.observe(frame, K, HOME, depth_scale=0.001)
+    # The frame's map and cloud are in; retrying would take it twice: refused, with why.
+    with pytest.raises(viewgrasp.ViewgraspError, match=r"cannot go on: frame 1 raised Runtime"):
+        explorer.observe(frame, K, HOME, depth_scale=0.001)
+    assert explorer.views == 0
+
+
+def test_a_planner_instance_serves_one_explorer() -> None:
+    from viewgrasp.planners.registry import make_planner
+
+    planner = make_planner("fixed")
+    Explorer(planner=planner)
+    with pytest.raises(viewgrasp.ConfigError, match="already serves another Explorer"):
+        Explorer(planner=planner)
+    Explorer(planner="fixed")
+    Explorer(planner="fixed")  # names make a new planner each time

@@ -28,15 +28,17 @@ sends another pose near ``next_look_at_world``) itself.
 
 from __future__ import annotations
 
+import contextlib
 import inspect
 import time
+import weakref
 from dataclasses import dataclass, field
 from typing import Any, Final, Literal
 
 import numpy as np
 import numpy.typing as npt
 
-from ._errors import ConfigError, DepthUnitError, FrameError
+from ._errors import ConfigError, DepthUnitError, FrameError, ViewgraspError
 from ._validate import is_number, require
 from .grasp.base import Grasp, GraspDetector, LastResort, UncertainSpace
 from .grasp.registry import DEFAULT_DETECTOR, make_detector
@@ -251,6 +253,23 @@ def intrinsics_from_K(K: npt.ArrayLike, width_px: int, height_px: int) -> Camera
     )
 
 
+#: Planner instances an Explorer took, by id (planners keep an episode's state: one serves one;
+#: by id, since a dataclass planner is not hashable).
+_CLAIMED: weakref.WeakValueDictionary[int, Any] = weakref.WeakValueDictionary()
+
+
+def _claim(planner: object) -> None:
+    """Refuse a planner instance that another Explorer already took."""
+    if _CLAIMED.get(id(planner)) is planner:
+        raise ConfigError(
+            f"this {type(planner).__name__} instance already serves another Explorer; planners"
+            " keep an episode's state (the views taken): pass a new instance, or the planner's"
+            " name"
+        )
+    with contextlib.suppress(TypeError):  # not weakly referenceable (slots): trusted
+        _CLAIMED[id(planner)] = planner
+
+
 def _corner(
     name: str, value: npt.ArrayLike | None, default: tuple[float, float, float]
 ) -> tuple[float, float, float]:
@@ -363,6 +382,8 @@ class Explorer:
             if isinstance(planner, str)
             else planner
         )
+        if not isinstance(planner, str):
+            _claim(planner)
         self.detector: GraspDetector = (
             make_detector(detector) if isinstance(detector, str) else detector
         )
@@ -394,6 +415,7 @@ class Explorer:
         self.volume: VolumeMap | None = None
         self._visited: list[FloatArray] = []
         self._lost = 0
+        self._broken = ""  # why a frame raised part-way (observe refuses frames after it)
         self.stop_reason: ExplorerStopReason | None = None
 
     @property
@@ -432,6 +454,11 @@ class Explorer:
                 (nothing is fused; the explorer's state is unchanged).
             ViewgraspError: a frame after the explorer stopped.
         """
+        if self._broken:
+            raise ViewgraspError(
+                f"the explorer cannot go on: {self._broken} part-way, after its map and fused"
+                " cloud took it; make a new Explorer (or fix the part that raised)"
+            )
         if self.stop_reason is not None:
             raise FrameError(
                 f"the explorer stopped ({self.stop_reason}) after {self.views} frame(s) and takes"
@@ -455,7 +482,14 @@ class Explorer:
                 depth = np.array(depth, copy=True)
                 depth[mask] = 0.0
         _plausible_metres(depth, depth_scale, integer=raw.dtype.kind in "iu")
-        return self._step(DepthFrame(depth, intr, T), robot)
+        try:
+            return self._step(DepthFrame(depth, intr, T), robot)
+        except Exception as exc:
+            # A part (a custom detector, a planner) raised with the frame part-way in: the map
+            # and the cloud hold it, the views do not. Going on (or retrying the frame, which
+            # would integrate it twice) would build on that: said so from now on.
+            self._broken = f"frame {self.views + 1} raised {type(exc).__name__}: {exc}"
+            raise
 
     def _first_stable(self, grasps: tuple[Grasp, ...]) -> int | None:
         """Index of the first grasp (best first) that the stop rule takes now, or None; and
