@@ -137,6 +137,15 @@ def test_bad_frames_are_refused_with_what_is_valid(home_png: Path) -> None:
     for image in (metres.T.copy(), metres[::2, ::2].copy(), np.kron(metres, np.ones((2, 2)))):
         with pytest.raises(FrameError, match=r"far from the centre.*transposed"):
             explorer.observe(image, K, HOME)
+    # A crop whose K moved with it is taken when the check is off.
+    crop = metres[:, 100:].copy()
+    cropped_K = K.copy()
+    cropped_K[0, 2] -= 100
+    unchecked = Explorer(principal_point_tolerance=None)
+    unchecked.observe(crop, cropped_K, HOME)
+    assert unchecked.views == 1
+    with pytest.raises(viewgrasp.ConfigError, match="principal_point_tolerance"):
+        Explorer(principal_point_tolerance=0.0)
     rounded = HOME.copy()
     rounded[:3, :3] = np.round(rounded[:3, :3], 3)
     with pytest.raises(FrameError, match=r"Rotation\.from_matrix"):  # |R^T R - I| = 4e-4
@@ -400,18 +409,45 @@ def test_a_part_that_raises_part_way_leaves_an_explorer_that_says_so(home_png: P
     frame = read_png(home_png)
     with pytest.raises(RuntimeError, match="a bug"):
         explorer.observe(frame, K, HOME, depth_scale=0.001)
+    assert explorer.volume is not None and explorer.volume.frames == 1  # the map took it
     # The frame's map and cloud are in; retrying would take it twice: refused, with why.
     with pytest.raises(viewgrasp.ViewgraspError, match=r"cannot go on: frame 1 raised Runtime"):
         explorer.observe(frame, K, HOME, depth_scale=0.001)
     assert explorer.views == 0
 
 
+def test_a_part_that_raises_before_any_state_changes_leaves_the_explorer_usable(
+    home_png: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import viewgrasp.explorer as explorer_module
+
+    explorer = Explorer(planner="fixed", detector="antipodal")
+    real = explorer_module.segment
+
+    def fails(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise RuntimeError("segmentation failed")
+
+    monkeypatch.setattr(explorer_module, "segment", fails)
+    with pytest.raises(RuntimeError, match="segmentation failed"):
+        explorer.observe(read_png(home_png), K, HOME, depth_scale=0.001)
+    monkeypatch.setattr(explorer_module, "segment", real)
+    step = explorer.observe(read_png(home_png), K, HOME, depth_scale=0.001)  # nothing was in
+    assert step.view == 1
+
+
 def test_a_planner_instance_serves_one_explorer() -> None:
+    import gc
+
     from viewgrasp.planners.registry import make_planner
 
     planner = make_planner("fixed")
-    Explorer(planner=planner)
+    with pytest.raises(viewgrasp.ConfigError, match="rng"):
+        Explorer(planner=planner, rng=-1)  # a construction that fails claims nothing
+    first = Explorer(planner=planner)
     with pytest.raises(viewgrasp.ConfigError, match="already serves another Explorer"):
         Explorer(planner=planner)
+    del first
+    gc.collect()
+    Explorer(planner=planner)  # the first explorer is gone: its planner is free again
     Explorer(planner="fixed")
     Explorer(planner="fixed")  # names make a new planner each time

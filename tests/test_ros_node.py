@@ -83,6 +83,26 @@ def test_a_stream_counts_one_view_per_requested_pose(
     mm2 = frames[1][0]
     step = handler.handle(mm2.tobytes(), "16UC1", 640, 480, K, (640, 480), near, 2.0)
     assert step is not None and handler.explorer.views == 2
+    # A view out of the controller's reach: it stops the camera elsewhere; once the camera has
+    # stood still there for a second, away from the last view, that frame is the view.
+    requested = step.next_T_world_cam
+    assert requested is not None
+    elsewhere = requested.copy()
+    elsewhere[:3, 3] += [0.0, 0.10, 0.0]
+    for i in range(30):  # on the way: moving (1 cm a frame), never a view
+        passing = elsewhere.copy()
+        passing[:3, 3] += [0.0, 0.0, 0.01 * (30 - i)]
+        assert handler.handle(data, "16UC1", 640, 480, K, (640, 480), passing, 3 + i / 30) is None
+    taken = [handler.handle(data, "16UC1", 640, 480, K, (640, 480), elsewhere, 4 + i / 30)
+             for i in range(40)]  # fmt: skip
+    counted = [i for i, t in enumerate(taken) if t is not None]
+    assert counted == [30] and handler.explorer.views == 3  # 1.0 s after it stopped
+    assert "taken as the view" in "\n".join(handler.log)
+    # Refusals of one kind are logged once until the next view.
+    before = len(handler.log)
+    for i in range(5):
+        handler.handle(data, "16UC1", 640, 480, K, (640, 480), None, 6 + i)
+    assert len(handler.log) == before + 1 and "no camera pose in TF" in handler.log[-1]
     # Infinite tolerances take every new frame, as before.
     every = FrameHandler(Explorer("fixed", rng=0), view_tolerance_m=np.inf,
                          view_tolerance_deg=np.inf)  # fmt: skip

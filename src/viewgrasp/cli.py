@@ -211,6 +211,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=5.0,
         help="... and this angle (5 deg); 'inf' for both: every new frame is a view",
     )
+    ros.add_argument(
+        "--substitute-after-s",
+        type=float,
+        default=1.0,
+        help="a camera still this long away from the last view is where the controller took it"
+        " instead (a view out of reach): that frame counts (1.0 s; 'inf': never)",
+    )
 
     export = sub.add_parser(
         "export",
@@ -482,6 +489,7 @@ def _cmd_ros(args: argparse.Namespace) -> int:
         camera_frame=args.camera_frame, depth_topic=args.depth_topic,
         info_topic=args.info_topic, max_views=args.max_views,
         view_tolerance_m=args.view_tolerance_m, view_tolerance_deg=args.view_tolerance_deg,
+        substitute_after_s=args.substitute_after_s,
     )  # fmt: skip
     return 0
 
@@ -504,10 +512,7 @@ def _show_rerun(episode: str, out: str) -> int:
     _require_writable(out)
     _require_not_input(out, episode, npz)
     print(f"replaying {result.views} view(s) of {episode} for their depth images and maps ...")
-    try:
-        path = export_rerun(result, cloud, out)
-    except RuntimeError as exc:  # rerun-sdk's file sink says so when it cannot write
-        raise ViewgraspError(f"cannot write the Rerun recording '{out}': {exc}") from None
+    path = export_rerun(result, cloud, out)
     print(f"Rerun recording written to {path}; open it with `rerun {path}`")
     return 0
 

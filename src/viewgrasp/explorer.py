@@ -205,12 +205,20 @@ def _takes_map(detector: GraspDetector) -> bool:
     return len(list(params)) >= 2
 
 
-def intrinsics_from_K(K: npt.ArrayLike, width_px: int, height_px: int) -> CameraIntrinsics:
+def intrinsics_from_K(
+    K: npt.ArrayLike,
+    width_px: int,
+    height_px: int,
+    *,
+    principal_point_tolerance: float | None = PRINCIPAL_POINT_OFF_CENTRE,
+) -> CameraIntrinsics:
     """``CameraIntrinsics`` of a 3x3 pinhole camera matrix for a (height, width) image.
 
     Raises:
         FrameError: K is not a finite 3x3 matrix with positive focal lengths, no skew and the
-            last row (0, 0, 1).
+            last row (0, 0, 1), or its principal point lies outside the image or (unless
+            ``principal_point_tolerance`` is None) farther than that share of the image's size
+            from its centre.
     """
     K_arr = np.asarray(K, dtype=np.float64)
     if K_arr.shape != (3, 3):
@@ -230,15 +238,16 @@ def intrinsics_from_K(K: npt.ArrayLike, width_px: int, height_px: int) -> Camera
             " is K for another resolution, or in other units?"
         )
     centre_x, centre_y = (width_px - 1) / 2.0, (height_px - 1) / 2.0
-    if (
-        abs(cx - centre_x) > PRINCIPAL_POINT_OFF_CENTRE * width_px
-        or abs(cy - centre_y) > PRINCIPAL_POINT_OFF_CENTRE * height_px
+    tol = principal_point_tolerance
+    if tol is not None and (
+        abs(cx - centre_x) > tol * width_px or abs(cy - centre_y) > tol * height_px
     ):
         raise FrameError(
             f"K's principal point ({cx}, {cy}) px is far from the centre ({centre_x},"
-            f" {centre_y}) of the {width_px}x{height_px} image (more than"
-            f" {PRINCIPAL_POINT_OFF_CENTRE:.0%} of its size): is K for another resolution, or"
-            " is the image transposed (pass it as (height, width))?"
+            f" {centre_y}) of the {width_px}x{height_px} image (more than {tol:.0%} of its"
+            " size): is K for another resolution, or is the image transposed (pass it as"
+            " (height, width))? For a cropped image whose K is right:"
+            " Explorer(principal_point_tolerance=None)"
         )
     # The range limits are the sensor's business: a pixel with a return counts, whatever depth.
     return CameraIntrinsics(
@@ -253,21 +262,27 @@ def intrinsics_from_K(K: npt.ArrayLike, width_px: int, height_px: int) -> Camera
     )
 
 
-#: Planner instances an Explorer took, by id (planners keep an episode's state: one serves one;
-#: by id, since a dataclass planner is not hashable).
-_CLAIMED: weakref.WeakValueDictionary[int, Any] = weakref.WeakValueDictionary()
+#: Which Explorer holds each planner instance it was given, by the planner's id (planners keep
+#: an episode's state: one serves one Explorer at a time; by id, since a dataclass planner is
+#: not hashable): (planner, explorer) as weak references.
+_CLAIMS: dict[int, tuple[weakref.ref[Any], weakref.ref[Any]]] = {}
 
 
-def _claim(planner: object) -> None:
-    """Refuse a planner instance that another Explorer already took."""
-    if _CLAIMED.get(id(planner)) is planner:
+def _claim(planner: object, explorer: object) -> None:
+    """Refuse a planner instance that another living Explorer holds; else ``explorer`` holds
+    it from now on."""
+    for key, (p, e) in list(_CLAIMS.items()):  # forget the planners and explorers gone
+        if p() is None or e() is None:
+            del _CLAIMS[key]
+    held = _CLAIMS.get(id(planner))
+    if held is not None and held[0]() is planner:
         raise ConfigError(
             f"this {type(planner).__name__} instance already serves another Explorer; planners"
             " keep an episode's state (the views taken): pass a new instance, or the planner's"
             " name"
         )
     with contextlib.suppress(TypeError):  # not weakly referenceable (slots): trusted
-        _CLAIMED[id(planner)] = planner
+        _CLAIMS[id(planner)] = (weakref.ref(planner), weakref.ref(explorer))
 
 
 def _corner(
@@ -340,6 +355,10 @@ class Explorer:
             left, the best grasp of the last frame is taken even if it is not stable yet.
         stable_distance_m: how far the centre of a grasp may move between the frames that
             accept it, [m] (one leaf of the fused cloud, 4 mm, is the order of its noise).
+        principal_point_tolerance: a K whose principal point lies farther than this share of
+            the image's size from its centre is refused as K of another image (another
+            resolution, the image transposed); None: no such check (a cropped image whose K
+            was moved with it).
     """
 
     def __init__(
@@ -357,6 +376,7 @@ class Explorer:
         rng: np.random.Generator | int | None = None,
         stable_views: int = 1,
         stable_distance_m: float = 0.01,
+        principal_point_tolerance: float | None = PRINCIPAL_POINT_OFF_CENTRE,
     ) -> None:
         integer = isinstance(max_views, int | np.integer) and not isinstance(max_views, bool)
         if not integer or max_views < 1:
@@ -382,8 +402,6 @@ class Explorer:
             if isinstance(planner, str)
             else planner
         )
-        if not isinstance(planner, str):
-            _claim(planner)
         self.detector: GraspDetector = (
             make_detector(detector) if isinstance(detector, str) else detector
         )
@@ -417,6 +435,16 @@ class Explorer:
         self._lost = 0
         self._broken = ""  # why a frame raised part-way (observe refuses frames after it)
         self.stop_reason: ExplorerStopReason | None = None
+        if principal_point_tolerance is not None and not (
+            is_number(principal_point_tolerance) and 0 < principal_point_tolerance <= 0.5
+        ):
+            raise ConfigError(
+                "principal_point_tolerance must be a share of the image in (0, 0.5] or None (no"
+                f" check), got {principal_point_tolerance!r}"
+            )
+        self.principal_point_tolerance = principal_point_tolerance
+        if not isinstance(planner, str):  # last: a construction that fails claims nothing
+            _claim(planner, self)
 
     @property
     def views(self) -> int:
@@ -467,7 +495,7 @@ class Explorer:
         raw = np.asarray(depth_m)
         depth = _float_depth(raw, depth_scale)
         H, W = depth.shape
-        intr = intrinsics_from_K(K, W, H)
+        intr = intrinsics_from_K(K, W, H, principal_point_tolerance=self.principal_point_tolerance)
         T = rigid_pose(T_world_cam)
         robot = 0
         if robot_mask is not None:
@@ -482,13 +510,16 @@ class Explorer:
                 depth = np.array(depth, copy=True)
                 depth[mask] = 0.0
         _plausible_metres(depth, depth_scale, integer=raw.dtype.kind in "iu")
+        before = (self.fused, self.volume, self.volume.frames if self.volume else 0)
         try:
             return self._step(DepthFrame(depth, intr, T), robot)
         except Exception as exc:
-            # A part (a custom detector, a planner) raised with the frame part-way in: the map
-            # and the cloud hold it, the views do not. Going on (or retrying the frame, which
-            # would integrate it twice) would build on that: said so from now on.
-            self._broken = f"frame {self.views + 1} raised {type(exc).__name__}: {exc}"
+            # A part (a custom detector, a planner) raised with the frame part-way in: once the
+            # map or the cloud holds it (the views do not), going on (or retrying the frame,
+            # which would take it twice) would build on that: said so from now on.
+            after = (self.fused, self.volume, self.volume.frames if self.volume else 0)
+            if after[0] is not before[0] or after[1] is not before[1] or after[2] != before[2]:
+                self._broken = f"frame {self.views + 1} raised {type(exc).__name__}: {exc}"
             raise
 
     def _first_stable(self, grasps: tuple[Grasp, ...]) -> int | None:
@@ -542,13 +573,17 @@ class Explorer:
             " camera's pose in the world frame (its optical frame, in metres), not its inverse"
         )
         if seg.status == "empty_workspace":
-            return f": no point of the frame lies in the workspace box {lo}-{hi} m{check}"
+            return (
+                f": none of the {3 * cfg.plane_sample_size} pixels drawn for the table fit lies"
+                f" in the workspace box {lo}-{hi} m{check}"
+            )
         if seg.status != "no_object":
             return ""
         where = ""
         if seg.plane_world is not None and abs(seg.plane_world[2]) > 0.9:
-            _, _, c, d = seg.plane_world
-            table_z = -d / c  # at x = y = 0: the plane is near horizontal
+            a, b, c, d = seg.plane_world
+            x, y = ((lo[i] + hi[i]) / 2.0 for i in (0, 1))  # under the workspace's centre
+            table_z = -(a * x + b * y + d) / c
             where = f" (fitted at z = {table_z:.3f} m)"
             floor = float(cfg.workspace_min_world[2])
             if table_z > floor + 0.10:
@@ -557,6 +592,11 @@ class Explorer:
                     f" m above the workspace's floor (z = {floor} m): the top of an object"
                     " larger than the view, taken for the table?"
                 )
+        if seg.num_in_workspace > 0 and not check.startswith(": the table"):
+            check = (
+                f", in no cluster of {cfg.min_cluster_points} or more voxels (noise, or an object"
+                " too small or too far to see)"
+            )
         return (
             f": of {seg.num_pixels_valid} pixels with a return, {seg.num_table} lie on the table"
             f" plane{where} and {seg.num_in_workspace} above it in the workspace box {lo}-{hi}"

@@ -18,16 +18,18 @@ settings), for the next object or after a stop.
 A camera streams frames at 30 Hz while the arm moves; a view is the first frame taken at the
 pose the node asked for. After the first frame (any pose: the arm's start), a frame counts only
 when its camera lies within ``view_tolerance_m`` and ``view_tolerance_deg`` of the last
-``~next_view``; the others are skipped (logged once per view). A controller that cannot reach
-a view exactly (another pose near the object instead) widens the tolerances; infinite ones take
-every new frame. Frames with no depth return at all (a camera warming up) are skipped, not
-counted. Bad frames (an encoding other than 16UC1/32FC1, a size that is not the CameraInfo's,
-no TF at the stamp, a frame older than the last one, a frame after the explorer stopped) are
-logged with what was wrong and skipped: the node keeps running. The ROS side is thin:
-:class:`FrameHandler` holds all the logic on plain arrays, so a ROS 2 node is a small wrapper
-(rclpy subscriptions, a tf2 buffer, the same handler). Debian's ROS 1 Python packages are
-built for the system Python; ``_import_ros`` appends ``/usr/lib/python3/dist-packages`` to the
-path (after the venv's packages) when ``rospy`` is not importable otherwise.
+``~next_view``, or when the camera has stood still ``substitute_after_s`` away from the last
+view (a controller that could not reach the view stopped it elsewhere); the others are skipped.
+Infinite tolerances take every new frame. ``~next_view`` and ``~grasp`` are not latched: a
+controller that subscribes after a ``~reset`` must not be handed the last object's grasp.
+Frames with no depth return at all (a camera warming up) are skipped, not counted. Bad frames
+(an encoding other than 16UC1/32FC1, a size that is not the CameraInfo's, no TF at the stamp, a
+frame older than the last view, a frame after the explorer stopped) are logged with what was
+wrong, each kind once until the next view, and skipped: the node keeps running. The ROS side is
+thin: :class:`FrameHandler` holds all the logic on plain arrays, so a ROS 2 node is a small
+wrapper (rclpy subscriptions, a tf2 buffer, the same handler). Debian's ROS 1 Python packages
+are built for the system Python; ``_import_ros`` appends ``/usr/lib/python3/dist-packages`` to
+the path (after the venv's packages) when ``rospy`` is not importable otherwise.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -49,6 +52,12 @@ from .geometry import make_pose, matrix_to_quat_wxyz, quat_wxyz_to_matrix
 #: A frame counts as the view the node asked for when its camera is this near it (module doc).
 VIEW_TOLERANCE_M = 0.02
 VIEW_TOLERANCE_DEG = 5.0
+#: ... or when the camera has stood still this long [s] away from the last view (module doc):
+#: still = moved less than STILL_M and STILL_DEG between frames (an arm at rest; a D435's pose
+#: from TF jitters by well under a millimetre).
+SUBSTITUTE_AFTER_S = 1.0
+STILL_M = 0.002
+STILL_DEG = 0.5
 
 __all__ = ["FrameHandler", "run_node"]
 
@@ -67,40 +76,52 @@ class FrameHandler:
         factory: makes the next explorer on ``reset`` (None: ``reset`` is refused).
         view_tolerance_m, view_tolerance_deg: how near the requested view a frame's camera
             must be to count as it (module doc).
+        substitute_after_s: a camera that has stood still this long [s] (its pose within
+            ``STILL_M`` and ``STILL_DEG`` from frame to frame) away from the last view is where
+            the controller took it instead of the requested view (out of its reach): that frame
+            counts as the view. ``inf``: only the requested view counts.
+        lock: held by ``handle`` and ``reset``; the node holds it while it publishes a step,
+            so that a ``~reset`` from another callback thread never meets half a step.
     """
 
     explorer: Explorer
     factory: Callable[[], Explorer] | None = None
     view_tolerance_m: float = VIEW_TOLERANCE_M
     view_tolerance_deg: float = VIEW_TOLERANCE_DEG
+    substitute_after_s: float = SUBSTITUTE_AFTER_S
     last_stamp_s: float = -np.inf
     log: list[str] = field(default_factory=list)
+    lock: threading.RLock = field(default_factory=threading.RLock, repr=False)
     #: The view the explorer asked for last (None before the first frame and after a stop).
     requested_T_world_cam: npt.NDArray[np.float64] | None = None  # noqa: N815
     #: Kinds of skip logged since the last view (each once: frames come at 30 Hz).
     _logged: set[str] = field(default_factory=set)
-
-    def _log_once(self, kind: str, message: str) -> None:
-        if kind not in self._logged:
-            self._logged.add(kind)
-            self.log.append(message)
+    _last_view_pose: npt.NDArray[np.float64] | None = None
+    _previous_pose: npt.NDArray[np.float64] | None = None
+    _still_since_s: float = np.inf
 
     def __post_init__(self) -> None:
-        for name in ("view_tolerance_m", "view_tolerance_deg"):
+        for name in ("view_tolerance_m", "view_tolerance_deg", "substitute_after_s"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not value >= 0:
                 raise ConfigError(f"FrameHandler.{name} must be a number >= 0, got {value!r}")
 
+    def _log_once(self, kind: str, message: str) -> None:
+        if kind not in self._logged:
+            self._logged.add(kind)
+            self.log.append(f"{message} (logged once until the next view)")
+
     def reset(self) -> bool:
         """A new exploration from the next frame (``factory``'s explorer); False without one."""
-        if self.factory is None:
-            self.log.append("reset refused: this handler has no explorer factory")
-            return False
-        self.explorer = self.factory()
-        self.requested_T_world_cam = None
-        self._logged.clear()
-        self.log.append("reset: a new exploration starts with the next frame")
-        return True
+        with self.lock:
+            if self.factory is None:
+                self.log.append("reset refused: this handler has no explorer factory")
+                return False
+            self.explorer = self.factory()
+            self.requested_T_world_cam = self._last_view_pose = None
+            self._logged.clear()
+            self.log.append("reset: a new exploration starts with the next frame")
+            return True
 
     def handle(
         self,
@@ -115,18 +136,32 @@ class FrameHandler:
     ) -> ExplorerStep | None:
         """One frame (the raw image bytes and their fields, the CameraInfo's K and (width,
         height), the camera pose at the stamp or None when TF had none); None when refused or
-        skipped (the reason in ``log``, but a frame away from the requested view: once)."""
+        skipped (the reason in ``log``, each kind once until the next view)."""
+        with self.lock:
+            return self._handle(data, encoding, width, height, K, info_size, T_world_cam, stamp_s)
+
+    def _handle(
+        self,
+        data: bytes,
+        encoding: str,
+        width: int,
+        height: int,
+        K: npt.ArrayLike,
+        info_size: tuple[int, int],
+        T_world_cam: npt.ArrayLike | None,
+        stamp_s: float,
+    ) -> ExplorerStep | None:
+        again = "; publish to ~reset to explore again" if self.factory else ""
         if self.explorer.stop_reason is not None:
-            again = "; publish to ~reset to explore again" if self.factory else ""
             self._log_once(
                 "stopped",
                 f"the explorer has stopped ({self.explorer.stop_reason}); frames are ignored"
-                f"{again} (logged once)",
+                f"{again}",
             )
             return None
-        why = self._refusal(data, encoding, width, height, info_size, T_world_cam, stamp_s)
-        if why is not None:
-            self.log.append(why)
+        refused = self._refusal(data, encoding, width, height, info_size, T_world_cam, stamp_s)
+        if refused is not None:
+            self._log_once(*refused)
             return None
         dtype, scale = ENCODINGS[encoding]
         depth = np.frombuffer(data, dtype=dtype).reshape(height, width)
@@ -134,11 +169,11 @@ class FrameHandler:
             self._log_once(
                 "empty",
                 f"frame at {stamp_s:.3f} s has no depth return (all 0 or NaN: a camera warming"
-                " up?): skipped, not counted as a view (logged once until the next view)",
+                " up?): skipped, not counted as a view",
             )
             return None
         T = np.asarray(T_world_cam, dtype=np.float64)
-        if not self._at_requested_view(T, stamp_s):
+        if not self._is_a_view(T, stamp_s):
             return None
         try:
             step = self.explorer.observe(
@@ -149,22 +184,38 @@ class FrameHandler:
             if isinstance(exc, DepthUnitError):  # its advice names depth_scale; the node has none
                 hint = (" (REP 118: a 16UC1 image is in millimetres, a 32FC1 image in metres;"
                         f" this {encoding} image is not: fix its publisher)")  # fmt: skip
-            self.log.append(f"frame at {stamp_s:.3f} s refused: {exc}{hint}")
+            elif "cannot go on" in str(exc):
+                hint = again
+            kind = f"refused:{type(exc).__name__}:{str(exc)[:40]}"
+            self._log_once(kind, f"frame at {stamp_s:.3f} s refused: {exc}{hint}")
             return None
         self.last_stamp_s = stamp_s
         self.requested_T_world_cam = step.next_T_world_cam
+        self._last_view_pose = T
         self._logged.clear()
         return step
 
-    def _at_requested_view(self, T_world_cam: npt.NDArray[np.float64], stamp_s: float) -> bool:
-        """Whether the frame's camera is at the requested view (always, before the first)."""
+    def _is_a_view(self, T_world_cam: npt.NDArray[np.float64], stamp_s: float) -> bool:
+        """Whether the frame counts as a view: the first one; one at the requested view; or
+        one where the camera has stood still ``substitute_after_s`` away from the last view."""
+        previous, self._previous_pose = self._previous_pose, T_world_cam
+        still = _offset(previous, T_world_cam) if previous is not None else (np.inf, np.inf)
+        if not (still[0] <= STILL_M and still[1] <= STILL_DEG):
+            self._still_since_s = stamp_s
         target = self.requested_T_world_cam
-        if target is None:
+        if target is None or self._last_view_pose is None:
             return True
-        offset_m = float(np.linalg.norm(T_world_cam[:3, 3] - target[:3, 3]))
-        cos = (np.trace(target[:3, :3].T @ T_world_cam[:3, :3]) - 1.0) / 2.0
-        offset_deg = math.degrees(math.acos(float(np.clip(cos, -1.0, 1.0))))
+        offset_m, offset_deg = _offset(target, T_world_cam)
         if offset_m <= self.view_tolerance_m and offset_deg <= self.view_tolerance_deg:
+            return True
+        moved_m, moved_deg = _offset(self._last_view_pose, T_world_cam)
+        away = moved_m > self.view_tolerance_m or moved_deg > self.view_tolerance_deg
+        if away and stamp_s - self._still_since_s >= self.substitute_after_s:
+            self.log.append(
+                f"frame at {stamp_s:.3f} s taken as the view: the camera has stood still for"
+                f" {stamp_s - self._still_since_s:.1f} s, {100 * offset_m:.1f} cm and"
+                f" {offset_deg:.1f} deg from the requested view (where the controller took it)"
+            )
             return True
         x, y, z = target[:3, 3]
         self._log_once(
@@ -172,7 +223,8 @@ class FrameHandler:
             f"frame at {stamp_s:.3f} s skipped: waiting for the camera at the next view"
             f" ({x:.3f}, {y:.3f}, {z:.3f}) m; this frame's is {100 * offset_m:.1f} cm and"
             f" {offset_deg:.1f} deg from it (tolerance {100 * self.view_tolerance_m:g} cm,"
-            f" {self.view_tolerance_deg:g} deg; logged once per view)",
+            f" {self.view_tolerance_deg:g} deg), or still for {self.substitute_after_s:g} s"
+            " elsewhere",
         )
         return False
 
@@ -185,21 +237,31 @@ class FrameHandler:
         info_size: tuple[int, int],
         T_world_cam: npt.ArrayLike | None,
         stamp_s: float,
-    ) -> str | None:
+    ) -> tuple[str, str] | None:
+        """(kind, message) of a frame that cannot be taken, or None."""
         if encoding not in ENCODINGS:
-            return (f"depth image encoding {encoding!r} is not supported; valid: 16UC1 "
-                    "(millimetres) or 32FC1 (metres)")  # fmt: skip
+            return "encoding", (f"depth image encoding {encoding!r} is not supported; valid: "
+                                "16UC1 (millimetres) or 32FC1 (metres)")  # fmt: skip
         if (width, height) != tuple(info_size):
-            return (f"depth image is {width}x{height} but its CameraInfo says "
-                    f"{info_size[0]}x{info_size[1]}")  # fmt: skip
+            return "size", (f"depth image is {width}x{height} but its CameraInfo says "
+                            f"{info_size[0]}x{info_size[1]}")  # fmt: skip
         if len(data) != width * height * ENCODINGS[encoding][0].itemsize:
-            return f"depth image holds {len(data)} bytes, not {width}x{height} {encoding}"
+            return "bytes", f"depth image holds {len(data)} bytes, not {width}x{height} {encoding}"
         if T_world_cam is None:
-            return f"no camera pose in TF at {stamp_s:.3f} s: frame skipped"
+            return "tf", f"no camera pose in TF at {stamp_s:.3f} s: frame skipped"
         if stamp_s <= self.last_stamp_s:
-            return (f"frame at {stamp_s:.3f} s is not newer than the last one "
-                    f"({self.last_stamp_s:.3f} s): skipped")  # fmt: skip
+            return "stale", (f"frame at {stamp_s:.3f} s is not newer than the last view's "
+                             f"({self.last_stamp_s:.3f} s): skipped")  # fmt: skip
         return None
+
+
+def _offset(
+    a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]
+) -> tuple[float, float]:
+    """(distance [m], rotation angle [deg]) between two poses."""
+    cos = (np.trace(a[:3, :3].T @ b[:3, :3]) - 1.0) / 2.0
+    angle = math.degrees(math.acos(float(np.clip(cos, -1.0, 1.0))))
+    return float(np.linalg.norm(a[:3, 3] - b[:3, 3])), angle
 
 
 def pose_msg_fields(T: npt.ArrayLike) -> tuple[list[float], list[float]]:
@@ -254,6 +316,7 @@ def run_node(
     seed: int = 0,
     view_tolerance_m: float = VIEW_TOLERANCE_M,
     view_tolerance_deg: float = VIEW_TOLERANCE_DEG,
+    substitute_after_s: float = SUBSTITUTE_AFTER_S,
 ) -> None:
     """Run the node until ROS shuts it down (see the module doc)."""
     ros = _import_ros()
@@ -278,6 +341,7 @@ def run_node(
         factory=new_explorer,
         view_tolerance_m=view_tolerance_m,
         view_tolerance_deg=view_tolerance_deg,
+        substitute_after_s=substitute_after_s,
     )
     try:
         rospy.init_node("viewgrasp", anonymous=False)
@@ -288,9 +352,11 @@ def run_node(
         ) from None
     buffer = tf2_ros.Buffer()
     tf2_ros.TransformListener(buffer)
-    next_pub = rospy.Publisher("~next_view", PoseStamped, queue_size=10, latch=True)
-    grasp_pub = rospy.Publisher("~grasp", PoseStamped, queue_size=1, latch=True)
-    width_pub = rospy.Publisher("~grasp_width", Float32, queue_size=1, latch=True)
+    # Not latched: a controller that subscribes later (after a ~reset, for the next object)
+    # must not be handed the last exploration's view or grasp.
+    next_pub = rospy.Publisher("~next_view", PoseStamped, queue_size=10)
+    grasp_pub = rospy.Publisher("~grasp", PoseStamped, queue_size=1)
+    width_pub = rospy.Publisher("~grasp_width", Float32, queue_size=1)
     cloud_pub = rospy.Publisher("~fused_cloud", PointCloud2, queue_size=1, latch=True)
     info: dict[str, Any] = {}
 
@@ -318,32 +384,34 @@ def run_node(
         except (tf2_ros.LookupException, tf2_ros.ConnectivityException,
                 tf2_ros.ExtrapolationException):  # fmt: skip
             pass
-        step = handler.handle(bytes(msg.data), msg.encoding, msg.width, msg.height, info["K"],
-                              info["size"], T, msg.header.stamp.to_sec())  # fmt: skip
-        while handler.log:
-            rospy.logwarn("viewgrasp: %s", handler.log.pop(0))
-        if step is None:
-            return
-        pts = np.asarray(handler.explorer.fused.points_world, dtype="<f4")
-        fields = [PointField(n, 4 * i, PointField.FLOAT32, 1) for i, n in enumerate("xyz")]
-        cloud_pub.publish(PointCloud2(
-            header=Header(stamp=msg.header.stamp, frame_id=world_frame), height=1,
-            width=len(pts), fields=fields, is_bigendian=False, point_step=12,
-            row_step=12 * len(pts), data=pts.tobytes(), is_dense=True,
-        ))  # fmt: skip
-        if step.grasp is not None:
-            grasp_pub.publish(pose_stamped(step.grasp.T_world_hand, msg.header.stamp))
-            width_pub.publish(Float32(step.grasp.width_m))
-            rospy.loginfo("viewgrasp: grasp found after %d views", handler.explorer.views)
-        elif step.next_T_world_cam is not None:
-            next_pub.publish(pose_stamped(step.next_T_world_cam, msg.header.stamp))
-        else:
-            rospy.logwarn("viewgrasp: stopped (%s): %s", step.stop_reason, step.stop_detail)
+        with handler.lock:  # a ~reset waits until this frame's step is published
+            step = handler.handle(bytes(msg.data), msg.encoding, msg.width, msg.height, info["K"],
+                                  info["size"], T, msg.header.stamp.to_sec())  # fmt: skip
+            while handler.log:
+                rospy.logwarn("viewgrasp: %s", handler.log.pop(0))
+            if step is None:
+                return
+            pts = np.asarray(handler.explorer.fused.points_world, dtype="<f4")
+            fields = [PointField(n, 4 * i, PointField.FLOAT32, 1) for i, n in enumerate("xyz")]
+            cloud_pub.publish(PointCloud2(
+                header=Header(stamp=msg.header.stamp, frame_id=world_frame), height=1,
+                width=len(pts), fields=fields, is_bigendian=False, point_step=12,
+                row_step=12 * len(pts), data=pts.tobytes(), is_dense=True,
+            ))  # fmt: skip
+            if step.grasp is not None:
+                grasp_pub.publish(pose_stamped(step.grasp.T_world_hand, msg.header.stamp))
+                width_pub.publish(Float32(step.grasp.width_m))
+                rospy.loginfo("viewgrasp: grasp found after %d views", handler.explorer.views)
+            elif step.next_T_world_cam is not None:
+                next_pub.publish(pose_stamped(step.next_T_world_cam, msg.header.stamp))
+            else:
+                rospy.logwarn("viewgrasp: stopped (%s): %s", step.stop_reason, step.stop_detail)
 
     def on_reset(_: Any) -> None:
-        handler.reset()
-        while handler.log:
-            rospy.loginfo("viewgrasp: %s", handler.log.pop(0))
+        with handler.lock:
+            handler.reset()
+            while handler.log:
+                rospy.loginfo("viewgrasp: %s", handler.log.pop(0))
 
     rospy.Subscriber("~reset", Empty, on_reset, queue_size=1)
     rospy.Subscriber(info_topic, CameraInfo, on_info, queue_size=1)

@@ -73,7 +73,10 @@ def export_rerun(
     tmp = path.with_name(path.name + ".part")
     name = f"{result.object_name} pose {result.config.pose} {result.config.planner}"
     rec = rr.RecordingStream("viewgrasp", recording_id=name)
-    rec.save(str(tmp))
+    try:
+        rec.save(str(tmp))
+    except RuntimeError as exc:  # rerun-sdk's file sink says so when it cannot write
+        raise ViewgraspError(f"cannot write the Rerun recording '{out}': {exc}") from None
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     _log_object(rec, rr, result)
     arm = _arm(result)
