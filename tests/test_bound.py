@@ -67,25 +67,30 @@ def test_against_bound_counts_and_views_over_it() -> None:
     assert "*oracle (bound)*" in text and "| a | 2 | 1/2 (50%) | 3.00 | +1.00 | 0 | 1.5 |" in text
 
 
+def _episode_rows(dicts: list[dict[str, Any]]) -> list[Any]:
+    from viewgrasp.viz.plots import EpisodeRow
+
+    fields = ("object", "pose", "planner", "seed", "status", "success", "views", "stop_reason")
+    return [
+        EpisodeRow(**{f: d[f] for f in fields}, grasp_verified=d["grasp_verified"],
+                   grasp_lifted=d["grasp_lifted"])
+        for d in dicts
+    ]  # fmt: skip
+
+
 def test_the_bound_curve_is_never_below_a_planner() -> None:
     from viewgrasp.viz.planner_plots import (
         BOUND_LABEL,
         holds_by_view_figure,
         holds_per_object_figure,
     )
-    from viewgrasp.viz.plots import EpisodeRow
 
     rng = np.random.default_rng(0)
     dicts = [
         row(f"obj{o}", p, planner, int(rng.integers(1, 11)), bool(rng.random() < 0.5))
         for o in range(4) for p in range(5) for planner in ("fixed", "random")
     ]  # fmt: skip
-    fields = ("object", "pose", "planner", "seed", "status", "success", "views", "stop_reason")
-    rows = [
-        EpisodeRow(**{f: d[f] for f in fields}, grasp_verified=d["grasp_verified"],
-                   grasp_lifted=d["grasp_lifted"])
-        for d in dicts
-    ]  # fmt: skip
+    rows = _episode_rows(dicts)
     bound = bound_views({}, dicts)
     fig = holds_by_view_figure(rows, bound)
     ax = fig.axes[0]
@@ -99,7 +104,6 @@ def test_the_bound_curve_is_never_below_a_planner() -> None:
 
 def test_the_holds_matrix_prints_each_cells_count() -> None:
     from viewgrasp.viz.planner_plots import holds_matrix_figure
-    from viewgrasp.viz.plots import EpisodeRow
 
     held = {("a", 0): (True, True), ("a", 1): (True, False), ("b", 0): (False, False)}
     dicts = [
@@ -107,12 +111,7 @@ def test_the_holds_matrix_prints_each_cells_count() -> None:
         for (obj, pose), oks in held.items()
         for planner, ok in zip(("fixed", "random"), oks, strict=True)
     ]
-    fields = ("object", "pose", "planner", "seed", "status", "success", "views", "stop_reason")
-    rows = [
-        EpisodeRow(**{f: d[f] for f in fields}, grasp_verified=d["grasp_verified"],
-                   grasp_lifted=d["grasp_lifted"])
-        for d in dicts
-    ]  # fmt: skip
+    rows = _episode_rows(dicts)
     bound = bound_views({}, dicts)  # the planners' episodes as the only witnesses
     ax = holds_matrix_figure(rows, bound).axes[0]
     cells = {

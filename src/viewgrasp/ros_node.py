@@ -138,62 +138,49 @@ class FrameHandler:
         height), the camera pose at the stamp or None when TF had none); None when refused or
         skipped (the reason in ``log``, each kind once until the next view)."""
         with self.lock:
-            return self._handle(data, encoding, width, height, K, info_size, T_world_cam, stamp_s)
-
-    def _handle(
-        self,
-        data: bytes,
-        encoding: str,
-        width: int,
-        height: int,
-        K: npt.ArrayLike,
-        info_size: tuple[int, int],
-        T_world_cam: npt.ArrayLike | None,
-        stamp_s: float,
-    ) -> ExplorerStep | None:
-        again = "; publish to ~reset to explore again" if self.factory else ""
-        if self.explorer.stop_reason is not None:
-            self._log_once(
-                "stopped",
-                f"the explorer has stopped ({self.explorer.stop_reason}); frames are ignored"
-                f"{again}",
-            )
-            return None
-        refused = self._refusal(data, encoding, width, height, info_size, T_world_cam, stamp_s)
-        if refused is not None:
-            self._log_once(*refused)
-            return None
-        dtype, scale = ENCODINGS[encoding]
-        depth = np.frombuffer(data, dtype=dtype).reshape(height, width)
-        if not np.any(depth > 0):  # NaN > 0 is False: all 0, NaN or negative
-            self._log_once(
-                "empty",
-                f"frame at {stamp_s:.3f} s has no depth return (all 0 or NaN: a camera warming"
-                " up?): skipped, not counted as a view",
-            )
-            return None
-        T = np.asarray(T_world_cam, dtype=np.float64)
-        if not self._is_a_view(T, stamp_s):
-            return None
-        try:
-            step = self.explorer.observe(
-                depth, K, T, depth_scale=scale if dtype.kind == "u" else None
-            )
-        except ViewgraspError as exc:
-            hint = ""
-            if isinstance(exc, DepthUnitError):  # its advice names depth_scale; the node has none
-                hint = (" (REP 118: a 16UC1 image is in millimetres, a 32FC1 image in metres;"
-                        f" this {encoding} image is not: fix its publisher)")  # fmt: skip
-            elif "cannot go on" in str(exc):
-                hint = again
-            kind = f"refused:{type(exc).__name__}:{str(exc)[:40]}"
-            self._log_once(kind, f"frame at {stamp_s:.3f} s refused: {exc}{hint}")
-            return None
-        self.last_stamp_s = stamp_s
-        self.requested_T_world_cam = step.next_T_world_cam
-        self._last_view_pose = T
-        self._logged.clear()
-        return step
+            again = "; publish to ~reset to explore again" if self.factory else ""
+            if self.explorer.stop_reason is not None:
+                self._log_once(
+                    "stopped",
+                    f"the explorer has stopped ({self.explorer.stop_reason}); frames are ignored"
+                    f"{again}",
+                )
+                return None
+            refused = self._refusal(data, encoding, width, height, info_size, T_world_cam, stamp_s)
+            if refused is not None:
+                self._log_once(*refused)
+                return None
+            dtype, scale = ENCODINGS[encoding]
+            depth = np.frombuffer(data, dtype=dtype).reshape(height, width)
+            if not np.any(depth > 0):  # NaN > 0 is False: all 0, NaN or negative
+                self._log_once(
+                    "empty",
+                    f"frame at {stamp_s:.3f} s has no depth return (all 0 or NaN: a camera warming"
+                    " up?): skipped, not counted as a view",
+                )
+                return None
+            T = np.asarray(T_world_cam, dtype=np.float64)
+            if not self._is_a_view(T, stamp_s):
+                return None
+            try:
+                step = self.explorer.observe(
+                    depth, K, T, depth_scale=scale if dtype.kind == "u" else None
+                )
+            except ViewgraspError as exc:
+                hint = ""
+                if isinstance(exc, DepthUnitError):  # its advice names depth_scale; not the node
+                    hint = (" (REP 118: a 16UC1 image is in millimetres, a 32FC1 image in metres;"
+                            f" this {encoding} image is not: fix its publisher)")  # fmt: skip
+                elif "cannot go on" in str(exc):
+                    hint = again
+                kind = f"refused:{type(exc).__name__}:{str(exc)[:40]}"
+                self._log_once(kind, f"frame at {stamp_s:.3f} s refused: {exc}{hint}")
+                return None
+            self.last_stamp_s = stamp_s
+            self.requested_T_world_cam = step.next_T_world_cam
+            self._last_view_pose = T
+            self._logged.clear()
+            return step
 
     def _is_a_view(self, T_world_cam: npt.NDArray[np.float64], stamp_s: float) -> bool:
         """Whether the frame counts as a view: the first one; one at the requested view; or
