@@ -143,6 +143,25 @@ def test_object_sets_and_names() -> None:
         parse_objects(" ")
 
 
+def test_a_folder_or_a_pattern_stands_for_its_mesh_files(tmp_path: Path) -> None:
+    import trimesh
+
+    from viewgrasp import MeshError
+
+    for name in ("b_box.stl", "a_box.obj", "c_box.PLY"):
+        trimesh.creation.box((0.05, 0.04, 0.03)).export(tmp_path / name)
+    (tmp_path / "notes.txt").write_text("not a mesh")
+    (tmp_path / "sub").mkdir()
+    in_order = tuple(str((tmp_path / n).resolve()) for n in ("a_box.obj", "b_box.stl", "c_box.PLY"))
+    assert parse_objects(str(tmp_path)) == in_order
+    assert parse_objects(f"mug,{tmp_path}/*.stl") == ("025_mug", in_order[1])
+    assert parse_objects(f"{tmp_path},{tmp_path}/a_box.obj") == in_order  # each once
+    with pytest.raises(MeshError, match="holds no mesh file"):
+        parse_objects(str(tmp_path / "sub"))
+    with pytest.raises(MeshError, match="matches no mesh file"):
+        parse_objects(f"{tmp_path}/*.glb")
+
+
 def test_planner_names() -> None:
     assert parse_names("pca,fixed,pca", PLANNERS) == ("pca", "fixed")
     message = r"unknown planner 'pcaa' \(did you mean 'pca'\?\); valid"

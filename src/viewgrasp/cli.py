@@ -116,7 +116,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--objects",
         default="report",
         help="report (the report's five) | ycb | ycb-other (YCB but the report's five) |"
-        " NAME,NAME,... names, mesh paths, sets (report)",
+        " NAME,NAME,... names, mesh paths, folders of meshes, patterns such as 'scans/*.ply',"
+        " sets (report)",
     )
     bench.add_argument("--poses", default="0-9", help="spawn poses, e.g. 0-9 or 0,4 (0-9)")
     bench.add_argument(

@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import difflib
+import glob
 import hashlib
 import itertools
 import json
@@ -34,11 +35,11 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Final, Literal, NamedTuple
 
-from .._errors import ConfigError, UnknownObjectError
+from .._errors import ConfigError, MeshError, UnknownObjectError
 from .._version import source_digest
 from ..episode import EpisodeConfig, EpisodeResult, cloud_path, write_bytes_atomic
 from ..planners.registry import PLANNERS
-from ..sim.objects import REPORT_OBJECTS, catalogue, resolve_object
+from ..sim.objects import MESH_SUFFIXES, REPORT_OBJECTS, catalogue, resolve_object
 from ..state_machine import run_episode
 from ..truth.verify import verify_episode
 from .results import (
@@ -139,13 +140,19 @@ def canonical_object(name: str) -> str:
 def parse_objects(text: str) -> tuple[str, ...]:
     """Objects from ``"report"`` (the report's five), ``"ycb"`` (every YCB catalogue entry),
     ``"ycb-other"`` (the YCB entries other than the report's five: objects no constant was
-    tuned on) or ``"NAME,NAME,..."`` (names, aliases, mesh paths; may be mixed with the sets)."""
+    tuned on) or ``"NAME,NAME,..."`` (names, aliases, mesh paths; may be mixed with the sets);
+    a folder stands for the mesh files in it and a pattern (``*``, ``?``, ``[``) for the mesh
+    files it matches, each in name order."""
     valid = (
-        "'report', 'ycb', 'ycb-other', or catalogue names or mesh paths (see `viewgrasp objects`)"
+        "'report', 'ycb', 'ycb-other', catalogue names, mesh paths, folders of meshes or patterns"
+        " (see `viewgrasp objects`)"
     )
     out: list[str] = []
     for token in _split(text, f"empty object list {text!r}; valid: {valid}"):
-        if token in ("report", "ycb", "ycb-other"):
+        meshes = _mesh_files(token)
+        if meshes is not None:
+            out.extend(canonical_object(str(m)) for m in meshes)
+        elif token in ("report", "ycb", "ycb-other"):
             report = [canonical_object(n) for n in REPORT_OBJECTS]
             ycb = [n for n, spec in catalogue().items() if spec.source == "ycb"]
             if token == "report":
@@ -158,6 +165,28 @@ def parse_objects(text: str) -> tuple[str, ...]:
             except UnknownObjectError as exc:
                 raise UnknownObjectError(f"{exc}, or a set: report, ycb, ycb-other") from None
     return tuple(dict.fromkeys(out))
+
+
+def _mesh_files(token: str) -> list[Path] | None:
+    """The mesh files a folder holds or a pattern matches, in name order (an error when none
+    does); None when ``token`` is neither (a name or a file)."""
+    path = Path(token).expanduser()
+    suffixes = "/".join(MESH_SUFFIXES)
+    if path.is_dir():
+        found = sorted(p for p in path.iterdir() if p.is_file() and _is_mesh(p))
+        if not found:
+            raise MeshError(f"folder '{token}' holds no mesh file ({suffixes})")
+        return found
+    if any(c in token for c in "*?["):
+        found = sorted(p for p in (Path(g) for g in glob.glob(str(path))) if _is_mesh(p))
+        if not found:
+            raise MeshError(f"pattern '{token}' matches no mesh file ({suffixes})")
+        return found
+    return None
+
+
+def _is_mesh(path: Path) -> bool:
+    return path.is_file() and path.suffix.lower() in MESH_SUFFIXES
 
 
 @dataclass(frozen=True)
