@@ -32,7 +32,7 @@ axis: the walls' normals are not seen.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import numpy.typing as npt
@@ -56,6 +56,15 @@ class FlatPairsConfig:
         max_gap_m: gaps along the line up to this long are inside the object (the fused cloud's
             points are ~4 mm apart).
         max_pairs: at most this many pairs, nearest the centroid first.
+        min_wall_points: a pair is kept only when each of its implied walls is seen: at least
+            this many seen points on it, within the pad's half width across the line and
+            ``wall_band_m`` along it of the contact, higher than ``wall_floor_m`` above the
+            table and ``wall_top_margin_m`` below the wall's top (below the top's edge: on the
+            side, where the pad would press). 0: not asked (the walls taken on trust).
+        wall_band_m: how far along the line from the contact a wall point may lie (the fused
+            cloud's leaf, 4 mm).
+        wall_floor_m, wall_top_margin_m: the wall's points lie above the table's band and below
+            its top edge, [m].
     """
 
     max_height_m: float = 0.03
@@ -63,12 +72,17 @@ class FlatPairsConfig:
     centre_cell_m: float = 0.01
     max_gap_m: float = 0.008
     max_pairs: int = 48
+    min_wall_points: int = 0
+    wall_band_m: float = 0.004
+    wall_floor_m: float = 0.002
+    wall_top_margin_m: float = 0.003
 
     def __post_init__(self) -> None:
         require(
             self,
-            positive=("max_height_m", "centre_cell_m", "max_gap_m"),
-            integers=(("num_directions", 1), ("max_pairs", 1)),
+            positive=("max_height_m", "centre_cell_m", "max_gap_m", "wall_band_m"),
+            nonnegative=("wall_floor_m", "wall_top_margin_m"),
+            integers=(("num_directions", 1), ("max_pairs", 1), ("min_wall_points", 0)),
         )
 
 
@@ -212,4 +226,33 @@ def flat_pairs(
     a = lo[:, None] * d + t_c[:, None] * e
     b = hi[:, None] * d + t_c[:, None] * e
     a[:, 2] = b[:, 2] = z
-    return FlatPairs(a, b, d, width, top, offset)
+    pairs = FlatPairs(a, b, d, width, top, offset)
+    if not cfg.min_wall_points:
+        return pairs
+    wall_top = table_z_m + walls
+    seen = np.minimum(
+        *(_wall_points(pts, c, d, e, wall_top, table_z_m, half_pad, cfg) for c in (a, b))
+    )
+    keep = seen >= cfg.min_wall_points
+    return FlatPairs(*(np.asarray(getattr(pairs, f.name))[keep] for f in fields(FlatPairs)))
+
+
+def _wall_points(
+    points_world: FloatArray,
+    contacts_world: FloatArray,
+    closing: FloatArray,
+    across: FloatArray,
+    wall_top_z_m: FloatArray,
+    table_z_m: float,
+    half_pad_m: float,
+    cfg: FlatPairsConfig,
+) -> npt.NDArray[np.int64]:
+    """(K,) seen points on the implied wall at each of K contacts (``min_wall_points``)."""
+    rel = points_world[None, :, :2] - contacts_world[:, None, :2]  # (K, N, 2)
+    along = np.abs(np.einsum("knj,kj->kn", rel, closing[:, :2]))
+    side = np.abs(np.einsum("knj,kj->kn", rel, across[:, :2]))
+    z = points_world[None, :, 2]
+    on_wall = (along <= cfg.wall_band_m) & (side <= half_pad_m)
+    on_wall &= z > table_z_m + cfg.wall_floor_m
+    on_wall &= z < wall_top_z_m[:, None] - cfg.wall_top_margin_m
+    return np.count_nonzero(on_wall, axis=1)

@@ -39,7 +39,8 @@ changed, for ablations and to reproduce results measured with an earlier default
   millimetres, the least that clears it (the contacts nearer the fingertips: ``tip_offsets_m``);
 - ``flat``: where no pair of the cloud gives a grasp, pairs across the footprint of an object
   lying flat (``grasp/flat.py``); ``flatlast``: the same only as a last resort, when the
-  exploration would end without a grasp.
+  exploration would end without a grasp; ``flatN`` / ``flatlastN``: the same, with each implied
+  wall seen (at least N seen points on it where the pad would press: ``min_wall_points``).
 
 An option may be given once.
 """
@@ -87,6 +88,7 @@ ANTIPODAL_OPTIONS: Final = (
     *("noload", "load"),
     "loadRHO",
     *("muX", "minwMM", "inconeX", "smoothMM", "fineMM", "tipsMM", "flat", "flatlast"),
+    *("flatN", "flatlastN"),
 )
 
 
@@ -146,6 +148,10 @@ def _antipodal_option(base: AntipodalDetectorConfig, option: str) -> dict[str, A
             return {"flat": FlatPairsConfig()}
         if option == "flatlast":
             return {"flat": FlatPairsConfig(), "flat_last_resort": True}
+        for prefix, last in (("flatlast", True), ("flat", False)):
+            if option.startswith(prefix) and option.removeprefix(prefix).isdigit():
+                walls = FlatPairsConfig(min_wall_points=int(option.removeprefix(prefix)))
+                return {"flat": walls, "flat_last_resort": last}
         if option.startswith("incone"):
             return {"min_patch_in_cone": float(option.removeprefix("incone"))}
         if option.startswith("smooth"):
