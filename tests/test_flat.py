@@ -101,3 +101,26 @@ def test_antipodal2_flat_holds_a_bar_seen_from_above_by_the_tips_of_the_pads() -
     # The normals are the implied walls', facing out along the closing line.
     assert angle_between_deg(g.normal_a_world, -T[:3, 1]) < 1e-6
     assert angle_between_deg(g.normal_b_world, T[:3, 1]) < 1e-6
+
+
+def test_with_min_wall_points_a_pair_needs_both_its_walls_seen() -> None:
+    size = (0.12, 0.015, 0.012)  # 12 mm high: its sides hold points below the top's edge
+
+    def seen(faces: tuple[tuple[int, int], ...]) -> np.ndarray:
+        return np.asarray(box_cloud(size, faces=faces, spacing=0.002).points_world)
+
+    walls = FlatPairsConfig(min_wall_points=8)
+    top_only, one_side = seen(TOP), seen((*TOP, (1, 1)))
+    both_sides = seen((*TOP, (1, 1), (1, -1)))
+    assert len(pairs_of(top_only)) > 0  # the walls taken on trust
+    assert len(pairs_of(top_only, config=walls)) == 0
+    assert len(pairs_of(one_side, config=walls)) == 0
+    kept = pairs_of(both_sides, config=walls)
+    assert len(kept) > 0
+    assert np.all(np.abs(kept.width_m - 0.015) <= 0.0025)
+    # The option of the detector's name.
+    config = make_detector("antipodal2-flatlast8").config  # type: ignore[attr-defined]
+    assert config.flat.min_wall_points == 8 and config.flat_last_resort
+    assert make_detector("antipodal2-flat3").config.flat.min_wall_points == 3  # type: ignore[attr-defined]
+    with pytest.raises(ConfigError, match="min_wall_points"):
+        FlatPairsConfig(min_wall_points=-1)
