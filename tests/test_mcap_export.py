@@ -74,7 +74,13 @@ def test_the_images_are_the_depth_the_explorer_got(episode: Path, tmp_path: Path
     views = replay(result)
     out = export_mcap(result, None, tmp_path / "no_cloud.mcap")
     images = _read(out)[TOPICS["image"]]
-    assert TOPICS["cloud"] not in _read(out)
+    # Without the .cloud.npz the replay's own fused cloud is the cloud topic: the same bytes.
+    cloud = dict(np.load(episode.with_suffix(".cloud.npz")))
+    stored = export_mcap(result, cloud, tmp_path / "cloud.mcap")
+    rebuilt, kept = _read(out)[TOPICS["cloud"]], _read(stored)[TOPICS["cloud"]]
+    assert len(rebuilt) == len(kept) == result.views
+    for a, b in zip(rebuilt, kept, strict=True):
+        assert bytes(a.ros_msg.data) == bytes(b.ros_msg.data) and a.ros_msg.width > 0
     for view, message in zip(views, images, strict=True):
         mm = np.frombuffer(bytes(message.ros_msg.data), dtype="<u2").reshape(480, 640)
         np.testing.assert_array_equal(mm, np.round(np.nan_to_num(view.depth_m) * 1000))

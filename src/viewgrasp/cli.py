@@ -526,7 +526,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
     _require_not_input(args.mcap, args.episode, npz)
     print(f"replaying {result.views} view(s) of {args.episode} for their depth images ...")
     out = export_mcap(result, cloud, args.mcap)
-    note = "" if cloud is not None else f" (no fused cloud: {npz} is missing)"
+    note = "" if cloud is not None else f" (the fused cloud rebuilt by the replay: no {npz})"
     print(f"MCAP written to {out}{note}; open it in Foxglove or play it with `ros2 bag play`")
     return 0
 

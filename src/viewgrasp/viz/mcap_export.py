@@ -34,7 +34,7 @@ from .._errors import ViewgraspError
 from ..episode import EpisodeResult
 from ..geometry import matrix_to_quat_wxyz, quat_wxyz_to_matrix
 from ..grasp.gripper import GripperSpec
-from .replay import ReplayedView, replay
+from .replay import ReplayedView, replay, replayed_cloud
 
 __all__ = ["TOPICS", "export_mcap"]
 
@@ -131,7 +131,7 @@ def export_mcap(
     out: str | os.PathLike[str],
 ) -> Path:
     """Write ``result`` (with its fused cloud ``cloud``: ``points_world``, ``view_ids``; None:
-    no cloud topic) to ``out`` as MCAP; returns the path.
+    the cloud the replay rebuilds) to ``out`` as MCAP; returns the path.
 
     Raises:
         ViewgraspError: ``mcap`` / ``mcap-ros2-support`` are not installed, or the episode
@@ -145,6 +145,8 @@ def export_mcap(
             "the MCAP export needs the mcap packages: pip install 'viewgrasp[mcap]'"
         ) from None
     views = replay(result)
+    if cloud is None:  # no .cloud.npz: the replay rebuilt it
+        cloud = replayed_cloud(views)
     stamps = _view_stamps_ns(result)
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -11,6 +11,7 @@ the recorded views; if it does not (a record of another viewgrasp version or set
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -41,6 +42,18 @@ class ReplayedView:
     K: npt.NDArray[np.float64]
     grid: VoxelGrid | None = None
     segmented_world: npt.NDArray[np.float64] | None = None
+    #: The explorer's fused cloud after this view, and the 0-based view of each of its points.
+    fused_world: npt.NDArray[np.float64] | None = None
+    fused_view_ids: npt.NDArray[np.int64] | None = None
+
+
+def replayed_cloud(views: list[ReplayedView]) -> dict[str, npt.NDArray[Any]] | None:
+    """The episode's fused cloud as its ``.cloud.npz`` holds it (``points_world``,
+    ``view_ids``), rebuilt by the replay: for an episode whose cloud file is missing."""
+    last = views[-1] if views else None
+    if last is None or last.fused_world is None or last.fused_view_ids is None:
+        return None
+    return {"points_world": last.fused_world, "view_ids": last.fused_view_ids}
 
 
 def replay(result: EpisodeResult) -> list[ReplayedView]:
@@ -67,6 +80,8 @@ def replay(result: EpisodeResult) -> list[ReplayedView]:
                 frame.intrinsics.K,
                 grid,
                 np.asarray(step.segmentation.points_world),
+                np.array(explorer.fused.points_world, dtype=np.float64),
+                np.array(explorer.fused.view_ids, dtype=np.int64),
             )
         )
 

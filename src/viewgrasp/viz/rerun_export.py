@@ -37,7 +37,7 @@ from ..episode import EpisodeResult
 from ..geometry import matrix_to_quat_wxyz
 from ..grasp.gripper import GripperSpec
 from ..perception.volume import OCCUPIED, UNKNOWN
-from .replay import ReplayedView, replay
+from .replay import ReplayedView, replay, replayed_cloud
 
 __all__ = ["ENTITIES", "export_rerun"]
 
@@ -68,6 +68,8 @@ def export_rerun(
             "the Rerun export needs rerun-sdk: pip install 'viewgrasp[rerun]'"
         ) from None
     views = replay(result)
+    if cloud is None:  # no .cloud.npz: the replay rebuilt it
+        cloud = replayed_cloud(views)
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
