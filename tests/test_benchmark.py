@@ -160,6 +160,32 @@ def test_a_folder_or_a_pattern_stands_for_its_mesh_files(tmp_path: Path) -> None
         parse_objects(str(tmp_path / "sub"))
     with pytest.raises(MeshError, match="matches no mesh file"):
         parse_objects(f"{tmp_path}/*.glb")
+    with pytest.raises(MeshError, match="does not exist"):
+        parse_objects(f"{tmp_path}/missing/")
+
+
+def test_meshes_of_one_name_in_two_folders_keep_their_own_episodes(tmp_path: Path) -> None:
+    import trimesh
+
+    from viewgrasp.bench.results import object_labels, summarize
+
+    for folder, size in (("a", (0.05, 0.04, 0.03)), ("b", (0.06, 0.05, 0.04))):
+        (tmp_path / folder).mkdir()
+        trimesh.creation.box(size).export(tmp_path / folder / "box.stl")
+    objects = parse_objects(f"{tmp_path}/a,{tmp_path}/b,mug")
+    labels = object_labels(objects)
+    assert [labels[o] for o in objects] == ["a/box.stl", "b/box.stl", "025_mug"]
+    assert object_labels([objects[0], "mug"])[objects[0]] == "box"  # no clash: the stem
+    out = tmp_path / "bench"
+    settings = BenchmarkSettings(max_views=1, settle=False, robot="free")
+    run_benchmark(out, objects=objects[:2], poses=(0,), planners=("fixed",), seeds=(0,),
+                  settings=settings, workers=1, quiet=True)  # fmt: skip
+    files = sorted(p.name for p in (out / "episodes").glob("*.json"))
+    assert len(files) == 2 and files[0] != files[1]
+    assert all(f.startswith("box-") for f in files)
+    text = (out / "summary.md").read_text()
+    assert "a/box.stl" in text and "b/box.stl" in text
+    assert len(summarize(out).cells) == 2
 
 
 def test_planner_names() -> None:

@@ -229,7 +229,8 @@ def test_a_flat_mesh_on_the_arm_is_a_recorded_settle_failure(
     assert code == 0, err
     assert "FAILED(settle_failed)" in out and "flat" in out
     assert "Traceback" not in out + err
-    record = json.loads((tmp_path / "sheet_pose0_pca_seed0.json").read_text())
+    (written,) = tmp_path.glob("sheet-*_pose0_pca_seed0.json")  # the stem and the path's hash
+    record = json.loads(written.read_text())
     assert record["config"]["object"] == str(path.resolve())  # replays from any folder
     assert record["motion"]["moves"] == 0 and record["motion"]["robot"] == "panda"
 
@@ -283,3 +284,35 @@ def test_a_flat_mesh_placed_without_settling_is_a_clear_error(
     )
     assert code == 2 and "no convex obstacle" in err and "is it flat?" in err
     assert "Traceback" not in out + err
+
+
+def test_a_changed_mesh_file_is_refused_and_no_lift_is_not_a_wrong_stop(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    mesh = tmp_path / "part.stl"
+    trimesh.creation.box((0.05, 0.04, 0.06)).export(mesh)
+    out = tmp_path / "runs"
+    code, _, err = run_cli(["run", "--object", str(mesh), "--planner", "fixed", "--robot", "free",
+                            "--out", str(out)], capsys)  # fmt: skip
+    assert code == 0, err
+    (episode,) = out.glob("part-*_pose0_fixed_seed0.json")
+    code, printed, _ = run_cli(["verify", str(episode), "--no-lift"], capsys)
+    assert code == 0
+    if json.loads(episode.read_text())["grasp"] is not None:
+        assert "the stop was wrong: not_run" not in printed
+    trimesh.creation.cylinder(radius=0.03, height=0.08).export(mesh)  # another object, same path
+    for command in (["verify", str(episode)], ["export", str(episode), "--mcap",
+                                                 str(tmp_path / "x.mcap")]):  # fmt: skip
+        code, _, err = run_cli(command, capsys)
+        assert code == 2 and "has changed" in err and "Traceback" not in err, (command, err)
+
+
+def test_benchmark_checks_its_meshes_before_any_episode(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    mm = tmp_path / "part_mm.stl"
+    trimesh.creation.box((50.0, 40.0, 60.0)).export(mm)  # millimetres
+    code, _, err = run_cli(["benchmark", "--objects", str(mm), "--poses", "0", "--planners",
+                            "fixed", "--out", str(tmp_path / "bench")], capsys)  # fmt: skip
+    assert code == 2 and "millimetres" in err and "save it in metres" in err
+    assert not (tmp_path / "bench" / "results.sqlite").exists()

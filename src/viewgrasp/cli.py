@@ -195,10 +195,21 @@ def build_parser() -> argparse.ArgumentParser:
     ros.add_argument("--detector", default=None, help=f"grasp detector ({DEFAULT_DETECTOR})")
     ros.add_argument("--world-frame", default="world", help="TF frame of the world (world)")
     ros.add_argument(
-        "--camera-frame", default="camera_optical", help="TF frame of the depth camera's optics"
+        "--camera-frame",
+        default="camera_optical",
+        help="TF frame of the depth camera's optics (camera_optical)",
     )
-    ros.add_argument("--depth-topic", default="/camera/depth/image_rect_raw")
-    ros.add_argument("--info-topic", default="/camera/depth/camera_info")
+    ros.add_argument(
+        "--depth-topic",
+        default="/camera/depth/image_rect_raw",
+        help="sensor_msgs/Image, 16UC1 mm or 32FC1 m (the RealSense driver's"
+        " /camera/depth/image_rect_raw)",
+    )
+    ros.add_argument(
+        "--info-topic",
+        default="/camera/depth/camera_info",
+        help="its sensor_msgs/CameraInfo (/camera/depth/camera_info)",
+    )
     ros.add_argument("--max-views", type=int, default=10, help="view limit (10)")
     ros.add_argument(
         "--view-tolerance-m",
@@ -359,6 +370,8 @@ def _print_verification(result: EpisodeResult) -> None:
         print(f"holds: no (no grasp: {result.outcome})")
     elif result.grasp_verified and result.grasp_lifted:
         print(f"holds: yes, after {result.views} view(s)")
+    elif result.grasp_verified and result.grasp_lifted is None:
+        print("holds: unknown (verified on the true mesh; the lift was not run: --no-lift)")
     else:
         why = v.get("verified_reason") if not result.grasp_verified else v.get("lifted_reason")
         print(f"holds: no (the stop was wrong: {why})")
@@ -402,11 +415,18 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         robot=args.robot,
     )
     _require_writable(args.out, directory=True)
+    objects = bm.parse_objects(args.objects)
+    from .sim.objects import load_mesh, resolve_object
+
+    for name in objects:  # a broken or millimetre mesh is said before any episode runs
+        spec = resolve_object(name)
+        if spec.source == "file":
+            load_mesh(spec)
     if args.feasibility:
         _attach_feasibility(args.out, args.feasibility)
     summary = bm.run_benchmark(
         args.out,
-        objects=bm.parse_objects(args.objects),
+        objects=objects,
         poses=bm.parse_int_range(args.poses, name="--poses", maximum=9),
         planners=bm.parse_names(args.planners, PLANNERS, name="planner"),
         seeds=bm.parse_int_range(args.seeds, name="--seeds"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
@@ -188,6 +189,9 @@ class EpisodeResult:
     verification: dict[str, Any] = field(default_factory=dict)
     motion: dict[str, Any] = field(default_factory=dict)
     occlusion: dict[str, Any] = field(default_factory=dict)
+    #: SHA-256 of a mesh file's bytes when the episode ran (None for catalogue objects): the
+    #: truth checks and the replay refuse a file that has changed since (``check_object_file``).
+    object_sha256: str | None = None
     #: The fused cloud at the end (in memory; ``write_json`` puts it beside the JSON as
     #: ``<stem>.cloud.npz``: points_world (N, 3) float32, view_ids (N,) int16, normals_world).
     fused: FusedCloud | None = field(default=None, compare=False, repr=False)
@@ -207,6 +211,7 @@ class EpisodeResult:
             "object": self.object_name,
             "object_source": self.object_source,
             "object_path": self.object_path,
+            **({"object_sha256": self.object_sha256} if self.object_sha256 else {}),
             "object_extents_m": list(self.object_extents_m),
             "pose_index": self.config.pose,
             "spawn_pose": {
@@ -280,7 +285,22 @@ class EpisodeResult:
             verification=data.get("verification", {}),
             motion=data.get("motion", {}),
             occlusion=data.get("occlusion", {}),
+            object_sha256=data.get("object_sha256"),
         )
+
+    def check_object_file(self) -> None:
+        """Refuse (``ViewgraspError``) a mesh file that changed or went since the episode ran:
+        the truth checks and the replay would judge another object."""
+        if self.object_sha256 is None:
+            return
+        path = Path(self.object_path)
+        now = file_sha256(path) if path.is_file() else None
+        if now != self.object_sha256:
+            what = "is gone" if now is None else "has changed (its SHA-256 differs)"
+            raise ViewgraspError(
+                f"the episode's mesh file '{path}' {what} since the episode ran: the checks would"
+                " judge another object; run the episode again on the file as it is"
+            )
 
     def file_name(self) -> str:
         """``<object>_pose<k>_<planner>_seed<s>.json`` (see ``episode_file_name``)."""
@@ -327,6 +347,11 @@ class EpisodeResult:
         return path
 
 
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """The SHA-256 of a file's bytes, hex."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
 def write_bytes_atomic(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (a temporary file beside it, then rename)."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
@@ -343,8 +368,13 @@ def cloud_path(episode_json: str | os.PathLike[str]) -> Path:
 
 def episode_file_name(object_name: str, config: EpisodeConfig) -> str:
     """``<object>_pose<k>_<planner>_seed<s>.json`` for a resolved object name (catalogue name or
-    mesh path; made file-safe)."""
-    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in Path(object_name).stem)
+    mesh path; made file-safe). A mesh file's name is its stem and 8 hex digits of its path's
+    hash (``box-1a2b3c4d``): two files of one name in two folders (a dataset's ``model.obj``
+    in every object's folder) do not write over each other's episodes."""
+    stem = Path(object_name).stem
+    if Path(object_name).suffix:  # a mesh path (catalogue names have no suffix)
+        stem += "-" + hashlib.sha1(str(object_name).encode()).hexdigest()[:8]
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in stem)
     return f"{safe}_pose{config.pose}_{config.planner}_seed{config.seed}.json"
 
 

@@ -23,7 +23,14 @@ from threadpoolctl import threadpool_limits
 
 from ._errors import ViewgraspError
 from ._version import __version__, source_digest
-from .episode import EpisodeConfig, EpisodeResult, StopReason, Transition, ViewRecord
+from .episode import (
+    EpisodeConfig,
+    EpisodeResult,
+    StopReason,
+    Transition,
+    ViewRecord,
+    file_sha256,
+)
 from .explorer import Explorer, ExplorerStep
 from .geometry import look_at
 from .grasp.base import GraspDetector
@@ -224,6 +231,7 @@ def _run_episode(
         object_name=spec.name,
         object_source=spec.source,
         object_path=str(spec.path),
+        object_sha256=file_sha256(spec.path) if spec.source == "file" else None,
         object_extents_m=(float(ext[0]), float(ext[1]), float(ext[2])),
         spawn_quat_wxyz=placed.spawn_quat_wxyz,
         spawn_position_world=spawned.rest_position_world,

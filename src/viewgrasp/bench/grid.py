@@ -50,6 +50,7 @@ from .results import (
     io_errors,
     mean,
     motion_columns,
+    object_labels,
     read_meta,
     results_file,
     settings_differences,
@@ -172,6 +173,8 @@ def _mesh_files(token: str) -> list[Path] | None:
     does); None when ``token`` is neither (a name or a file)."""
     path = Path(token).expanduser()
     suffixes = "/".join(MESH_SUFFIXES)
+    if token.endswith(("/", os.sep)) and not path.is_dir():
+        raise MeshError(f"folder '{token}' does not exist")
     if path.is_dir():
         found = sorted(p for p in path.iterdir() if p.is_file() and _is_mesh(p))
         if not found:
@@ -451,7 +454,8 @@ def _check_folder(
     if (done := len(store.keys(settings.hash))) and not resume:
         raise BenchmarkError(
             f"'{folder}' already holds {done} finished episode(s) of this benchmark; pass"
-            " --resume (resume=True) to run only the missing ones, or use another --out folder"
+            " --resume (run_benchmark(resume=True) from Python) to run only the missing ones, or"
+            " use another --out folder"
         )
     ran_by, this = meta.get("source"), source_digest()
     if done and ran_by is not None and ran_by != this and not other_code:
@@ -562,6 +566,7 @@ def run_benchmark(
             stale.unlink(missing_ok=True)
         done = store.keys(settings.hash, errors=not retry_errors)
         jobs = [{**k._asdict(), "settings": settings.to_dict()} for k in grid if k not in done]
+        labels = object_labels(k.object for k in grid)
         skipped, ran, errors = len(grid) - len(jobs), 0, 0
         if backend == "ray":
             results = _ray_results(jobs, address)
@@ -577,7 +582,7 @@ def run_benchmark(
                 else:
                     outcome = "DONE" if row["success"] else f"FAILED({row['stop_reason']})"
                     outcome += f" after {row['views']} view(s)"
-                what = f"{Path(row['object']).stem} pose {row['pose']} {row['planner']}"
+                what = f"{labels[row['object']]} pose {row['pose']} {row['planner']}"
                 what += f" seed {row['seed']}: {outcome}"
                 state = Progress(
                     skipped + ran, len(grid), errors, rate, (len(jobs) - ran) / rate, what

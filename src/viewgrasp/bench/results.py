@@ -421,7 +421,24 @@ _HEADER: Final = (
 )  # fmt: skip
 
 
-def _cells(g: GroupSummary) -> list[str]:
+def object_labels(objects: Iterable[str]) -> dict[str, str]:
+    """A short label per object for tables and progress lines: a catalogue name as it is, a
+    mesh path by its file's stem, or, where two paths share a stem, by its folder and file name
+    (``scans/box.obj``), or the whole path where those are shared too."""
+    names = list(dict.fromkeys(objects))
+    labels: dict[str, str] = {}
+    for name in names:
+        path = Path(name)
+        labels[name] = path.stem if path.suffix else name
+    for shorten in (lambda p: f"{p.parent.name}/{p.name}", str):
+        counts = Counter(labels.values())
+        for name in names:
+            if counts[labels[name]] > 1 and Path(name).suffix:
+                labels[name] = shorten(Path(name))
+    return labels
+
+
+def _cells(g: GroupSummary, labels: Mapping[str, str]) -> list[str]:
     def num(value: float | None, digits: int = 2) -> str:
         return "-" if value is None else f"{value:.{digits}f}"
 
@@ -437,7 +454,7 @@ def _cells(g: GroupSummary) -> list[str]:
         share = f" ({hf / g.feasible:.0%})" if g.feasible and hf is not None else ""
         feasible = f"{'-' if hf is None else hf}/{g.feasible}{share}"
     return [
-        g.planner, Path(g.object).stem, str(g.episodes), holds, feasible, precision,
+        g.planner, labels.get(g.object, g.object), str(g.episodes), holds, feasible, precision,
         num(g.mean_views_to_hold), rate,
         f"{g.ci95[0]:.2f}-{g.ci95[1]:.2f}", num(g.mean_views), num(g.median_views, 1),
         " ".join(f"{v}:{c}" for v, c in g.views_hist.items()) or "-",
@@ -453,7 +470,7 @@ _MOTION_HEADER: Final = (
 )  # fmt: skip
 
 
-def _motion_cells(g: GroupSummary) -> list[str]:
+def _motion_cells(g: GroupSummary, labels: Mapping[str, str]) -> list[str]:
     m = g.motion
 
     def num(key: str, digits: int = 2) -> str:
@@ -463,7 +480,8 @@ def _motion_cells(g: GroupSummary) -> list[str]:
         return "-" if key not in m else f"{int(m[key])}/{g.episodes}"
 
     return [
-        g.planner, Path(g.object).stem, str(g.episodes), str(g.failures.get("unreachable", 0)),
+        g.planner, labels.get(g.object, g.object), str(g.episodes),
+        str(g.failures.get("unreachable", 0)),
         count("fallback_episodes"), count("occluded_episodes"), num("max_hidden_fraction"),
         num("joint_path_rad"), num("camera_path_m"), num("camera_path_deg", 1), num("planning_s"),
         num("execution_s"),
@@ -550,10 +568,12 @@ def format_table(summary: Summary) -> str:
     then the same rows for the cost of motion and the arm's occlusion (means per episode), when
     the folder has them."""
     groups = (*summary.planners, *summary.cells)
-    lines = _aligned(_HEADER, [_cells(g) for g in groups], len(summary.planners))
+    labels = object_labels(g.object for g in summary.cells)
+    lines = _aligned(_HEADER, [_cells(g, labels) for g in groups], len(summary.planners))
     if any(g.motion for g in groups):
         lines += ["", "motion and occlusion (means per episode; counts of episodes):"]
-        lines += _aligned(_MOTION_HEADER, [_motion_cells(g) for g in groups], len(summary.planners))
+        motion = [_motion_cells(g, labels) for g in groups]
+        lines += _aligned(_MOTION_HEADER, motion, len(summary.planners))
     lines += _paired_lines(summary)
     settings = " ".join(f"{k}={v}" for k, v in summary.settings.items())
     folders = ", ".join(str(f) for f in summary.pooled_from) or str(summary.out_dir)
@@ -597,11 +617,12 @@ def write_summary(out_dir: str | os.PathLike[str]) -> Summary:
     ]
     md = [f"Benchmark settings: {json.dumps(summary.settings)}", ""]
     md += ["| " + " | ".join(r) + " |" for r in ([*_HEADER], ["---"] * len(_HEADER))]
-    md += ["| " + " | ".join(_cells(g)) + " |" for g in groups]
+    labels = object_labels(g.object for g in summary.cells)
+    md += ["| " + " | ".join(_cells(g, labels)) + " |" for g in groups]
     if motion_keys:
         md += ["", "Motion and occlusion (means per episode; counts of episodes):", ""]
         md += ["| " + " | ".join(r) + " |" for r in (_MOTION_HEADER, ["---"] * len(_MOTION_HEADER))]
-        md += ["| " + " | ".join(_motion_cells(g)) + " |" for g in groups]
+        md += ["| " + " | ".join(_motion_cells(g, labels)) + " |" for g in groups]
     md += _paired_lines(summary)
     folder = Path(out_dir)
     write_text_atomic(folder / "summary.csv", _csv(head.split(), table))

@@ -189,7 +189,8 @@ def _read_mesh(
     if extent > MAX_EXTENT_M:
         raise MeshError(
             f"mesh '{spec.name}' is {extent:.3g} units across, over {MAX_EXTENT_M} m; it is likely"
-            f" in millimetres: pass --scale 0.001 (scale={spec.scale} now)"
+            f" in millimetres: pass --scale 0.001 to run or graspable, or save it in metres for"
+            f" benchmark (scale={spec.scale} now)"
         )
     if extent < 1e-3:
         raise MeshError(

@@ -67,6 +67,7 @@ def verify_episode(result: EpisodeResult, *, lift: bool = True) -> EpisodeResult
     """
     from .lift import lift_test
 
+    result.check_object_file()
     if result.grasp is None:
         info: dict[str, Any] = {"verified_reason": "no_grasp", "lifted_reason": "no_grasp"}
         return dataclasses.replace(

@@ -85,6 +85,7 @@ def replay(result: EpisodeResult) -> list[ReplayedView]:
             )
         )
 
+    result.check_object_file()
     if len(result.view_records) != result.views:
         raise ViewgraspError(
             f"the record is inconsistent: {result.views} views but"
