@@ -198,3 +198,12 @@ def test_plot_all_takes_the_view_limit_from_benchmark_json(bench: Path) -> None:
     plot_all(bench)
     svg = (bench / "plots" / "views_per_pose.svg").read_text()
     assert "9-view limit" in svg and "6-view limit" not in svg
+
+
+def test_every_planner_of_planners_all_has_its_own_colour() -> None:
+    from viewgrasp.planners.registry import PLANNERS
+    from viewgrasp.viz.style import FAILED_GREY, planner_colors
+
+    colors = planner_colors(list(PLANNERS))
+    assert len(PLANNERS) >= 10
+    assert len(set(colors.values())) == len(PLANNERS) and FAILED_GREY not in colors.values()

@@ -290,7 +290,8 @@ def views_per_pose_figure(rows: Sequence[EpisodeRow], *, max_views: int | None =
             label=f"F: no grasp found (drawn at the {limit}-view limit; E: episode raised)",
         )
     )
-    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8)
+    # In rows of at most four: the 10 planners of --planners all ran past the figure's edge.
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 4), fontsize=8)
     several = len({r.seed for r in rows}) > 1
     notes = "\nwhiskers: min-max over seeds; k/n: seeds that found a grasp" if several else ""
     fig.suptitle(f"Views to a grasp per spawn pose ({_seeds_note(rows)}){notes}", fontsize=11)
@@ -311,7 +312,8 @@ def cumulative_success_figure(
     limit = _view_limit(rows, max_views)
     planners = unique_in_order(r.planner for r in rows)
     colors = planner_colors(planners)
-    fig = Figure(figsize=(7.0, 4.5), layout="constrained")
+    many = len(planners) > 3  # then the legend goes beside the curves, the figure wider
+    fig = Figure(figsize=(11.5 if many else 7.0, 4.5), layout="constrained")
     ax = fig.add_subplot()
     ks = np.arange(0, limit + 1)
     for planner in planners:
@@ -348,7 +350,10 @@ def cumulative_success_figure(
     ax.set_xlabel("views taken, k")
     ax.set_ylabel("episodes with a grasp found by view k (%)")
     ax.grid(linewidth=0.3, alpha=0.6)
-    ax.legend(loc="upper left", fontsize=8)
+    if many:  # beside the curves, not over them
+        fig.legend(loc="outside right upper", fontsize=7)
+    else:
+        ax.legend(loc="upper left", fontsize=8)
     n_obj = len({r.object for r in rows})
     n_pose = len({r.pose for r in rows})
     ax.set_title(
