@@ -370,6 +370,38 @@ def test_sigkill_loses_nothing_and_resume_equals_an_uninterrupted_run(
     assert len(list((out / "episodes").glob("*.json"))) == TOTAL
 
 
+def test_ctrl_c_leaves_no_worker_behind_and_resume_equals_an_uninterrupted_run(
+    tmp_path: Path, baseline: Path
+) -> None:
+    # Ctrl-C does not wait for the episodes in flight: their workers are ended with the
+    # interrupted run (none of theirs was stored), and --resume runs them again.
+    out = tmp_path / "interrupted"
+    code = (
+        "from viewgrasp.bench.grid import BenchmarkSettings, run_benchmark\n"
+        f"run_benchmark({str(out)!r}, **{GRID!r}, settings=BenchmarkSettings(max_views=3),"
+        " workers=2, quiet=True)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while _count(out) < 2:
+            assert proc.poll() is None, "the benchmark ended before it was interrupted"
+            assert time.monotonic() < deadline, "no episode finished within 120 s"
+            time.sleep(0.02)
+        os.kill(proc.pid, signal.SIGINT)  # the parent only, as `timeout -s INT` sends it
+        assert proc.wait(timeout=60) != 0  # KeyboardInterrupt
+        stored = _count(out)
+        assert 2 <= stored <= TOTAL
+        if Path("/proc/self/stat").exists():
+            assert _live_in_group(proc.pid) == []  # no worker went on after its parent
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    run_benchmark(out, **GRID, settings=SETTINGS, workers=1, resume=True, quiet=True)
+    assert len(_rows(out)) == TOTAL
+    assert _outcomes(out) == _outcomes(baseline)
+
+
 def test_an_episode_that_raises_is_an_error_row_and_the_batch_goes_on(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -344,6 +344,7 @@ def _pool_results(jobs: list[dict[str, Any]], workers: int) -> _Results:
     with _environ(WORKER_ENV):
         pool = ProcessPoolExecutor(min(workers, len(jobs)), ctx, _watch_parent, (os.getpid(),))
         futures = [pool.submit(run_job, job) for job in jobs]
+    completed = False
     try:
         for future in as_completed(futures):
             try:
@@ -354,8 +355,15 @@ def _pool_results(jobs: list[dict[str, Any]], workers: int) -> _Results:
                     " finished episodes are stored: run again with --resume"
                 ) from exc
             yield result
+        completed = True
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        if not completed:
+            # Interrupted (Ctrl-C) or failed: the episodes in flight are not waited for (up to
+            # a verified episode's ~10 s); none of them is stored, so --resume runs them again.
+            for process in list((getattr(pool, "_processes", None) or {}).values()):
+                with contextlib.suppress(Exception):
+                    process.terminate()
+        pool.shutdown(wait=completed, cancel_futures=True)
 
 
 def _ray_results(jobs: list[dict[str, Any]], address: str | None) -> _Results:
