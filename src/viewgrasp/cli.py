@@ -250,6 +250,15 @@ def build_parser() -> argparse.ArgumentParser:
         "graspable",
         help="does any grasp of the Panda gripper hold on this object, pose by pose? (a search"
         " on its true mesh, checked by the referee: truth/grasp_search.py)",
+        description="Searches the true mesh of the settled object for a grasp the referee"
+        " passes (verified on the mesh, lifted in physics), pose by pose. Columns: holds (yes,"
+        " or no when no grasp held); width, the first holding grasp's width between the"
+        " contacts [cm]; held back, how far the hand was held back along its approach from the"
+        " contacts on the grasp target so that the fingertips clear the table (a flat object"
+        " held by the tips of the pads) [mm]; checked / lifted, how many candidates the search"
+        " checked on the mesh and lift-tested; time [s]; settling, how the object came to rest"
+        " (a pose that cannot settle is a row of '-'). This is what the gripper can do with"
+        " the whole object known, not what the explorer sees: the bound of every episode.",
     )
     graspable.add_argument("object", help="catalogue name, alias or mesh file")
     graspable.add_argument("--poses", default="0-9", help="spawn poses, e.g. 0-9 or 0,4 (0-9)")
