@@ -316,3 +316,13 @@ def test_benchmark_checks_its_meshes_before_any_episode(
                             "fixed", "--out", str(tmp_path / "bench")], capsys)  # fmt: skip
     assert code == 2 and "millimetres" in err and "save it in metres" in err
     assert not (tmp_path / "bench" / "results.sqlite").exists()
+
+
+def test_benchmark_refuses_a_bad_masses_file_before_any_episode(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    trimesh.creation.box((0.05, 0.04, 0.06)).export(tmp_path / "part.stl")
+    (tmp_path / "masses.json").write_text('{"part.stl": "heavy"}')
+    code, _, err = run_cli(["benchmark", "--objects", str(tmp_path), "--poses", "0", "--planners",
+                            "fixed", "--out", str(tmp_path / "bench")], capsys)  # fmt: skip
+    assert code == 2 and "must be a number of kg" in err and "Traceback" not in err

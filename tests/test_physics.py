@@ -406,6 +406,37 @@ def test_the_lift_uses_ycb_published_masses(
     assert (light.reason, light.mass_kg) == ("lifted", None), light.detail
 
 
+def test_a_mesh_file_gets_its_mass_from_the_masses_file_beside_it(
+    standing_box: PlacedObject, lift_config: LiftConfig, tmp_path: Path
+) -> None:
+    """A user's mesh named in its folder's masses.json is lifted at that mass: the box at the
+    bleach bottle's 1.131 kg slips where its 0.1 kg hull estimate lifts (as above)."""
+    import json
+    import shutil
+
+    from viewgrasp import MeshError
+    from viewgrasp.sim.masses import MASSES_FILE, known_mass_kg
+
+    mesh = tmp_path / "part.stl"
+    shutil.copy(standing_box.spec.path, mesh)
+    spec = resolve_object(str(mesh))
+    assert known_mass_kg(spec) is None  # no table: the hull estimate
+    table = tmp_path / MASSES_FILE
+    table.write_text(json.dumps({"other.stl": 0.5}))
+    assert known_mass_kg(spec) is None  # the table does not name it
+    table.write_text(json.dumps({"part.stl": 1.131}))
+    assert known_mass_kg(resolve_object(str(mesh), scale=0.5)) == 1.131  # a unit, not a size
+    part = dataclasses.replace(standing_box, spec=spec)
+    weak = dataclasses.replace(lift_config, finger_force_n=10.0)
+    heavy = lift_test(part, hand_grasp(*SQUEEZE), seed=0, config=weak)
+    assert (heavy.reason, heavy.mass_kg) == ("slipped", pytest.approx(1.131)), heavy.detail
+    for bad, match in (("{", "cannot read"), ("[1]", "must map"), ('{"part.stl": -1}', "> 0"),
+                       ('{"part.stl": "heavy"}', "> 0")):  # fmt: skip
+        table.write_text(bad)
+        with pytest.raises(MeshError, match=match):
+            known_mass_kg(spec)
+
+
 def test_a_light_object_stays_in_the_grip(
     standing_box: PlacedObject, lift_config: LiftConfig
 ) -> None:

@@ -425,12 +425,14 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     )
     _require_writable(args.out, directory=True)
     objects = bm.parse_objects(args.objects)
+    from .sim.masses import known_mass_kg
     from .sim.objects import load_mesh, resolve_object
 
-    for name in objects:  # a broken or millimetre mesh is said before any episode runs
+    for name in objects:  # a broken or millimetre mesh, a bad masses.json: said before any work
         spec = resolve_object(name)
         if spec.source == "file":
             load_mesh(spec)
+            known_mass_kg(spec)
     if args.feasibility:
         _attach_feasibility(args.out, args.feasibility)
     summary = bm.run_benchmark(

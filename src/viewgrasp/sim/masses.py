@@ -13,15 +13,29 @@ clipped to 0.05-1.5 kg): the marbles, wood blocks, nine-hole peg test, toy airpl
 parts (YCB lists one mass for a kit, not per piece, or none), and every non-YCB mesh. The hull
 estimate is far off for hollow objects (the pitcher base: 1.24 kg estimated, 0.178 kg measured),
 which is why the lift test uses these where it can.
+
+A mesh file of your own gets its mass from a ``masses.json`` in its folder, file name to kg
+(``{"part.stl": 0.25, "bottle.obj": 0.031}``): the lift test uses it as it uses YCB's (the
+settling, as for YCB objects, the hull estimate). It is the real object's mass, whatever unit
+the mesh is in (``--scale`` converts the mesh, not the mass). A file the table does not name
+keeps the hull estimate.
 """
 
 from __future__ import annotations
 
+import json
+import math
+from pathlib import Path
 from typing import Final
 
+from .._errors import MeshError
+from .._validate import is_number
 from .objects import ObjectSpec
 
-__all__ = ["YCB_MASS_KG", "published_mass_kg"]
+__all__ = ["MASSES_FILE", "YCB_MASS_KG", "known_mass_kg", "published_mass_kg"]
+
+#: The file beside a user's meshes that gives their masses (module doc).
+MASSES_FILE: Final = "masses.json"
 
 #: YCB id -> published mass, [kg] (Calli et al. 2015, Table 1).
 YCB_MASS_KG: Final[dict[str, float]] = {
@@ -95,3 +109,34 @@ def published_mass_kg(spec: ObjectSpec) -> float | None:
     for it or it is not a YCB object."""
     mass = YCB_MASS_KG.get(spec.name) if spec.source == "ycb" else None
     return None if mass is None else mass * spec.scale**3
+
+
+def known_mass_kg(spec: ObjectSpec) -> float | None:
+    """The mass the lift test uses: YCB's published one (``published_mass_kg``), or for a mesh
+    file the one its folder's ``masses.json`` gives (module doc); None: the hull estimate.
+
+    Raises:
+        MeshError: a ``masses.json`` that cannot be read, is not a table of file names to
+            masses, or gives this file a mass that is not a number of kg > 0.
+    """
+    if spec.source != "file":
+        return published_mass_kg(spec)
+    table = Path(spec.path).parent / MASSES_FILE
+    if not table.is_file():
+        return None
+    example = '{"part.stl": 0.25}'
+    try:
+        data = json.loads(table.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise MeshError(f"cannot read the masses in '{table}': {exc}") from None
+    if not isinstance(data, dict):
+        raise MeshError(f"'{table}' must map mesh file names to masses in kg, e.g. {example}")
+    value = data.get(Path(spec.path).name)
+    if value is None:
+        return None
+    if not (is_number(value) and math.isfinite(value) and value > 0):
+        raise MeshError(
+            f"'{table}': the mass of '{Path(spec.path).name}' must be a number of kg > 0, got"
+            f" {value!r}"
+        )
+    return float(value)

@@ -19,7 +19,7 @@ from .._validate import is_number, require_float_fields
 from ..geometry import invert_pose, make_pose, quantise_pose, transform_points
 from ..grasp.base import Grasp
 from ..grasp.gripper import GripperSpec
-from ..sim.masses import published_mass_kg
+from ..sim.masses import known_mass_kg
 from ..sim.objects import PlacedObject
 from ..sim.physics import (
     PhysicsConfig,
@@ -235,7 +235,7 @@ def lift_test(
     """
     start, cfg = time.perf_counter(), config or LiftConfig()
     dt = cfg.physics.timestep_s
-    mass = published_mass_kg(placed_rest.spec) if cfg.use_published_mass else None
+    mass = known_mass_kg(placed_rest.spec) if cfg.use_published_mass else None
     if mass is not None and mass < cfg.min_mass_kg:
         mass = cfg.min_mass_kg  # the solver throws lighter objects out of the grip
 
