@@ -334,10 +334,9 @@ def _live_in_group(pgid: int) -> list[int]:
     return live
 
 
-def test_sigkill_loses_nothing_and_resume_equals_an_uninterrupted_run(
-    tmp_path: Path, baseline: Path
-) -> None:
-    out = tmp_path / "killed"
+def _signalled_run(out: Path, signum: int) -> int:
+    """Start the grid in a subprocess (2 workers), send its parent ``signum`` once two episodes
+    are stored, and return how many are stored when it has ended and its workers with it."""
     code = (
         "from viewgrasp.bench.grid import BenchmarkSettings, run_benchmark\n"
         f"run_benchmark({str(out)!r}, **{GRID!r}, settings=BenchmarkSettings(max_views=3),"
@@ -347,13 +346,12 @@ def test_sigkill_loses_nothing_and_resume_equals_an_uninterrupted_run(
     try:
         deadline = time.monotonic() + 120
         while _count(out) < 2:
-            assert proc.poll() is None, "the benchmark ended before it was killed"
+            assert proc.poll() is None, "the benchmark ended before the signal"
             assert time.monotonic() < deadline, "no episode finished within 120 s"
             time.sleep(0.02)
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
+        os.kill(proc.pid, signum)  # the parent only, as `kill` or `timeout -s INT` sends it
+        assert proc.wait(timeout=60) != 0
         stored = _count(out)
-        assert 2 <= stored < TOTAL
         if Path("/proc/self/stat").exists():  # the pool's workers end with their parent
             deadline = time.monotonic() + 10
             while _live_in_group(proc.pid) and time.monotonic() < deadline:
@@ -362,6 +360,15 @@ def test_sigkill_loses_nothing_and_resume_equals_an_uninterrupted_run(
     finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
+    return stored
+
+
+def test_sigkill_loses_nothing_and_resume_equals_an_uninterrupted_run(
+    tmp_path: Path, baseline: Path
+) -> None:
+    out = tmp_path / "killed"
+    stored = _signalled_run(out, signal.SIGKILL)
+    assert 2 <= stored < TOTAL
     seen: list[Progress] = []
     run_benchmark(out, **GRID, settings=SETTINGS, workers=1, resume=True, progress=seen.append)
     assert len(seen) == TOTAL - stored
@@ -376,27 +383,8 @@ def test_ctrl_c_leaves_no_worker_behind_and_resume_equals_an_uninterrupted_run(
     # Ctrl-C does not wait for the episodes in flight: their workers are ended with the
     # interrupted run (none of theirs was stored), and --resume runs them again.
     out = tmp_path / "interrupted"
-    code = (
-        "from viewgrasp.bench.grid import BenchmarkSettings, run_benchmark\n"
-        f"run_benchmark({str(out)!r}, **{GRID!r}, settings=BenchmarkSettings(max_views=3),"
-        " workers=2, quiet=True)\n"
-    )
-    proc = subprocess.Popen([sys.executable, "-c", code], start_new_session=True)
-    try:
-        deadline = time.monotonic() + 120
-        while _count(out) < 2:
-            assert proc.poll() is None, "the benchmark ended before it was interrupted"
-            assert time.monotonic() < deadline, "no episode finished within 120 s"
-            time.sleep(0.02)
-        os.kill(proc.pid, signal.SIGINT)  # the parent only, as `timeout -s INT` sends it
-        assert proc.wait(timeout=60) != 0  # KeyboardInterrupt
-        stored = _count(out)
-        assert 2 <= stored <= TOTAL
-        if Path("/proc/self/stat").exists():
-            assert _live_in_group(proc.pid) == []  # no worker went on after its parent
-    finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)
+    stored = _signalled_run(out, signal.SIGINT)
+    assert 2 <= stored <= TOTAL
     run_benchmark(out, **GRID, settings=SETTINGS, workers=1, resume=True, quiet=True)
     assert len(_rows(out)) == TOTAL
     assert _outcomes(out) == _outcomes(baseline)
