@@ -231,3 +231,25 @@ def test_the_node_on_a_real_roscore_suggests_the_offline_views(
             if p is not None:
                 os.killpg(p.pid, 15)
                 p.wait(timeout=20)
+
+
+def test_an_explorer_broken_by_its_detector_is_logged_once_with_the_reset(
+    frames: list[tuple[np.ndarray, np.ndarray]],
+) -> None:
+    class Raises:
+        name = "raises"
+
+        def detect(self, cloud, volume=None):  # type: ignore[no-untyped-def]
+            raise RuntimeError("a bug in a custom detector")
+
+    mm, T = frames[0]
+    handler = FrameHandler(Explorer("fixed", Raises()),  # type: ignore[arg-type]
+                           factory=lambda: Explorer("fixed"))  # fmt: skip
+    with pytest.raises(RuntimeError, match="a bug"):
+        handler.handle(mm.tobytes(), "16UC1", 640, 480, K, (640, 480), T, 0.0)
+    for i in range(1, 4):
+        assert handler.handle(mm.tobytes(), "16UC1", 640, 480, K, (640, 480), T, i) is None
+    stopped = [line for line in handler.log if "has stopped" in line]
+    assert len(stopped) == 1 and "frame 1 raised RuntimeError" in stopped[0]
+    assert "~reset" in stopped[0]
+    assert handler.reset() and handler.explorer.broken == ""

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import fields
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 
@@ -14,6 +14,11 @@ from ._errors import ConfigError
 def is_number(v: object) -> bool:
     """A finite real number (not a bool)."""
     return isinstance(v, int | float | np.floating) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def is_integer(v: object) -> TypeGuard[int | np.integer[Any]]:
+    """A Python or numpy integer (not a bool)."""
+    return isinstance(v, int | np.integer) and not isinstance(v, bool)
 
 
 def require(
@@ -36,7 +41,7 @@ def require(
                 raise ConfigError(f"{owner}.{name} must be {rule}, got {getattr(obj, name)!r}")
     for name, least in integers:
         v = getattr(obj, name)
-        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < least:
+        if not is_integer(v) or v < least:
             raise ConfigError(f"{owner}.{name} must be an integer >= {least}, got {v!r}")
 
 

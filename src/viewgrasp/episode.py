@@ -293,8 +293,10 @@ class EpisodeResult:
         the truth checks and the replay would judge another object."""
         if self.object_sha256 is None:
             return
+        from .sim.objects import file_digest  # not at the top: records stay light to import
+
         path = Path(self.object_path)
-        now = file_sha256(path) if path.is_file() else None
+        now = file_digest(path) if path.is_file() else None
         if now != self.object_sha256:
             what = "is gone" if now is None else "has changed (its SHA-256 differs)"
             raise ViewgraspError(
@@ -345,11 +347,6 @@ class EpisodeResult:
                 f"cannot write the episode to '{folder}': {exc.strerror}"
             ) from None
         return path
-
-
-def file_sha256(path: str | os.PathLike[str]) -> str:
-    """The SHA-256 of a file's bytes, hex."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def write_bytes_atomic(path: Path, data: bytes) -> None:

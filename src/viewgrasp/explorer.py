@@ -39,7 +39,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ._errors import ConfigError, DepthUnitError, FrameError, ViewgraspError
-from ._validate import is_number, require
+from ._validate import is_integer, is_number, require
 from .grasp.base import Grasp, GraspDetector, LastResort, UncertainSpace
 from .grasp.registry import DEFAULT_DETECTOR, make_detector
 from .perception.fusion import FusedCloud
@@ -378,8 +378,7 @@ class Explorer:
         stable_distance_m: float = 0.01,
         principal_point_tolerance: float | None = PRINCIPAL_POINT_OFF_CENTRE,
     ) -> None:
-        integer = isinstance(max_views, int | np.integer) and not isinstance(max_views, bool)
-        if not integer or max_views < 1:
+        if not is_integer(max_views) or max_views < 1:
             raise ConfigError(f"max_views must be an integer >= 1, got {max_views!r}")
         self.stable_views = stable_views
         self.stable_distance_m = stable_distance_m
@@ -395,7 +394,7 @@ class Explorer:
                 raise ConfigError(
                     f"{name} must be a {kind.__name__} (or None for the default), got {value!r}"
                 )
-        seed = isinstance(rng, int | np.integer) and not isinstance(rng, bool)
+        seed = is_integer(rng)
         planner_seed = int(rng) if seed else 0  # type: ignore[arg-type]
         self.planner: Planner = (
             make_planner(planner, sphere=sphere, seed=planner_seed)
@@ -445,6 +444,12 @@ class Explorer:
         self.principal_point_tolerance = principal_point_tolerance
         if not isinstance(planner, str):  # last: a construction that fails claims nothing
             _claim(planner, self)
+
+    @property
+    def broken(self) -> str:
+        """Why the explorer takes no more frames after a part of it raised part-way through
+        one (its map and cloud hold that frame), or "" while it is usable."""
+        return self._broken
 
     @property
     def views(self) -> int:
@@ -579,20 +584,21 @@ class Explorer:
             )
         if seg.status != "no_object":
             return ""
-        where = ""
+        where, table_too_high = "", False
         if seg.plane_world is not None and abs(seg.plane_world[2]) > 0.9:
             a, b, c, d = seg.plane_world
             x, y = ((lo[i] + hi[i]) / 2.0 for i in (0, 1))  # under the workspace's centre
             table_z = -(a * x + b * y + d) / c
             where = f" (fitted at z = {table_z:.3f} m)"
             floor = float(cfg.workspace_min_world[2])
-            if table_z > floor + 0.10:
+            table_too_high = table_z > floor + 0.10
+            if table_too_high:
                 check = (
                     f": the table plane was fitted at z = {table_z:.3f} m, {table_z - floor:.2f}"
                     f" m above the workspace's floor (z = {floor} m): the top of an object"
                     " larger than the view, taken for the table?"
                 )
-        if seg.num_in_workspace > 0 and not check.startswith(": the table"):
+        if seg.num_in_workspace > 0 and not table_too_high:
             check = (
                 f", in no cluster of {cfg.min_cluster_points} or more voxels (noise, or an object"
                 " too small or too far to see)"

@@ -216,6 +216,18 @@ def rotate_about_axis(
     return c + R @ (np.asarray(point, dtype=np.float64) - c)
 
 
+#: Points thinner than this along their thinnest principal axis are flat: they span no convex
+#: body (the collision shapes' and the arm's obstacles' limit).
+FLAT_THICKNESS_M: Final = 1e-4
+
+
+def thickness_m(points: npt.ArrayLike) -> float:
+    """Extent of (N >= 1, 3) points along their thinnest principal axis, [m]."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    centred = pts - pts.mean(axis=0)
+    return float(np.ptp(centred @ np.linalg.svd(centred, full_matrices=False)[2][-1]))
+
+
 def angle_between_deg(a: npt.ArrayLike, b: npt.ArrayLike) -> float:
     """Angle between two non-zero vectors in [deg], in [0, 180]."""
     cos = float(np.dot(unit(a), unit(b)))

@@ -48,7 +48,7 @@ import numpy.typing as npt
 from gymnasium import spaces
 
 from ._errors import ConfigError
-from ._validate import is_number
+from ._validate import is_integer, is_number
 from .bench.grid import parse_objects
 from .explorer import Explorer, ExplorerStep
 from .geometry import look_at, matrix_to_quat_wxyz
@@ -109,7 +109,8 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
                 )
             objects = ",".join(objects)
         self.objects = parse_objects(objects)
-        if isinstance(poses, str | bytes) or not len(poses) or not all(_is_int(p) for p in poses):
+        integers = not isinstance(poses, str | bytes) and all(is_integer(p) for p in poses)
+        if not integers or not len(poses):
             raise ConfigError(f"poses must be a non-empty list of spawn poses 0-9, got {poses!r}")
         self.poses = tuple(int(p) for p in poses)
         for p in self.poses:
@@ -117,7 +118,7 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
         if robot not in ROBOTS:
             raise ConfigError(f"unknown robot {robot!r}; valid: {', '.join(ROBOTS)}")
         make_detector(detector)  # an unknown detector fails here, not at the first reset
-        if not _is_int(max_views) or max_views < 1:
+        if not is_integer(max_views) or max_views < 1:
             raise ConfigError(f"max_views must be an integer >= 1, got {max_views!r}")
         if not (is_number(hold_bonus) and np.isfinite(hold_bonus)):
             raise ConfigError(f"hold_bonus must be a finite number, got {hold_bonus!r}")
@@ -227,9 +228,7 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
         """A compass move's index; anything else (a float, a bool, a string, NaN) refused."""
         value = action.item() if isinstance(action, np.ndarray) and action.ndim == 0 else action
         n = len(COMPASS)
-        if not isinstance(value, int | np.integer) or isinstance(value, bool) or not (
-            0 <= int(value) < n
-        ):
+        if not is_integer(value) or not 0 <= int(value) < n:
             raise ValueError(
                 f"action must be an integer 0-{n - 1} (compass moves), got {action!r}"
             )
@@ -251,7 +250,8 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
                     f" environment's objects {list(self.objects)}"
                 )
             chosen["object"] = name[0]
-        if "pose" in chosen and (not _is_int(chosen["pose"]) or chosen["pose"] not in self.poses):
+        pose = chosen.get("pose")
+        if "pose" in chosen and (not is_integer(pose) or pose not in self.poses):
             raise ValueError(
                 f"reset option pose {chosen['pose']!r} is not one of {list(self.poses)}"
             )
@@ -336,10 +336,6 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
         if close is not None:
             close()
         self._motion = None
-
-
-def _is_int(value: object) -> bool:
-    return isinstance(value, int | np.integer) and not isinstance(value, bool)
 
 
 def _downsample(states: npt.NDArray[np.int8], cells: int) -> npt.NDArray[np.int8]:

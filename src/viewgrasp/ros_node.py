@@ -139,11 +139,10 @@ class FrameHandler:
         skipped (the reason in ``log``, each kind once until the next view)."""
         with self.lock:
             again = "; publish to ~reset to explore again" if self.factory else ""
-            if self.explorer.stop_reason is not None:
+            ended = self.explorer.stop_reason or self.explorer.broken
+            if ended:
                 self._log_once(
-                    "stopped",
-                    f"the explorer has stopped ({self.explorer.stop_reason}); frames are ignored"
-                    f"{again}",
+                    "stopped", f"the explorer has stopped ({ended}); frames are ignored{again}"
                 )
                 return None
             refused = self._refusal(data, encoding, width, height, info_size, T_world_cam, stamp_s)
@@ -171,8 +170,6 @@ class FrameHandler:
                 if isinstance(exc, DepthUnitError):  # its advice names depth_scale; not the node
                     hint = (" (REP 118: a 16UC1 image is in millimetres, a 32FC1 image in metres;"
                             f" this {encoding} image is not: fix its publisher)")  # fmt: skip
-                elif "cannot go on" in str(exc):
-                    hint = again
                 kind = f"refused:{type(exc).__name__}:{str(exc)[:40]}"
                 self._log_once(kind, f"frame at {stamp_s:.3f} s refused: {exc}{hint}")
                 return None

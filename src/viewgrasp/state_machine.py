@@ -23,14 +23,7 @@ from threadpoolctl import threadpool_limits
 
 from ._errors import ViewgraspError
 from ._version import __version__, source_digest
-from .episode import (
-    EpisodeConfig,
-    EpisodeResult,
-    StopReason,
-    Transition,
-    ViewRecord,
-    file_sha256,
-)
+from .episode import EpisodeConfig, EpisodeResult, StopReason, Transition, ViewRecord
 from .explorer import Explorer, ExplorerStep
 from .geometry import look_at
 from .grasp.base import GraspDetector
@@ -41,7 +34,7 @@ from .planners import ViewSphere, make_planner
 from .robot import HOME_POSITION_WORLD, CameraMotion, MotionResult, make_motion
 from .sensor import DepthFrame, DepthNoise
 from .sim.depth_camera import D435_DEPTH_UNIT_M, DepthCamera
-from .sim.objects import place_object, resolve_object
+from .sim.objects import file_digest, place_object, resolve_object
 from .sim.occlusion import occlusion_stats
 from .sim.physics import on_grid
 from .sim.raycast import RenderScene
@@ -231,7 +224,7 @@ def _run_episode(
         object_name=spec.name,
         object_source=spec.source,
         object_path=str(spec.path),
-        object_sha256=file_sha256(spec.path) if spec.source == "file" else None,
+        object_sha256=file_digest(spec.path) if spec.source == "file" else None,
         object_extents_m=(float(ext[0]), float(ext[1]), float(ext[2])),
         spawn_quat_wxyz=placed.spawn_quat_wxyz,
         spawn_position_world=spawned.rest_position_world,

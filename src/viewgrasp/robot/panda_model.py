@@ -45,17 +45,15 @@ from .._pybullet import pybullet
 from .._validate import require
 from ..geometry import (
     CLOSED_OUTWARD,
+    FLAT_THICKNESS_M,
     invert_pose,
     is_closed_outward,
     make_pose,
     matrix_to_quat_wxyz,
     perpendicular,
+    thickness_m,
 )
 from ..workspace import TableSpec
-
-#: An obstacle mesh thinner than this along its thinnest axis is flat (no convex hull):
-#: the simulator's own limit for collision shapes (``sim.collision_shape.FLAT_THICKNESS_M``).
-FLAT_OBSTACLE_M: Final = 1e-4
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -262,12 +260,10 @@ class PandaModel:
         # hull is a polygon: trimesh returns it degenerate where it can repair it, raises where
         # it cannot); said so, whichever trimesh does.
         vertices = np.asarray(mesh.vertices, dtype=np.float64)
-        centred = vertices - vertices.mean(axis=0) if len(vertices) else vertices.reshape(0, 3)
-        thin = np.linalg.svd(centred, full_matrices=False)[2][-1] if len(vertices) >= 3 else None
-        if thin is None or float(np.ptp(centred @ thin)) < FLAT_OBSTACLE_M:
+        if len(vertices) < 3 or thickness_m(vertices) < FLAT_THICKNESS_M:
             raise MeshError(
                 f"an obstacle mesh of {len(vertices)} vertices is flat (thinner than"
-                f" {FLAT_OBSTACLE_M} m): it has no convex hull to collide with"
+                f" {FLAT_THICKNESS_M} m): it has no convex hull to collide with"
             )
         hull = np.asarray(mesh.convex_hull.vertices, dtype=np.float64)
         shape = pybullet.createCollisionShape(pybullet.GEOM_MESH, vertices=hull.tolist(), **self._c)

@@ -22,6 +22,7 @@ import scipy.spatial
 import trimesh
 
 from .._errors import ConfigError, MeshError
+from ..geometry import FLAT_THICKNESS_M, thickness_m
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -33,8 +34,6 @@ ShapeKind = Literal["vhacd", "convex_hull"]
 _CACHE_VERSION: Final = "viewgrasp-collision-v1-refit"
 
 
-#: A mesh thinner than this along its thinnest principal axis is flat: it has no convex shape.
-FLAT_THICKNESS_M: Final = 1e-4
 
 
 #: A longer V-HACD run [s] is killed (it looped on a 1 mm plate, measured; YCB worst: 4.3 s).
@@ -109,7 +108,7 @@ def _run_vhacd(mesh: trimesh.Trimesh, resolution: int) -> list[FloatArray]:
         except subprocess.TimeoutExpired:
             return []
         hulls = _read_obj(dst) if dst.is_file() else []
-    return [h for h in hulls if _thickness_m(h) >= FLAT_THICKNESS_M]
+    return [h for h in hulls if thickness_m(h) >= FLAT_THICKNESS_M]
 
 
 def _refit(hulls: list[FloatArray], mesh: trimesh.Trimesh, resolution: int) -> list[FloatArray]:
@@ -122,15 +121,9 @@ def _refit(hulls: list[FloatArray], mesh: trimesh.Trimesh, resolution: int) -> l
     for h in hulls:
         eq = scipy.spatial.ConvexHull(h).equations
         mine = points[(points @ eq[:, :3].T + eq[:, 3]).max(axis=1) <= voxel]
-        ok = len(mine) >= 4 and _thickness_m(mine) >= FLAT_THICKNESS_M
+        ok = len(mine) >= 4 and thickness_m(mine) >= FLAT_THICKNESS_M
         out.append(mine[scipy.spatial.ConvexHull(mine).vertices] if ok else h)
     return out
-
-
-def _thickness_m(points: FloatArray) -> float:
-    """Extent of (N, 3) points along their thinnest principal axis, [m]."""
-    centred = points - points.mean(axis=0)
-    return float(np.ptp(centred @ np.linalg.svd(centred, full_matrices=False)[2][-1]))
 
 
 def collision_shape(
@@ -147,7 +140,7 @@ def collision_shape(
     faces = np.ascontiguousarray(mesh.faces, dtype=np.int64)
     if len(vertices) < 4 or len(faces) == 0 or not np.all(np.isfinite(vertices)):
         raise MeshError(f"a mesh of {len(vertices)} vertices has no convex collision shape")
-    if (thickness := _thickness_m(vertices)) < FLAT_THICKNESS_M:
+    if (thickness := thickness_m(vertices)) < FLAT_THICKNESS_M:
         why = f"{thickness:.2g} m thick, under {FLAT_THICKNESS_M} m"
         raise MeshError(f"the mesh is flat ({why}): it has no convex collision shape")
     if not (isinstance(resolution, int) and resolution >= 10_000):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import difflib
 import functools
 import hashlib
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -146,6 +147,12 @@ def resolve_object(name_or_path: str, *, scale: float = 1.0) -> ObjectSpec:
     )
 
 
+def file_digest(path: str | os.PathLike[str]) -> str:
+    """The SHA-256 of a file's bytes, hex: the mesh cache's key and the episode record's
+    ``object_sha256``."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
 def load_mesh(spec: ObjectSpec) -> trimesh.Trimesh:
     """The spec's mesh in metres, in its own frame, as one ``trimesh.Trimesh`` (a new one each
     call: callers may move it).
@@ -158,7 +165,7 @@ def load_mesh(spec: ObjectSpec) -> trimesh.Trimesh:
         MeshError: unreadable, empty, non-finite, or larger than 1 m (likely millimetres).
     """
     try:
-        digest: str | None = hashlib.blake2b(Path(spec.path).read_bytes()).hexdigest()
+        digest: str | None = file_digest(spec.path)
     except OSError:
         digest = None  # not cached: the read below says what is wrong
     read = _read_mesh if digest is not None else _read_mesh.__wrapped__

@@ -22,7 +22,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from .plots import EpisodeRow
-from .style import empty_figure, planner_colors, unique_in_order
+from .style import empty_figure, ink_on, planner_colors, unique_in_order
 
 Key = tuple[str, int, int]
 BOUND_LABEL = "oracle (bound, not a planner)"
@@ -162,7 +162,7 @@ def holds_matrix_figure(rows: Sequence[EpisodeRow], bound: Mapping[Key, int | No
         for i in range(len(names)):
             for j in range(len(columns)):
                 rgb = cmap(share[i, j] / 100.0)[:3] if total[i, j] else (1.0, 1.0, 1.0)
-                ink = "black" if 0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2] > 0.5 else "white"
+                ink = ink_on(rgb)
                 text = f"{held[i, j]}/{total[i, j]}" if total[i, j] else "-"
                 ax.text(j, i, text, ha="center", va="center", fontsize=5.5, color=ink)
         ax.set_xticks(range(len(columns)), columns, rotation=60, ha="right", fontsize=7)

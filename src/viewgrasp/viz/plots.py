@@ -31,7 +31,7 @@ from matplotlib.patches import Patch, Rectangle
 
 from .._errors import ViewgraspError
 from ..bench.results import EPISODE_COLUMNS
-from .style import FAILED_GREY, empty_figure, planner_colors, save_figure, unique_in_order
+from .style import FAILED_GREY, empty_figure, ink_on, planner_colors, save_figure, unique_in_order
 
 PLOT_NAMES = ("views_per_pose", "cumulative_success", "heatmap_views")
 
@@ -405,7 +405,7 @@ def heatmap_figure(rows: Sequence[EpisodeRow], *, max_views: int | None = None) 
                     continue
                 values[i, j] = c.mean_views
                 rgb = cmap((c.mean_views - 1) / max(1, limit - 1))[:3]
-                ink = "black" if 0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2] > 0.5 else "white"
+                ink = ink_on(rgb)
                 text = f"{c.mean_views:.3g}" + (f"\n{c.n_found}/{c.n}" if c.n_found < c.n else "")
                 ax.text(
                     j, i, text, ha="center", va="center", fontsize=7, color=ink, linespacing=0.9

@@ -80,8 +80,9 @@ def replay(result: EpisodeResult) -> list[ReplayedView]:
                 frame.intrinsics.K,
                 grid,
                 np.asarray(step.segmentation.points_world),
-                np.array(explorer.fused.points_world, dtype=np.float64),
-                np.array(explorer.fused.view_ids, dtype=np.int64),
+                # The cloud's own arrays: a FusedCloud is frozen, each view's fuse makes new ones.
+                np.asarray(explorer.fused.points_world, dtype=np.float64),
+                np.asarray(explorer.fused.view_ids, dtype=np.int64),
             )
         )
 

@@ -32,6 +32,11 @@ def planner_colors(planners: Sequence[str]) -> dict[str, str]:
     return {p: _PALETTE[i % len(_PALETTE)] for i, p in enumerate(planners)}
 
 
+def ink_on(rgb: Sequence[float]) -> str:
+    """Black or white, whichever reads on a cell of colour ``rgb`` (its luma above 0.5)."""
+    return "black" if 0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2] > 0.5 else "white"
+
+
 def empty_figure(what: str) -> Figure:
     fig = Figure(figsize=(6.0, 3.0), layout="constrained")
     ax = fig.add_subplot()
