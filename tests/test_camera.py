@@ -590,3 +590,43 @@ def test_scan_marks_edge_and_range_pixels_uncertain() -> None:
     assert far.sum() < 500  # the edges only
     near = triangle_at(intr.min_range_m)
     assert near[row, 300] and near[row, 320]
+
+
+def test_meshes_outside_the_view_are_skipped_with_the_same_scan(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # Triangles beyond each side of the image, behind the near plane, across the near plane
+    # with their front part outside, and one just inside the first column: the scan that skips
+    # the meshes outside the view gives the same depth, uncertain pixels and needed meshes as
+    # the scan of every triangle, and skips exactly the four outside ones.
+    from viewgrasp.sim import rasterize
+
+    intr = CameraIntrinsics()
+    z = 0.4
+
+    def at_column(u: float, v: float, depth: float = z) -> list[float]:
+        x = (u - intr.cx_px) / intr.fx_px * depth
+        return [x, (v - intr.cy_px) / intr.fy_px * depth, depth]
+
+    W = intr.width_px
+    tris = {
+        "left": [at_column(-40, 100), at_column(-2, 120), at_column(-30, 300)],
+        "right": [at_column(W + 1, 100), at_column(W + 40, 120), at_column(W + 30, 300)],
+        "above": [at_column(100, -30), at_column(300, -2.5), at_column(200, -40)],
+        "behind": [[0.0, 0.0, 0.005], [0.1, 0.0, 0.002], [0.0, 0.1, -0.3]],
+        "first_column": [at_column(-5, 200), at_column(0.2, 210), at_column(-5, 260)],
+        "across_near": [[-0.3, 0.0, 0.005], [-0.2, 0.0, 0.2], [-0.25, 0.05, -0.1]],
+    }
+    meshes = [(np.array(v), np.array([[0, 1, 2]])) for v in tris.values()]
+    culled = [
+        rasterize._outside_view(v, intr, 0.01 - rasterize.NEAR_EPS_M, 1.0 + rasterize.EDGE_EPS_PX)
+        for v, _ in meshes
+    ]
+    assert culled == [True, True, True, True, False, True]
+    ours = rasterize_depth(meshes, intr, near_m=0.01)
+    monkeypatch.setattr(rasterize, "_outside_view", lambda *args: False)
+    every = rasterize_depth(meshes, intr, near_m=0.01)
+    assert np.isfinite(every.depth_m).sum() + every.uncertain.sum() > 0  # the first column's
+    np.testing.assert_array_equal(ours.depth_m, every.depth_m)
+    np.testing.assert_array_equal(ours.uncertain, every.uncertain)
+    np.testing.assert_array_equal(ours.meshes_at_uncertain, every.meshes_at_uncertain)

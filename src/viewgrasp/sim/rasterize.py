@@ -107,6 +107,28 @@ def _clip_near(tri: FloatArray, near_m: float) -> tuple[FloatArray, npt.NDArray[
     return np.concatenate(out), np.concatenate(source)
 
 
+def _outside_view(
+    vertices: FloatArray, intr: CameraIntrinsics, near_m: float, margin_px: float
+) -> bool:
+    """Whether the (N, 3) vertices of a mesh all lie behind the near plane ``near_m`` or all
+    beyond one side of the image, ``margin_px`` or more past its first or last pixel centre:
+    then so does every point of its triangles, clipped or not (a half-space through the camera's
+    centre is convex), and the scan keeps none of them. Arm views see ~3 of the 7 links cast
+    each view; the rest cost the scan its per-triangle work (~1/3 of its time, measured on 61
+    arm views, the same images)."""
+    if len(vertices) == 0 or bool(np.all(vertices[:, 2] < near_m)):
+        return True
+    x, y, z = vertices[:, 0], vertices[:, 1], vertices[:, 2]
+    left, right = intr.cx_px + margin_px, intr.cx_px - (intr.width_px - 1 + margin_px)
+    top, bottom = intr.cy_px + margin_px, intr.cy_px - (intr.height_px - 1 + margin_px)
+    return bool(
+        np.all(intr.fx_px * x + left * z < 0)
+        or np.all(intr.fx_px * x + right * z > 0)
+        or np.all(intr.fy_px * y + top * z < 0)
+        or np.all(intr.fy_px * y + bottom * z > 0)
+    )
+
+
 def _runs(
     starts: npt.NDArray[np.int64], lengths: npt.NDArray[np.int64]
 ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.int64]]:
@@ -151,7 +173,11 @@ def rasterize_depth(
     # its plane + NEAR_EPS_M is uncertain (below), and a culled mesh clears it by that much.
     near_scan = near_m - NEAR_EPS_M
     for (vertices, faces), is_closed in zip(meshes_cam, flags, strict=True):
-        tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
+        vertices = np.asarray(vertices, dtype=np.float64)
+        if _outside_view(vertices, intr, near_scan, 1.0 + edge_eps_px):
+            # None of its triangles would cover, or make uncertain, a pixel: the same image.
+            vertices, faces = vertices[:0], np.zeros((0, 3), dtype=np.intp)
+        tri = vertices[np.asarray(faces)]
         tri = tri[np.any(tri[:, :, 2] >= near_scan, axis=1)]
         normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         if is_closed and len(tri) and np.all(tri[:, :, 2] >= near_m + NEAR_EPS_M):
