@@ -1,12 +1,14 @@
 """The README's report grids, regenerated: the arm and the free camera, seeds 0 and 1.
 
-Usage: python benchmarks/report_grids.py [--workers 2]
+Usage: python benchmarks/report_grids.py [--workers 2] [--plots-only]
 
 Runs ``viewgrasp benchmark --objects report --poses 0-9 --planners pca,fixed --detector report
 --verify`` four times (``--robot panda|free`` x ``--seeds 0|1``) into fresh folders under
 ``runs/`` (``report_bench``, ``report_bench_s1``, ``free_s0``, ``free_s1``), copies the seed-0
 summaries and plots into ``docs/benchmark/`` (arm) and ``docs/benchmark_free/`` (free camera),
-and prints the README's seeds table. About 10 minutes with 2 workers here.
+and prints the README's seeds table. About 10 minutes with 2 workers here. ``--plots-only``
+redraws the committed folders' three benchmark figures from their ``episodes.csv`` (no episode
+runs; the motion figure needs the episode records and is left as it is).
 """
 
 from __future__ import annotations
@@ -26,8 +28,16 @@ COPIED = ("summary.csv", "summary.md", "episodes.csv")
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument(
+        "--plots-only",
+        action="store_true",
+        help="redraw the committed figures from docs/*/episodes.csv, run nothing",
+    )
     args = parser.parse_args()
     from viewgrasp.bench.results import summarize
+
+    if args.plots_only:
+        return redraw_plots()
 
     viewgrasp = str(Path(sys.executable).with_name("viewgrasp"))
     rows = []
@@ -60,6 +70,29 @@ def main() -> int:
     )
     print("|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
+    return 0
+
+
+def redraw_plots() -> int:
+    """The three figures of ``plot_all`` for each committed folder, from its episodes table,
+    at the episodes' default view limit (the grids run with it)."""
+    from viewgrasp import EpisodeConfig
+    from viewgrasp.viz.plots import (
+        PLOT_NAMES,
+        cumulative_success_figure,
+        heatmap_figure,
+        read_episodes_csv,
+        views_per_pose_figure,
+    )
+    from viewgrasp.viz.style import save_figure
+
+    builders = (views_per_pose_figure, cumulative_success_figure, heatmap_figure)
+    limit = EpisodeConfig(object="024_bowl", pose=0).max_views
+    for folder in DOCS.values():
+        rows = read_episodes_csv(Path(folder) / "episodes.csv")
+        for name, build in zip(PLOT_NAMES, builders, strict=True):
+            for path in save_figure(build(rows, max_views=limit), Path(folder) / name):
+                print(path)
     return 0
 
 

@@ -145,9 +145,9 @@ def test_cumulative_success_curves(bench: Path) -> None:
     pca = [r for r in rows if r.planner == "pca"]
     expected = [100.0 * sum(r.found and r.views <= k for r in pca) / len(pca) for k in range(7)]
     assert np.allclose(steps["pca"].get_ydata(), expected)
-    # verified curves only where grasp_verified is filled (pca and fixed, not 'never')
-    dotted = [ln.get_label() for ln in ax.lines if ln.get_linestyle() == ":"]
-    assert len(dotted) == 2
+    # The lift was not run (grasp_lifted empty): no holding curves, and the title says so.
+    assert not [ln for ln in ax.lines if ln.get_linestyle() == ":"]
+    assert "not checked on the true object" in ax.get_title()
 
 
 def test_plot_all_writes_png_and_svg(bench: Path) -> None:
@@ -207,3 +207,79 @@ def test_every_planner_of_planners_all_has_its_own_colour() -> None:
     colors = planner_colors(list(PLANNERS))
     assert len(PLANNERS) >= 10
     assert len(set(colors.values())) == len(PLANNERS) and FAILED_GREY not in colors.values()
+
+
+def _checked_rows() -> list[dict[str, object]]:
+    """The table of ``_rows`` with both truth checks of every grasp found, as ``--verify``
+    writes it: on the bowl 'pca' holds at every pose and seed; on the mug its seed-1 grasps fail
+    the lift (pose 0: one of two seeds holds; pose 7: no seed, a wrong stop); 'fixed' gives up
+    at pose 7 after 3 views."""
+    rows = _rows()
+    for r in rows:
+        if r["planner"] == "fixed" and r["pose"] == 7:
+            r["views"] = 3
+            r["stop_reason"] = "planner_gave_up"
+        if r["success"] is True:
+            r["grasp_verified"] = True
+            fails = r["object"] == "025_mug" and r["planner"] == "pca"
+            fails = fails and (r["seed"] == 1 or r["pose"] == 7)
+            r["grasp_lifted"] = not fails
+    return rows
+
+
+@pytest.fixture
+def checked(tmp_path: Path) -> list:  # type: ignore[type-arg]
+    return read_episodes_csv(_write(tmp_path / "episodes.csv", _checked_rows()))
+
+
+def test_checked_tables_count_holding_grasps_in_every_plot(checked: list) -> None:  # type: ignore[type-arg]
+    from viewgrasp.viz.plots import with_truth
+
+    assert with_truth(checked) and not with_truth(read_episodes_csv_rows(_rows()))
+    mug = [r for r in checked if r.object == "025_mug"]
+    pca_mug = [r for r in mug if r.planner == "pca"]
+    # The mug's 'pca' cells: pose 0 one seed of two holds, pose 3 one found of two (seed 1
+    # lost), pose 7 both found and both fail: a wrong stop.
+    fig = views_per_pose_figure(checked, max_views=MAX_VIEWS)
+    panel = _panels(fig)[1]
+    held = sum(r.holds for r in mug)
+    assert panel.get_title(loc="left") == (
+        f"025_mug  ({held}/{len(mug)} episodes hold, {sum(r.found for r in mug)} found)"
+    )
+    wrong = [p for p in panel.patches if p.get_hatch() == "xxx"]
+    stop_views = [r.views for r in pca_mug if r.pose == 7]
+    assert [p.get_height() for p in wrong] == [pytest.approx(np.mean(stop_views))]
+    gave_up = [p for p in panel.patches if p.get_hatch() == "///"]
+    # 'fixed' at pose 7 is drawn at the 3 views it took, 'never' at the view limit it reached
+    assert sorted(p.get_height() for p in gave_up) == [3, MAX_VIEWS, MAX_VIEWS, MAX_VIEWS]
+    marks = [t.get_text() for t in panel.texts]
+    assert marks.count("W") == 1 and "1/2" in marks
+    assert "holds: found, verified on the true mesh and lifted" in fig.get_suptitle()
+
+    (ax,) = _panels(cumulative_success_figure(checked, max_views=MAX_VIEWS))
+    solid = {ln.get_label().split(":")[0]: ln for ln in ax.lines if ln.get_linestyle() == "-"}
+    dotted = {ln.get_label().split(":")[0]: ln for ln in ax.lines if ln.get_linestyle() == ":"}
+    assert set(solid) == set(dotted) == {"pca", "fixed", "never"}
+    pca = [r for r in checked if r.planner == "pca"]
+    for curves, counted in ((solid, "holds"), (dotted, "found")):
+        expected = [
+            100.0 * sum(getattr(r, counted) and r.views <= k for r in pca) / len(pca)
+            for k in range(MAX_VIEWS + 1)
+        ]
+        assert np.allclose(curves["pca"].get_ydata(), expected)
+    assert sum(r.holds for r in pca) < sum(r.found for r in pca)
+    assert ax.get_title().startswith("Holding grasp by view k")
+
+    pca_panel = _panels(heatmap_figure(checked, max_views=MAX_VIEWS))[0]
+    assert pca_panel.get_title() == (
+        f"pca ({sum(r.holds for r in pca)}/{len(pca)} hold, {sum(r.found for r in pca)} found)"
+    )
+    assert [t.get_text() for t in pca_panel.texts].count("W") == 1
+
+
+def read_episodes_csv_rows(rows: list[dict[str, object]]) -> list:  # type: ignore[type-arg]
+    """``read_episodes_csv`` of a table written to a temporary file."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as folder:
+        return read_episodes_csv(_write(Path(folder) / "episodes.csv", rows))

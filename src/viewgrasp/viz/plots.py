@@ -1,15 +1,21 @@
 """Benchmark plots, made from the files only (``DIR/episodes.csv``), PNG and SVG.
 
-- ``plot_views_per_pose``: the report's Fig. 12, views to a grasp for each spawn pose, one bar per
-  planner, one panel per object; an object/pose a planner never solved is a hatched bar at the
-  view limit marked "F" ("E" when every episode of it raised).
-- ``plot_cumulative_success``: share of episodes with a grasp found by view k, one curve per
-  planner (dotted: the grasp holds, verified on the true mesh and lifted, when the CSV has those
-  columns filled).
-- ``plot_heatmap``: views to a grasp per object x pose, one panel per planner, failures marked.
+The headline is the grasp that **holds** (found, verified on the true mesh and lifted) whenever
+the table has the truth of every grasp found (``--verify``); a table without it shows grasps
+found, and the titles say which.
+
+- ``plot_views_per_pose``: the report's Fig. 12, views to a holding grasp for each spawn pose,
+  one bar per planner, one panel per object. An object/pose where a planner stopped only on
+  grasps that fail on the true object is a cross-hatched bar at the views of the stop marked
+  "W" (a wrong stop); where it found none, a hatched bar at the views it took marked "F" ("E",
+  at the view limit, when every episode of it raised).
+- ``plot_cumulative_success``: share of episodes with a holding grasp by view k, one curve per
+  planner (dotted: a grasp found, holding or not).
+- ``plot_heatmap``: views to a holding grasp per object x pose, one panel per planner, wrong
+  stops ("W") and failures marked.
 
 Several seeds of one object/pose/planner are averaged: bars and cells show the mean views over
-the seeds that found a grasp, and "k/n" when only k of the n seeds did. Figures are built with
+the seeds that held (found), and "k/n" when only k of the n seeds did. Figures are built with
 ``matplotlib.figure.Figure`` (no pyplot, no global backend change), so the ``*_figure`` builders can
 be used and inspected on their own.
 """
@@ -22,8 +28,10 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 from matplotlib import colormaps
 from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
@@ -31,7 +39,15 @@ from matplotlib.patches import Patch, Rectangle
 
 from .._errors import ViewgraspError
 from ..bench.results import EPISODE_COLUMNS
-from .style import FAILED_GREY, empty_figure, ink_on, planner_colors, save_figure, unique_in_order
+from .style import (
+    FAILED_GREY,
+    WRONG_STOP_ROSE,
+    empty_figure,
+    ink_on,
+    planner_colors,
+    save_figure,
+    unique_in_order,
+)
 
 PLOT_NAMES = ("views_per_pose", "cumulative_success", "heatmap_views")
 
@@ -68,6 +84,22 @@ class EpisodeRow:
     def found(self) -> bool:
         """The episode ran and found a grasp."""
         return self.status == "ok" and self.success
+
+    @property
+    def holds(self) -> bool:
+        """A grasp was found, verified on the true mesh and lifted."""
+        return self.found and self.grasp_verified is True and self.grasp_lifted is True
+
+    @property
+    def checked(self) -> bool:
+        """Nothing was found, or the grasp found has both truth checks filled."""
+        return not self.found or (self.grasp_verified is not None and self.grasp_lifted is not None)
+
+
+def with_truth(rows: Sequence[EpisodeRow]) -> bool:
+    """Whether the plots can count holding grasps: a grasp was found and every one found has
+    both truth checks (a ``--verify`` run that lifted)."""
+    return any(r.found for r in rows) and all(r.checked for r in rows)
 
 
 def _parse_bool(text: str, *, where: str, optional: bool) -> bool | None:
@@ -165,18 +197,47 @@ class _Cell:
 
     n: int
     n_found: int
+    n_held: int  # found and held (counts found when the table has no truth)
     n_error: int
-    mean_views: float  # among the episodes that found a grasp; nan when none did
+    mean_views: float  # among the episodes that held; nan when none did
     min_views: float
     max_views: float
+    stop_views: float  # mean views of the found ones (wrong stops when none held); nan if none
+    taken_views: float  # mean views of those that ran but found nothing; nan when none
+
+    @property
+    def kind(self) -> str:
+        """``"held"``, ``"W"`` (found, none held), ``"F"`` (none found) or ``"E"`` (all raised)."""
+        if self.n_held:
+            return "held"
+        if self.n_found:
+            return "W"
+        return "E" if self.n_error == self.n else "F"
 
 
-def _cell(rows: Sequence[EpisodeRow]) -> _Cell:
-    views = [r.views for r in rows if r.found]
+def _cell(rows: Sequence[EpisodeRow], truth: bool) -> _Cell:
+    def mean(values: list[int]) -> float:
+        return float(np.mean(values)) if values else math.nan
+
+    held = [r.views for r in rows if (r.holds if truth else r.found)]
+    found = [r.views for r in rows if r.found]
+    taken = [r.views for r in rows if r.status == "ok" and not r.found]
     n_error = sum(r.status == "error" for r in rows)
-    if not views:
-        return _Cell(len(rows), 0, n_error, math.nan, math.nan, math.nan)
-    return _Cell(len(rows), len(views), n_error, float(np.mean(views)), min(views), max(views))
+    low, high = (min(held), max(held)) if held else (math.nan, math.nan)
+    return _Cell(
+        len(rows), len(found), len(held), n_error, mean(held), low, high, mean(found), mean(taken)
+    )
+
+
+def _what(truth: bool) -> str:
+    return "a holding grasp" if truth else "a grasp"
+
+
+def _truth_note(truth: bool) -> str:
+    """What the plots count, for their titles."""
+    if truth:
+        return "holds: found, verified on the true mesh and lifted"
+    return "grasps found, not checked on the true object (run with --verify)"
 
 
 def _view_limit(rows: Sequence[EpisodeRow], max_views: int | None) -> int:
@@ -200,15 +261,17 @@ def _seeds_count(rows: Sequence[EpisodeRow]) -> str:
 
 
 def views_per_pose_figure(rows: Sequence[EpisodeRow], *, max_views: int | None = None) -> Figure:
-    """The report's Fig. 12: one panel per object, bars per pose and planner.
+    """The report's Fig. 12: one panel per object, bars per pose and planner (see the module
+    doc for what a bar and its mark mean).
 
     Args:
         rows: episodes (``read_episodes_csv``).
-        max_views: the view limit, the height of a failure bar (default: the most views in
+        max_views: the view limit, the height of an "E" bar (default: the most views in
             ``rows``).
     """
     if not rows:
         return empty_figure("Views to a grasp per spawn pose")
+    truth = with_truth(rows)
     limit = _view_limit(rows, max_views)
     objects = unique_in_order(r.object for r in rows)
     planners = unique_in_order(r.planner for r in rows)
@@ -223,6 +286,7 @@ def views_per_pose_figure(rows: Sequence[EpisodeRow], *, max_views: int | None =
     by_key: dict[tuple[str, int, str], list[EpisodeRow]] = {}
     for r in rows:
         by_key.setdefault((r.object, r.pose, r.planner), []).append(r)
+    hatches = {"W": "xxx", "F": "///", "E": "///"}
     for ax, obj in zip(axes, objects, strict=False):
         for j, planner in enumerate(planners):
             color = colors[planner]
@@ -231,22 +295,22 @@ def views_per_pose_figure(rows: Sequence[EpisodeRow], *, max_views: int | None =
                 if not group:
                     continue
                 x = i - 0.4 + bar_w * (j + 0.5)
-                c = _cell(group)
-                if c.n_found == 0:
+                c = _cell(group, truth)
+                if c.kind != "held":
+                    height = {"W": c.stop_views, "F": c.taken_views, "E": float(limit)}[c.kind]
                     ax.bar(
                         x,
-                        limit,
+                        height,
                         bar_w,
                         color=(*to_rgb(color), 0.25),
                         edgecolor=color,
-                        hatch="///",
+                        hatch=hatches[c.kind],
                         linewidth=0.8,
                     )
-                    mark = "E" if c.n_error == c.n else "F"
                     ax.text(
                         x,
-                        limit + 0.1,
-                        mark,
+                        height + 0.1,
+                        c.kind,
                         ha="center",
                         va="bottom",
                         fontsize=7,
@@ -257,18 +321,22 @@ def views_per_pose_figure(rows: Sequence[EpisodeRow], *, max_views: int | None =
                 ax.bar(x, c.mean_views, bar_w, color=color, edgecolor="white", linewidth=0.4)
                 if c.max_views > c.min_views:
                     ax.plot([x, x], [c.min_views, c.max_views], color="black", linewidth=0.8)
-                if c.n_found < c.n:
+                if c.n_held < c.n:
                     ax.text(
                         x,
                         max(c.mean_views, c.max_views) + 0.1,
-                        f"{c.n_found}/{c.n}",
+                        f"{c.n_held}/{c.n}",
                         ha="center",
                         va="bottom",
                         fontsize=6.5,
                     )
-        found = sum(r.found for r in rows if r.object == obj)
-        total = sum(r.object == obj for r in rows)
-        ax.set_title(f"{obj}  ({found}/{total} episodes found a grasp)", fontsize=9, loc="left")
+        mine = [r for r in rows if r.object == obj]
+        found = sum(r.found for r in mine)
+        if truth:
+            counts = f"{sum(r.holds for r in mine)}/{len(mine)} episodes hold, {found} found"
+        else:
+            counts = f"{found}/{len(mine)} episodes found a grasp"
+        ax.set_title(f"{obj}  ({counts})", fontsize=9, loc="left")
         ax.set_ylim(0, limit * 1.25 + 0.5)
         ax.axhline(limit, color="0.6", linewidth=0.6, linestyle="--", zorder=0)
         ax.grid(axis="y", linewidth=0.3, alpha=0.6)
@@ -282,33 +350,46 @@ def views_per_pose_figure(rows: Sequence[EpisodeRow], *, max_views: int | None =
         ax.set_xlabel("spawn pose (report's quaternion index)")
         ax.xaxis.set_tick_params(labelbottom=True)
     handles = [Patch(color=colors[p], label=p) for p in planners]
+    if truth:
+        handles.append(
+            Patch(
+                facecolor="white",
+                edgecolor="0.3",
+                hatch="xxx",
+                label="W: the grasps found fail (bar: views at the stop)",
+            )
+        )
     handles.append(
         Patch(
             facecolor="white",
             edgecolor="0.3",
             hatch="///",
-            label=f"F: no grasp found (drawn at the {limit}-view limit; E: episode raised)",
+            label=f"F: none found (bar: views taken; E: raised, at the {limit}-view limit)",
         )
     )
     # In rows of at most four: the 10 planners of --planners all ran past the figure's edge.
-    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 4), fontsize=8)
+    ncols = min(len(handles), 4 if len(planners) > 2 else 2)
+    fig.legend(handles=handles, loc="outside lower center", ncols=ncols, fontsize=8)
     several = len({r.seed for r in rows}) > 1
-    notes = "\nwhiskers: min-max over seeds; k/n: seeds that found a grasp" if several else ""
-    fig.suptitle(f"Views to a grasp per spawn pose ({_seeds_note(rows)}){notes}", fontsize=11)
+    held = "held" if truth else "found a grasp"
+    notes = f"\nwhiskers: min-max over seeds; k/n: seeds that {held}" if several else ""
+    fig.suptitle(
+        f"Views to {_what(truth)} per spawn pose ({_seeds_note(rows)}; {_truth_note(truth)})"
+        f"{notes}",
+        fontsize=11,
+    )
     return fig
 
 
 def cumulative_success_figure(
     rows: Sequence[EpisodeRow], *, max_views: int | None = None
 ) -> Figure:
-    """Share of episodes with a grasp found by view k, one curve per planner.
-
-    Error episodes count as not found. When ``grasp_verified`` is filled for a planner, a dotted
-    curve of the same colour shows the share whose grasp, found by view k, holds (verified on
-    the true mesh and lifted).
-    """
+    """Share of episodes with a holding grasp by view k, one curve per planner, and (dotted) with
+    a grasp found by view k, holding or not; a table without the truth of every grasp found
+    (no ``--verify``) has the found curves only, solid. Error episodes count as not found."""
     if not rows:
         return empty_figure("Grasp found by view k")
+    truth = with_truth(rows)
     limit = _view_limit(rows, max_views)
     planners = unique_in_order(r.planner for r in rows)
     colors = planner_colors(planners)
@@ -316,39 +397,38 @@ def cumulative_success_figure(
     fig = Figure(figsize=(11.5 if many else 7.0, 4.5), layout="constrained")
     ax = fig.add_subplot()
     ks = np.arange(0, limit + 1)
+
+    def curve(group: list[EpisodeRow], views: npt.NDArray[np.int_], **style: Any) -> None:
+        share = np.array([100.0 * np.sum(views <= k) / len(group) for k in ks])
+        ax.step(ks, share, where="post", **style)
+        if style.get("linestyle", "-") == "-":
+            ax.plot(ks[1:], share[1:], "o", color=style["color"], markersize=3)
+
     for planner in planners:
         group = [r for r in rows if r.planner == planner]
-        views = np.array([r.views for r in group if r.found], dtype=int)
-        share = np.array([100.0 * np.sum(views <= k) / len(group) for k in ks])
-        mean = f", mean {views.mean():.2f} views when found" if len(views) else ""
-        ax.step(
-            ks,
-            share,
-            where="post",
-            color=colors[planner],
-            linewidth=2,
-            label=f"{planner}: {len(views)}/{len(group)} found{mean}",
-        )
-        ax.plot(ks[1:], share[1:], "o", color=colors[planner], markersize=3)
-        checked = [r for r in group if r.grasp_verified is not None]
-        if checked:
-            held = [r for r in group if r.found and r.grasp_verified and r.grasp_lifted]
-            ver = np.array([r.views for r in held], dtype=int)
-            vshare = [100.0 * np.sum(ver <= k) / len(group) for k in ks]
-            ax.step(
-                ks,
-                vshare,
-                where="post",
+        found = np.array([r.views for r in group if r.found], dtype=int)
+        held = np.array([r.views for r in group if r.holds], dtype=int)
+        if truth:
+            mean = f", mean {held.mean():.2f} views to hold" if len(held) else ""
+            label = f"{planner}: {len(held)}/{len(group)} hold{mean}"
+            curve(group, held, color=colors[planner], linewidth=2, label=label)
+            curve(
+                group,
+                found,
                 color=colors[planner],
                 linestyle=":",
-                linewidth=1.6,
-                label=f"{planner}: holds: verified on the true mesh and lifted ({len(ver)})",
+                linewidth=1.4,
+                label=f"{planner}: a grasp found, holding or not ({len(found)})",
             )
+        else:
+            mean = f", mean {found.mean():.2f} views when found" if len(found) else ""
+            label = f"{planner}: {len(found)}/{len(group)} found{mean}"
+            curve(group, found, color=colors[planner], linewidth=2, label=label)
     ax.set_xlim(0, limit + 0.2)
     ax.set_ylim(0, 102)
     ax.set_xticks(ks)
     ax.set_xlabel("views taken, k")
-    ax.set_ylabel("episodes with a grasp found by view k (%)")
+    ax.set_ylabel(f"episodes with {_what(truth)} by view k (%)")
     ax.grid(linewidth=0.3, alpha=0.6)
     if many:  # beside the curves, not over them
         fig.legend(loc="outside right upper", fontsize=7)
@@ -356,23 +436,26 @@ def cumulative_success_figure(
         ax.legend(loc="upper left", fontsize=8)
     n_obj = len({r.object for r in rows})
     n_pose = len({r.pose for r in rows})
+    head = "Holding grasp" if truth else "Grasp found"
     ax.set_title(
-        f"Grasp found by view k ({len(rows)} episodes: {n_obj} objects x {n_pose} poses,"
-        f" {_seeds_count(rows)})",
+        f"{head} by view k ({len(rows)} episodes: {n_obj} objects x {n_pose} poses,"
+        f" {_seeds_count(rows)})\n{_truth_note(truth)}",
         fontsize=10,
     )
     return fig
 
 
 def heatmap_figure(rows: Sequence[EpisodeRow], *, max_views: int | None = None) -> Figure:
-    """Views to a grasp per object (rows) x spawn pose (columns), one panel per planner.
+    """Views to a holding grasp per object (rows) x spawn pose (columns), one panel per planner.
 
-    Cells: mean views among the seeds that found a grasp (colour and number, "k/n" below when
-    only some did); grey with "F" when none did ("E": every episode raised); blank "-" when the
-    table has no such episode.
+    Cells: mean views among the seeds that held (colour and number, "k/n" below when only some
+    did); grey with "W" when some found a grasp and none held, "F" when none found ("E": every
+    episode raised); blank "-" when the table has no such episode. A table without the truth of
+    every grasp found counts grasps found.
     """
     if not rows:
         return empty_figure("Views to a grasp, object x pose")
+    truth = with_truth(rows)
     limit = _view_limit(rows, max_views)
     objects = unique_in_order(r.object for r in rows)
     planners = unique_in_order(r.planner for r in rows)
@@ -397,23 +480,27 @@ def heatmap_figure(rows: Sequence[EpisodeRow], *, max_views: int | None = None) 
                 if not group:
                     ax.text(j, i, "-", ha="center", va="center", fontsize=7, color="0.5")
                     continue
-                c = _cell(group)
-                if c.n_found == 0:
-                    ax.add_patch(_grey_cell(j, i))
-                    mark = "E" if c.n_error == c.n else "F"
-                    ax.text(j, i, mark, ha="center", va="center", fontsize=8, fontweight="bold")
+                c = _cell(group, truth)
+                if c.kind != "held":
+                    rose = c.kind == "W"
+                    ax.add_patch(_grey_cell(j, i, WRONG_STOP_ROSE if rose else FAILED_GREY))
+                    ax.text(j, i, c.kind, ha="center", va="center", fontsize=8, fontweight="bold")
                     continue
                 values[i, j] = c.mean_views
                 rgb = cmap((c.mean_views - 1) / max(1, limit - 1))[:3]
                 ink = ink_on(rgb)
-                text = f"{c.mean_views:.3g}" + (f"\n{c.n_found}/{c.n}" if c.n_found < c.n else "")
+                text = f"{c.mean_views:.3g}" + (f"\n{c.n_held}/{c.n}" if c.n_held < c.n else "")
                 ax.text(
                     j, i, text, ha="center", va="center", fontsize=7, color=ink, linespacing=0.9
                 )
         image = ax.imshow(values, cmap=cmap, vmin=1, vmax=max(limit, 2), aspect="auto")
-        found = sum(r.found for r in rows if r.planner == planner)
-        total = sum(r.planner == planner for r in rows)
-        ax.set_title(f"{planner} ({found}/{total} found)", fontsize=10)
+        mine = [r for r in rows if r.planner == planner]
+        found = sum(r.found for r in mine)
+        if truth:
+            counts = f"{sum(r.holds for r in mine)}/{len(mine)} hold, {found} found"
+        else:
+            counts = f"{found}/{len(mine)} found"
+        ax.set_title(f"{planner} ({counts})", fontsize=10)
         ax.set_xticks(range(len(poses)), [str(p) for p in poses])
         ax.set_yticks(range(len(objects)), objects)
         ax.set_xlabel("spawn pose")
@@ -423,17 +510,18 @@ def heatmap_figure(rows: Sequence[EpisodeRow], *, max_views: int | None = None) 
         ax.tick_params(which="minor", length=0)
     if image is not None:
         bar = fig.colorbar(image, ax=list(axes), shrink=0.9, pad=0.01)
-        bar.set_label("views to a grasp")
+        bar.set_label(f"views to {_what(truth)}")
+    wrong = "W (rose): stopped on grasps that fail, " if truth else ""
     fig.suptitle(
-        f"Views to a grasp per object and pose ({_seeds_note(rows)}; F: none found, "
-        f"view limit {limit})",
+        f"Views to {_what(truth)} per object and pose ({_seeds_note(rows)}; {wrong}F: none"
+        f" found, view limit {limit})\n{_truth_note(truth)}",
         fontsize=10,
     )
     return fig
 
 
-def _grey_cell(x: float, y: float) -> Rectangle:
-    return Rectangle((x - 0.5, y - 0.5), 1, 1, facecolor=FAILED_GREY, edgecolor="none")
+def _grey_cell(x: float, y: float, color: str = FAILED_GREY) -> Rectangle:
+    return Rectangle((x - 0.5, y - 0.5), 1, 1, facecolor=color, edgecolor="none")
 
 
 def plot_views_per_pose(

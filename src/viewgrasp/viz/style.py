@@ -21,6 +21,8 @@ _PALETTE = (
 
 
 FAILED_GREY = "#c8c8c8"
+#: A cell where grasps were found and none held (a wrong stop), apart from one where none was found.
+WRONG_STOP_ROSE = "#efc3bd"
 
 
 def unique_in_order(values: Iterable[str]) -> list[str]:
