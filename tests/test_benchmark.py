@@ -337,7 +337,8 @@ def _live_in_group(pgid: int) -> list[int]:
 def _signalled_run(out: Path, signum: int) -> int:
     """Start the grid in a subprocess (2 workers), send its parent ``signum`` once two episodes
     are stored, and return how many are stored when it has ended and its workers with it."""
-    code = (
+    code = (  # SIGINT as a terminal sends it, also when this runs in a background job
+        "import signal\nsignal.signal(signal.SIGINT, signal.default_int_handler)\n"
         "from viewgrasp.bench.grid import BenchmarkSettings, run_benchmark\n"
         f"run_benchmark({str(out)!r}, **{GRID!r}, settings=BenchmarkSettings(max_views=3),"
         " workers=2, quiet=True)\n"
