@@ -153,13 +153,49 @@ def test_bad_frames_are_refused_with_what_is_valid(home_png: Path) -> None:
     assert explorer.views == 0  # nothing was fused by a refused frame
 
 
-def test_empty_and_nan_frames_end_as_object_lost_not_an_exception() -> None:
+def test_a_frame_with_no_return_is_refused_and_changes_nothing(home_png: Path) -> None:
+    # A camera's first frames (or a dropped one) can hold no return: refused, nothing taken,
+    # the planner not moved on; the next good frame is view 1, and a dropped frame mid-way
+    # leaves the next view where it was.
+    explorer = Explorer(planner="fixed")
+    negative = np.full((H, W), -0.5, np.float32)
+    for image in (np.zeros((H, W), np.float32), np.full((H, W), np.nan, np.float32),
+                  np.full((H, W), np.inf, np.float32), negative):  # fmt: skip
+        with pytest.raises(FrameError, match=r"no return.*explorer is unchanged"):
+            explorer.observe(image, K, HOME)
+    with pytest.raises(FrameError, match="negative: a sign flipped"):
+        explorer.observe(negative, K, HOME)
+    assert explorer.views == 0 and explorer.stop_reason is None
+    first = explorer.observe(read_png(home_png), K, HOME, depth_scale=0.001)
+    assert first.view == 1 and first.next_T_world_cam is not None
+    with pytest.raises(FrameError, match="no return"):
+        explorer.observe(np.zeros((H, W), np.uint16), K, first.next_T_world_cam, depth_scale=0.001)
+    twin = Explorer(planner="fixed")
+    twin.observe(read_png(home_png), K, HOME, depth_scale=0.001)
+    frame = render_box_mm(first.next_T_world_cam)[0]
+    ours = explorer.observe(frame, K, first.next_T_world_cam, depth_scale=0.001)
+    theirs = twin.observe(frame, K, first.next_T_world_cam, depth_scale=0.001)
+    assert ours.view == theirs.view == 2
+    np.testing.assert_array_equal(ours.next_T_world_cam, theirs.next_T_world_cam)
+
+
+def test_counted_empty_frames_and_a_masked_view_end_as_object_lost(home_png: Path) -> None:
+    # empty_frames="count" (the simulated episode's): a frame with no return is a view of
+    # nothing, and the first one ends the exploration; so does a frame whose every return
+    # the robot mask covers, whatever empty_frames is, with the mask named.
     for image in (np.zeros((H, W), np.float32), np.full((H, W), np.nan, np.float32)):
-        explorer = Explorer()
+        explorer = Explorer(empty_frames="count")
         step = explorer.observe(image, K, HOME)
         assert step.stop_reason == "object_lost" and step.next_T_world_cam is None
-        with pytest.raises(FrameError, match="stopped"):
+        with pytest.raises(viewgrasp.ViewgraspError, match="stopped") as raised:
             explorer.observe(image, K, HOME)
+        assert not isinstance(raised.value, FrameError)  # the frame is not what is wrong
+    depth = read_png(home_png)
+    masked = Explorer().observe(depth, K, HOME, robot_mask=np.ones((H, W), bool), depth_scale=1e-3)
+    assert masked.stop_reason == "object_lost"
+    assert f"robot_mask covers every pixel with a return ({H * W} masked)" in masked.stop_detail
+    with pytest.raises(viewgrasp.ConfigError, match="'refuse' or 'count'"):
+        Explorer(empty_frames="skip")
 
 
 def test_a_first_frame_that_shows_nothing_says_what_to_check(home_png: Path) -> None:
@@ -181,7 +217,7 @@ def test_a_first_frame_that_shows_nothing_says_what_to_check(home_png: Path) -> 
     step = big.observe(depth_top, K, HOME)
     assert step.stop_reason == "object_lost"
     assert "table plane was fitted at z = 0.350 m" in step.stop_detail, step.stop_detail
-    with pytest.raises(FrameError, match="make a new Explorer to explore again"):
+    with pytest.raises(viewgrasp.ViewgraspError, match="make a new Explorer to explore again"):
         big.observe(depth_top, K, HOME)
 
 
@@ -444,10 +480,74 @@ def test_a_planner_instance_serves_one_explorer() -> None:
     with pytest.raises(viewgrasp.ConfigError, match="rng"):
         Explorer(planner=planner, rng=-1)  # a construction that fails claims nothing
     first = Explorer(planner=planner)
-    with pytest.raises(viewgrasp.ConfigError, match="already serves another Explorer"):
+    with pytest.raises(viewgrasp.ConfigError, match="already served an Explorer"):
         Explorer(planner=planner)
     del first
     gc.collect()
-    Explorer(planner=planner)  # the first explorer is gone: its planner is free again
+    # The first explorer is gone, but its planner keeps the views it was asked for (it has no
+    # reset): it serves no other explorer.
+    with pytest.raises(viewgrasp.ConfigError, match="pass a new instance"):
+        Explorer(planner=planner)
     Explorer(planner="fixed")
     Explorer(planner="fixed")  # names make a new planner each time
+
+
+def test_parts_and_values_of_the_wrong_kind_are_refused_before_any_frame(home_png: Path) -> None:
+    from viewgrasp.perception.segmentation import SegmentationConfig
+    from viewgrasp.planners.base import ViewSphere
+    from viewgrasp.sensor import DepthNoise
+
+    for kwargs, match in (
+        ({"planner": None}, "planner must be a name or a Planner"),
+        ({"planner": 3}, "next_view method"),
+        ({"detector": None}, "detector must be a name or a GraspDetector"),
+    ):
+        with pytest.raises(viewgrasp.ConfigError, match=match):
+            Explorer(**kwargs)  # type: ignore[arg-type]
+    for make, match in (
+        (lambda: SegmentationConfig(plane_sample_size=10.5), "plane_sample_size must be an"),
+        (lambda: SegmentationConfig(normal_radius_m=-1.0), "normal_radius_m must be a number"),
+        (lambda: SegmentationConfig(plane_band_sigmas=float("nan")), "plane_band_sigmas"),
+        (lambda: SegmentationConfig(max_plane_tilt_deg=120.0), r"in \(0, 90\]"),
+        (lambda: ViewSphere(radius_m=float("inf")), "radius_m must be a number > 0"),
+        (lambda: ViewSphere(radius_m=True), "radius_m"),
+        (lambda: ViewSphere(step_deg=180.0), r"in \(0, 180\)"),
+        (lambda: DepthNoise(subpixel=float("inf")), "subpixel must be a number >= 0"),
+        (lambda: Explorer(workspace_min_world="abc"), "workspace_min_world must be an array"),
+    ):
+        with pytest.raises(viewgrasp.ConfigError, match=match):
+            make()
+    explorer = Explorer(stable_distance_m=np.int64(0))  # numpy numbers are numbers
+    depth = read_png(home_png)
+    with pytest.raises(FrameError, match="K must be an array of numbers"):
+        explorer.observe(depth, "K", HOME, depth_scale=0.001)  # type: ignore[arg-type]
+    with pytest.raises(FrameError, match="T_world_cam must be an array of numbers"):
+        explorer.observe(depth, K, "T", depth_scale=0.001)  # type: ignore[arg-type]
+    assert explorer.observe(depth, K, HOME, depth_scale=np.array(0.001)).view == 1
+
+
+def test_a_detector_that_returns_none_is_named() -> None:
+    class Nothing:
+        name = "nothing"
+
+        def detect(self, cloud, volume=None):  # type: ignore[no-untyped-def]
+            return None
+
+    explorer = Explorer(detector=Nothing())  # type: ignore[arg-type]
+    frame = render_box_mm(HOME)[0]
+    with pytest.raises(viewgrasp.ViewgraspError, match=r"Nothing\.detect returned None"):
+        explorer.observe(frame, K, HOME, depth_scale=0.001)
+
+
+def test_first_frame_hints_for_an_inverse_pose_and_a_camera_of_another_unit(
+    home_png: Path,
+) -> None:
+    depth_mm = read_png(home_png)
+    # A few stray points in the box do not hide the hint on the pose (no cluster can form).
+    inverse = Explorer(segmentation=viewgrasp.SegmentationConfig(min_cluster_points=10**6))
+    step = inverse.observe(depth_mm, K, np.linalg.inv(HOME), depth_scale=0.001)
+    assert "not its inverse" in step.stop_detail, step.stop_detail
+    # A D405's 0.1 mm units read as millimetres: 10x too far, under the 20 m of DepthUnitError.
+    d405 = Explorer().observe(depth_mm * 10, K, HOME, depth_scale=0.001)
+    assert d405.stop_reason == "object_lost"
+    assert "is depth_scale this camera's unit (0.0001 m for a D405" in d405.stop_detail

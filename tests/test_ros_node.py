@@ -253,3 +253,38 @@ def test_an_explorer_broken_by_its_detector_is_logged_once_with_the_reset(
     assert len(stopped) == 1 and "frame 1 raised RuntimeError" in stopped[0]
     assert "~reset" in stopped[0]
     assert handler.reset() and handler.explorer.broken == ""
+
+
+def test_padded_rows_and_big_endian_images_give_the_same_view(
+    frames: list[tuple[np.ndarray, np.ndarray]],
+) -> None:
+    # sensor_msgs/Image's step (bytes a row, padding included) and is_bigendian are read: the
+    # same frame padded by 64 bytes a row, or big-endian, gives the step of the plain one.
+    mm, T = frames[0]
+    plain = FrameHandler(Explorer("fixed")).handle(mm.tobytes(), "16UC1", 640, 480, K,
+                                                  (640, 480), T, 0.0)  # fmt: skip
+    assert plain is not None
+    padded = np.zeros((480, 640 * 2 + 64), np.uint8)
+    padded[:, : 640 * 2] = mm.view(np.uint8).reshape(480, 640 * 2)
+    for data, kwargs in (
+        (padded.tobytes(), {"step_bytes": 640 * 2 + 64}),
+        (mm.astype(">u2").tobytes(), {"is_bigendian": True}),
+    ):
+        step = FrameHandler(Explorer("fixed")).handle(data, "16UC1", 640, 480, K, (640, 480), T,
+                                                      0.0, **kwargs)  # fmt: skip
+        assert step is not None and step.points_seen == plain.points_seen
+        np.testing.assert_array_equal(step.next_T_world_cam, plain.next_T_world_cam)
+    short = FrameHandler(Explorer("fixed"))
+    assert short.handle(mm.tobytes(), "16UC1", 640, 480, K, (640, 480), T, 0.0,
+                        step_bytes=100) is None  # fmt: skip
+    assert "fewer than its 640 16UC1 pixels take (1280)" in short.log[-1]
+
+
+def test_the_ros_command_checks_its_arguments_without_ros() -> None:
+    # A bad value is said before the node asks for rospy (a machine without ROS included).
+    from viewgrasp.ros_node import run_node
+
+    with pytest.raises(ConfigError, match="unknown planner"):
+        run_node(planner="nope")
+    with pytest.raises(ConfigError, match="view_tolerance_m must be a number >= 0"):
+        run_node(view_tolerance_m=-1.0)

@@ -434,6 +434,18 @@ def test_episode_config_rejects_bad_seeds(seed: object) -> None:
         EpisodeConfig(object="bowl", pose=0, seed=seed)  # type: ignore[arg-type]
 
 
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("noise", "no"), ("settle", "no"), ("quantise", 1), ("scale", "1"), ("scale", 0.0)],
+)
+def test_episode_config_rejects_flags_and_scales_of_the_wrong_kind(
+    field: str, value: object
+) -> None:
+    # "no" is truthy: taken as is, it would have left the noise on and been recorded as "no".
+    with pytest.raises(ConfigError, match=field):
+        EpisodeConfig(object="bowl", pose=0, **{field: value})  # type: ignore[arg-type]
+
+
 def test_episode_config_accepts_seed_zero_and_rejects_unknown_robot() -> None:
     assert EpisodeConfig(object="bowl", pose=0, seed=0).seed == 0
     with pytest.raises(ConfigError, match="robot"):

@@ -13,7 +13,11 @@ from ._errors import ConfigError
 
 def is_number(v: object) -> bool:
     """A finite real number (not a bool)."""
-    return isinstance(v, int | float | np.floating) and not isinstance(v, bool) and math.isfinite(v)
+    return (
+        isinstance(v, int | float | np.integer | np.floating)
+        and not isinstance(v, bool)
+        and math.isfinite(v)
+    )
 
 
 def is_integer(v: object) -> TypeGuard[int | np.integer[Any]]:

@@ -79,9 +79,10 @@ class EpisodeConfig:
     stable_views: int = 1
 
     def __post_init__(self) -> None:
-        require(self, integers=(("stable_views", 1),))
-        if not isinstance(self.quantise, bool):
-            raise ConfigError(f"quantise must be True or False, got {self.quantise!r}")
+        require(self, positive=("scale",), integers=(("stable_views", 1),))
+        for name in ("noise", "settle", "quantise"):
+            if not isinstance(getattr(self, name), bool | np.bool_):
+                raise ConfigError(f"{name} must be True or False, got {getattr(self, name)!r}")
         if isinstance(self.max_views, bool) or not isinstance(self.max_views, int):
             raise ConfigError(f"max_views must be an integer >= 1, got {self.max_views!r}")
         if self.max_views < 1:

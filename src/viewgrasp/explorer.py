@@ -146,6 +146,8 @@ def _float_depth(depth: npt.NDArray[Any], depth_scale: float | None) -> npt.NDAr
     kind = depth.dtype.kind
     if kind not in "fiu":
         raise FrameError(f"depth image must hold numbers, got dtype {depth.dtype}")
+    if isinstance(depth_scale, np.ndarray) and depth_scale.shape == ():
+        depth_scale = depth_scale.item()  # a 0-d array, as numpy's reductions give
     if depth_scale is not None:
         if not (is_number(depth_scale) and depth_scale > 0):
             raise FrameError(
@@ -193,6 +195,26 @@ def _plausible_metres(
         )
 
 
+def _require_returns(depth: npt.NDArray[np.float32]) -> None:
+    """A ``FrameError`` unless some pixel of ``depth`` (metres, before the robot mask) is a
+    return, finite and > 0: an image with none is no view of anything (a camera warming up, a
+    dropped frame), and taking it as a view would move the planner on past a view never seen."""
+    with np.errstate(invalid="ignore"):
+        sample = depth[::7, ::7]
+        if np.any(np.isfinite(sample) & (sample > 0)):  # the usual frame: a 1/49 look
+            return
+        finite = np.isfinite(depth)
+        if np.any(finite & (depth > 0)):
+            return
+        negative = int(np.count_nonzero(finite & (depth < 0)))
+    why = f"; {negative} pixels are negative: a sign flipped?" if negative else ""
+    raise FrameError(
+        f"the depth image has no return: no pixel is finite and > 0 (0, NaN and inf are no"
+        f" return){why}; nothing was fused and the explorer is unchanged: pass the next frame"
+        " (a camera's first frames can be empty)"
+    )
+
+
 def _takes_map(detector: GraspDetector) -> bool:
     """Whether ``detector.detect`` takes the map: detectors written before it existed take the
     cloud alone, and keep working."""
@@ -220,7 +242,7 @@ def intrinsics_from_K(
             ``principal_point_tolerance`` is None) farther than that share of the image's size
             from its centre.
     """
-    K_arr = np.asarray(K, dtype=np.float64)
+    K_arr = _numbers(K, "K", FrameError)
     if K_arr.shape != (3, 3):
         raise FrameError(f"K must be a 3x3 camera matrix, got shape {K_arr.shape}")
     if not np.all(np.isfinite(K_arr)):
@@ -262,27 +284,35 @@ def intrinsics_from_K(
     )
 
 
-#: Which Explorer holds each planner instance it was given, by the planner's id (planners keep
-#: an episode's state: one serves one Explorer at a time; by id, since a dataclass planner is
-#: not hashable): (planner, explorer) as weak references.
-_CLAIMS: dict[int, tuple[weakref.ref[Any], weakref.ref[Any]]] = {}
+#: The planner instances an Explorer was given, by id (planners keep an episode's state, the
+#: views taken, and have no reset: one serves one Explorer for its life; by id, since a
+#: dataclass planner is not hashable), as weak references to them.
+_CLAIMS: dict[int, weakref.ref[Any]] = {}
 
 
-def _claim(planner: object, explorer: object) -> None:
-    """Refuse a planner instance that another living Explorer holds; else ``explorer`` holds
-    it from now on."""
-    for key, (p, e) in list(_CLAIMS.items()):  # forget the planners and explorers gone
-        if p() is None or e() is None:
+def _claim(planner: object) -> None:
+    """Refuse a planner instance an Explorer was given before (living or not); else remember
+    it."""
+    for key, p in list(_CLAIMS.items()):  # forget the planners gone
+        if p() is None:
             del _CLAIMS[key]
     held = _CLAIMS.get(id(planner))
-    if held is not None and held[0]() is planner:
+    if held is not None and held() is planner:
         raise ConfigError(
-            f"this {type(planner).__name__} instance already serves another Explorer; planners"
-            " keep an episode's state (the views taken): pass a new instance, or the planner's"
-            " name"
+            f"this {type(planner).__name__} instance already served an Explorer; planners keep"
+            " an episode's state (the views taken) and have no reset: pass a new instance"
+            " (viewgrasp.make_planner), or the planner's name"
         )
     with contextlib.suppress(TypeError):  # not weakly referenceable (slots): trusted
-        _CLAIMS[id(planner)] = (weakref.ref(planner), weakref.ref(explorer))
+        _CLAIMS[id(planner)] = weakref.ref(planner)
+
+
+def _numbers(value: object, name: str, error: type[ViewgraspError]) -> FloatArray:
+    """``value`` as a float64 array, or ``error`` naming ``name`` when it holds no numbers."""
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise error(f"{name} must be an array of numbers, got {value!r}") from None
 
 
 def _corner(
@@ -291,7 +321,7 @@ def _corner(
     """A workspace corner given as 3 finite numbers (any sequence or array), or the default."""
     if value is None:
         return default
-    corner = np.asarray(value, dtype=np.float64).reshape(-1)
+    corner = _numbers(value, name, ConfigError).reshape(-1)
     if corner.shape != (3,) or not np.all(np.isfinite(corner)):
         raise ConfigError(f"{name} must be 3 finite numbers (x, y, z) [m], got {value!r}")
     return (float(corner[0]), float(corner[1]), float(corner[2]))
@@ -299,7 +329,7 @@ def _corner(
 
 def rigid_pose(T_world_cam: npt.ArrayLike) -> FloatArray:
     """A (4, 4) float64 copy of a rigid pose, or a ``FrameError`` saying what is wrong."""
-    T = np.array(T_world_cam, dtype=np.float64)
+    T = _numbers(T_world_cam, "T_world_cam", FrameError).copy()
     if T.shape != (4, 4):
         raise FrameError(f"T_world_cam must be a 4x4 matrix, got shape {T.shape}")
     if not np.all(np.isfinite(T)):
@@ -329,7 +359,7 @@ class Explorer:
 
     Args:
         planner: planner name (``viewgrasp.PLANNERS``) or a ``Planner`` instance (one per
-            exploration: planners keep state).
+            exploration: planners keep state, so an instance serves one Explorer, ever).
         detector: grasp detector name (``viewgrasp.DETECTORS``, or ``antipodal2-OPT[-OPT]``:
             ``viewgrasp.grasp.registry``) or a ``GraspDetector``.
         max_views: frames allowed before the explorer stops with ``view_limit`` (report: 10).
@@ -359,6 +389,12 @@ class Explorer:
             the image's size from its centre is refused as K of another image (another
             resolution, the image transposed); None: no such check (a cropped image whose K
             was moved with it).
+        empty_frames: what a frame with no return at all (every pixel 0, NaN or inf) is.
+            ``"refuse"`` (the default, for a real camera, whose first frames can be empty or
+            which drops one): a ``FrameError``, the explorer unchanged, as the ROS node skips
+            them. ``"count"`` (the simulated episode's, whose camera really looked there, at
+            the sky): a view of nothing, which moves the planner on; after two in a row, or as
+            the first frame, the explorer stops with ``object_lost``.
     """
 
     def __init__(
@@ -377,6 +413,7 @@ class Explorer:
         stable_views: int = 1,
         stable_distance_m: float = 0.01,
         principal_point_tolerance: float | None = PRINCIPAL_POINT_OFF_CENTRE,
+        empty_frames: str = "refuse",
     ) -> None:
         if not is_integer(max_views) or max_views < 1:
             raise ConfigError(f"max_views must be an integer >= 1, got {max_views!r}")
@@ -404,6 +441,15 @@ class Explorer:
         self.detector: GraspDetector = (
             make_detector(detector) if isinstance(detector, str) else detector
         )
+        for part, role, method, protocol in (
+            (self.planner, "planner", "next_view", "Planner"),
+            (self.detector, "detector", "detect", "GraspDetector"),
+        ):
+            if not callable(getattr(part, method, None)):
+                raise ConfigError(
+                    f"{role} must be a name or a {protocol} (an object with a {method} method),"
+                    f" got {part!r}"
+                )
         self._detector_takes_map = _takes_map(self.detector)
         seg = segmentation or SegmentationConfig()
         if workspace_min_world is not None or workspace_max_world is not None:
@@ -442,8 +488,11 @@ class Explorer:
                 f" check), got {principal_point_tolerance!r}"
             )
         self.principal_point_tolerance = principal_point_tolerance
+        if empty_frames not in ("refuse", "count"):
+            raise ConfigError(f"empty_frames must be 'refuse' or 'count', got {empty_frames!r}")
+        self.empty_frames = empty_frames
         if not isinstance(planner, str):  # last: a construction that fails claims nothing
-            _claim(planner, self)
+            _claim(planner)
 
     @property
     def broken(self) -> str:
@@ -483,17 +532,19 @@ class Explorer:
             depth_scale: metres per unit of ``depth_m`` (0.001 for millimetres).
 
         Raises:
-            FrameError: a frame of the wrong shape, unit or type, a bad K or a non-rigid pose
-                (nothing is fused; the explorer's state is unchanged).
-            ViewgraspError: a frame after the explorer stopped.
+            FrameError: a frame of the wrong shape, unit or type, one with no return at all
+                (every pixel 0, NaN or inf: a camera's first frames can be), a bad K or a
+                non-rigid pose (nothing is fused; the explorer's state is unchanged: pass the
+                next frame).
+            ViewgraspError: a frame after the explorer stopped, or after a part of it raised.
         """
         if self._broken:
             raise ViewgraspError(
                 f"the explorer cannot go on: {self._broken} part-way, after its map and fused"
                 " cloud took it; make a new Explorer (or fix the part that raised)"
             )
-        if self.stop_reason is not None:
-            raise FrameError(
+        if self.stop_reason is not None:  # not a FrameError: the frame is not what is wrong
+            raise ViewgraspError(
                 f"the explorer stopped ({self.stop_reason}) after {self.views} frame(s) and takes"
                 " no more; make a new Explorer to explore again (the same object or the next)"
             )
@@ -510,6 +561,9 @@ class Explorer:
                     f"robot_mask must be a bool array of the depth image's shape {depth.shape},"
                     f" got {mask.dtype} {mask.shape}"
                 )
+        if self.empty_frames == "refuse":
+            _require_returns(depth)  # before the mask: a view the arm blocks is a view
+        if robot_mask is not None:
             robot = int(np.count_nonzero(mask))
             if robot:
                 depth = np.array(depth, copy=True)
@@ -565,7 +619,7 @@ class Explorer:
         timings["grasp"] = timings.get("grasp", 0.0) + ms
         return found
 
-    def _never_seen_hint(self, seg: SegmentationResult) -> str:
+    def _never_seen_hint(self, seg: SegmentationResult, frame: DepthFrame, robot: int) -> str:
         """What a first frame that shows no object says about its inputs: where its points
         went, and what to check."""
         cfg = self.segmentation
@@ -577,10 +631,12 @@ class Explorer:
             "; check that the object stands in the workspace box and that T_world_cam is the"
             " camera's pose in the world frame (its optical frame, in metres), not its inverse"
         )
+        if seg.status == "no_depth":  # the image had returns (observe checks): all masked
+            return f": robot_mask covers every pixel with a return ({robot} masked)"
         if seg.status == "empty_workspace":
             return (
-                f": none of the {3 * cfg.plane_sample_size} pixels drawn for the table fit lies"
-                f" in the workspace box {lo}-{hi} m{check}"
+                f": no pixel drawn for the table fit ({3 * cfg.plane_sample_size} draws) lies in"
+                f" the workspace box {lo}-{hi} m{self._unit_hint(frame)}{check}"
             )
         if seg.status != "no_object":
             return ""
@@ -598,7 +654,7 @@ class Explorer:
                     f" m above the workspace's floor (z = {floor} m): the top of an object"
                     " larger than the view, taken for the table?"
                 )
-        if seg.num_in_workspace > 0 and not table_too_high:
+        if seg.num_in_workspace >= cfg.min_cluster_points and not table_too_high:
             check = (
                 f", in no cluster of {cfg.min_cluster_points} or more voxels (noise, or an object"
                 " too small or too far to see)"
@@ -607,6 +663,31 @@ class Explorer:
             f": of {seg.num_pixels_valid} pixels with a return, {seg.num_table} lie on the table"
             f" plane{where} and {seg.num_in_workspace} above it in the workspace box {lo}-{hi}"
             f" m{check}"
+        )
+
+    def _unit_hint(self, frame: DepthFrame) -> str:
+        """A word on the depth unit when the frame's median return lies well beyond the
+        workspace box's farthest corner from the camera (a camera whose unit is not 1 mm, a
+        D405's 0.1 mm or an L515's 0.25 mm, read as millimetres), else ""."""
+        depth = frame.depth_m[::7, ::7]
+        with np.errstate(invalid="ignore"):
+            returns = depth[np.isfinite(depth) & (depth > 0)]
+        if not len(returns):
+            return ""
+        cfg = self.segmentation
+        corners = np.array(
+            [[x, y, z] for x in (cfg.workspace_min_world[0], cfg.workspace_max_world[0])
+             for y in (cfg.workspace_min_world[1], cfg.workspace_max_world[1])
+             for z in (cfg.workspace_min_world[2], cfg.workspace_max_world[2])]
+        )  # fmt: skip
+        farthest = float(np.max(np.linalg.norm(corners - frame.T_world_cam[:3, 3], axis=1)))
+        median = float(np.median(returns))
+        if median <= 1.5 * farthest:
+            return ""
+        return (
+            f"; its median return is {median:.2f} m, farther than any corner of the box"
+            f" ({farthest:.2f} m): is depth_scale this camera's unit (0.0001 m for a D405,"
+            " 0.00025 m for an L515, 0.001 m for a D435)?"
         )
 
     def _unstable_detail(self, when: str) -> str:
@@ -655,6 +736,11 @@ class Explorer:
                 if self._detector_takes_map
                 else self.detector.detect(self.fused)
             )
+            if found is None:
+                raise ViewgraspError(
+                    f"the detector {type(self.detector).__name__}.detect returned None; it must"
+                    " return a list of Grasp, best first (empty for none)"
+                )
             grasps = tuple(found)
         timings["grasp"] = stage("CHECK_GRASPQUALITY", t, f"{len(grasps)}")
         stable = self._first_stable(grasps)
@@ -674,8 +760,10 @@ class Explorer:
             reason = "grasp_found"
         elif outside > 0.5 * len(self.fused):
             reason, detail = "object_lost", (
-                f"the object left the map: {outside} of {len(self.fused)} fused points lie"
-                f" outside its {self.volume_config.side_m:.2f} m cube (VolumeMapConfig.side_m)"
+                f"the object left the map, or is larger than it: {outside} of"
+                f" {len(self.fused)} fused points lie outside its"
+                f" {self.volume_config.side_m:.2f} m cube (for objects larger than ~0.3 m raise"
+                " VolumeMapConfig.side_m)"
             )
             stage("FAILED", time.perf_counter(), reason)
         elif len(self.fused) == 0 or self._lost >= MAX_LOST_VIEWS:
@@ -684,7 +772,7 @@ class Explorer:
             )
             reason, detail = "object_lost", f"object {what} (segmentation: {seg.status})"
             if len(self.fused) == 0:
-                detail += self._never_seen_hint(seg)
+                detail += self._never_seen_hint(seg, frame, robot_pixels)
             stage("FAILED", time.perf_counter(), reason)
         elif view == self.max_views and grasps:
             reason, detail = "grasp_found", self._unstable_detail("the view limit")

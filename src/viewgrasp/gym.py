@@ -175,7 +175,7 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
         )  # fmt: skip
         self._explorer = Explorer(
             _Stay(), self.detector_name, max_views=self.max_views,
-            depth_noise=self._camera.noise, rng=self._rng,
+            depth_noise=self._camera.noise, rng=self._rng, empty_frames="count",
         )  # fmt: skip
         self._steps = 0
         spawn = np.array([OBJECT_XY_WORLD[0], OBJECT_XY_WORLD[1], 0.0])

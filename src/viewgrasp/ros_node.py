@@ -133,10 +133,14 @@ class FrameHandler:
         info_size: tuple[int, int],
         T_world_cam: npt.ArrayLike | None,
         stamp_s: float,
+        *,
+        step_bytes: int | None = None,
+        is_bigendian: bool = False,
     ) -> ExplorerStep | None:
         """One frame (the raw image bytes and their fields, the CameraInfo's K and (width,
-        height), the camera pose at the stamp or None when TF had none); None when refused or
-        skipped (the reason in ``log``, each kind once until the next view)."""
+        height), the camera pose at the stamp or None when TF had none; ``step_bytes``, the
+        Image's ``step``, the bytes of a row, None for rows without padding); None when refused
+        or skipped (the reason in ``log``, each kind once until the next view)."""
         with self.lock:
             again = "; publish to ~reset to explore again" if self.factory else ""
             ended = self.explorer.stop_reason or self.explorer.broken
@@ -145,12 +149,19 @@ class FrameHandler:
                     "stopped", f"the explorer has stopped ({ended}); frames are ignored{again}"
                 )
                 return None
-            refused = self._refusal(data, encoding, width, height, info_size, T_world_cam, stamp_s)
+            refused = self._refusal(
+                data, encoding, width, height, info_size, T_world_cam, stamp_s, step_bytes
+            )
             if refused is not None:
                 self._log_once(*refused)
                 return None
             dtype, scale = ENCODINGS[encoding]
-            depth = np.frombuffer(data, dtype=dtype).reshape(height, width)
+            if is_bigendian:
+                dtype = dtype.newbyteorder(">")
+            row = width * dtype.itemsize if step_bytes is None else int(step_bytes)
+            depth = np.ndarray(
+                (height, width), dtype=dtype, buffer=data, strides=(row, dtype.itemsize)
+            )
             if not np.any(depth > 0):  # NaN > 0 is False: all 0, NaN or negative
                 self._log_once(
                     "empty",
@@ -221,6 +232,7 @@ class FrameHandler:
         info_size: tuple[int, int],
         T_world_cam: npt.ArrayLike | None,
         stamp_s: float,
+        step_bytes: int | None = None,
     ) -> tuple[str, str] | None:
         """(kind, message) of a frame that cannot be taken, or None."""
         if encoding not in ENCODINGS:
@@ -229,8 +241,14 @@ class FrameHandler:
         if (width, height) != tuple(info_size):
             return "size", (f"depth image is {width}x{height} but its CameraInfo says "
                             f"{info_size[0]}x{info_size[1]}")  # fmt: skip
-        if len(data) != width * height * ENCODINGS[encoding][0].itemsize:
-            return "bytes", f"depth image holds {len(data)} bytes, not {width}x{height} {encoding}"
+        pixel = ENCODINGS[encoding][0].itemsize
+        row = width * pixel if step_bytes is None else step_bytes
+        if row < width * pixel:
+            return "step", (f"depth image's step is {row} bytes a row, fewer than its {width}"
+                            f" {encoding} pixels take ({width * pixel})")  # fmt: skip
+        if len(data) != height * row:
+            return "bytes", (f"depth image holds {len(data)} bytes, not {height} rows of {row}"
+                             f" bytes ({width}x{height} {encoding})")  # fmt: skip
         if T_world_cam is None:
             return "tf", f"no camera pose in TF at {stamp_s:.3f} s: frame skipped"
         if stamp_s <= self.last_stamp_s:
@@ -303,6 +321,21 @@ def run_node(
     substitute_after_s: float = SUBSTITUTE_AFTER_S,
 ) -> None:
     """Run the node until ROS shuts it down (see the module doc)."""
+    kwargs: dict[str, Any] = {"max_views": max_views, "rng": seed}
+    if detector is not None:
+        kwargs["detector"] = detector
+
+    def new_explorer() -> Explorer:
+        return Explorer(planner, **kwargs)
+
+    # A bad name or tolerance fails before ROS is asked (and on a machine without ROS).
+    handler = FrameHandler(
+        new_explorer(),
+        factory=new_explorer,
+        view_tolerance_m=view_tolerance_m,
+        view_tolerance_deg=view_tolerance_deg,
+        substitute_after_s=substitute_after_s,
+    )
     ros = _import_ros()
     rospy, tf2_ros = ros["rospy"], ros["tf2_ros"]
     PoseStamped = ros["geometry_msgs.msg"].PoseStamped
@@ -311,22 +344,6 @@ def run_node(
     PointCloud2, PointField = sensor_msgs.PointCloud2, sensor_msgs.PointField
     std_msgs = ros["std_msgs.msg"]
     Empty, Float32, Header = std_msgs.Empty, std_msgs.Float32, std_msgs.Header
-
-    kwargs: dict[str, Any] = {"max_views": max_views, "rng": seed}
-    if detector is not None:
-        kwargs["detector"] = detector
-
-    def new_explorer() -> Explorer:
-        return Explorer(planner, **kwargs)
-
-    # A bad name or tolerance fails before ROS is asked.
-    handler = FrameHandler(
-        new_explorer(),
-        factory=new_explorer,
-        view_tolerance_m=view_tolerance_m,
-        view_tolerance_deg=view_tolerance_deg,
-        substitute_after_s=substitute_after_s,
-    )
     try:
         rospy.init_node("viewgrasp", anonymous=False)
     except rospy.exceptions.ROSInitException as exc:  # e.g. Ctrl-C while no master answers
@@ -370,7 +387,8 @@ def run_node(
             pass
         with handler.lock:  # a ~reset waits until this frame's step is published
             step = handler.handle(bytes(msg.data), msg.encoding, msg.width, msg.height, info["K"],
-                                  info["size"], T, msg.header.stamp.to_sec())  # fmt: skip
+                                  info["size"], T, msg.header.stamp.to_sec(), step_bytes=msg.step,
+                                  is_bigendian=bool(msg.is_bigendian))  # fmt: skip
             while handler.log:
                 rospy.logwarn("viewgrasp: %s", handler.log.pop(0))
             if step is None:

@@ -17,6 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ._errors import ConfigError
+from ._validate import require
 from .geometry import transform_points
 
 FloatArray = npt.NDArray[np.float64]
@@ -121,8 +122,7 @@ class DepthNoise:
     def __post_init__(self) -> None:
         if self.model not in ("d400", "none"):
             raise ConfigError(f"unknown noise model {self.model!r}; valid: 'd400', 'none'")
-        if not (self.subpixel >= 0 and self.baseline_m > 0):
-            raise ConfigError("noise needs subpixel >= 0 and baseline_m > 0")
+        require(self, positive=("baseline_m",), nonnegative=("subpixel",))
 
     def sigma_m(self, depth_m: npt.ArrayLike, fx_px: float) -> FloatArray:
         """Standard deviation of the depth error at ``depth_m``, [m] (float32 in, float32 out)."""

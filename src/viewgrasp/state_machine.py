@@ -196,6 +196,7 @@ def _run_episode(
                 depth_noise=cam.noise,
                 rng=rng,
                 stable_views=config.stable_views,
+                empty_frames="count",  # the simulated camera looked there: a view of nothing
             )
             outcome = _explore(
                 config, explorer, cam, motion, scene, rng, rec, views, on_view, on_step

@@ -41,7 +41,9 @@ class Grasp:
         normal_a_world: (3,) outward unit surface normal at contact a.
         normal_b_world: (3,) outward unit surface normal at contact b.
         width_m: distance between the contacts, [m].
-        quality_deg: the seed's quality, angle between normals + folded alignment, [deg] (<= 360).
+        quality_deg: the detector's score, higher is better. The name is the report's: for
+            ``--detector report`` the seed's angle between normals + folded alignment, [deg]
+            (<= 360); for the antipodal detectors (the default) a number in [0, 1], no unit.
         T_world_grasp: (4, 4) grasp pose; origin at the contacts' midpoint, y along b - a,
             z = approach, x = y x z.
         opening_m: finger opening the collision check used, [m].

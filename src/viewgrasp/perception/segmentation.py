@@ -24,7 +24,7 @@ from scipy import ndimage
 
 from .._errors import ConfigError, PerceptionError
 from .._o3d import o3d
-from .._validate import is_number
+from .._validate import is_number, require
 from ..geometry import transform_points
 from ..sensor import DepthFrame, DepthNoise
 from ..workspace import OBJECT_XY_WORLD
@@ -78,13 +78,23 @@ class SegmentationConfig:
         lo, hi = np.asarray(self.workspace_min_world), np.asarray(self.workspace_max_world)
         if lo.shape != (3,) or hi.shape != (3,) or not np.all(lo < hi):
             raise ConfigError(f"workspace box needs min < max in x, y, z; got {lo} and {hi}")
-        for name in ("voxel_leaf_m", "plane_ransac_threshold_m", "cluster_eps_m"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
-        if self.plane_sample_size < 3 or self.plane_ransac_iterations < 1:
-            raise ConfigError("plane fit needs plane_sample_size >= 3 and iterations >= 1")
-        if self.min_cluster_points < 1:
-            raise ConfigError(f"min_cluster_points must be >= 1, got {self.min_cluster_points}")
+        require(
+            self,
+            positive=(
+                *("voxel_leaf_m", "plane_ransac_threshold_m", "cluster_eps_m"),
+                *("normal_radius_m", "max_plane_tilt_deg"),
+            ),
+            nonnegative=("plane_band_sigmas", "plane_band_min_m"),
+            integers=(
+                *(("plane_sample_size", 3), ("plane_ransac_iterations", 1)),
+                *(("min_cluster_points", 1), ("normal_max_nn", 3)),
+            ),
+        )
+        if self.max_plane_tilt_deg > 90:
+            raise ConfigError(
+                "SegmentationConfig.max_plane_tilt_deg must be in (0, 90], got"
+                f" {self.max_plane_tilt_deg!r}"
+            )
 
 
 @dataclass(frozen=True)

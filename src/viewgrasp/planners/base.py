@@ -9,6 +9,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .._errors import ConfigError
+from .._validate import require
 from ..geometry import unit
 from ..perception.fusion import FusedCloud
 from ..perception.volume import VoxelGrid
@@ -32,12 +33,9 @@ class ViewSphere:
     min_height_m: float = 0.10
 
     def __post_init__(self) -> None:
-        if not self.radius_m > 0:
-            raise ConfigError(f"view-sphere radius must be > 0 m, got {self.radius_m}")
-        if not 0 < self.step_deg < 180:
-            raise ConfigError(f"step must be in (0, 180) deg, got {self.step_deg}")
-        if not self.min_height_m >= 0:
-            raise ConfigError(f"min_height_m must be >= 0 m, got {self.min_height_m}")
+        require(self, positive=("radius_m", "step_deg"), nonnegative=("min_height_m",))
+        if not self.step_deg < 180:
+            raise ConfigError(f"ViewSphere.step_deg must be in (0, 180) deg, got {self.step_deg}")
 
     def project(self, point_world: npt.ArrayLike, center_world: npt.ArrayLike) -> FloatArray:
         """The point of the sphere about ``center_world`` in the direction of ``point_world``."""

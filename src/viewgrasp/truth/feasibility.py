@@ -183,7 +183,8 @@ def complete_observation(
     scene, camera = RenderScene([mesh_world]), DepthCamera(depth_unit_m=unit)
     rng = np.random.default_rng(seed)
     explorer = Explorer(
-        planner=_Stay(), detector=_Collect(), max_views=10_000, depth_noise=camera.noise, rng=rng
+        planner=_Stay(), detector=_Collect(), max_views=10_000, depth_noise=camera.noise,
+        rng=rng, empty_frames="count",
     )
     poses = view_poses(mesh_world.bounding_box.centroid, cfg)
     if cfg.quantise:

@@ -159,6 +159,7 @@ class _Search:
                 max_views=10_000,
                 depth_noise=self.noise,
                 rng=np.random.default_rng(self.seed),
+                empty_frames="count",
             )
             frame = self.frames[0]
         depth, T, mask = frame
@@ -277,7 +278,9 @@ def _render(
 def _home_cloud(frame: _Frame, camera: DepthCamera, seed: int) -> FloatArray:
     """The fused cloud of the home frame alone (what the planners place candidates about)."""
     rng = np.random.default_rng(seed)
-    explorer = Explorer(_Stay(), _Collect(), max_views=2, depth_noise=camera.noise, rng=rng)
+    explorer = Explorer(
+        _Stay(), _Collect(), max_views=2, depth_noise=camera.noise, rng=rng, empty_frames="count"
+    )
     depth, T, mask = frame
     explorer.observe(depth, camera.intrinsics.K, T, robot_mask=mask)
     return np.asarray(explorer.fused.points_world, dtype=np.float64)
