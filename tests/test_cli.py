@@ -305,6 +305,11 @@ def test_a_changed_mesh_file_is_refused_and_no_lift_is_not_a_wrong_stop(
                                                  str(tmp_path / "x.mcap")]):  # fmt: skip
         code, _, err = run_cli(command, capsys)
         assert code == 2 and "has changed" in err and "Traceback" not in err, (command, err)
+    # The 3D page is drawn without the true mesh, and says why (the new file is another object).
+    code, printed, err = run_cli(["show", str(episode)], capsys)
+    assert code == 0, err
+    page = Path(printed.split("written to ")[1].split(" and ")[0]).read_text()
+    assert "true mesh not shown" in page and "has changed" in page
 
 
 def test_benchmark_checks_its_meshes_before_any_episode(
@@ -326,3 +331,66 @@ def test_benchmark_refuses_a_bad_masses_file_before_any_episode(
     code, _, err = run_cli(["benchmark", "--objects", str(tmp_path), "--poses", "0", "--planners",
                             "fixed", "--out", str(tmp_path / "bench")], capsys)  # fmt: skip
     assert code == 2 and "must be a number of kg" in err and "Traceback" not in err
+
+
+def test_benchmark_says_every_bad_mesh_of_a_folder_at_once_and_skips_hidden_files(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    # A folder of scans: a millimetre mesh and an empty file are said in one error, a macOS
+    # resource fork (._NAME) is not taken for a mesh, an open box is a warning.
+    trimesh.creation.box((50.0, 40.0, 60.0)).export(tmp_path / "a_mm.stl")
+    (tmp_path / "b_empty.obj").write_text("")
+    (tmp_path / "._a_mm.stl").write_bytes(b"\x00\x05\x16\x07")
+    code, _, err = run_cli(["benchmark", "--objects", str(tmp_path), "--poses", "0", "--planners",
+                            "fixed", "--out", str(tmp_path / "bench")], capsys)  # fmt: skip
+    assert code == 2 and "2 meshes cannot be used" in err, err
+    assert "a_mm.stl" in err and "b_empty.obj" in err and "._a_mm" not in err
+    for bad in ("a_mm.stl", "b_empty.obj"):
+        (tmp_path / bad).unlink()
+    box = trimesh.creation.box((0.05, 0.04, 0.06))
+    trimesh.Trimesh(box.vertices, box.faces[:-2]).export(tmp_path / "open.stl")
+    code, _, err = run_cli(["benchmark", "--objects", str(tmp_path), "--poses", "0", "--planners",
+                            "fixed", "--max-views", "1", "--no-settle", "--out",
+                            str(tmp_path / "bench")], capsys)  # fmt: skip
+    assert code == 0, err
+    assert "warning: mesh" in err and "open.stl' is not watertight" in err
+
+
+def test_run_refuses_a_bad_masses_file_before_the_episode(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    trimesh.creation.box((0.05, 0.04, 0.06)).export(tmp_path / "part.stl")
+    (tmp_path / "masses.json").write_text('{"part.stl": "heavy"}')
+    code, out, err = run_cli(["run", "--object", str(tmp_path / "part.stl"), "--pose", "0",
+                              "--out", str(tmp_path / "out")], capsys)  # fmt: skip
+    assert code == 2 and "must be a number of kg" in err and "view" not in out
+
+
+def test_benchmark_resume_refuses_a_mesh_file_that_changed(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    # A re-scan saved under the same name is another object: resuming would pool the two.
+    folder, out = tmp_path / "parts", tmp_path / "bench"
+    folder.mkdir()
+    trimesh.creation.box((0.05, 0.04, 0.06)).export(folder / "part.stl")
+    args = ["benchmark", "--objects", str(folder), "--planners", "fixed", "--max-views", "1",
+            "--no-settle", "--out", str(out)]  # fmt: skip
+    assert run_cli([*args, "--poses", "0"], capsys)[0] == 0
+    grid = json.loads((out / "benchmark.json").read_text())["grid"]
+    trimesh.creation.cylinder(radius=0.03, height=0.08).export(folder / "part.stl")
+    code, _, err = run_cli([*args, "--poses", "0-1", "--resume"], capsys)
+    assert code == 2 and "has changed since this folder's episodes of it ran" in err, err
+    assert json.loads((out / "benchmark.json").read_text())["grid"] == grid  # nothing written
+    trimesh.creation.box((0.05, 0.04, 0.06)).export(folder / "part.stl")  # restored
+    assert run_cli([*args, "--poses", "1", "--resume"], capsys)[0] == 0
+    grid = json.loads((out / "benchmark.json").read_text())["grid"]
+    assert grid["poses"] == [0, 1]  # a smaller resume adds to the folder's grid
+
+
+def test_seeds_beyond_64_bits_are_refused_before_any_episode(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    code, _, err = run_cli(["benchmark", "--objects", "bowl", "--poses", "0", "--planners",
+                            "fixed", "--seeds", str(2**64), "--out", str(tmp_path / "b")],
+                           capsys)  # fmt: skip
+    assert code == 2 and "valid: 0 to 2^63 - 1" in err

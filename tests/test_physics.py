@@ -422,8 +422,13 @@ def test_a_mesh_file_gets_its_mass_from_the_masses_file_beside_it(
     spec = resolve_object(str(mesh))
     assert known_mass_kg(spec) is None  # no table: the hull estimate
     table = tmp_path / MASSES_FILE
+    shutil.copy(mesh, tmp_path / "other.stl")
     table.write_text(json.dumps({"other.stl": 0.5}))
     assert known_mass_kg(spec) is None  # the table does not name it
+    table.write_text(json.dumps({"other.stl": 0.5, "prat.stl": 1.0}))  # a misspelt name
+    with pytest.raises(MeshError, match=r"names no file of its folder: 'prat.stl' \(did you"
+                                        r" mean 'part.stl'\?\)"):  # fmt: skip
+        known_mass_kg(spec)
     table.write_text(json.dumps({"part.stl": 1.131}))
     assert known_mass_kg(resolve_object(str(mesh), scale=0.5)) == 1.131  # a unit, not a size
     part = dataclasses.replace(standing_box, spec=spec)

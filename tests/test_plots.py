@@ -283,3 +283,12 @@ def read_episodes_csv_rows(rows: list[dict[str, object]]) -> list:  # type: igno
 
     with tempfile.TemporaryDirectory() as folder:
         return read_episodes_csv(_write(Path(folder) / "episodes.csv", rows))
+
+
+def test_mesh_files_are_named_by_their_stem_as_in_the_summary(tmp_path: Path) -> None:
+    rows = [dict(r, object=f"/data/scans/{r['object']}.stl") for r in _rows()]
+    table = read_episodes_csv(_write(tmp_path / "episodes.csv", rows))
+    titles = [ax.get_title(loc="left").split()[0] for ax in _panels(views_per_pose_figure(table))]
+    assert titles == ["024_bowl", "025_mug"]
+    first = _panels(heatmap_figure(table))[0]
+    assert [t.get_text() for t in first.get_yticklabels()] == ["024_bowl", "025_mug"]

@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from ._errors import ConfigError, ViewgraspError
+from ._errors import ConfigError, MeshError, ViewgraspError
 from .episode import EpisodeConfig, EpisodeResult, ViewRecord
 from .grasp.registry import ANTIPODAL_OPTIONS, DEFAULT_DETECTOR, QUALITY_UNITS, base_detector
 from .planners import PLANNERS
@@ -329,9 +329,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         stable_views=args.stable_views,
         robot=args.robot,
     )
-    # A broken mesh fails here too, before the header; parsed as the episode will resolve it
-    # (by its absolute path), so the episode's loads reuse this parse.
+    # A broken mesh or a bad masses.json fails here too, before the header; parsed as the
+    # episode will resolve it (by its absolute path), so the episode's loads reuse this parse.
     load_mesh(resolve_object(config.object, scale=config.scale))
+    _check_mesh_files([config.object], scale=config.scale)
     _require_writable(args.out, directory=True)
     print(f"object {args.object}  pose {args.pose}  planner {args.planner}  seed {args.seed}")
     print(f"robot {config.robot}")
@@ -425,14 +426,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     )
     _require_writable(args.out, directory=True)
     objects = bm.parse_objects(args.objects)
-    from .sim.masses import known_mass_kg
-    from .sim.objects import load_mesh, resolve_object
-
-    for name in objects:  # a broken or millimetre mesh, a bad masses.json: said before any work
-        spec = resolve_object(name)
-        if spec.source == "file":
-            load_mesh(spec)
-            known_mass_kg(spec)
+    _check_mesh_files(objects)
     if args.feasibility:
         _attach_feasibility(args.out, args.feasibility)
     summary = bm.run_benchmark(
@@ -583,6 +577,8 @@ def _cmd_graspable(args: argparse.Namespace) -> int:
 
     poses = parse_int_range(args.poses, name="--poses", minimum=0, maximum=9)
     resolve_object(args.object, scale=args.scale)  # a wrong name or mesh fails before any work
+    if args.json:
+        _require_writable(args.json)
     rows = []
     print(f"{'pose':>4}  {'holds':<5}  {'width':>7}  {'held back':>9}  {'checked':>7}"
           f"  {'lifted':>6}  {'time':>6}  settling")  # fmt: skip
@@ -610,6 +606,7 @@ def _cmd_graspable(args: argparse.Namespace) -> int:
     print(f"{spec.name}: a holding grasp in {held} of {len(rows)} pose(s)")
     if args.json:
         try:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
             Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")
         except OSError as exc:
             raise ConfigError(
@@ -676,6 +673,37 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"viewgrasp: error: cannot read or write{where}: {exc.strerror or exc}",
               file=sys.stderr)  # fmt: skip
         return 2
+
+
+def _check_mesh_files(objects: Sequence[str], scale: float = 1.0) -> None:
+    """Before any work, every broken or millimetre mesh file and bad ``masses.json`` entry among
+    ``objects`` in one ``MeshError`` (a folder of scans is fixed in one go); a mesh that is not
+    watertight is a warning on stderr (the truth checks assume a closed surface)."""
+    from .sim.masses import known_mass_kg
+    from .sim.objects import load_mesh, resolve_object
+
+    problems: list[str] = []
+    for name in objects:
+        spec = resolve_object(name, scale=scale)
+        if spec.source != "file":
+            continue
+        try:
+            mesh = load_mesh(spec)
+            known_mass_kg(spec)
+        except MeshError as exc:
+            problems.append(str(exc))
+            continue
+        if not mesh.is_watertight:
+            print(
+                f"viewgrasp: warning: mesh '{spec.path}' is not watertight (holes or open"
+                " edges): the truth checks take its surface as closed, so its verdicts may be"
+                " wrong",
+                file=sys.stderr,
+            )
+    if len(problems) == 1:
+        raise MeshError(problems[0])
+    if problems:
+        raise MeshError(f"{len(problems)} meshes cannot be used:\n  " + "\n  ".join(problems))
 
 
 def _require_writable(path: str, *, directory: bool = False) -> None:

@@ -91,6 +91,10 @@ def _split(text: str, empty_message: str) -> list[str]:
 MAX_RANGE_VALUES: Final = 100_000
 
 
+#: The largest pose or seed a benchmark stores (an SQLite INTEGER is 64-bit).
+MAX_INTEGER = 2**63 - 1
+
+
 def parse_int_range(
     text: str, *, name: str = "range", minimum: int = 0, maximum: int | None = None
 ) -> tuple[int, ...]:
@@ -98,16 +102,17 @@ def parse_int_range(
     order without repeats. ``name`` (e.g. ``"--poses"``) starts every error message."""
     values: list[int] = []
     for part in _split(text, f"{name}: empty value {text!r}; {_RANGE_HELP}"):
-        found = re.fullmatch(r"(\d+)(?:\s*-\s*(\d+))?", part)
-        if found is None and re.fullmatch(r"-\s*\d.*", part):
+        found = re.fullmatch(r"([0-9]+)(?:\s*-\s*([0-9]+))?", part)
+        if found is None and re.fullmatch(r"-\s*[0-9].*", part):
             raise ConfigError(f"{name}: negative number in {text!r}; values are >= {minimum}")
         if found is None:
             raise ConfigError(f"{name}: {part!r} is not a whole number or range; {_RANGE_HELP}")
         lo, hi = int(found.group(1)), int(found.group(2) or found.group(1))
         if lo > hi:
             raise ConfigError(f"{name}: range '{part}' runs backwards; write '{hi}-{lo}'")
-        if lo < minimum or (maximum is not None and hi > maximum):
-            valid = f"{minimum}-{maximum}" if maximum is not None else f">= {minimum}"
+        top = MAX_INTEGER if maximum is None else maximum  # results.sqlite stores 64-bit ints
+        if lo < minimum or hi > top:
+            valid = f"{minimum}-{top}" if maximum is not None else f"{minimum} to 2^63 - 1"
             raise ConfigError(f"{name}: '{part}' is out of range; valid: {valid}")
         if hi - lo + len(values) >= MAX_RANGE_VALUES:
             raise ConfigError(
@@ -164,7 +169,15 @@ def parse_objects(text: str) -> tuple[str, ...]:
             try:
                 out.append(canonical_object(token))
             except UnknownObjectError as exc:
-                raise UnknownObjectError(f"{exc}, or a set: report, ycb, ycb-other") from None
+                comma = ""
+                if "," in text and any(c in text for c in "/\\."):
+                    comma = (
+                        "; commas separate objects: a file whose name holds a comma is given"
+                        " by its folder or a pattern (parts/ring*v2.stl)"
+                    )
+                raise UnknownObjectError(
+                    f"{exc}, or a set: report, ycb, ycb-other{comma}"
+                ) from None
     return tuple(dict.fromkeys(out))
 
 
@@ -176,7 +189,8 @@ def _mesh_files(token: str) -> list[Path] | None:
     if token.endswith(("/", os.sep)) and not path.is_dir():
         raise MeshError(f"folder '{token}' does not exist")
     if path.is_dir():
-        found = sorted(p for p in path.iterdir() if p.is_file() and _is_mesh(p))
+        # Not the hidden files (macOS's ._NAME resource forks, editors' backups).
+        found = sorted(p for p in path.iterdir() if _is_mesh(p) and not p.name.startswith("."))
         if not found:
             raise MeshError(f"folder '{token}' holds no mesh file ({suffixes})")
         return found
@@ -335,6 +349,33 @@ def _environ(values: dict[str, str]) -> Iterator[None]:
             os.environ.pop(k) if v is None else os.environ.update({k: v})
 
 
+def _check_mesh_digests(store: _Store, objects: Collection[str]) -> None:
+    """Refuse to add episodes of a mesh file whose content changed since the folder's stored
+    episodes of it ran (a re-scan saved under the same name): the two would be pooled as one
+    object."""
+    from ..sim.objects import file_digest
+
+    for name, digest in sorted(store.object_digests(objects).items()):
+        if Path(name).is_file() and file_digest(name) != digest:
+            raise BenchmarkError(
+                f"the mesh file '{name}' has changed since this folder's episodes of it ran"
+                f" (SHA-256 {digest[:12]}... then, {file_digest(name)[:12]}... now): its new"
+                " episodes would be pooled with the old ones as one object; restore the file,"
+                " or benchmark it into another --out"
+            )
+
+
+def _stored_grid(path: Path) -> dict[str, list[Any]]:
+    """The ``grid`` of a folder's ``benchmark.json``, or {} when it has none readable."""
+    try:
+        grid = json.loads(path.read_text()).get("grid", {})
+    except (OSError, ValueError, AttributeError):
+        return {}
+    if not isinstance(grid, dict):
+        return {}
+    return {k: list(v) for k, v in grid.items() if isinstance(v, list)}
+
+
 def _pool_results(jobs: list[dict[str, Any]], workers: int) -> _Results:
     """Results as they finish, from a pool of spawned single-threaded processes (a worker is
     started by each ``submit`` until there are ``workers``)."""
@@ -424,6 +465,22 @@ class _Store:
         with io_errors(self.folder):
             rows = self.con.execute(sql + ("" if errors else " AND status = 'ok'"), [settings_hash])
             return {EpisodeKey(*r) for r in rows}
+
+    def object_digests(self, objects: Collection[str]) -> dict[str, str]:
+        """The mesh file's SHA-256 each of ``objects`` had when a stored episode of it ran
+        (one episode each; objects without one, or not files, are left out)."""
+        sql = (
+            "SELECT episode_json FROM episodes WHERE object = ? AND status = 'ok'"
+            " AND episode_json IS NOT NULL LIMIT 1"
+        )
+        out: dict[str, str] = {}
+        with io_errors(self.folder):
+            for name in objects:
+                row = self.con.execute(sql, [name]).fetchone()
+                digest = json.loads(row[0]).get("object_sha256") if row else None
+                if digest:
+                    out[name] = digest
+        return out
 
     def errors(self) -> list[tuple[EpisodeKey, str]]:
         """The episodes that raised, with their tracebacks, in the order they finished."""
@@ -564,9 +621,13 @@ def run_benchmark(
         (folder / "episodes").mkdir(parents=True, exist_ok=True)
     with contextlib.closing(_Store(folder)) as store:
         _check_folder(folder, store, settings, resume, other_code)
+        _check_mesh_digests(store, {k.object for k in grid})
+        # The grid the folder holds: a resume with a smaller grid adds to it, never shrinks it.
+        before = _stored_grid(folder / "benchmark.json") if resume else {}
         axes = {
-            f"{a}s": list(dict.fromkeys(getattr(k, a) for k in grid)) for a in EpisodeKey._fields
-        }
+            f"{a}s": list(dict.fromkeys([*before.get(f"{a}s", []), *(getattr(k, a) for k in grid)]))
+            for a in EpisodeKey._fields
+        }  # fmt: skip
         meta = {"schema": 1, "settings": settings.to_dict(), "settings_hash": settings.hash}
         meta["source"] = source_digest()  # the code of the episodes run from now on
         write_text_atomic(folder / "benchmark.json", json.dumps({**meta, "grid": axes}, indent=1))

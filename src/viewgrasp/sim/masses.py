@@ -23,6 +23,7 @@ keeps the hull estimate.
 
 from __future__ import annotations
 
+import difflib
 import json
 import math
 from pathlib import Path
@@ -131,6 +132,13 @@ def known_mass_kg(spec: ObjectSpec) -> float | None:
         raise MeshError(f"cannot read the masses in '{table}': {exc}") from None
     if not isinstance(data, dict):
         raise MeshError(f"'{table}' must map mesh file names to masses in kg, e.g. {example}")
+    unknown = sorted(str(k) for k in data if not (table.parent / str(k)).is_file())
+    if unknown:  # a misspelt name would leave its file on the hull estimate, unsaid
+        files = sorted(p.name for p in table.parent.iterdir() if p.is_file() and p != table)
+        near = {k: difflib.get_close_matches(k, files, n=1) for k in unknown}
+        said = ", ".join(f"'{k}'" + (f" (did you mean '{near[k][0]}'?)" if near[k] else "")
+                         for k in unknown)  # fmt: skip
+        raise MeshError(f"'{table}' names no file of its folder: {said}")
     value = data.get(Path(spec.path).name)
     if value is None:
         return None

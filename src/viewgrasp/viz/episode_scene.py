@@ -163,6 +163,7 @@ def _load_mesh(result: EpisodeResult, max_faces: int) -> tuple[Any, Any, str]:
     from ..truth.verify import rest_placement
 
     try:
+        result.check_object_file()  # a changed file is another object: not drawn under the cloud
         mesh = rest_placement(result).mesh_world
     except (ViewgraspError, OSError, ValueError) as exc:
         return None, None, f"true mesh not shown: {exc}"

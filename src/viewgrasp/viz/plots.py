@@ -38,7 +38,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
 
 from .._errors import ViewgraspError
-from ..bench.results import EPISODE_COLUMNS
+from ..bench.results import EPISODE_COLUMNS, object_labels
 from .style import (
     FAILED_GREY,
     WRONG_STOP_ROSE,
@@ -277,6 +277,7 @@ def views_per_pose_figure(rows: Sequence[EpisodeRow], *, max_views: int | None =
     planners = unique_in_order(r.planner for r in rows)
     poses = sorted({r.pose for r in rows})
     colors = planner_colors(planners)
+    labels = object_labels(objects)  # a mesh file by its stem, as the summary names it
     ncols = min(3, math.ceil(len(objects) / 6))
     nrows = math.ceil(len(objects) / ncols)
     width = max(7.0, 0.55 * len(poses) * max(1, len(planners)) * 0.75 + 1.5) * ncols
@@ -336,7 +337,7 @@ def views_per_pose_figure(rows: Sequence[EpisodeRow], *, max_views: int | None =
             counts = f"{sum(r.holds for r in mine)}/{len(mine)} episodes hold, {found} found"
         else:
             counts = f"{found}/{len(mine)} episodes found a grasp"
-        ax.set_title(f"{obj}  ({counts})", fontsize=9, loc="left")
+        ax.set_title(f"{labels[obj]}  ({counts})", fontsize=9, loc="left")
         ax.set_ylim(0, limit * 1.25 + 0.5)
         ax.axhline(limit, color="0.6", linewidth=0.6, linestyle="--", zorder=0)
         ax.grid(axis="y", linewidth=0.3, alpha=0.6)
@@ -463,7 +464,8 @@ def heatmap_figure(rows: Sequence[EpisodeRow], *, max_views: int | None = None) 
     by_key: dict[tuple[str, int, str], list[EpisodeRow]] = {}
     for r in rows:
         by_key.setdefault((r.object, r.pose, r.planner), []).append(r)
-    label_w = 0.09 * max(len(o) for o in objects) + 0.3
+    labels = object_labels(objects)  # a mesh file by its stem, as the summary names it
+    label_w = 0.09 * max(len(labels[o]) for o in objects) + 0.3
     panel_w = 0.42 * len(poses) + 0.3
     fig = Figure(
         figsize=(label_w + panel_w * len(planners) + 1.2, 1.3 + 0.36 * len(objects)),
@@ -502,7 +504,7 @@ def heatmap_figure(rows: Sequence[EpisodeRow], *, max_views: int | None = None) 
             counts = f"{found}/{len(mine)} found"
         ax.set_title(f"{planner} ({counts})", fontsize=10)
         ax.set_xticks(range(len(poses)), [str(p) for p in poses])
-        ax.set_yticks(range(len(objects)), objects)
+        ax.set_yticks(range(len(objects)), [labels[o] for o in objects])
         ax.set_xlabel("spawn pose")
         ax.set_xticks(np.arange(len(poses) + 1) - 0.5, minor=True)
         ax.set_yticks(np.arange(len(objects) + 1) - 0.5, minor=True)
