@@ -210,10 +210,14 @@ def test_graspable_answers_pose_by_pose_and_writes_its_results(
     assert text.splitlines()[1].split()[:3] == ["0", "no", "-"]
     code, _, err = run_cli(["graspable", str(box), "--poses", "10"], capsys)
     assert code == 2 and "--poses" in err and "valid: 0-9" in err
-    nowhere = str(tmp_path / "no" / "such" / "dir" / "out.json")
-    code, text, err = run_cli(["graspable", str(box), "--poses", "0", "--json", nowhere], capsys)
-    assert code == 2 and "cannot write --json" in err and "printed above" in err
-    assert "a holding grasp in 1 of 1 pose(s)" in text
+    deeper = tmp_path / "new" / "folder" / "out.json"  # its folders are made, as run's --out
+    code, text, err = run_cli(["graspable", str(box), "--poses", "0", "--json", str(deeper)],
+                              capsys)  # fmt: skip
+    assert code == 0 and json.loads(deeper.read_text())[0]["holds"] is True, err
+    under_a_file = str(out / "out.json")  # refused before the search, not after
+    code, text, err = run_cli(["graspable", str(box), "--poses", "0", "--json", under_a_file],
+                              capsys)  # fmt: skip
+    assert code == 2 and "is a file, not a folder" in err and text == ""
 
 
 def test_a_flat_mesh_on_the_arm_is_a_recorded_settle_failure(
@@ -394,3 +398,23 @@ def test_seeds_beyond_64_bits_are_refused_before_any_episode(
                             "fixed", "--seeds", str(2**64), "--out", str(tmp_path / "b")],
                            capsys)  # fmt: skip
     assert code == 2 and "valid: 0 to 2^63 - 1" in err
+
+
+def test_verify_says_when_its_answer_differs_from_the_record(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    trimesh.creation.box((0.05, 0.04, 0.06)).export(tmp_path / "part.stl")
+    out = tmp_path / "runs"
+    code, text, err = run_cli(["run", "--object", str(tmp_path / "part.stl"), "--planner",
+                               "fixed", "--robot", "free", "--verify", "--out", str(out)],
+                              capsys)  # fmt: skip
+    assert code == 0, err
+    (episode,) = out.glob("part-*.json")
+    assert "holds: yes" in text, text  # the box's top grasp holds at its hull mass
+    code, text, _ = run_cli(["verify", str(episode)], capsys)
+    assert code == 0 and "holds: yes" in text and "note:" not in text
+    (tmp_path / "masses.json").write_text('{"part.stl": 1000.0}')  # now a tonne
+    code, text, _ = run_cli(["verify", str(episode)], capsys)
+    assert code == 0 and "holds: no" in text
+    assert "note: the record says verified yes, lifted yes" in text
+    assert "the record is not rewritten" in text

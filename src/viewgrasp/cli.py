@@ -483,7 +483,7 @@ def _cmd_summary(args: argparse.Namespace) -> int:
     if more:
         if args.feasibility or args.plots:
             raise ConfigError(
-                "viewgrasp summary: --feasibility and --plots take one folder; with several"
+                "summary: --feasibility and --plots take one folder; with several"
                 " folders the pooled summary is printed only"
             )
         print(format_table(summarize_pooled(args.folder)))
@@ -560,9 +560,21 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     from .episode import read_episode
     from .truth.verify import verify_episode
 
-    result = verify_episode(read_episode(args.episode), lift=not args.no_lift)
+    recorded = read_episode(args.episode)
+    result = verify_episode(recorded, lift=not args.no_lift)
     print(f"episode {args.episode}: {result.outcome} after {result.views} view(s)")
     _print_verification(result)
+    was = (recorded.grasp_verified, recorded.grasp_lifted if not args.no_lift else None)
+    now = (result.grasp_verified, result.grasp_lifted if not args.no_lift else None)
+    if recorded.grasp_verified is not None and was != now:
+        said = {True: "yes", False: "no", None: "-"}
+        mass = (recorded.verification.get("lift") or {}).get("mass_kg")
+        print(
+            f"note: the record says verified {said[was[0]]}, lifted {said[was[1]]}"
+            + ("" if mass is None else f" (at {mass:.3g} kg)")
+            + "; this check differs (the code, a masses.json or the referee changed since);"
+            " the record is not rewritten"
+        )
     return 0
 
 

@@ -456,7 +456,8 @@ def _cells(g: GroupSummary, labels: Mapping[str, str]) -> list[str]:
     return [
         g.planner, labels.get(g.object, g.object), str(g.episodes), holds, feasible, precision,
         num(g.mean_views_to_hold), rate,
-        f"{g.ci95[0]:.2f}-{g.ci95[1]:.2f}", num(g.mean_views), num(g.median_views, 1),
+        f"{g.ci95[0]:.2f}-{g.ci95[1]:.2f}" if g.episodes else "-", num(g.mean_views),
+        num(g.median_views, 1),
         " ".join(f"{v}:{c}" for v, c in g.views_hist.items()) or "-",
         ", ".join(f"{k} {c}" for k, c in g.failures.items()) or "-", num(g.ms_per_view, 1),
         *(f"{a}/{n}" if n else "-" for a, n in (g.verified, g.lifted)), str(g.errors),
