@@ -229,6 +229,15 @@ def _cell(rows: Sequence[EpisodeRow], truth: bool) -> _Cell:
     )
 
 
+def _counts(rows: Sequence[EpisodeRow], truth: bool, episodes: str = "") -> str:
+    """A panel's counts: ``h/n hold, f found`` (``h/n episodes hold, ...`` with ``episodes``),
+    or ``f/n found`` without the truth."""
+    found = sum(r.found for r in rows)
+    if truth:
+        return f"{sum(r.holds for r in rows)}/{len(rows)}{episodes} hold, {found} found"
+    return f"{found}/{len(rows)}{episodes} found" + (" a grasp" if episodes else "")
+
+
 def _what(truth: bool) -> str:
     return "a holding grasp" if truth else "a grasp"
 
@@ -331,12 +340,7 @@ def views_per_pose_figure(rows: Sequence[EpisodeRow], *, max_views: int | None =
                         va="bottom",
                         fontsize=6.5,
                     )
-        mine = [r for r in rows if r.object == obj]
-        found = sum(r.found for r in mine)
-        if truth:
-            counts = f"{sum(r.holds for r in mine)}/{len(mine)} episodes hold, {found} found"
-        else:
-            counts = f"{found}/{len(mine)} episodes found a grasp"
+        counts = _counts([r for r in rows if r.object == obj], truth, " episodes")
         ax.set_title(f"{labels[obj]}  ({counts})", fontsize=9, loc="left")
         ax.set_ylim(0, limit * 1.25 + 0.5)
         ax.axhline(limit, color="0.6", linewidth=0.6, linestyle="--", zorder=0)
@@ -496,12 +500,7 @@ def heatmap_figure(rows: Sequence[EpisodeRow], *, max_views: int | None = None) 
                     j, i, text, ha="center", va="center", fontsize=7, color=ink, linespacing=0.9
                 )
         image = ax.imshow(values, cmap=cmap, vmin=1, vmax=max(limit, 2), aspect="auto")
-        mine = [r for r in rows if r.planner == planner]
-        found = sum(r.found for r in mine)
-        if truth:
-            counts = f"{sum(r.holds for r in mine)}/{len(mine)} hold, {found} found"
-        else:
-            counts = f"{found}/{len(mine)} found"
+        counts = _counts([r for r in rows if r.planner == planner], truth)
         ax.set_title(f"{planner} ({counts})", fontsize=10)
         ax.set_xticks(range(len(poses)), [str(p) for p in poses])
         ax.set_yticks(range(len(objects)), [labels[o] for o in objects])
