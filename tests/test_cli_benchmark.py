@@ -41,8 +41,11 @@ def test_benchmark_then_summary_then_show(
     assert "--resume" in capsys.readouterr().err
     assert main([*args, "--resume", "--no-plots"]) == 0
     capsys.readouterr()
+    for name in ("summary.csv", "summary.md", "episodes.csv"):  # as a killed run leaves it
+        (out / name).unlink()
     assert main(["summary", str(out)]) == 0
     assert "025_mug" in capsys.readouterr().out
+    assert all((out / n).is_file() for n in ("summary.csv", "summary.md", "episodes.csv"))
     bound = tmp_path / "feasible.csv"
     bound.write_text("object,pose,seed,feasible\n025_mug,0,0,True\n")
     assert main(["summary", str(out), "--feasibility", str(bound)]) == 0

@@ -468,7 +468,13 @@ def _attach_feasibility(folder: str, path: str) -> None:
 
 
 def _cmd_summary(args: argparse.Namespace) -> int:
-    from .bench.results import format_table, summarize, summarize_pooled, write_summary
+    from .bench.results import (
+        BenchmarkError,
+        format_table,
+        summarize,
+        summarize_pooled,
+        write_summary,
+    )
 
     folder, *more = args.folder
     if args.errors:
@@ -490,8 +496,12 @@ def _cmd_summary(args: argparse.Namespace) -> int:
         return 0
     if args.feasibility:
         _attach_feasibility(folder, args.feasibility)
-        write_summary(folder)
-    print(format_table(summarize(folder)))
+    try:  # the files again, from results.sqlite: a run killed part-way wrote none yet
+        summary = write_summary(folder)
+    except BenchmarkError as exc:  # a folder one may only read: the table is still printed
+        print(f"viewgrasp: note: the summary files are not written: {exc}", file=sys.stderr)
+        summary = summarize(folder)
+    print(format_table(summary))
     if args.plots:
         _plots(folder)
     return 0
