@@ -421,8 +421,13 @@ def test_an_episode_that_raises_is_an_error_row_and_the_batch_goes_on(
     group = summary.planners[0]
     assert (group.episodes, group.errors) == (2, 2) and "error" not in group.failures
     finished = {k: r["finished_at"] for k, r in rows.items()}
-    run_benchmark(out, **grid, settings=SETTINGS, workers=2, resume=True, quiet=True)
+    capsys.readouterr()
+    run_benchmark(out, **grid, settings=SETTINGS, workers=2, resume=True)
     assert {(Path(r["object"]).name, r["seed"]): r["finished_at"] for r in _rows(out)} == finished
+    # A plain resume keeps the error rows and says how to run them again.
+    assert "2 stored episode(s) of this grid raised and were not run again" in (
+        capsys.readouterr().err
+    )
     trimesh.creation.box(extents=(0.05, 0.05, 0.1)).export(broken)  # fixed: retry the errors
     run_benchmark(out, **grid, settings=SETTINGS, resume=True, retry_errors=True, quiet=True)
     assert [r["status"] for r in _rows(out)] == ["ok"] * 4

@@ -355,8 +355,9 @@ def _check_mesh_digests(store: _Store, objects: Collection[str]) -> None:
     object."""
     from ..sim.objects import file_digest
 
-    for name, digest in sorted(store.object_digests(objects).items()):
-        if Path(name).is_file() and file_digest(name) != digest:
+    files = [name for name in objects if Path(name).suffix and Path(name).is_file()]
+    for name, digest in sorted(store.object_digests(files).items()):
+        if file_digest(name) != digest:
             raise BenchmarkError(
                 f"the mesh file '{name}' has changed since this folder's episodes of it ran"
                 f" (SHA-256 {digest[:12]}... then, {file_digest(name)[:12]}... now): its new"
@@ -634,6 +635,8 @@ def run_benchmark(
         for stale in (folder / "episodes").glob(".tmp-*"):  # left by a killed write
             stale.unlink(missing_ok=True)
         done = store.keys(settings.hash, errors=not retry_errors)
+        # Error rows of this grid a plain --resume keeps as they are (said at the end).
+        kept = len(set(grid) & (done - store.keys(settings.hash, errors=False)))
         jobs = [{**k._asdict(), "settings": settings.to_dict()} for k in grid if k not in done]
         labels = object_labels(k.object for k in grid)
         skipped, ran, errors = len(grid) - len(jobs), 0, 0
@@ -665,6 +668,12 @@ def run_benchmark(
             f"{errors} episode(s) raised (each one's error above): `viewgrasp summary {folder}"
             " --errors` prints their tracebacks; fix the cause, then `--resume --retry-errors`"
             " runs them again",
+            file=sys.stderr,
+        )
+    if kept and not quiet:
+        print(
+            f"{kept} stored episode(s) of this grid raised and were not run again:"
+            " `--resume --retry-errors` runs them",
             file=sys.stderr,
         )
     return write_summary(folder)
