@@ -416,5 +416,22 @@ def test_verify_says_when_its_answer_differs_from_the_record(
     (tmp_path / "masses.json").write_text('{"part.stl": 1000.0}')  # now a tonne
     code, text, _ = run_cli(["verify", str(episode)], capsys)
     assert code == 0 and "holds: no" in text
-    assert "note: the record says verified yes, lifted yes" in text
+    assert "note: the record says lifted yes" in text
     assert "the record is not rewritten" in text
+
+
+def test_a_masses_file_is_one_problem_and_a_name_of_no_file_a_warning(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    for name in ("a.stl", "b.stl"):
+        trimesh.creation.box((0.05, 0.04, 0.06)).export(tmp_path / name)
+    (tmp_path / "masses.json").write_text("{not json")
+    code, _, err = run_cli(["benchmark", "--objects", str(tmp_path), "--poses", "0", "--planners",
+                            "fixed", "--out", str(tmp_path / "bench")], capsys)  # fmt: skip
+    assert code == 2 and err.count("cannot read the masses") == 1 and "meshes cannot" not in err
+    (tmp_path / "masses.json").write_text('{"a.stl": 0.2, "bb.stl": 0.3}')  # a misspelt name
+    code, _, err = run_cli(["run", "--object", str(tmp_path / "a.stl"), "--robot", "free",
+                            "--no-settle", "--max-views", "1", "--out", str(tmp_path / "o")],
+                           capsys)  # fmt: skip
+    assert code == 0, err
+    assert "names no file of its folder: 'bb.stl' (did you mean 'b.stl'?) (ignored)" in err

@@ -187,6 +187,7 @@ def test_counted_empty_frames_and_a_masked_view_end_as_object_lost(home_png: Pat
         explorer = Explorer(empty_frames="count")
         step = explorer.observe(image, K, HOME)
         assert step.stop_reason == "object_lost" and step.next_T_world_cam is None
+        assert step.stop_detail.endswith("depth image has no return (every pixel 0, NaN or inf)")
         with pytest.raises(viewgrasp.ViewgraspError, match="stopped") as raised:
             explorer.observe(image, K, HOME)
         assert not isinstance(raised.value, FrameError)  # the frame is not what is wrong

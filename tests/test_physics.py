@@ -415,7 +415,7 @@ def test_a_mesh_file_gets_its_mass_from_the_masses_file_beside_it(
     import shutil
 
     from viewgrasp import MeshError
-    from viewgrasp.sim.masses import MASSES_FILE, known_mass_kg
+    from viewgrasp.sim.masses import MASSES_FILE, known_mass_kg, unmatched_mass_names
 
     mesh = tmp_path / "part.stl"
     shutil.copy(standing_box.spec.path, mesh)
@@ -426,9 +426,10 @@ def test_a_mesh_file_gets_its_mass_from_the_masses_file_beside_it(
     table.write_text(json.dumps({"other.stl": 0.5}))
     assert known_mass_kg(spec) is None  # the table does not name it
     table.write_text(json.dumps({"other.stl": 0.5, "prat.stl": 1.0}))  # a misspelt name
-    with pytest.raises(MeshError, match=r"names no file of its folder: 'prat.stl' \(did you"
-                                        r" mean 'part.stl'\?\)"):  # fmt: skip
-        known_mass_kg(spec)
+    assert known_mass_kg(spec) is None  # still the estimate: the CLI warns of the name
+    assert unmatched_mass_names(tmp_path) == (
+        f"'{table}' names no file of its folder: 'prat.stl' (did you mean 'part.stl'?)"
+    )
     table.write_text(json.dumps({"part.stl": 1.131}))
     assert known_mass_kg(resolve_object(str(mesh), scale=0.5)) == 1.131  # a unit, not a size
     part = dataclasses.replace(standing_box, spec=spec)

@@ -147,7 +147,10 @@ def test_cumulative_success_curves(bench: Path) -> None:
     assert np.allclose(steps["pca"].get_ydata(), expected)
     # The lift was not run (grasp_lifted empty): no holding curves, and the title says so.
     assert not [ln for ln in ax.lines if ln.get_linestyle() == ":"]
-    assert "not checked on the true object" in ax.get_title()
+    assert "verified on the true mesh, not all lifted, so holds are unknown" in ax.get_title()
+    unchecked = [dict(r, grasp_verified="") for r in _rows()]
+    (ax,) = _panels(cumulative_success_figure(read_episodes_csv_rows(unchecked)))
+    assert "not all checked on the true object (run with --verify)" in ax.get_title()
 
 
 def test_plot_all_writes_png_and_svg(bench: Path) -> None:

@@ -436,7 +436,10 @@ def test_episode_config_rejects_bad_seeds(seed: object) -> None:
 
 @pytest.mark.parametrize(
     ("field", "value"),
-    [("noise", "no"), ("settle", "no"), ("quantise", 1), ("scale", "1"), ("scale", 0.0)],
+    [
+        *(("noise", "no"), ("settle", "no"), ("quantise", 1), ("quantise", np.True_)),
+        *(("scale", "1"), ("scale", 0.0)),
+    ],
 )
 def test_episode_config_rejects_flags_and_scales_of_the_wrong_kind(
     field: str, value: object
@@ -444,6 +447,11 @@ def test_episode_config_rejects_flags_and_scales_of_the_wrong_kind(
     # "no" is truthy: taken as is, it would have left the noise on and been recorded as "no".
     with pytest.raises(ConfigError, match=field):
         EpisodeConfig(object="bowl", pose=0, **{field: value})  # type: ignore[arg-type]
+
+
+def test_episode_config_takes_a_numpy_scale_as_a_float() -> None:
+    config = EpisodeConfig(object="bowl", pose=0, scale=np.int64(1))
+    assert type(config.scale) is float and config.scale == 1.0  # the record is JSON
 
 
 def test_episode_config_accepts_seed_zero_and_rejects_unknown_robot() -> None:

@@ -310,7 +310,7 @@ def _print_view(record: ViewRecord) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .sim.objects import load_mesh, resolve_object
+    from .sim.objects import resolve_object
     from .state_machine import run_episode
 
     spec = resolve_object(args.object, scale=args.scale)  # fail before printing anything
@@ -331,7 +331,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     )
     # A broken mesh or a bad masses.json fails here too, before the header; parsed as the
     # episode will resolve it (by its absolute path), so the episode's loads reuse this parse.
-    load_mesh(resolve_object(config.object, scale=config.scale))
     _check_mesh_files([config.object], scale=config.scale)
     _require_writable(args.out, directory=True)
     print(f"object {args.object}  pose {args.pose}  planner {args.planner}  seed {args.seed}")
@@ -496,11 +495,13 @@ def _cmd_summary(args: argparse.Namespace) -> int:
         return 0
     if args.feasibility:
         _attach_feasibility(folder, args.feasibility)
+    summary = summarize(folder)
     try:  # the files again, from results.sqlite: a run killed part-way wrote none yet
-        summary = write_summary(folder)
+        write_summary(folder, summary)
     except BenchmarkError as exc:  # a folder one may only read: the table is still printed
-        print(f"viewgrasp: note: the summary files are not written: {exc}", file=sys.stderr)
-        summary = summarize(folder)
+        why = exc.__cause__ or exc
+        print(f"viewgrasp: note: the summary files are not written into '{folder}': {why}",
+              file=sys.stderr)  # fmt: skip
     print(format_table(summary))
     if args.plots:
         _plots(folder)
@@ -574,16 +575,20 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     result = verify_episode(recorded, lift=not args.no_lift)
     print(f"episode {args.episode}: {result.outcome} after {result.views} view(s)")
     _print_verification(result)
-    was = (recorded.grasp_verified, recorded.grasp_lifted if not args.no_lift else None)
-    now = (result.grasp_verified, result.grasp_lifted if not args.no_lift else None)
-    if recorded.grasp_verified is not None and was != now:
-        said = {True: "yes", False: "no", None: "-"}
+    said = {True: "yes", False: "no"}
+    differ = []  # the checks both the record and this run made, where they disagree
+    if recorded.grasp_verified is not None and recorded.grasp_verified != result.grasp_verified:
+        differ.append(f"verified {said[recorded.grasp_verified]}")
+    if None not in (recorded.grasp_lifted, result.grasp_lifted) and (
+        recorded.grasp_lifted != result.grasp_lifted
+    ):
         mass = (recorded.verification.get("lift") or {}).get("mass_kg")
+        at = "" if mass is None else f" at {mass:.3g} kg"
+        differ.append(f"lifted {said[bool(recorded.grasp_lifted)]}{at}")
+    if differ:
         print(
-            f"note: the record says verified {said[was[0]]}, lifted {said[was[1]]}"
-            + ("" if mass is None else f" (at {mass:.3g} kg)")
-            + "; this check differs (the code, a masses.json or the referee changed since);"
-            " the record is not rewritten"
+            f"note: the record says {', '.join(differ)}; this check differs (the code, a"
+            " masses.json or the referee changed since); the record is not rewritten"
         )
     return 0
 
@@ -701,19 +706,22 @@ def _check_mesh_files(objects: Sequence[str], scale: float = 1.0) -> None:
     """Before any work, every broken or millimetre mesh file and bad ``masses.json`` entry among
     ``objects`` in one ``MeshError`` (a folder of scans is fixed in one go); a mesh that is not
     watertight is a warning on stderr (the truth checks assume a closed surface)."""
-    from .sim.masses import known_mass_kg
+    from .sim.masses import known_mass_kg, unmatched_mass_names
     from .sim.objects import load_mesh, resolve_object
 
     problems: list[str] = []
+    folders: set[Path] = set()
     for name in objects:
         spec = resolve_object(name, scale=scale)
         if spec.source != "file":
             continue
+        folders.add(Path(spec.path).parent)
         try:
             mesh = load_mesh(spec)
             known_mass_kg(spec)
         except MeshError as exc:
-            problems.append(str(exc))
+            if str(exc) not in problems:  # a bad masses.json is one problem, not one a mesh
+                problems.append(str(exc))
             continue
         if not mesh.is_watertight:
             print(
@@ -722,6 +730,9 @@ def _check_mesh_files(objects: Sequence[str], scale: float = 1.0) -> None:
                 " wrong",
                 file=sys.stderr,
             )
+    for folder in sorted(folders):
+        if unmatched := unmatched_mass_names(folder):
+            print(f"viewgrasp: warning: {unmatched} (ignored)", file=sys.stderr)
     if len(problems) == 1:
         raise MeshError(problems[0])
     if problems:

@@ -80,9 +80,10 @@ class EpisodeConfig:
 
     def __post_init__(self) -> None:
         require(self, positive=("scale",), integers=(("stable_views", 1),))
-        for name in ("noise", "settle", "quantise"):
-            if not isinstance(getattr(self, name), bool | np.bool_):
+        for name in ("noise", "settle", "quantise"):  # Python's: the record is JSON
+            if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        object.__setattr__(self, "scale", float(self.scale))  # a numpy number too, as JSON
         if isinstance(self.max_views, bool) or not isinstance(self.max_views, int):
             raise ConfigError(f"max_views must be an integer >= 1, got {self.max_views!r}")
         if self.max_views < 1:

@@ -195,18 +195,23 @@ def _plausible_metres(
         )
 
 
-def _require_returns(depth: npt.NDArray[np.float32]) -> None:
-    """A ``FrameError`` unless some pixel of ``depth`` (metres, before the robot mask) is a
-    return, finite and > 0: an image with none is no view of anything (a camera warming up, a
-    dropped frame), and taking it as a view would move the planner on past a view never seen."""
+def has_return(depth: npt.NDArray[Any]) -> bool:
+    """Whether some pixel of a depth image is a return: finite and > 0 (any unit)."""
     with np.errstate(invalid="ignore"):
         sample = depth[::7, ::7]
         if np.any(np.isfinite(sample) & (sample > 0)):  # the usual frame: a 1/49 look
-            return
-        finite = np.isfinite(depth)
-        if np.any(finite & (depth > 0)):
-            return
-        negative = int(np.count_nonzero(finite & (depth < 0)))
+            return True
+        return bool(np.any(np.isfinite(depth) & (depth > 0)))
+
+
+def _require_returns(depth: npt.NDArray[np.float32]) -> None:
+    """A ``FrameError`` unless some pixel of ``depth`` (metres, before the robot mask) is a
+    return: an image with none is no view of anything (a camera warming up, a dropped frame),
+    and taking it as a view would move the planner on past a view never seen."""
+    if has_return(depth):
+        return
+    with np.errstate(invalid="ignore"):
+        negative = int(np.count_nonzero(np.isfinite(depth) & (depth < 0)))
     why = f"; {negative} pixels are negative: a sign flipped?" if negative else ""
     raise FrameError(
         f"the depth image has no return: no pixel is finite and > 0 (0, NaN and inf are no"
@@ -631,8 +636,10 @@ class Explorer:
             "; check that the object stands in the workspace box and that T_world_cam is the"
             " camera's pose in the world frame (its optical frame, in metres), not its inverse"
         )
-        if seg.status == "no_depth":  # the image had returns (observe checks): all masked
-            return f": robot_mask covers every pixel with a return ({robot} masked)"
+        if seg.status == "no_depth":
+            if robot:  # the image had returns, all under the mask
+                return f": robot_mask covers every pixel with a return ({robot} masked)"
+            return ": the depth image has no return (every pixel 0, NaN or inf)"
         if seg.status == "empty_workspace":
             return (
                 f": no pixel drawn for the table fit ({3 * cfg.plane_sample_size} draws) lies in"

@@ -46,7 +46,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ._errors import ConfigError, DepthUnitError, ViewgraspError
-from .explorer import Explorer, ExplorerStep
+from .explorer import Explorer, ExplorerStep, has_return
 from .geometry import make_pose, matrix_to_quat_wxyz, quat_wxyz_to_matrix
 
 #: A frame counts as the view the node asked for when its camera is this near it (module doc).
@@ -158,15 +158,15 @@ class FrameHandler:
             dtype, scale = ENCODINGS[encoding]
             if is_bigendian:
                 dtype = dtype.newbyteorder(">")
-            row = width * dtype.itemsize if step_bytes is None else int(step_bytes)
+            row = int(step_bytes or width * dtype.itemsize)
             depth = np.ndarray(
                 (height, width), dtype=dtype, buffer=data, strides=(row, dtype.itemsize)
             )
-            if not np.any(depth > 0):  # NaN > 0 is False: all 0, NaN or negative
+            if not has_return(depth):  # as the explorer judges it, before the view test
                 self._log_once(
                     "empty",
-                    f"frame at {stamp_s:.3f} s has no depth return (all 0 or NaN: a camera warming"
-                    " up?): skipped, not counted as a view",
+                    f"frame at {stamp_s:.3f} s has no depth return (all 0, NaN or inf: a camera"
+                    " warming up?): skipped, not counted as a view",
                 )
                 return None
             T = np.asarray(T_world_cam, dtype=np.float64)
@@ -242,7 +242,7 @@ class FrameHandler:
             return "size", (f"depth image is {width}x{height} but its CameraInfo says "
                             f"{info_size[0]}x{info_size[1]}")  # fmt: skip
         pixel = ENCODINGS[encoding][0].itemsize
-        row = width * pixel if step_bytes is None else step_bytes
+        row = step_bytes or width * pixel  # 0: a message that left it unset
         if row < width * pixel:
             return "step", (f"depth image's step is {row} bytes a row, fewer than its {width}"
                             f" {encoding} pixels take ({width * pixel})")  # fmt: skip

@@ -1,12 +1,13 @@
 """The benchmark: a grid of episodes (objects x poses x planners x seeds) run in parallel into a
 folder that survives being killed, and its summary, read back from that folder only.
 
-A benchmark folder ``DIR`` holds ``benchmark.json`` (settings, their hash, the grid last asked
-for), ``results.sqlite`` (table ``episodes``, one row per finished episode keyed by object, pose,
-planner, seed and settings_hash, committed the moment the episode finishes: WAL, one transaction
-per episode, so SIGKILL loses no finished episode), ``episodes/*.json`` (schema-1 episode files)
-and, from ``write_summary``, ``summary.csv``, ``summary.md`` and ``episodes.csv``. Workers (a
-local process pool or Ray tasks) run ``run_job`` and return a dict; only the main process writes.
+A benchmark folder ``DIR`` holds ``benchmark.json`` (settings, their hash, and the grid: the axes
+asked for, those of earlier runs resumed in it first), ``results.sqlite`` (table ``episodes``, one
+row per finished episode keyed by object, pose, planner, seed and settings_hash, committed the
+moment the episode finishes: WAL, one transaction per episode, so SIGKILL loses no finished
+episode), ``episodes/*.json`` (schema-1 episode files) and, from ``write_summary``,
+``summary.csv``, ``summary.md`` and ``episodes.csv``. Workers (a local process pool or Ray tasks)
+run ``run_job`` and return a dict; only the main process writes.
 """
 
 from __future__ import annotations
@@ -356,13 +357,15 @@ def _check_mesh_digests(store: _Store, objects: Collection[str]) -> None:
     from ..sim.objects import file_digest
 
     files = [name for name in objects if Path(name).suffix and Path(name).is_file()]
-    for name, digest in sorted(store.object_digests(files).items()):
-        if file_digest(name) != digest:
+    for name, digests in sorted(store.object_digests(files).items()):
+        now = file_digest(name)
+        if digests != {now}:
+            then = ", ".join(f"{d[:12]}..." for d in sorted(digests))
             raise BenchmarkError(
                 f"the mesh file '{name}' has changed since this folder's episodes of it ran"
-                f" (SHA-256 {digest[:12]}... then, {file_digest(name)[:12]}... now): its new"
-                " episodes would be pooled with the old ones as one object; restore the file,"
-                " or benchmark it into another --out"
+                f" (SHA-256 {then} then, {now[:12]}... now): its new episodes would be pooled"
+                " with the old ones as one object; restore the file, or benchmark it into"
+                " another --out"
             )
 
 
@@ -467,20 +470,19 @@ class _Store:
             rows = self.con.execute(sql + ("" if errors else " AND status = 'ok'"), [settings_hash])
             return {EpisodeKey(*r) for r in rows}
 
-    def object_digests(self, objects: Collection[str]) -> dict[str, str]:
-        """The mesh file's SHA-256 each of ``objects`` had when a stored episode of it ran
-        (one episode each; objects without one, or not files, are left out)."""
+    def object_digests(self, objects: Collection[str]) -> dict[str, set[str]]:
+        """The mesh file's SHA-256s each of ``objects`` had when its stored episodes ran
+        (objects without a stored episode, or not files, are left out)."""
         sql = (
-            "SELECT episode_json FROM episodes WHERE object = ? AND status = 'ok'"
-            " AND episode_json IS NOT NULL LIMIT 1"
+            "SELECT DISTINCT json_extract(episode_json, '$.object_sha256') FROM episodes"
+            " WHERE object = ? AND status = 'ok' AND episode_json IS NOT NULL"
         )
-        out: dict[str, str] = {}
+        out: dict[str, set[str]] = {}
         with io_errors(self.folder):
             for name in objects:
-                row = self.con.execute(sql, [name]).fetchone()
-                digest = json.loads(row[0]).get("object_sha256") if row else None
-                if digest:
-                    out[name] = digest
+                digests = {d for (d,) in self.con.execute(sql, [name]) if d}
+                if digests:
+                    out[name] = digests
         return out
 
     def errors(self) -> list[tuple[EpisodeKey, str]]:
@@ -622,7 +624,8 @@ def run_benchmark(
         (folder / "episodes").mkdir(parents=True, exist_ok=True)
     with contextlib.closing(_Store(folder)) as store:
         _check_folder(folder, store, settings, resume, other_code)
-        _check_mesh_digests(store, {k.object for k in grid})
+        done = store.keys(settings.hash, errors=not retry_errors)
+        _check_mesh_digests(store, {k.object for k in grid if k not in done})  # those to run
         # The grid the folder holds: a resume with a smaller grid adds to it, never shrinks it.
         before = _stored_grid(folder / "benchmark.json") if resume else {}
         axes = {
@@ -634,7 +637,6 @@ def run_benchmark(
         write_text_atomic(folder / "benchmark.json", json.dumps({**meta, "grid": axes}, indent=1))
         for stale in (folder / "episodes").glob(".tmp-*"):  # left by a killed write
             stale.unlink(missing_ok=True)
-        done = store.keys(settings.hash, errors=not retry_errors)
         # Error rows of this grid a plain --resume keeps as they are (said at the end).
         kept = len(set(grid) & (done - store.keys(settings.hash, errors=False)))
         jobs = [{**k._asdict(), "settings": settings.to_dict()} for k in grid if k not in done]

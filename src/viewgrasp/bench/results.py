@@ -590,11 +590,11 @@ def _csv(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
     return buffer.getvalue()
 
 
-def write_summary(out_dir: str | os.PathLike[str]) -> Summary:
+def write_summary(out_dir: str | os.PathLike[str], summary: Summary | None = None) -> Summary:
     """Write ``summary.csv`` (one row per planner and per planner x object), ``summary.md`` and
     ``episodes.csv`` (one row per episode, columns ``EPISODE_COLUMNS``) into the folder, from
-    its files; returns the summary."""
-    summary = summarize(out_dir)
+    its files (``summary``: the folder's, already made); returns the summary."""
+    summary = summary or summarize(out_dir)
     groups = (*summary.planners, *summary.cells)
     top = max([summary.settings.get("max_views", 0), *(v for g in groups for v in g.views_hist)])
     views = range(1, top + 1)

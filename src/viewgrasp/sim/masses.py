@@ -112,6 +112,30 @@ def published_mass_kg(spec: ObjectSpec) -> float | None:
     return None if mass is None else mass * spec.scale**3
 
 
+def unmatched_mass_names(folder: str | Path) -> str:
+    """The names a folder's ``masses.json`` gives that are no file of the folder, each with the
+    close name of a file it does not name ("did you mean"), as one sentence; "" when every
+    name is a file or there is no readable table. A misspelt name leaves its file on the hull
+    estimate; a stale one (a scan deleted) is harmless."""
+    table = Path(folder) / MASSES_FILE
+    try:
+        data = json.loads(table.read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return ""
+    if not isinstance(data, dict):
+        return ""
+    unknown = sorted(str(k) for k in data if not (table.parent / str(k)).is_file())
+    if not unknown:
+        return ""
+    unnamed = sorted(p.name for p in table.parent.iterdir()
+                     if p.is_file() and p != table and p.name not in data)  # fmt: skip
+    said = []
+    for name in unknown:
+        near = difflib.get_close_matches(name, unnamed, n=1)
+        said.append(f"'{name}'" + (f" (did you mean '{near[0]}'?)" if near else ""))
+    return f"'{table}' names no file of its folder: {', '.join(said)}"
+
+
 def known_mass_kg(spec: ObjectSpec) -> float | None:
     """The mass the lift test uses: YCB's published one (``published_mass_kg``), or for a mesh
     file the one its folder's ``masses.json`` gives (module doc); None: the hull estimate.
@@ -132,13 +156,6 @@ def known_mass_kg(spec: ObjectSpec) -> float | None:
         raise MeshError(f"cannot read the masses in '{table}': {exc}") from None
     if not isinstance(data, dict):
         raise MeshError(f"'{table}' must map mesh file names to masses in kg, e.g. {example}")
-    unknown = sorted(str(k) for k in data if not (table.parent / str(k)).is_file())
-    if unknown:  # a misspelt name would leave its file on the hull estimate, unsaid
-        files = sorted(p.name for p in table.parent.iterdir() if p.is_file() and p != table)
-        near = {k: difflib.get_close_matches(k, files, n=1) for k in unknown}
-        said = ", ".join(f"'{k}'" + (f" (did you mean '{near[k][0]}'?)" if near[k] else "")
-                         for k in unknown)  # fmt: skip
-        raise MeshError(f"'{table}' names no file of its folder: {said}")
     value = data.get(Path(spec.path).name)
     if value is None:
         return None

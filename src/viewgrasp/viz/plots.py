@@ -242,11 +242,16 @@ def _what(truth: bool) -> str:
     return "a holding grasp" if truth else "a grasp"
 
 
-def _truth_note(truth: bool) -> str:
+def _truth_note(rows: Sequence[EpisodeRow]) -> str:
     """What the plots count, for their titles."""
-    if truth:
+    found = [r for r in rows if r.found]
+    if with_truth(rows):
         return "holds: found, verified on the true mesh and lifted"
-    return "grasps found, not checked on the true object (run with --verify)"
+    if not found:
+        return "no grasp found"
+    if all(r.grasp_verified is not None for r in found):
+        return "grasps found: verified on the true mesh, not all lifted, so holds are unknown"
+    return "grasps found, not all checked on the true object (run with --verify)"
 
 
 def _view_limit(rows: Sequence[EpisodeRow], max_views: int | None) -> int:
@@ -379,7 +384,7 @@ def views_per_pose_figure(rows: Sequence[EpisodeRow], *, max_views: int | None =
     held = "held" if truth else "found a grasp"
     notes = f"\nwhiskers: min-max over seeds; k/n: seeds that {held}" if several else ""
     fig.suptitle(
-        f"Views to {_what(truth)} per spawn pose ({_seeds_note(rows)}; {_truth_note(truth)})"
+        f"Views to {_what(truth)} per spawn pose ({_seeds_note(rows)}; {_truth_note(rows)})"
         f"{notes}",
         fontsize=11,
     )
@@ -444,7 +449,7 @@ def cumulative_success_figure(
     head = "Holding grasp" if truth else "Grasp found"
     ax.set_title(
         f"{head} by view k ({len(rows)} episodes: {n_obj} objects x {n_pose} poses,"
-        f" {_seeds_count(rows)})\n{_truth_note(truth)}",
+        f" {_seeds_count(rows)})\n{_truth_note(rows)}",
         fontsize=10,
     )
     return fig
@@ -515,7 +520,7 @@ def heatmap_figure(rows: Sequence[EpisodeRow], *, max_views: int | None = None) 
     wrong = "W (rose): stopped on grasps that fail, " if truth else ""
     fig.suptitle(
         f"Views to {_what(truth)} per object and pose ({_seeds_note(rows)}; {wrong}F: none"
-        f" found, view limit {limit})\n{_truth_note(truth)}",
+        f" found, view limit {limit})\n{_truth_note(rows)}",
         fontsize=10,
     )
     return fig
