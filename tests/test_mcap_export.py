@@ -67,6 +67,14 @@ def test_every_channel_decodes_one_message_per_view(episode: Path, tmp_path: Pat
     last = by_topic[TOPICS["markers"]][-1].ros_msg.markers
     assert {m.ns for m in last} >= {"camera_path", "views", "grasp"}
     assert len(last[0].points) == n  # the camera path through every view
+    # The last view deletes the earlier views' arrow (markers of lifetime 0 stay), and the
+    # grasp of an episode not checked on the true object is grey, not red.
+    (arrow,) = [m for m in last if m.ns == "next_target"]
+    assert arrow.action == 2
+    assert all(m.action == 0 for m in by_topic[TOPICS["markers"]][0].ros_msg.markers)
+    grasp = [m for m in last if m.ns == "grasp"]
+    assert result.grasp_verified is None
+    assert all(np.allclose([m.color.r, m.color.g, m.color.b], 0.6) for m in grasp)
 
 
 def test_the_images_are_the_depth_the_explorer_got(episode: Path, tmp_path: Path) -> None:

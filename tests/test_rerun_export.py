@@ -51,9 +51,10 @@ def test_each_view_is_a_step_with_its_entities(episode: Path, tmp_path: Path) ->
     assert steps["world/map/occupied"] == steps["world/map/unknown"] == seen
     links = [e for e in steps if e.startswith("world/arm/link")]
     assert len(links) >= 8 and all(steps[e] == views for e in links)
-    going_on = {r.view for r in result.view_records[:-1]}
-    assert steps.get("world/next_target", set()) == going_on
-    assert steps.get("world/candidates", set()) == going_on  # info_gain's, with its gains
+    # A target and candidates while it goes on (info_gain's, with its gains), cleared at the
+    # last view (Rerun shows an entity's latest value): logged at every view.
+    assert steps.get("world/next_target", set()) == views
+    assert steps.get("world/candidates", set()) == views
     if result.grasp is not None:
         assert steps["world/grasp"] == {result.views}
 
@@ -94,3 +95,14 @@ def test_an_output_that_is_the_input_or_cannot_be_written_is_refused(
     not_episode.write_text('{"a": 1}')
     assert main(["show", str(not_episode), "--rerun", str(tmp_path / "x.rrd")]) == 2
     assert "not an episode record" in capsys.readouterr().err
+
+
+def test_two_records_of_one_episode_are_two_recordings(episode: Path, tmp_path: Path) -> None:
+    import dataclasses
+
+    from viewgrasp.viz.rerun_export import _recording_id
+
+    result = read_episode(episode)
+    checked = dataclasses.replace(result, grasp_verified=True, grasp_lifted=True)
+    assert _recording_id(result) != _recording_id(checked)
+    assert f"seed {result.config.seed}" in _recording_id(result)

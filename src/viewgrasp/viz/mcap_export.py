@@ -13,8 +13,9 @@ from 1 s after the epoch, so two exports of one record are the same bytes):
 - ``/viewgrasp/fused_cloud`` (``sensor_msgs/msg/PointCloud2``): the fused cloud after the view,
   frame world, fields x, y, z and view (float32);
 - ``/viewgrasp/markers`` (``visualization_msgs/msg/MarkerArray``): the camera path and views so
-  far, the planner's next target, and at the last view the grasp (the Panda hand's palm and
-  fingers; green when it held on the true object, red when it did not).
+  far, the planner's next target (deleted at a view that has none: markers of lifetime 0 stay
+  until deleted), and at the last view the grasp (the Panda hand's palm and fingers; green
+  when it held on the true object, red when a check failed, grey when it was not checked).
 
 Topic names follow the RealSense ROS 2 driver's, so a lab's own recordings line up. The depth
 images are those the explorer got (:func:`~viewgrasp.viz.replay.replay` runs the episode again;
@@ -35,6 +36,7 @@ from ..episode import EpisodeResult
 from ..geometry import matrix_to_quat_wxyz, quat_wxyz_to_matrix
 from ..grasp.gripper import GripperSpec
 from .replay import ReplayedView, replay, replayed_cloud
+from .style import grasp_rgb
 
 __all__ = ["TOPICS", "export_mcap"]
 
@@ -302,11 +304,12 @@ def _markers(
             _marker("next_target", 0, 0, t_ns, points=[_point(eyes[-1]), _point(target)],
                     scale=(0.006, 0.012, 0.02), rgba=(1.0, 0.6, 0.1, 1.0))
         )  # fmt: skip
+    else:  # markers stay until deleted (lifetime 0): an earlier view's arrow goes
+        out.append(_marker("next_target", 0, 0, t_ns, action=2))
     if last and result.grasp is not None:
         T = np.asarray(result.grasp["T_world_grasp"], dtype=np.float64)
         centers, halves = GripperSpec().boxes_grasp(float(result.grasp["opening_m"]))
-        held = bool(result.grasp_verified and result.grasp_lifted)
-        rgba = (0.1, 0.8, 0.2, 0.8) if held else (0.9, 0.2, 0.2, 0.8)
+        rgba = (*grasp_rgb(result.grasp_verified, result.grasp_lifted), 0.8)
         for i, (c, h) in enumerate(zip(centers, halves, strict=True)):
             T_box = T.copy()
             T_box[:3, 3] = T[:3, :3] @ c + T[:3, 3]

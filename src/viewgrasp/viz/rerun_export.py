@@ -18,7 +18,8 @@ Entities (world frame, z up, metres):
 - ``world/next_target``: the planner's next camera position; ``world/candidates``: the views it
   chose among, labelled with their scores (``info_gain``'s gains, ``heuristic3d``'s counts);
 - ``world/grasp``: at the last view, the Panda hand's palm and fingers at the grasp (green when
-  it held on the true object, red when not).
+  it held on the true object, red when a check failed, grey when it was not checked; the
+  next target and the candidates are cleared at a view that has none).
 
 The depth images and maps come from :func:`~viewgrasp.viz.replay.replay`, which refuses a
 record that does not replay.
@@ -38,6 +39,7 @@ from ..geometry import matrix_to_quat_wxyz
 from ..grasp.gripper import GripperSpec
 from ..perception.volume import OCCUPIED, UNKNOWN
 from .replay import ReplayedView, replay, replayed_cloud
+from .style import grasp_rgb
 
 __all__ = ["ENTITIES", "export_rerun"]
 
@@ -73,8 +75,8 @@ def export_rerun(
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
-    name = f"{result.object_name} pose {result.config.pose} {result.config.planner}"
-    rec = rr.RecordingStream("viewgrasp", recording_id=name)
+    # One id per record (two episodes opened together are two recordings, not one merged).
+    rec = rr.RecordingStream("viewgrasp", recording_id=_recording_id(result))
     try:
         rec.save(str(tmp))
     except RuntimeError as exc:  # rerun-sdk's file sink says so when it cannot write
@@ -112,6 +114,8 @@ def export_rerun(
         if view.segmented_world is not None:
             seg = rr.Points3D(view.segmented_world, radii=0.0025, colors=[[60, 200, 90]])
             rec.log("world/segmented", seg)
+        else:
+            rec.log("world/segmented", rr.Clear(recursive=False))
         _log_map(rec, rr, view)
         if arm is not None:
             _log_arm(rec, rr, arm, record.motion.get("q_rad"))
@@ -119,12 +123,28 @@ def export_rerun(
         target = record.planner.get("target_world")
         if target is not None and k < len(views) - 1:
             rec.log("world/next_target", rr.Points3D([target], radii=0.015, colors=[[255, 120, 0]]))
+        else:  # Rerun shows an entity's latest value: an earlier view's target goes
+            rec.log("world/next_target", rr.Clear(recursive=False))
         if k == len(views) - 1 and result.grasp is not None:
             _log_grasp(rec, rr, result)
     rec.flush()
     del rec
     tmp.replace(path)
     return path
+
+
+def _recording_id(result: EpisodeResult) -> str:
+    """The episode's key and settings, and a digest of its record: a rerun of it with other
+    code or checks is another recording."""
+    import hashlib
+    import json
+
+    c = result.config
+    digest = hashlib.sha256(json.dumps(result.to_dict(), sort_keys=True).encode()).hexdigest()
+    return (
+        f"{result.object_name} pose {c.pose} {c.planner} seed {c.seed} {c.robot} {c.detector}"
+        f" {digest[:12]}"
+    )
 
 
 def _log_object(rec: Any, rr: Any, result: EpisodeResult) -> None:
@@ -190,6 +210,7 @@ def _log_candidates(rec: Any, rr: Any, info: dict[str, Any]) -> None:
     where = info.get("candidates_world")
     scores = info.get("gains", info.get("scores"))
     if not where or scores is None or len(scores) != len(where):
+        rec.log("world/candidates", rr.Clear(recursive=False))  # none this view
         return
     labels = [str(s) for s in scores]
     points = rr.Points3D(where, radii=0.01, labels=labels, colors=[[120, 200, 255]])
@@ -201,13 +222,13 @@ def _log_grasp(rec: Any, rr: Any, result: EpisodeResult) -> None:
     T = np.asarray(result.grasp["T_world_grasp"], dtype=np.float64)
     centers, halves = GripperSpec().boxes_grasp(float(result.grasp["opening_m"]))
     w, x, y, z = matrix_to_quat_wxyz(T[:3, :3])
-    held = bool(result.grasp_verified and result.grasp_lifted)
+    rgb = [round(255 * c) for c in grasp_rgb(result.grasp_verified, result.grasp_lifted)]
     rec.log(
         "world/grasp",
         rr.Boxes3D(
             centers=centers @ T[:3, :3].T + T[:3, 3],
             half_sizes=halves,
             quaternions=[rr.Quaternion(xyzw=[x, y, z, w])] * len(centers),
-            colors=[[40, 200, 60] if held else [230, 50, 50]],
+            colors=[rgb],
         ),
     )
