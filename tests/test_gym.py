@@ -135,3 +135,25 @@ def test_objects_may_be_a_list_and_a_bad_name_says_which() -> None:
         NextBestViewEnv(objects=["mug", "bwol"], robot="free")
     with pytest.raises(viewgrasp.ConfigError, match="names or a comma-separated string"):
         NextBestViewEnv(objects=["mug", 3], robot="free")  # type: ignore[list-item]
+
+
+def test_the_map_shows_the_unseen_space_and_the_camera_turns_smoothly() -> None:
+    # The map's channels are shares of each cell's voxels: the unknown space behind the
+    # object's surface shows in cells that also hold surface, where a one-state map called them
+    # occupied. The camera's axes change little with a 20 deg move (a quaternion's sign may
+    # flip there).
+    env = NextBestViewEnv(objects="003_cracker_box", robot="free")
+    obs, _ = env.reset(seed=0)
+    shares = obs["map"]
+    np.testing.assert_allclose(shares.sum(axis=0), 1.0, atol=1e-6)
+    both = (shares[0] > 0) & (shares[2] > 0)  # cells holding unknown and occupied voxels
+    assert both.sum() > 20
+    grid = env.unwrapped._explorer.volume.grid()
+    assert shares[0].mean() == pytest.approx((grid.states == 0).mean(), abs=1e-6)
+    before = obs["camera"]
+    for action in (0, 1, 2):
+        obs, *_ = env.step(action)
+        after = obs["camera"]
+        assert np.linalg.norm(after[3:] - before[3:]) < 1.0  # the axes, 20 deg apart
+        before = after
+    env.close()

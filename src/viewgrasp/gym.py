@@ -3,7 +3,7 @@
     import gymnasium as gym
     import viewgrasp.gym  # registers the environment   (pip install 'viewgrasp[gym]')
 
-    env = gym.make("viewgrasp/NextBestView-v0", objects="ycb-other", robot="panda")
+    env = gym.make("viewgrasp/NextBestView-v1", objects="ycb-other", robot="panda")
     obs, info = env.reset(seed=0)
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
 
@@ -18,13 +18,17 @@ by the policy:
   ``planners.heuristic3d.COMPASS`` (up, up-right, right, down-right, down, down-left, left,
   up-left). A move below the sphere's lowest height or that the arm cannot reach takes no view
   (``info["move"]`` says why) and costs its step.
-- **observation** (``Dict``): ``map``, the explorer's map downsampled to 16^3 cells (0 unknown,
-  1 free, 2 occupied: a cell is occupied when any of its voxels is, free when all are, else
-  unknown; all unknown before the object is seen); ``camera``, the camera's position about the
-  map's centre [m] and its orientation (quaternion w, x, y, z); ``grasp_quality``, the detector's
-  best quality at this view in [0, 1] (0: no grasp; the report's rule: its angle / 360 deg).
-  Only what the camera saw: the truth check runs once the episode ends, never inside an
-  observation.
+- **observation** (``Dict``): ``map``, the explorer's map as (3, 16, 16, 16) shares: of each
+  cell's voxels, the share unknown, free and occupied (channels 0, 1, 2; they sum to 1; all
+  unknown before the object is seen), so that the unseen space behind a surface shows beside
+  it; ``camera``, the camera's position about the map's centre [m] (before the map exists,
+  about the workspace box's centre) and its orientation as its x and z (optical) axes in the
+  world frame, 9 numbers (two columns of the rotation: continuous, where a quaternion flips
+  sign as a camera looking down turns); ``grasp_quality``, the detector's best quality at this
+  view in [0, 1] (0: no grasp; the report's rule: its angle / 360 deg). Only what the camera
+  saw: the truth check runs once the episode ends, never inside an observation. (``-v0``, with
+  a 16^3 map of one state per cell and a quaternion, is gone: its map hid the unknown space
+  behind any occupied voxel.)
 - **reward**: -1 per step, and ``hold_bonus`` (10) when the stop decision's grasp holds on the
   true object (verified on the true mesh and lifted in physics); ``info["holds"]`` tells.
 - **end**: ``terminated`` when the explorer stops (a grasp, or the object lost); ``truncated`` at
@@ -51,7 +55,7 @@ from ._errors import ConfigError
 from ._validate import is_integer, is_number
 from .bench.grid import parse_objects
 from .explorer import Explorer, ExplorerStep
-from .geometry import look_at, matrix_to_quat_wxyz
+from .geometry import look_at
 from .grasp.registry import DEFAULT_DETECTOR, make_detector
 from .perception.volume import FREE, OCCUPIED, UNKNOWN
 from .planners.base import ExplorationState, PlannerDecision, ViewSphere
@@ -68,7 +72,7 @@ from .workspace import OBJECT_XY_WORLD
 
 __all__ = ["ENV_ID", "NextBestViewEnv"]
 
-ENV_ID: Final = "viewgrasp/NextBestView-v0"
+ENV_ID: Final = "viewgrasp/NextBestView-v1"
 MAP_CELLS: Final = 16
 #: The camera's position in the observation is about the map's centre, clipped to this, [m].
 CAMERA_RANGE_M: Final = 2.0
@@ -133,10 +137,10 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
         self.action_space = spaces.Discrete(len(COMPASS))
         self.observation_space = spaces.Dict(  # type: ignore[assignment]
             {
-                "map": spaces.Box(0, 2, (MAP_CELLS,) * 3, dtype=np.int8),
+                "map": spaces.Box(0.0, 1.0, (3, *(MAP_CELLS,) * 3), dtype=np.float32),
                 "camera": spaces.Box(
-                    np.array([-CAMERA_RANGE_M] * 3 + [-1.0] * 4, dtype=np.float32),
-                    np.array([CAMERA_RANGE_M] * 3 + [1.0] * 4, dtype=np.float32),
+                    np.array([-CAMERA_RANGE_M] * 3 + [-1.0] * 6, dtype=np.float32),
+                    np.array([CAMERA_RANGE_M] * 3 + [1.0] * 6, dtype=np.float32),
                     dtype=np.float32,
                 ),
                 "grasp_quality": spaces.Box(0.0, 1.0, (1,), dtype=np.float32),
@@ -309,21 +313,23 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
 
     def _obs(self, step: ExplorerStep) -> dict[str, np.ndarray]:
         volume = self._explorer.volume
-        cells = np.full((MAP_CELLS,) * 3, UNKNOWN, dtype=np.int8)
-        center = np.zeros(3)
+        shares = np.zeros((3, *(MAP_CELLS,) * 3), dtype=np.float32)
+        shares[UNKNOWN] = 1.0
+        seg = self._explorer.segmentation  # the workspace box: known without the object
+        center = (np.asarray(seg.workspace_min_world) + np.asarray(seg.workspace_max_world)) / 2
         if volume is not None:
             grid = volume.grid()
-            cells = _downsample(grid.states, MAP_CELLS)
+            shares = _shares(grid.states, MAP_CELLS)
             center = grid.origin_world + grid.voxel_m * grid.resolution / 2.0
-        w, x, y, z = matrix_to_quat_wxyz(self._T[:3, :3])
+        R = self._T[:3, :3]
         offset = np.clip(self._T[:3, 3] - center, -CAMERA_RANGE_M, CAMERA_RANGE_M)
-        camera = np.array([*offset, w, x, y, z], dtype=np.float32)
+        camera = np.array([*offset, *R[:, 0], *R[:, 2]], dtype=np.float32)
         best = step.grasp
         quality = 0.0 if best is None else float(best.quality_deg)
         if self.detector_name == "report":  # its quality is the 300 deg rule's angle
             quality /= 360.0
         return {
-            "map": cells,
+            "map": shares,
             "camera": camera,
             "grasp_quality": np.array([np.clip(quality, 0.0, 1.0)], dtype=np.float32),
         }
@@ -338,15 +344,14 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
         self._motion = None
 
 
-def _downsample(states: npt.NDArray[np.int8], cells: int) -> npt.NDArray[np.int8]:
-    """(R, R, R) voxel states to (cells,) * 3: occupied if any, free if all, else unknown."""
+def _shares(states: npt.NDArray[np.int8], cells: int) -> npt.NDArray[np.float32]:
+    """(R, R, R) voxel states to (3, cells, cells, cells): of each cell's voxels, the share in
+    each state (indexed by ``UNKNOWN``, ``FREE``, ``OCCUPIED``)."""
     r = states.shape[0] // cells
     blocks = states[: r * cells, : r * cells, : r * cells].reshape(cells, r, cells, r, cells, r)
-    occupied = (blocks == OCCUPIED).any(axis=(1, 3, 5))
-    free = (blocks == FREE).all(axis=(1, 3, 5))
-    out = np.full((cells,) * 3, UNKNOWN, dtype=np.int8)
-    out[free] = FREE
-    out[occupied] = OCCUPIED
+    out = np.empty((3, cells, cells, cells), dtype=np.float32)
+    for state in (UNKNOWN, FREE, OCCUPIED):
+        out[state] = (blocks == state).mean(axis=(1, 3, 5))
     return out
 
 
