@@ -131,7 +131,8 @@ def test_objects_may_be_a_list_and_a_bad_name_says_which() -> None:
     env = NextBestViewEnv(objects=["sugar_box", "mug"], robot="free")
     assert env.objects == ("004_sugar_box", "025_mug")
     env.close()
-    with pytest.raises(viewgrasp.UnknownObjectError, match=r"unknown object 'bwol' \(did you mean"):
+    # A ConfigError (a ValueError) as every other bad setting: `except ValueError` takes them all.
+    with pytest.raises(viewgrasp.ConfigError, match=r"unknown object 'bwol' \(did you mean"):
         NextBestViewEnv(objects=["mug", "bwol"], robot="free")
     with pytest.raises(viewgrasp.ConfigError, match="names or a comma-separated string"):
         NextBestViewEnv(objects=["mug", 3], robot="free")  # type: ignore[list-item]

@@ -53,7 +53,7 @@ def test_every_channel_decodes_one_message_per_view(episode: Path, tmp_path: Pat
     assert stamps == sorted(stamps) and len(set(stamps)) == n
     for k, record in enumerate(result.view_records):
         tf = by_topic["/tf"][k].ros_msg.transforms[0]
-        assert (tf.header.frame_id, tf.child_frame_id) == ("world", "camera_optical")
+        assert (tf.header.frame_id, tf.child_frame_id) == ("world", "camera_depth_optical_frame")
         t = tf.transform.translation
         np.testing.assert_allclose([t.x, t.y, t.z], np.asarray(record.T_world_cam)[:3, 3])
         image = by_topic[TOPICS["image"]][k].ros_msg
@@ -61,7 +61,8 @@ def test_every_channel_decodes_one_message_per_view(episode: Path, tmp_path: Pat
         depth_mm = np.frombuffer(bytes(image.data), dtype="<u2").reshape(480, 640)
         assert np.count_nonzero(depth_mm) > 1000 and depth_mm.max() < 3000  # mm, 0.175-3 m
         info = by_topic[TOPICS["camera_info"]][k].ros_msg
-        assert info.k[0] == pytest.approx(385.0) and info.header.frame_id == "camera_optical"
+        assert info.k[0] == pytest.approx(385.0)
+        assert info.header.frame_id == "camera_depth_optical_frame"
         cloud_msg = by_topic[TOPICS["cloud"]][k].ros_msg
         assert cloud_msg.width == record.fused_points and cloud_msg.point_step == 16
     last = by_topic[TOPICS["markers"]][-1].ros_msg.markers

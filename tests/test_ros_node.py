@@ -205,7 +205,7 @@ def test_the_node_on_a_real_roscore_suggests_the_offline_views(
             stamp = rospy.Time.from_sec(10.0 + k)
             tf = TransformStamped()
             tf.header.stamp, tf.header.frame_id = stamp, "world"
-            tf.child_frame_id = "camera_optical"
+            tf.child_frame_id = "camera_depth_optical_frame"
             (tf.transform.translation.x, tf.transform.translation.y,
              tf.transform.translation.z), q = pose_msg_fields(T)  # fmt: skip
             r = tf.transform.rotation
@@ -215,7 +215,7 @@ def test_the_node_on_a_real_roscore_suggests_the_offline_views(
                 time.sleep(0.1)
             image = Image(width=640, height=480, encoding="16UC1", is_bigendian=0, step=1280,
                           data=mm.tobytes())  # fmt: skip
-            image.header.stamp, image.header.frame_id = stamp, "camera_optical"
+            image.header.stamp, image.header.frame_id = stamp, "camera_depth_optical_frame"
             image_pub.publish(image)
             wait = time.time() + 30
             while len(got) + len(grasps) <= k and time.time() < wait:

@@ -196,8 +196,9 @@ def build_parser() -> argparse.ArgumentParser:
     ros.add_argument("--world-frame", default="world", help="TF frame of the world (world)")
     ros.add_argument(
         "--camera-frame",
-        default="camera_optical",
-        help="TF frame of the depth camera's optics (camera_optical)",
+        default="camera_depth_optical_frame",
+        help="TF frame of the depth camera's optics (the RealSense driver's:"
+        " camera_depth_optical_frame)",
     )
     ros.add_argument(
         "--depth-topic",

@@ -51,7 +51,7 @@ import numpy as np
 import numpy.typing as npt
 from gymnasium import spaces
 
-from ._errors import ConfigError
+from ._errors import ConfigError, MeshError, UnknownObjectError
 from ._validate import is_integer, is_number
 from .bench.grid import parse_objects
 from .explorer import Explorer, ExplorerStep
@@ -112,7 +112,10 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
                     f"objects must be names or a comma-separated string, got {objects!r}"
                 )
             objects = ",".join(objects)
-        self.objects = parse_objects(objects)
+        try:  # a ConfigError (a ValueError) as every other bad setting, not a KeyError
+            self.objects = parse_objects(objects)
+        except (UnknownObjectError, MeshError) as exc:
+            raise ConfigError(str(exc)) from None
         integers = not isinstance(poses, str | bytes) and all(is_integer(p) for p in poses)
         if not integers or not len(poses):
             raise ConfigError(f"poses must be a non-empty list of spawn poses 0-9, got {poses!r}")
@@ -247,7 +250,10 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
             raise ValueError(f"unknown reset options {sorted(unknown)}; valid: object, pose")
         chosen = dict(options)
         if "object" in chosen:
-            name = parse_objects(str(chosen["object"]))
+            try:
+                name = parse_objects(str(chosen["object"]))
+            except (UnknownObjectError, MeshError):
+                name = ()
             if len(name) != 1 or name[0] not in self.objects:
                 raise ValueError(
                     f"reset option object {chosen['object']!r} is not one of this"

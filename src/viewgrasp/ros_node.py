@@ -311,7 +311,7 @@ def run_node(
     planner: str = "pca",
     detector: str | None = None,
     world_frame: str = "world",
-    camera_frame: str = "camera_optical",
+    camera_frame: str = "camera_depth_optical_frame",
     depth_topic: str = "/camera/depth/image_rect_raw",
     info_topic: str = "/camera/depth/camera_info",
     max_views: int = 10,

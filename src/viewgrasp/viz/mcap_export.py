@@ -6,9 +6,10 @@ One step per view, stamped at the view's GRAB_POINTCLOUD transition (the episode
 from 1 s after the epoch, so two exports of one record are the same bytes):
 
 - ``/tf_static`` (``tf2_msgs/msg/TFMessage``): world -> object, its rest pose;
-- ``/tf`` (``tf2_msgs/msg/TFMessage``): world -> camera_optical, per view;
+- ``/tf`` (``tf2_msgs/msg/TFMessage``): world -> camera_depth_optical_frame (the RealSense
+  driver's name), per view;
 - ``/camera/depth/image_rect_raw`` (``sensor_msgs/msg/Image``): 16UC1 in millimetres, 0 for no
-  return, frame camera_optical;
+  return, frame camera_depth_optical_frame;
 - ``/camera/depth/camera_info`` (``sensor_msgs/msg/CameraInfo``): K and P, no distortion;
 - ``/viewgrasp/fused_cloud`` (``sensor_msgs/msg/PointCloud2``): the fused cloud after the view,
   frame world, fields x, y, z and view (float32);
@@ -48,7 +49,7 @@ TOPICS = {
     "cloud": "/viewgrasp/fused_cloud",
     "markers": "/viewgrasp/markers",
 }
-WORLD, CAMERA, OBJECT = "world", "camera_optical", "object"
+WORLD, CAMERA, OBJECT = "world", "camera_depth_optical_frame", "object"
 _START_NS = 1_000_000_000  # the episode's t = 0 at 1 s after the epoch
 
 _SEP = "\n" + "=" * 80 + "\nMSG: "
