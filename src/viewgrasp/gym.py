@@ -230,6 +230,16 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
         self._close_motion()
         super().close()
 
+    def __getstate__(self) -> dict[str, Any]:
+        """The free camera's environment pickles and deep-copies (tree search, checkpoints)
+        and goes on as the original; the arm's holds a PyBullet world and OMPL, which cannot."""
+        if self.robot != "free" and self._motion is not None:
+            raise TypeError(
+                f"a {type(self).__name__} with robot={self.robot!r} cannot be pickled or copied"
+                " (its PyBullet arm and OMPL planner); robot='free' can"
+            )
+        return self.__dict__.copy()
+
     # -- the episode --------------------------------------------------------------------------
     def _action_index(self, action: object) -> int:
         """A compass move's index; anything else (a float, a bool, a string, NaN) refused."""

@@ -176,6 +176,16 @@ class RenderScene:
         corners = [_box_corners(mesh.bounds) for mesh in self.meshes_world]
         self._bbox_corners_world = np.vstack(corners) if corners else np.zeros((0, 3))
 
+    def __getstate__(self) -> dict[str, Any]:
+        """A pickle holds the meshes; Open3D's scene (which cannot be pickled) is built again."""
+        state = self.__dict__.copy()
+        del state["_scene"]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._scene = _raycasting_scene(self.meshes_world)
+
     def cast_depth(
         self, T_world_cam: FloatArray, intr: CameraIntrinsics, *, nthreads: int = 0
     ) -> npt.NDArray[np.float32]:
