@@ -435,3 +435,32 @@ def test_a_masses_file_is_one_problem_and_a_name_of_no_file_a_warning(
                            capsys)  # fmt: skip
     assert code == 0, err
     assert "names no file of its folder: 'bb.stl' (did you mean 'b.stl'?) (ignored)" in err
+
+
+def test_pooled_folders_take_a_moved_mesh_for_the_same_object(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    # Seed 0 run on /a/part.stl, seed 1 on the same file moved to /b/part.stl (another machine,
+    # a folder moved): pooled, one object of two episodes; a file changed under one path between
+    # the runs is refused.
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        trimesh.creation.box((0.05, 0.04, 0.06)).export(tmp_path / folder / "part.stl")
+    args = ["benchmark", "--poses", "0", "--planners", "fixed", "--max-views", "1",
+            "--no-settle", "--robot", "free"]  # fmt: skip
+    for folder, seed in (("a", "0"), ("b", "1")):
+        code, _, err = run_cli([*args, "--objects", str(tmp_path / folder / "part.stl"),
+                                "--seeds", seed, "--out", str(tmp_path / f"bench_{folder}")],
+                               capsys)  # fmt: skip
+        assert code == 0, err
+    from viewgrasp.bench.results import summarize_pooled
+
+    pooled = summarize_pooled([tmp_path / "bench_a", tmp_path / "bench_b"])
+    assert [(g.object, g.episodes) for g in pooled.cells] == [(str(tmp_path / "a" / "part.stl"), 2)]
+    trimesh.creation.cylinder(radius=0.03, height=0.08).export(tmp_path / "b" / "part.stl")
+    code, _, err = run_cli([*args, "--objects", str(tmp_path / "b" / "part.stl"), "--seeds", "2",
+                            "--out", str(tmp_path / "bench_c")], capsys)  # fmt: skip
+    assert code == 0, err
+    code, _, err = run_cli(["summary", str(tmp_path / "bench_b"), str(tmp_path / "bench_c")],
+                           capsys)  # fmt: skip
+    assert code == 2 and "differs between" in err and "SHA-256 changed" in err

@@ -313,6 +313,43 @@ def _read_folder(
     return meta, rows, bound
 
 
+def _mesh_files_by_content(folders: Sequence[Path]) -> dict[Path, dict[str, str]]:
+    """Per folder, its mesh files to rename: a file whose content (the episodes'
+    ``object_sha256``) an earlier folder holds under another path (a folder moved, or run on
+    another machine) takes that path, so that pooled and paired they are one object.
+
+    Raises:
+        BenchmarkError: one path with two contents in two folders (the file changed between
+            the runs: pooled, two objects would count as one).
+    """
+    sql = (
+        "SELECT DISTINCT object, json_extract(episode_json, '$.object_sha256') FROM episodes"
+        " WHERE status = 'ok' AND episode_json IS NOT NULL"
+    )
+    path_of: dict[str, tuple[str, Path]] = {}  # content -> the first path and its folder
+    content_of: dict[str, tuple[str, Path]] = {}  # path -> (content, folder)
+    out: dict[Path, dict[str, str]] = {}
+    for folder in folders:
+        try:
+            with contextlib.closing(sqlite3.connect(results_file(folder))) as con:
+                found = [(o, d) for o, d in con.execute(sql) if d]
+        except sqlite3.Error as exc:
+            raise BenchmarkError(f"cannot read '{results_file(folder)}': {exc}") from None
+        for name, digest in found:
+            before = content_of.get(name)
+            if before is not None and before[0] != digest:
+                raise BenchmarkError(
+                    f"the mesh file '{name}' differs between '{before[1]}' and '{folder}' (its"
+                    " SHA-256 changed between the runs): pooled, two objects would count as"
+                    " one; pool folders run on the same files"
+                )
+            content_of[name] = (digest, folder)
+            first, where = path_of.setdefault(digest, (name, folder))
+            if first != name and where != folder:  # one folder's two copies stay two objects
+                out.setdefault(folder, {})[name] = first
+    return out
+
+
 def _mark_feasible(rows: list[dict[str, Any]], bound: dict[tuple[str, int, int], bool]) -> None:
     """Each row's ``feasible``: the bound found a holding grasp there, or an episode of ``rows``
     did (a witness: the bound checks only its 20 best grasps on the complete observation);
@@ -389,8 +426,12 @@ def summarize_pooled(folders: Sequence[str | os.PathLike[str]]) -> Summary:
     rows: list[dict[str, Any]] = []
     seen: dict[tuple[Any, ...], Path] = {}
     bound: dict[tuple[str, int, int], bool] = {}
+    same_mesh = _mesh_files_by_content(paths)
     for path, (_, part_rows, part_bound) in zip(paths, parts, strict=True):
+        rename = same_mesh.get(path, {})
+        part_bound = {(rename.get(o, o), p, s): f for (o, p, s), f in part_bound.items()}
         for r in part_rows:
+            r["object"] = rename.get(r["object"], r["object"])
             key = (r["planner"], r["object"], int(r["pose"]), int(r["seed"]))
             if key in seen:
                 raise BenchmarkError(
