@@ -385,6 +385,7 @@ def test_benchmark_resume_refuses_a_mesh_file_that_changed(
     code, _, err = run_cli([*args, "--poses", "0-1", "--resume"], capsys)
     assert code == 2 and "has changed since this folder's episodes of it ran" in err, err
     assert json.loads((out / "benchmark.json").read_text())["grid"] == grid  # nothing written
+    assert run_cli([*args, "--poses", "0", "--resume"], capsys)[0] == 0  # nothing of it to run
     trimesh.creation.box((0.05, 0.04, 0.06)).export(folder / "part.stl")  # restored
     assert run_cli([*args, "--poses", "1", "--resume"], capsys)[0] == 0
     grid = json.loads((out / "benchmark.json").read_text())["grid"]

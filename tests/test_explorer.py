@@ -191,6 +191,10 @@ def test_counted_empty_frames_and_a_masked_view_end_as_object_lost(home_png: Pat
         with pytest.raises(viewgrasp.ViewgraspError, match="stopped") as raised:
             explorer.observe(image, K, HOME)
         assert not isinstance(raised.value, FrameError)  # the frame is not what is wrong
+    arm = np.zeros((H, W), bool)
+    arm[400:, :] = True  # an arm in the picture of an empty frame: still "no return"
+    step = Explorer(empty_frames="count").observe(np.zeros((H, W), np.float32), K, HOME, arm)
+    assert step.stop_detail.endswith("depth image has no return (every pixel 0, NaN or inf)")
     depth = read_png(home_png)
     masked = Explorer().observe(depth, K, HOME, robot_mask=np.ones((H, W), bool), depth_scale=1e-3)
     assert masked.stop_reason == "object_lost"

@@ -153,9 +153,11 @@ def test_the_map_shows_the_unseen_space_and_the_camera_turns_smoothly() -> None:
     assert shares[0].mean() == pytest.approx((grid.states == 0).mean(), abs=1e-6)
     before = obs["camera"]
     for action in (0, 1, 2):
-        obs, *_ = env.step(action)
+        obs, *_, info = env.step(action)
+        assert info["move"] == "moved", info  # a view was taken
         after = obs["camera"]
-        assert np.linalg.norm(after[3:] - before[3:]) < 1.0  # the axes, 20 deg apart
+        # Two unit axes turned by 20 deg move by 2 sin(10 deg) = 0.35 each: 0.49 at most.
+        assert 0.0 < np.linalg.norm(after[3:] - before[3:]) < 0.5
         before = after
     env.close()
 

@@ -295,3 +295,14 @@ def test_mesh_files_are_named_by_their_stem_as_in_the_summary(tmp_path: Path) ->
     assert titles == ["024_bowl", "025_mug"]
     first = _panels(heatmap_figure(table))[0]
     assert [t.get_text() for t in first.get_yticklabels()] == ["024_bowl", "025_mug"]
+
+
+def test_a_grasp_is_green_when_it_held_red_when_a_check_failed_grey_when_unknown() -> None:
+    from viewgrasp.viz.style import grasp_rgb
+
+    green, red, grey = (0.1, 0.8, 0.2), (0.9, 0.2, 0.2), (0.6, 0.6, 0.6)
+    for (verified, lifted), colour in {
+        (True, True): green, (True, False): red, (False, True): red, (False, False): red,
+        (False, None): red, (True, None): grey, (None, None): grey,
+    }.items():  # fmt: skip
+        assert grasp_rgb(verified, lifted) == colour, (verified, lifted)

@@ -38,6 +38,16 @@ def _steps(path: Path) -> dict[str, set[object]]:
     return steps
 
 
+def _cleared(path: Path) -> dict[str, set[object]]:
+    """Entity path -> the ``view`` steps at which it was cleared (``rr.Clear``)."""
+    cleared: dict[str, set[object]] = defaultdict(set)
+    for chunk in rr.chunk.RrdReader(str(path)).stream():
+        batch = chunk.to_record_batch()
+        if "view" in batch.schema.names and any("Clear" in n for n in batch.schema.names):
+            cleared[chunk.entity_path.lstrip("/")].update(batch.column("view").to_pylist())
+    return cleared
+
+
 def test_each_view_is_a_step_with_its_entities(episode: Path, tmp_path: Path) -> None:
     result = read_episode(episode)
     cloud = dict(np.load(episode.with_suffix(".cloud.npz")))
@@ -55,6 +65,8 @@ def test_each_view_is_a_step_with_its_entities(episode: Path, tmp_path: Path) ->
     # last view (Rerun shows an entity's latest value): logged at every view.
     assert steps.get("world/next_target", set()) == views
     assert steps.get("world/candidates", set()) == views
+    cleared = _cleared(export_rerun(result, cloud, tmp_path / "again.rrd"))
+    assert cleared["world/next_target"] == cleared["world/candidates"] == {result.views}
     if result.grasp is not None:
         assert steps["world/grasp"] == {result.views}
 

@@ -274,6 +274,13 @@ def test_padded_rows_and_big_endian_images_give_the_same_view(
                                                       0.0, **kwargs)  # fmt: skip
         assert step is not None and step.points_seen == plain.points_seen
         np.testing.assert_array_equal(step.next_T_world_cam, plain.next_T_world_cam)
+    unset = FrameHandler(Explorer("fixed")).handle(mm.tobytes(), "16UC1", 640, 480, K,
+                                                   (640, 480), T, 0.0, step_bytes=0)  # fmt: skip
+    assert unset is not None  # step 0: a hand-built message that left it unset
+    inf = FrameHandler(Explorer("fixed"))
+    data = np.full((480, 640), np.inf, "<f4").tobytes()
+    assert inf.handle(data, "32FC1", 640, 480, K, (640, 480), T, 0.0) is None
+    assert "no depth return" in inf.log[-1] and inf.requested_T_world_cam is None
     short = FrameHandler(Explorer("fixed"))
     assert short.handle(mm.tobytes(), "16UC1", 640, 480, K, (640, 480), T, 0.0,
                         step_bytes=100) is None  # fmt: skip

@@ -449,9 +449,13 @@ def test_episode_config_rejects_flags_and_scales_of_the_wrong_kind(
         EpisodeConfig(object="bowl", pose=0, **{field: value})  # type: ignore[arg-type]
 
 
-def test_episode_config_takes_a_numpy_scale_as_a_float() -> None:
-    config = EpisodeConfig(object="bowl", pose=0, scale=np.int64(1))
-    assert type(config.scale) is float and config.scale == 1.0  # the record is JSON
+def test_episode_config_takes_numpy_numbers_as_python_ones(tmp_path: Path) -> None:
+    config = EpisodeConfig(object="bowl", pose=np.int64(0), scale=np.int64(1),
+                           radius_m=np.float32(0.5), robot="free", settle=False, max_views=1)
+    assert type(config.scale) is float and type(config.pose) is int  # the record is JSON
+    assert type(config.radius_m) is float
+    run_episode(config).write_json(tmp_path)  # written, not lost at the write
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".tmp")] == []
 
 
 def test_episode_config_accepts_seed_zero_and_rejects_unknown_robot() -> None:

@@ -79,11 +79,12 @@ class EpisodeConfig:
     stable_views: int = 1
 
     def __post_init__(self) -> None:
-        require(self, positive=("scale",), integers=(("stable_views", 1),))
+        require(self, positive=("scale", "radius_m", "step_deg"), integers=(("stable_views", 1),))
         for name in ("noise", "settle", "quantise"):  # Python's: the record is JSON
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name} must be True or False, got {getattr(self, name)!r}")
-        object.__setattr__(self, "scale", float(self.scale))  # a numpy number too, as JSON
+        for name in ("scale", "radius_m", "step_deg"):  # a numpy number too, as JSON's
+            object.__setattr__(self, name, float(getattr(self, name)))
         if isinstance(self.max_views, bool) or not isinstance(self.max_views, int):
             raise ConfigError(f"max_views must be an integer >= 1, got {self.max_views!r}")
         if self.max_views < 1:
@@ -91,6 +92,8 @@ class EpisodeConfig:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f"seed must be an integer >= 0, got {self.seed!r}")
         spawn_quat_wxyz(self.pose)  # raises ConfigError naming the valid range
+        object.__setattr__(self, "pose", int(self.pose))  # a numpy integer too, as JSON's
+        object.__setattr__(self, "stable_views", int(self.stable_views))
         if self.planner not in PLANNERS:
             raise ConfigError(f"unknown planner '{self.planner}'; valid: {', '.join(PLANNERS)}")
         check_detector_name(self.detector)  # raises ConfigError naming what is valid
@@ -337,11 +340,12 @@ class EpisodeResult:
         try:
             folder.mkdir(parents=True, exist_ok=True)
             path = folder / self.file_name()
+            text = json.dumps(self.to_dict(), indent=1)  # before any file: all or nothing
             if self.fused is not None:
                 self._write_cloud(path.with_suffix(".cloud.npz"))
             fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".json")
             with os.fdopen(fd, "w") as fh:
-                json.dump(self.to_dict(), fh, indent=1)
+                fh.write(text)
             os.chmod(tmp, 0o644)
             os.replace(tmp, path)
         except OSError as exc:

@@ -204,16 +204,14 @@ def has_return(depth: npt.NDArray[Any]) -> bool:
         return bool(np.any(np.isfinite(depth) & (depth > 0)))
 
 
-def _require_returns(depth: npt.NDArray[np.float32]) -> None:
-    """A ``FrameError`` unless some pixel of ``depth`` (metres, before the robot mask) is a
-    return: an image with none is no view of anything (a camera warming up, a dropped frame),
-    and taking it as a view would move the planner on past a view never seen."""
-    if has_return(depth):
-        return
+def _no_return_error(depth: npt.NDArray[np.float32]) -> FrameError:
+    """The ``FrameError`` of an image without a return (``has_return`` False): it is no view
+    of anything (a camera warming up, a dropped frame), and taking it as a view would move the
+    planner on past a view never seen."""
     with np.errstate(invalid="ignore"):
         negative = int(np.count_nonzero(np.isfinite(depth) & (depth < 0)))
     why = f"; {negative} pixels are negative: a sign flipped?" if negative else ""
-    raise FrameError(
+    return FrameError(
         f"the depth image has no return: no pixel is finite and > 0 (0, NaN and inf are no"
         f" return){why}; nothing was fused and the explorer is unchanged: pass the next frame"
         " (a camera's first frames can be empty)"
@@ -484,6 +482,7 @@ class Explorer:
         self._visited: list[FloatArray] = []
         self._lost = 0
         self._broken = ""  # why a frame raised part-way (observe refuses frames after it)
+        self._frame_had_return = True  # the last frame had a return before the robot mask
         self.stop_reason: ExplorerStopReason | None = None
         if principal_point_tolerance is not None and not (
             is_number(principal_point_tolerance) and 0 < principal_point_tolerance <= 0.5
@@ -566,8 +565,10 @@ class Explorer:
                     f"robot_mask must be a bool array of the depth image's shape {depth.shape},"
                     f" got {mask.dtype} {mask.shape}"
                 )
-        if self.empty_frames == "refuse":
-            _require_returns(depth)  # before the mask: a view the arm blocks is a view
+        returns = has_return(depth)  # before the mask: a view the arm blocks is a view
+        if not returns and self.empty_frames == "refuse":
+            raise _no_return_error(depth)
+        self._frame_had_return = returns
         if robot_mask is not None:
             robot = int(np.count_nonzero(mask))
             if robot:
@@ -637,7 +638,7 @@ class Explorer:
             " camera's pose in the world frame (its optical frame, in metres), not its inverse"
         )
         if seg.status == "no_depth":
-            if robot:  # the image had returns, all under the mask
+            if self._frame_had_return:  # every return under the mask
                 return f": robot_mask covers every pixel with a return ({robot} masked)"
             return ": the depth image has no return (every pixel 0, NaN or inf)"
         if seg.status == "empty_workspace":

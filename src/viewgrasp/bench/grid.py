@@ -46,6 +46,7 @@ from ..truth.verify import verify_episode
 from .results import (
     EPISODE_COLUMNS,
     MOTION_COLUMNS,
+    RECORD_SHA256_SQL,
     BenchmarkError,
     Summary,
     io_errors,
@@ -474,7 +475,7 @@ class _Store:
         """The mesh file's SHA-256s each of ``objects`` had when its stored episodes ran
         (objects without a stored episode, or not files, are left out)."""
         sql = (
-            "SELECT DISTINCT json_extract(episode_json, '$.object_sha256') FROM episodes"
+            f"SELECT DISTINCT {RECORD_SHA256_SQL} FROM episodes"
             " WHERE object = ? AND status = 'ok' AND episode_json IS NOT NULL"
         )
         out: dict[str, set[str]] = {}

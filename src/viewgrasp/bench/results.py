@@ -313,6 +313,16 @@ def _read_folder(
     return meta, rows, bound
 
 
+#: A stored record's ``object_sha256`` (NULL when it has none), read from its text as
+#: ``json.dumps`` writes it (``"object_sha256": "<64 hex digits>"``, a top-level key), not
+#: with SQLite's JSON functions: not every build has them, and they refuse the ``NaN`` that
+#: Python's JSON writes where a record holds one.
+RECORD_SHA256_SQL: Final = (
+    "CASE WHEN instr(episode_json, '\"object_sha256\": \"') > 0 THEN"
+    " substr(episode_json, instr(episode_json, '\"object_sha256\": \"') + 18, 64) END"
+)
+
+
 def _mesh_files_by_content(folders: Sequence[Path]) -> dict[Path, dict[str, str]]:
     """Per folder, its mesh files to rename: a file whose content (the episodes'
     ``object_sha256``) an earlier folder holds under another path (a folder moved, or run on
@@ -323,7 +333,7 @@ def _mesh_files_by_content(folders: Sequence[Path]) -> dict[Path, dict[str, str]
             the runs: pooled, two objects would count as one).
     """
     sql = (
-        "SELECT DISTINCT object, json_extract(episode_json, '$.object_sha256') FROM episodes"
+        f"SELECT DISTINCT object, {RECORD_SHA256_SQL} FROM episodes"
         " WHERE status = 'ok' AND episode_json IS NOT NULL"
     )
     path_of: dict[str, tuple[str, Path]] = {}  # content -> the first path and its folder

@@ -33,7 +33,9 @@ from .._errors import MeshError
 from .._validate import is_number
 from .objects import ObjectSpec
 
-__all__ = ["MASSES_FILE", "YCB_MASS_KG", "known_mass_kg", "published_mass_kg"]
+__all__ = [
+    "MASSES_FILE", "YCB_MASS_KG", "known_mass_kg", "published_mass_kg", "unmatched_mass_names"
+]
 
 #: The file beside a user's meshes that gives their masses (module doc).
 MASSES_FILE: Final = "masses.json"

@@ -21,16 +21,17 @@ _PALETTE = (
 
 
 FAILED_GREY = "#c8c8c8"
+#: A cell where grasps were found and none held (a wrong stop), apart from one where none was found.
+WRONG_STOP_ROSE = "#efc3bd"
+
+
 def grasp_rgb(verified: bool | None, lifted: bool | None) -> tuple[float, float, float]:
-    """A grasp's colour in the exports and viewers: green when it held on the true object
-    (verified and lifted), red when a check failed, grey when it was not checked."""
+    """A grasp's colour in the MCAP and Rerun exports: green when it held on the true object
+    (verified and lifted), red when a check failed, grey when its holding is unknown (not
+    checked, or verified and not lifted: ``--no-lift``)."""
     if verified is None or (verified and lifted is None):
         return (0.6, 0.6, 0.6)
     return (0.1, 0.8, 0.2) if verified and lifted else (0.9, 0.2, 0.2)
-
-
-#: A cell where grasps were found and none held (a wrong stop), apart from one where none was found.
-WRONG_STOP_ROSE = "#efc3bd"
 
 
 def unique_in_order(values: Iterable[str]) -> list[str]:
