@@ -124,3 +124,22 @@ def test_with_min_wall_points_a_pair_needs_both_its_walls_seen() -> None:
     assert make_detector("antipodal2-flat3").config.flat.min_wall_points == 3  # type: ignore[attr-defined]
     with pytest.raises(ConfigError, match="min_wall_points"):
         FlatPairsConfig(min_wall_points=-1)
+
+
+def test_with_max_edge_tilt_a_pair_needs_the_top_level_by_its_walls() -> None:
+    # A 25 mm bar's top seen with vertical normals (a square edge) keeps its pairs; with normals
+    # tilting outward toward its long sides (a rounded top: the pad's first touch would be a
+    # slope; 80 deg at the sides, about 40 on average 3-10 mm inside them) it keeps none across
+    # them; without normals the test is not made.
+    points = bar_points((0.12, 0.025, 0.006))
+    up = np.tile([0.0, 0.0, 1.0], (len(points), 1))
+    across = np.clip(points[:, 1] / 0.0125, -1.0, 1.0)  # -1 and 1 at the long sides
+    tilt = np.radians(80.0) * across
+    rounded = np.column_stack([np.zeros(len(points)), np.sin(tilt), np.cos(tilt)])
+    square = pairs_of(points, normals_world=up, max_edge_tilt_deg=30.0)
+    assert len(square) and len(square) == len(pairs_of(points))
+    assert len(pairs_of(points, normals_world=rounded, max_edge_tilt_deg=30.0)) == 0
+    assert len(pairs_of(points, max_edge_tilt_deg=30.0)) == len(square)  # no normals given
+    with pytest.raises(ConfigError, match=r"flat_max_edge_tilt_deg must be None or a number"):
+        make_detector("antipodal2-flatlast8-edge0")
+    assert make_detector("antipodal2-flatlast8-edge30").config.flat_max_edge_tilt_deg == 30.0

@@ -213,6 +213,10 @@ class AntipodalDetectorConfig:
             above), with the hand held back as far as the fingertips need; None: not tried.
         flat_last_resort: the flat pairs only as a last resort (``last_resort``: when the
             exploration would end without a grasp), not at every view without a pair.
+        flat_max_edge_tilt_deg: a flat pair is kept only when the seen top near each of its
+            walls is level: the fused normals of the band's upper points 3-10 mm inside the
+            contact tilt from vertical by at most this on average (a bevelled or rounded edge,
+            where a pad's first touch is a slope, tilts them); None: not asked.
     """
 
     friction_coef: float = 0.5
@@ -258,6 +262,7 @@ class AntipodalDetectorConfig:
     tip_offsets_m: tuple[float, ...] = ()
     flat: FlatPairsConfig | None = None
     flat_last_resort: bool = False
+    flat_max_edge_tilt_deg: float | None = None
 
     def __post_init__(self) -> None:
         require(
@@ -285,6 +290,12 @@ class AntipodalDetectorConfig:
                 f" {self.tip_offsets_m!r}"
             )
         object.__setattr__(self, "tip_offsets_m", tuple(float(v) for v in offsets))
+        tilt = self.flat_max_edge_tilt_deg
+        if tilt is not None and not (is_number(tilt) and 0 < tilt <= 90):
+            raise ConfigError(
+                "AntipodalDetectorConfig.flat_max_edge_tilt_deg must be None or a number in"
+                f" (0, 90] deg, got {tilt!r}"
+            )
         fine = self.fine_smooth_radius_m
         if fine is not None and not (is_number(fine) and 0 < fine < self.smooth_radius_m):
             raise ConfigError(
@@ -386,6 +397,8 @@ class _Prepared:
     load: LoadEstimate | None  # the object's estimated mass and centre (``check_load``)
     #: The same cloud with the normals smoothed over ``fine_smooth_radius_m`` (or None).
     fine: _Prepared | None = field(default=None, repr=False, compare=False)
+    #: (N, 3) the fused normals of ``points`` (the flat pairs' edge test).
+    normals: FloatArray | None = field(default=None, repr=False, compare=False)
     #: ``_pairs`` of this cloud, once computed (``detect`` and ``uncertain_space`` share it).
     pairs: list[tuple[IndexArray, IndexArray, FloatArray]] = field(
         default_factory=list, repr=False, compare=False
@@ -496,7 +509,9 @@ class AntipodalDetector:
             )
             fine_smooth.setflags(write=False)
             fine = _Prepared(pts, vps, down, down_vps, fine_smooth, voxel_of, spacing, load)
-        return _Prepared(pts, vps, down, down_vps, smooth, voxel_of, spacing, load, fine)
+        return _Prepared(
+            pts, vps, down, down_vps, smooth, voxel_of, spacing, load, fine=fine, normals=nrm
+        )
 
     def candidates(self, cloud: FusedCloud) -> AntipodalCandidates:
         """Pairs passing the friction-cone and patch tests, by quality (no collision check).
@@ -653,6 +668,8 @@ class AntipodalDetector:
             max_width_m=grip.max_opening_m - cfg.width_margin_m,
             max_wall_tilt_deg=cfg.cone_half_angle_deg,
             config=cfg.flat,
+            normals_world=prep.normals,
+            max_edge_tilt_deg=cfg.flat_max_edge_tilt_deg,
         )
         if prep.load is not None and len(pairs):  # the load check of the cloud's own pairs
             centres = (pairs.contact_a_world + pairs.contact_b_world) / 2.0

@@ -141,15 +141,21 @@ def flat_pairs(
     max_width_m: float,
     max_wall_tilt_deg: float = math.degrees(math.atan(0.5)),
     config: FlatPairsConfig | None = None,
+    normals_world: npt.ArrayLike | None = None,
+    max_edge_tilt_deg: float | None = None,
 ) -> FlatPairs:
     """Pairs across the footprint of the low parts of (N, 3) seen points (module doc).
 
     ``max_wall_tilt_deg``: the friction cone's half-angle; the outline at each end of a pair
     must be within it of perpendicular to the line (``wall_tilt_deg``), or the implied wall's
-    normal would be outside the cone (a line cutting across a corner)."""
+    normal would be outside the cone (a line cutting across a corner). ``max_edge_tilt_deg``
+    (with ``normals_world``, the points' unit normals): each wall's top must be level
+    (``_edge_tilt_deg``)."""
     cfg = config or FlatPairsConfig()
     pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
-    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    finite = np.all(np.isfinite(pts), axis=1)
+    pts = pts[finite]
+    nrm = None if normals_world is None else np.asarray(normals_world, dtype=np.float64)[finite]
     if len(pts) < 3:
         return FlatPairs.none()
     height = pts[:, 2] - table_z_m
@@ -227,6 +233,14 @@ def flat_pairs(
     b = hi[:, None] * d + t_c[:, None] * e
     a[:, 2] = b[:, 2] = z
     pairs = FlatPairs(a, b, d, width, top, offset)
+    if max_edge_tilt_deg is not None and nrm is not None:
+        tilt = np.maximum(
+            *(_edge_tilt_deg(pts, nrm, c, side * d, e, table_z_m, half_pad) for c, side in
+              ((a, -1.0), (b, 1.0)))
+        )  # fmt: skip
+        level = tilt <= max_edge_tilt_deg
+        pairs = FlatPairs(*(np.asarray(getattr(pairs, f.name))[level] for f in fields(FlatPairs)))
+        a, b, d, e, walls = a[level], b[level], d[level], e[level], walls[level]
     if not cfg.min_wall_points:
         return pairs
     wall_top = table_z_m + walls
@@ -235,6 +249,33 @@ def flat_pairs(
     )
     keep = seen >= cfg.min_wall_points
     return FlatPairs(*(np.asarray(getattr(pairs, f.name))[keep] for f in fields(FlatPairs)))
+
+
+def _edge_tilt_deg(
+    points_world: FloatArray,
+    normals_world: FloatArray,
+    contacts_world: FloatArray,
+    outward: FloatArray,
+    across: FloatArray,
+    table_z_m: float,
+    half_pad_m: float,
+) -> FloatArray:
+    """(K,) mean tilt from vertical [deg] of the normals of the seen top by each of K walls:
+    the points of the pad's band 3-10 mm inside the contact (``outward`` points out of the
+    object there) and in the upper half of that strip's height; 90 where none is seen."""
+    out = np.full(len(contacts_world), 90.0)
+    vertical = np.abs(normals_world[:, 2])
+    for k, (c, o, e) in enumerate(zip(contacts_world, outward, across, strict=True)):
+        rel = points_world[:, :2] - c[:2]
+        inward = -(rel @ o[:2])
+        strip = (np.abs(rel @ e[:2]) <= half_pad_m) & (inward >= 0.003) & (inward < 0.010)
+        if not np.any(strip):
+            continue
+        height = points_world[:, 2] - table_z_m
+        upper = strip & (height > 0.5 * float(height[strip].max()))
+        cos = np.clip(vertical[upper], 0.0, 1.0)
+        out[k] = float(np.degrees(np.arccos(cos)).mean())
+    return out
 
 
 def _wall_points(

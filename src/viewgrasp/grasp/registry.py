@@ -40,7 +40,9 @@ changed, for ablations and to reproduce results measured with an earlier default
 - ``flat``: where no pair of the cloud gives a grasp, pairs across the footprint of an object
   lying flat (``grasp/flat.py``); ``flatlast``: the same only as a last resort, when the
   exploration would end without a grasp; ``flatN`` / ``flatlastN``: the same, with each implied
-  wall seen (at least N seen points on it where the pad would press: ``min_wall_points``).
+  wall seen (at least N seen points on it where the pad would press: ``min_wall_points``);
+  ``edgeDEG``: a flat pair only where the seen top by each wall is level, its normals tilted
+  DEG or less on average (``flat_max_edge_tilt_deg``).
 
 An option may be given once.
 """
@@ -88,7 +90,7 @@ ANTIPODAL_OPTIONS: Final = (
     *("noload", "load"),
     "loadRHO",
     *("muX", "minwMM", "inconeX", "smoothMM", "fineMM", "tipsMM", "flat", "flatlast"),
-    *("flatN", "flatlastN"),
+    *("flatN", "flatlastN", "edgeDEG"),
 )
 
 
@@ -152,6 +154,8 @@ def _antipodal_option(base: AntipodalDetectorConfig, option: str) -> dict[str, A
             if option.startswith(prefix) and option.removeprefix(prefix).isdigit():
                 walls = FlatPairsConfig(min_wall_points=int(option.removeprefix(prefix)))
                 return {"flat": walls, "flat_last_resort": last}
+        if option.startswith("edge"):
+            return {"flat_max_edge_tilt_deg": float(option.removeprefix("edge"))}
         if option.startswith("incone"):
             return {"min_patch_in_cone": float(option.removeprefix("incone"))}
         if option.startswith("smooth"):
