@@ -465,3 +465,30 @@ def test_pooled_folders_take_a_moved_mesh_for_the_same_object(
     code, _, err = run_cli(["summary", str(tmp_path / "bench_b"), str(tmp_path / "bench_c")],
                            capsys)  # fmt: skip
     assert code == 2 and "differs between" in err and "SHA-256 changed" in err
+
+
+def test_graspable_writes_the_feasibility_of_ones_own_meshes_for_the_summary(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # graspable's answers, added to one table mesh by mesh, give a benchmark of those meshes
+    # its holds / feasible column.
+    box, cube = tmp_path / "box.stl", tmp_path / "cube.stl"
+    trimesh.creation.box(extents=(0.05, 0.03, 0.12)).export(box)
+    trimesh.creation.box(extents=(0.12, 0.12, 0.12)).export(cube)  # too wide for the gripper
+    table = tmp_path / "feasible.csv"
+    for mesh in (box, cube, box):  # the box twice: its row is replaced, not repeated
+        code, _, err = run_cli(["graspable", str(mesh), "--poses", "0", "--feasible-csv",
+                                str(table)], capsys)  # fmt: skip
+        assert code == 0, err
+    lines = table.read_text().splitlines()
+    assert lines == ["object,pose,seed,feasible", f"{box},0,0,True", f"{cube},0,0,False"]
+    code, text, err = run_cli(["benchmark", "--objects", f"{box},{cube}", "--poses", "0",
+                               "--planners", "fixed", "--robot", "free", "--verify",
+                               "--feasibility", str(table), "--out", str(tmp_path / "b")],
+                              capsys)  # fmt: skip
+    assert code == 0, err
+    all_row = next(line for line in text.splitlines() if line.startswith("fixed    all"))
+    assert "/1 (" in all_row  # holds over the 1 feasible episode
+    code, _, err = run_cli(["graspable", str(box), "--scale", "0.5", "--feasible-csv",
+                            str(table)], capsys)  # fmt: skip
+    assert code == 2 and "--feasible-csv takes a mesh in metres" in err

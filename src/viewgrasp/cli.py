@@ -268,6 +268,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     graspable.add_argument("--seed", type=_seed, default=0, help="settling and lift seed (0)")
     graspable.add_argument("--json", default="", help="also write the results to this file")
+    graspable.add_argument(
+        "--feasible-csv",
+        default="",
+        help="also add the poses to this feasibility table (object, pose, seed, feasible; rows"
+        " of the same key replaced), for `benchmark --feasibility` and `summary --feasibility`:"
+        " the summary's holds / feasible for your own meshes",
+    )
 
     objects = sub.add_parser("objects", help="list the object catalogue with sizes")
     objects.add_argument(
@@ -605,8 +612,18 @@ def _cmd_graspable(args: argparse.Namespace) -> int:
 
     poses = parse_int_range(args.poses, name="--poses", minimum=0, maximum=9)
     resolve_object(args.object, scale=args.scale)  # a wrong name or mesh fails before any work
-    if args.json:
-        _require_writable(args.json)
+    if args.feasible_csv and args.scale != 1.0:
+        raise ConfigError(
+            "--feasible-csv takes a mesh in metres (--scale 1): benchmark takes meshes as they"
+            " are, so a scaled mesh's rows would match no episode"
+        )
+    for out in (args.json, args.feasible_csv):
+        if out:
+            _require_writable(out)
+    if args.feasible_csv and Path(args.feasible_csv).is_file():
+        from .bench.results import read_feasibility
+
+        read_feasibility(args.feasible_csv)  # a table it would add to, checked first
     rows = []
     print(f"{'pose':>4}  {'holds':<5}  {'width':>7}  {'held back':>9}  {'checked':>7}"
           f"  {'lifted':>6}  {'time':>6}  settling")  # fmt: skip
@@ -641,7 +658,33 @@ def _cmd_graspable(args: argparse.Namespace) -> int:
                 f"cannot write --json {args.json}: {exc.strerror} (the results are printed above)"
             ) from None
         print(f"results written to {args.json}")
+    if args.feasible_csv:
+        _add_feasibility(args.feasible_csv, args.object, args.seed, rows)
+        print(f"feasibility added to {args.feasible_csv}")
     return 0
+
+
+def _add_feasibility(path: str, name: str, seed: int, rows: list[dict[str, Any]]) -> None:
+    """Add the searched poses to a feasibility table (object as a benchmark stores it, pose,
+    seed, feasible), replacing its rows of the same keys; a pose that could not settle is
+    left out (its episodes end settle_failed, and no bound covers them)."""
+    import csv
+    import io
+
+    from .bench.grid import canonical_object
+    from .bench.results import read_feasibility, write_text_atomic
+
+    table = read_feasibility(path) if Path(path).is_file() else {}
+    key_object = canonical_object(name)
+    for row in rows:
+        if row.get("holds") is not None:
+            table[(key_object, int(row["pose"]), seed)] = bool(row["holds"])
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(["object", "pose", "seed", "feasible"])
+    writer.writerows([o, p, s, f] for (o, p, s), f in sorted(table.items()))
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(Path(path), text.getvalue())
 
 
 def _cmd_objects(args: argparse.Namespace) -> int:
