@@ -668,23 +668,15 @@ def _add_feasibility(path: str, name: str, seed: int, rows: list[dict[str, Any]]
     """Add the searched poses to a feasibility table (object as a benchmark stores it, pose,
     seed, feasible), replacing its rows of the same keys; a pose that could not settle is
     left out (its episodes end settle_failed, and no bound covers them)."""
-    import csv
-    import io
-
     from .bench.grid import canonical_object
-    from .bench.results import read_feasibility, write_text_atomic
+    from .bench.results import read_feasibility, write_feasibility
 
     table = read_feasibility(path) if Path(path).is_file() else {}
     key_object = canonical_object(name)
     for row in rows:
         if row.get("holds") is not None:
             table[(key_object, int(row["pose"]), seed)] = bool(row["holds"])
-    text = io.StringIO()
-    writer = csv.writer(text, lineterminator="\n")
-    writer.writerow(["object", "pose", "seed", "feasible"])
-    writer.writerows([o, p, s, f] for (o, p, s), f in sorted(table.items()))
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(Path(path), text.getvalue())
+    write_feasibility(path, table)
 
 
 def _cmd_objects(args: argparse.Namespace) -> int:

@@ -163,18 +163,24 @@ def _float_depth(depth: npt.NDArray[Any], depth_scale: float | None) -> npt.NDAr
     return depth if depth.dtype == np.float32 else depth.astype(np.float32)
 
 
+def _median_return(depth: npt.NDArray[Any]) -> float | None:
+    """The median of a depth image's returns (finite, > 0) on every 7th row and column, or
+    None when that sample holds none."""
+    sample = depth[::7, ::7]
+    with np.errstate(invalid="ignore"):
+        returns = sample[np.isfinite(sample) & (sample > 0)]
+    return float(np.median(returns)) if len(returns) else None
+
+
 def _plausible_metres(
     depth: npt.NDArray[np.float32], depth_scale: float | None, *, integer: bool
 ) -> None:
     """A ``DepthUnitError`` naming the likely unit unless the median return of ``depth`` (the
     robot's own pixels already 0) is a distance a depth camera of this kind sees, in metres
     (``integer``: the image came as integers, scaled by ``depth_scale``)."""
-    sample = depth[::7, ::7]
-    with np.errstate(invalid="ignore"):
-        returns = sample[np.isfinite(sample) & (sample > 0)]
-    if not len(returns):
+    median = _median_return(depth)
+    if median is None:
         return
-    median = float(np.median(returns))
     given = "" if depth_scale is None else f" after depth_scale={depth_scale!r}"
     if median > MAX_PLAUSIBLE_MEDIAN_DEPTH_M:
         raise DepthUnitError(
@@ -677,10 +683,8 @@ class Explorer:
         """A word on the depth unit when the frame's median return lies well beyond the
         workspace box's farthest corner from the camera (a camera whose unit is not 1 mm, a
         D405's 0.1 mm or an L515's 0.25 mm, read as millimetres), else ""."""
-        depth = frame.depth_m[::7, ::7]
-        with np.errstate(invalid="ignore"):
-            returns = depth[np.isfinite(depth) & (depth > 0)]
-        if not len(returns):
+        median = _median_return(frame.depth_m)
+        if median is None:
             return ""
         cfg = self.segmentation
         corners = np.array(
@@ -689,7 +693,6 @@ class Explorer:
              for z in (cfg.workspace_min_world[2], cfg.workspace_max_world[2])]
         )  # fmt: skip
         farthest = float(np.max(np.linalg.norm(corners - frame.T_world_cam[:3, 3], axis=1)))
-        median = float(np.median(returns))
         if median <= 1.5 * farthest:
             return ""
         return (

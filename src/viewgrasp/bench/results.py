@@ -323,6 +323,16 @@ RECORD_SHA256_SQL: Final = (
 )
 
 
+def write_feasibility(
+    path: str | os.PathLike[str], table: dict[tuple[str, int, int], bool]
+) -> None:
+    """Write a feasibility CSV as ``read_feasibility`` reads it, its rows sorted by key."""
+    rows = [[o, p, s, f] for (o, p, s), f in sorted(table.items())]
+    file = Path(path)
+    file.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(file, _csv(["object", "pose", "seed", "feasible"], rows))
+
+
 def _mesh_files_by_content(folders: Sequence[Path]) -> dict[Path, dict[str, str]]:
     """Per folder, its mesh files to rename: a file whose content (the episodes'
     ``object_sha256``) an earlier folder holds under another path (a folder moved, or run on

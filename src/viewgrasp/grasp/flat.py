@@ -108,6 +108,10 @@ class FlatPairs:
     def __len__(self) -> int:
         return len(self.width_m)
 
+    def select(self, keep: npt.NDArray[np.bool_]) -> FlatPairs:
+        """The pairs where ``keep`` is True, in their order."""
+        return FlatPairs(*(np.asarray(getattr(self, f.name))[keep] for f in fields(FlatPairs)))
+
     @classmethod
     def none(cls) -> FlatPairs:
         """No pair."""
@@ -239,7 +243,7 @@ def flat_pairs(
               ((a, -1.0), (b, 1.0)))
         )  # fmt: skip
         level = tilt <= max_edge_tilt_deg
-        pairs = FlatPairs(*(np.asarray(getattr(pairs, f.name))[level] for f in fields(FlatPairs)))
+        pairs = pairs.select(level)
         a, b, d, e, walls = a[level], b[level], d[level], e[level], walls[level]
     if not cfg.min_wall_points:
         return pairs
@@ -247,8 +251,7 @@ def flat_pairs(
     seen = np.minimum(
         *(_wall_points(pts, c, d, e, wall_top, table_z_m, half_pad, cfg) for c in (a, b))
     )
-    keep = seen >= cfg.min_wall_points
-    return FlatPairs(*(np.asarray(getattr(pairs, f.name))[keep] for f in fields(FlatPairs)))
+    return pairs.select(seen >= cfg.min_wall_points)
 
 
 def _edge_tilt_deg(
@@ -265,13 +268,13 @@ def _edge_tilt_deg(
     object there) and in the upper half of that strip's height; 90 where none is seen."""
     out = np.full(len(contacts_world), 90.0)
     vertical = np.abs(normals_world[:, 2])
+    height = points_world[:, 2] - table_z_m
     for k, (c, o, e) in enumerate(zip(contacts_world, outward, across, strict=True)):
         rel = points_world[:, :2] - c[:2]
         inward = -(rel @ o[:2])
         strip = (np.abs(rel @ e[:2]) <= half_pad_m) & (inward >= 0.003) & (inward < 0.010)
         if not np.any(strip):
             continue
-        height = points_world[:, 2] - table_z_m
         upper = strip & (height > 0.5 * float(height[strip].max()))
         cos = np.clip(vertical[upper], 0.0, 1.0)
         out[k] = float(np.degrees(np.arccos(cos)).mean())

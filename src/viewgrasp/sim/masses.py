@@ -25,9 +25,8 @@ from __future__ import annotations
 
 import difflib
 import json
-import math
 from pathlib import Path
-from typing import Final
+from typing import Any, Final
 
 from .._errors import MeshError
 from .._validate import is_number
@@ -114,6 +113,26 @@ def published_mass_kg(spec: ObjectSpec) -> float | None:
     return None if mass is None else mass * spec.scale**3
 
 
+def _mass_table(table: Path) -> dict[str, Any]:
+    """A ``masses.json`` as read: a JSON object of file names (its values unchecked).
+
+    Raises:
+        MeshError: the file cannot be read, is no JSON, or is not such an object (none there:
+            ``{}``).
+    """
+    if not table.is_file():
+        return {}
+    try:
+        data = json.loads(table.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise MeshError(f"cannot read the masses in '{table}': {exc}") from None
+    if not isinstance(data, dict):
+        raise MeshError(
+            f"'{table}' must map mesh file names to masses in kg, e.g. {{\"part.stl\": 0.25}}"
+        )
+    return data
+
+
 def unmatched_mass_names(folder: str | Path) -> str:
     """The names a folder's ``masses.json`` gives that are no file of the folder, each with the
     close name of a file it does not name ("did you mean"), as one sentence; "" when every
@@ -121,10 +140,8 @@ def unmatched_mass_names(folder: str | Path) -> str:
     estimate; a stale one (a scan deleted) is harmless."""
     table = Path(folder) / MASSES_FILE
     try:
-        data = json.loads(table.read_text())
-    except (OSError, UnicodeDecodeError, ValueError):
-        return ""
-    if not isinstance(data, dict):
+        data = _mass_table(table)
+    except MeshError:  # said by known_mass_kg, for the files it names
         return ""
     unknown = sorted(str(k) for k in data if not (table.parent / str(k)).is_file())
     if not unknown:
@@ -151,17 +168,10 @@ def known_mass_kg(spec: ObjectSpec) -> float | None:
     table = Path(spec.path).parent / MASSES_FILE
     if not table.is_file():
         return None
-    example = '{"part.stl": 0.25}'
-    try:
-        data = json.loads(table.read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise MeshError(f"cannot read the masses in '{table}': {exc}") from None
-    if not isinstance(data, dict):
-        raise MeshError(f"'{table}' must map mesh file names to masses in kg, e.g. {example}")
-    value = data.get(Path(spec.path).name)
+    value = _mass_table(table).get(Path(spec.path).name)
     if value is None:
         return None
-    if not (is_number(value) and math.isfinite(value) and value > 0):
+    if not (is_number(value) and value > 0):  # is_number: finite
         raise MeshError(
             f"'{table}': the mass of '{Path(spec.path).name}' must be a number of kg > 0, got"
             f" {value!r}"
