@@ -16,7 +16,7 @@ import trimesh
 from clouds import hand_grasp
 from viewgrasp import ConfigError, MeshError
 from viewgrasp.geometry import make_pose, matrix_to_quat_wxyz, quantise_pose, quat_wxyz_to_matrix
-from viewgrasp.sim.collision_shape import collision_shape, collision_shape_path
+from viewgrasp.sim.collision_shape import collision_shape, collision_shape_path, overhang_m
 from viewgrasp.sim.objects import ObjectSpec, PlacedObject, placed_at, resolve_object
 from viewgrasp.sim.physics import PhysicsConfig, on_grid
 from viewgrasp.sim.settle import rested, settle
@@ -320,6 +320,39 @@ def test_vhacd_cache_second_call_is_a_hit(cache: Path) -> None:
     assert np.abs(hulls.max(axis=0) - mesh.bounds[1]).max() < 1e-3
     with pytest.raises(ConfigError):
         collision_shape(mesh, cache_dir=cache, resolution=10)
+
+
+def test_vhacd_options_get_their_own_cache_file_and_are_checked(cache: Path) -> None:
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.03)
+    plain = collision_shape(mesh, cache_dir=cache)
+    finer = collision_shape(mesh, cache_dir=cache, concavity=0.0002, max_vertices_per_hull=256)
+    assert finer.path != plain.path and finer.kind == "vhacd"
+    again = collision_shape(mesh, cache_dir=cache, concavity=0.0002, max_vertices_per_hull=256)
+    assert again.cache_hit and again.path == finer.path
+    for bad in ({"concavity": 0.0}, {"concavity": float("nan")}, {"max_vertices_per_hull": 2}):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            collision_shape(mesh, cache_dir=cache, **bad)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="vhacd_concavity"):
+        PhysicsConfig(vhacd_concavity=-1.0)
+    with pytest.raises(ConfigError, match="vhacd_max_vertices_per_hull"):
+        PhysicsConfig(vhacd_max_vertices_per_hull=True)  # type: ignore[arg-type]
+
+
+def test_overhang_is_the_depth_inside_the_hulls_and_negative_outside() -> None:
+    cube = trimesh.creation.box((0.02, 0.02, 0.02)).vertices  # one hull, |x|, |y|, |z| <= 1 cm
+    points = np.array([[0.01, 0.0, 0.0], [0.007, 0.0, 0.0], [0.013, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    assert np.allclose(overhang_m([cube], points), [0.0, 0.003, -0.003, 0.01])
+    # An L of two boxes as one convex hull bridges the inside corner: the shape is fatter there.
+    arms = (((0.06, 0.02, 0.08), [0.02, 0.0, 0.0]), ((0.02, 0.06, 0.08), [0.0, 0.02, 0.0]))
+    l_shape = trimesh.util.concatenate(
+        [trimesh.creation.box(e, transform=make_pose(np.eye(3), c)) for e, c in arms]
+    )
+    corner = np.array([[0.01, 0.01, 0.0]])  # the L's inside corner, on the true surface
+    # One hull: the corner lies 2 cm inside its nearest faces (x = -1 cm and y = -1 cm; the
+    # bridging face is (6 - 2) / sqrt(2) = 2.8 cm away), where the true surface has none.
+    one_hull = overhang_m([l_shape.vertices], corner)[0]
+    two_hulls = overhang_m([m.vertices for m in l_shape.split(only_watertight=False)], corner)[0]
+    assert one_hull == pytest.approx(0.02) and abs(two_hulls) < 1e-9
 
 
 def test_configs_check_their_ranges() -> None:

@@ -266,3 +266,22 @@ def test_the_arm_is_drawn_at_the_last_view_for_the_panda_only(
             tmp_path / "free" / free.file_name(), tmp_path / "free.html"
         ).read_text()
     )
+
+
+def test_the_hand_is_coloured_by_whether_the_grasp_held(tmp_path: Path) -> None:
+    result = run_episode(EpisodeConfig(object="003_cracker_box", pose=4, planner="fixed"))
+    assert result.grasp is not None  # the README's demo episode
+    record = json.loads(result.write_json(tmp_path).read_text())
+    cases = {(True, True): "held", (True, False): "failed", (False, True): "failed"}
+    cases[(None, None)] = cases[(True, None)] = "unchecked"
+    colours = {"held": (0.1, 0.8, 0.2), "failed": (0.9, 0.2, 0.2), "unchecked": (0.6, 0.6, 0.6)}
+    for k, ((verified, lifted), verdict) in enumerate(cases.items()):
+        path = tmp_path / f"case{k}" / "episode.json"
+        path.parent.mkdir()
+        path.write_text(json.dumps({**record, "grasp_verified": verified, "grasp_lifted": lifted}))
+        data = _page_data(write_episode_page(path).read_text())
+        rgb = np.array(colours[verdict])
+        assert np.allclose(_layer(data, "palm")["color"][:3], rgb)
+        assert np.allclose(_layer(data, "left finger")["color"][:3], 0.6 * rgb)
+        (label,) = [lab for lab in data["labels"] if lab["group"] == "gripper"]
+        assert label["text"] == f"grasp ({verdict})"

@@ -158,7 +158,7 @@ class FrameHandler:
             dtype, scale = ENCODINGS[encoding]
             if is_bigendian:
                 dtype = dtype.newbyteorder(">")
-            row = int(step_bytes or width * dtype.itemsize)
+            row = _row_bytes(step_bytes, width, dtype.itemsize)
             depth = np.ndarray(
                 (height, width), dtype=dtype, buffer=data, strides=(row, dtype.itemsize)
             )
@@ -242,7 +242,7 @@ class FrameHandler:
             return "size", (f"depth image is {width}x{height} but its CameraInfo says "
                             f"{info_size[0]}x{info_size[1]}")  # fmt: skip
         pixel = ENCODINGS[encoding][0].itemsize
-        row = step_bytes or width * pixel  # 0: a message that left it unset
+        row = _row_bytes(step_bytes, width, pixel)
         if row < width * pixel:
             return "step", (f"depth image's step is {row} bytes a row, fewer than its {width}"
                             f" {encoding} pixels take ({width * pixel})")  # fmt: skip
@@ -255,6 +255,12 @@ class FrameHandler:
             return "stale", (f"frame at {stamp_s:.3f} s is not newer than the last view's "
                              f"({self.last_stamp_s:.3f} s): skipped")  # fmt: skip
         return None
+
+
+def _row_bytes(step_bytes: int | None, width: int, pixel_bytes: int) -> int:
+    """The bytes of an image row: the Image's ``step``, or the pixels' bytes where it is None
+    or 0 (a message that left it unset)."""
+    return int(step_bytes or width * pixel_bytes)
 
 
 def _offset(

@@ -22,7 +22,7 @@ import trimesh
 
 from .._errors import ConfigError, MeshError
 from .._pybullet import pybullet
-from .._validate import is_number, require, require_float_fields
+from .._validate import is_integer, is_number, require, require_float_fields
 from ..geometry import (
     compose_poses,
     invert_pose,
@@ -86,6 +86,10 @@ class PhysicsConfig:
     fell_off_z_m: float = -0.05
     fell_through_z_m: float = -0.01
     vhacd_resolution: int = 100_000  # see collision_shape
+    #: V-HACD's concavity and vertices a hull (None: its defaults, 0.0025 and 64); finer
+    #: shapes lie closer to the mesh (``benchmarks/lift_shape.py`` measures how close).
+    vhacd_concavity: float | None = None
+    vhacd_max_vertices_per_hull: int | None = None
     cache_dir: Path | None = None  # None: $VIEWGRASP_CACHE/vhacd or ~/.cache/viewgrasp/vhacd
 
     def __post_init__(self) -> None:
@@ -98,6 +102,16 @@ class PhysicsConfig:
             if not (is_number(value) and 0 <= value <= 1e-2):
                 raise ConfigError(f"PhysicsConfig.{name} is in [0, 0.01] (0: off), got {value!r}")
         require(self, integers=(("vhacd_resolution", 10_000),))
+        concavity, vertices = self.vhacd_concavity, self.vhacd_max_vertices_per_hull
+        if concavity is not None and not (is_number(concavity) and 0 < concavity <= 1):
+            raise ConfigError(
+                f"PhysicsConfig.vhacd_concavity is None or in (0, 1], got {concavity!r}"
+            )
+        if vertices is not None and not (is_integer(vertices) and 4 <= vertices <= 1024):
+            raise ConfigError(
+                "PhysicsConfig.vhacd_max_vertices_per_hull is None or an integer in [4, 1024],"
+                f" got {vertices!r}"
+            )
         if self.min_mass_kg > self.max_mass_kg:
             raise ConfigError("PhysicsConfig.min_mass_kg must not exceed max_mass_kg")
         (x0, x1), (y0, y1) = self.table_x_range_m, self.table_y_range_m
@@ -201,9 +215,14 @@ def mesh_in_object_frame(placed: PlacedObject) -> trimesh.Trimesh:
 
 def object_collision_shape(placed: PlacedObject, cfg: PhysicsConfig) -> CollisionShape | str:
     """The object's collision shape, or why there is none."""
-    options = {"cache_dir": cfg.cache_dir, "resolution": cfg.vhacd_resolution}
     try:
-        return collision_shape(mesh_in_object_frame(placed), **options)  # type: ignore[arg-type]
+        return collision_shape(
+            mesh_in_object_frame(placed),
+            cache_dir=cfg.cache_dir,
+            resolution=cfg.vhacd_resolution,
+            concavity=cfg.vhacd_concavity,
+            max_vertices_per_hull=cfg.vhacd_max_vertices_per_hull,
+        )
     except MeshError as exc:
         return str(exc)
 

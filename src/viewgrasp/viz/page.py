@@ -40,6 +40,7 @@ from .episode_scene import (
     sphere_segments,
     table_segments,
 )
+from .style import grasp_rgb, grasp_verdict
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -126,7 +127,9 @@ def _page_data(scene: EpisodeScene) -> dict[str, Any]:
         ]
     if scene.gripper_boxes is not None and scene.contacts is not None:
         names = ("palm", "left finger", "right finger")
-        shades = ((0.55, 0.58, 0.62), (0.32, 0.34, 0.40), (0.32, 0.34, 0.40))
+        r = scene.result
+        hand = np.asarray(grasp_rgb(r.grasp_verified, r.grasp_lifted))
+        shades = (hand, 0.6 * hand, 0.6 * hand)  # the fingers darker, apart from the palm
         for box, name, rgb in zip(scene.gripper_boxes, names, shades, strict=True):
             layers.append(
                 _layer("tris", name, "gripper", box, rgba=(*rgb, 1.0), indices=BOX_FACES)
@@ -137,7 +140,10 @@ def _page_data(scene: EpisodeScene) -> dict[str, Any]:
         layers.append(_layer("lines", "closing line", "contacts", q, rgb=_RED))
         layers.append(_layer("points", "contacts", "contacts", q, rgb=_RED, size=9))
         grasp_at = scene.gripper_boxes[0].mean(axis=0).tolist()
-        labels.append({"text": "grasp", "pos": grasp_at, "group": "gripper", "color": "#b3261e"})
+        verdict = grasp_verdict(r.grasp_verified, r.grasp_lifted)
+        text = f"grasp ({verdict})"
+        label = {"text": text, "pos": grasp_at, "group": "gripper", "color": _hex(0.6 * hand)}
+        labels.append(label)
     return {
         "layers": layers,
         "labels": labels,

@@ -23,6 +23,7 @@ from .episode_scene import (
     sphere_segments,
     table_segments,
 )
+from .style import grasp_rgb, grasp_verdict
 
 
 def episode_snapshot_figure(scene: EpisodeScene) -> Figure:
@@ -33,6 +34,8 @@ def episode_snapshot_figure(scene: EpisodeScene) -> Figure:
     fig = Figure(figsize=(13.0, 6.2), layout="constrained")
     title, _ = header(scene)
     verdict = {None: "not checked", True: "yes", False: "no"}
+    hand = grasp_rgb(r.grasp_verified, r.grasp_lifted)
+    held = grasp_verdict(r.grasp_verified, r.grasp_lifted)
     fig.suptitle(
         f"{html.unescape(title)}: {r.outcome} after {r.views} view(s);"
         f" grasp verified: {verdict[r.grasp_verified]}, lifted: {verdict[r.grasp_lifted]}",
@@ -82,7 +85,7 @@ def episode_snapshot_figure(scene: EpisodeScene) -> Figure:
             ax.add_collection3d(
                 Poly3DCollection(
                     np.concatenate(faces),
-                    facecolors=(0.45, 0.47, 0.52, 0.55),
+                    facecolors=(*hand, 0.55),
                     edgecolors=(0.1, 0.1, 0.1, 0.6),
                     linewidths=0.3,
                 )
@@ -109,6 +112,10 @@ def episode_snapshot_figure(scene: EpisodeScene) -> Figure:
             for k in range(K)
         ]
         handles.append(Line2D([], [], color="#d62728", linewidth=2, label="grasp closing line"))
+        if scene.gripper_boxes is not None:
+            label = f"hand: {held}"
+            square = Line2D([], [], color=hand, label=label, marker="s", linestyle="")
+            handles.append(square)
         fig.legend(
             handles=handles, loc="outside lower center", ncols=min(len(handles), 11), fontsize=8
         )

@@ -26,12 +26,19 @@ WRONG_STOP_ROSE = "#efc3bd"
 
 
 def grasp_rgb(verified: bool | None, lifted: bool | None) -> tuple[float, float, float]:
-    """A grasp's colour in the MCAP and Rerun exports: green when it held on the true object
-    (verified and lifted), red when a check failed, grey when its holding is unknown (not
-    checked, or verified and not lifted: ``--no-lift``)."""
+    """A grasp's colour in the MCAP and Rerun exports, the episode page and its PNG: green
+    when it held on the true object (verified and lifted), red when a check failed, grey when
+    its holding is unknown (not checked, or verified and not lifted: ``--no-lift``)."""
+    return {"held": (0.1, 0.8, 0.2), "failed": (0.9, 0.2, 0.2)}.get(
+        grasp_verdict(verified, lifted), (0.6, 0.6, 0.6)
+    )
+
+
+def grasp_verdict(verified: bool | None, lifted: bool | None) -> str:
+    """``"held"`` (verified and lifted), ``"failed"`` (a check failed) or ``"unchecked"``."""
     if verified is None or (verified and lifted is None):
-        return (0.6, 0.6, 0.6)
-    return (0.1, 0.8, 0.2) if verified and lifted else (0.9, 0.2, 0.2)
+        return "unchecked"
+    return "held" if verified and lifted else "failed"
 
 
 def unique_in_order(values: Iterable[str]) -> list[str]:

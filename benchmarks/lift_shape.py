@@ -1,0 +1,222 @@
+"""How close the physics shape lies to the true mesh, and what that does to the lift test.
+
+The settling and the lift simulate each object as V-HACD's convex hulls of its mesh
+(``sim/collision_shape.py``), not as the mesh: where the hulls bridge a concave part (a drill's
+grip under its body, a bottle's neck) the simulated object is fatter than the true one, and a
+pad meets it before the contact the geometric check judged on the mesh.
+
+    .venv/bin/python benchmarks/lift_shape.py [--objects ycb-other] [--samples 2000]
+        [--stops DIR ...] [--relift] [--jobs 2] [--planner fixed]
+        [--vhacd-resolution N] [--vhacd-concavity C] [--vhacd-max-vertices V]
+
+Fit: for each object, ``--samples`` area-uniform points of its mesh (seeded), and how far
+the shape reaches beyond each (``overhang_m``: the point's depth inside the hulls; 0 where
+the shape's surface is the mesh's, > 0 where it is fatter, < 0 where no hull holds it); per object
+the hulls, the median, 90th and 99th percentiles [mm] and the shares over 3 mm and under
+-1 mm, then over the catalogue. Stops (``--stops``, benchmark folders run with ``--verify``):
+for every stop of ``--planner`` whose grasp the geometric check verified, the overhang at both
+contacts (the larger of the two), by the lift's outcome, and
+the share lifted by overhang. ``--relift``: those stops lifted again with the shape of the
+``--vhacd-*`` options (the episodes' rest poses kept: they were settled with the default
+shape), before and after. The ``--vhacd-*`` options give V-HACD's resolution, concavity and
+vertices a hull (``PhysicsConfig``); the defaults are the physics' own.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import concurrent.futures
+import dataclasses
+import itertools
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+OVER_MM = 3.0
+UNDER_MM = -1.0
+BINS_MM = (0.0, 1.0, 2.0, 3.0, 5.0, 8.0)
+
+
+def _physics(args: argparse.Namespace) -> Any:
+    from viewgrasp.sim.physics import PhysicsConfig
+
+    return PhysicsConfig(
+        vhacd_resolution=args.vhacd_resolution,
+        vhacd_concavity=args.vhacd_concavity,
+        vhacd_max_vertices_per_hull=args.vhacd_max_vertices,
+    )
+
+
+def _shape(placed: Any, physics: Any) -> Any:
+    from viewgrasp.sim.physics import object_collision_shape
+
+    shape = object_collision_shape(placed, physics)
+    if isinstance(shape, str):
+        raise SystemExit(f"{placed.spec.name}: no collision shape ({shape})")
+    return shape
+
+
+def fit(objects: tuple[str, ...], samples: int, physics: Any) -> None:
+    """One row per object: the overhang of its shape over its surface."""
+    import trimesh
+
+    from viewgrasp.sim.collision_shape import overhang_m
+    from viewgrasp.sim.objects import load_mesh, placed_at, resolve_object
+
+    print(f"fit over {samples} surface points an object (how far the shape reaches beyond, mm)")
+    head = ("object", "hulls", "median", "p90", "p99", f">{OVER_MM:g}mm", f"<{UNDER_MM:g}mm")
+    print("{:<28}{:>6}{:>8}{:>8}{:>8}{:>8}{:>8}".format(*head))
+    every: list[np.ndarray] = []
+    p90s: list[float] = []
+    for name in objects:
+        spec = resolve_object(name)
+        mesh = load_mesh(spec)
+        shape = _shape(placed_at(spec, 0, np.eye(4)), physics)
+        points, _ = trimesh.sample.sample_surface(mesh, samples, seed=0)
+        over = overhang_m(shape.hulls_obj, points) * 1e3
+        every.append(over)
+        p90s.append(float(np.percentile(over, 90)))
+        row = (np.median(over), *np.percentile(over, (90, 99)))
+        shares = (100 * np.mean(over > OVER_MM), 100 * np.mean(over < UNDER_MM))
+        print(
+            f"{spec.name:<28}{len(shape.hulls_obj):>6}"
+            + "".join(f"{v:>8.2f}" for v in row)
+            + "".join(f"{v:>7.1f}%" for v in shares)
+        )
+    allv = np.concatenate(every)
+    p90, p99 = np.percentile(allv, (90, 99))
+    print(
+        f"all {len(objects)} objects: median {np.median(allv):.2f} mm, p90 {p90:.2f},"
+        f" p99 {p99:.2f}; {100 * np.mean(allv > OVER_MM):.1f} % of the surface"
+        f" over {OVER_MM:g} mm, {100 * np.mean(allv < UNDER_MM):.1f} % under {UNDER_MM:g} mm;"
+        f" objects whose p90 is over {OVER_MM:g} mm: {sum(p > OVER_MM for p in p90s)}"
+    )
+
+
+def _verified_stops(folder: Path, planner: str) -> list[Path]:
+    import json
+
+    files = sorted((folder / "episodes").glob("*.json"))
+    if not files:
+        raise SystemExit(f"{folder}: no episodes/*.json (a `viewgrasp benchmark` folder?)")
+    out = []
+    for path in files:
+        record = json.loads(path.read_text())
+        if record["planner"] != planner or record["grasp"] is None:
+            continue
+        if record["grasp_verified"] is None or record["grasp_lifted"] is None:
+            raise SystemExit(f"{path}: not verified (run the benchmark with --verify)")
+        if record["grasp_verified"]:
+            out.append(path)
+    return out
+
+
+def _stop_job(job: tuple[Path, Any, bool]) -> tuple[str, int, bool, float, bool | None, str]:
+    """(object, pose, lifted as recorded, overhang at the contacts [mm], lifted again, reason)."""
+    from viewgrasp.episode import read_episode
+    from viewgrasp.geometry import invert_pose, transform_points
+    from viewgrasp.grasp.base import Grasp
+    from viewgrasp.sim.collision_shape import overhang_m
+    from viewgrasp.truth.lift import LiftConfig, lift_test
+    from viewgrasp.truth.verify import rest_placement
+
+    path, physics, relift = job
+    episode = read_episode(path)
+    grasp = Grasp.from_dict(episode.grasp)  # type: ignore[arg-type]
+    placed = rest_placement(episode)
+    T_obj_world = invert_pose(placed.T_world_obj)
+    ends = np.stack([grasp.contact_a_world, grasp.contact_b_world])
+    contacts = transform_points(T_obj_world, ends)
+    over = float(overhang_m(_shape(placed, physics).hulls_obj, contacts).max() * 1e3)
+    again: bool | None = None
+    reason = ""
+    if relift:
+        config = dataclasses.replace(LiftConfig(), physics=physics)
+        result = lift_test(placed, grasp, seed=episode.config.seed, config=config)
+        again, reason = result.lifted, result.reason
+    lifted = bool(episode.grasp_lifted)
+    return episode.config.object, episode.config.pose, lifted, over, again, reason
+
+
+def stops(folders: list[Path], planner: str, physics: Any, relift: bool, jobs: int) -> None:
+    """The overhang at the verified stops' contacts by the lift's outcome (and the lift again)."""
+    for folder in folders:
+        paths = _verified_stops(folder, planner)
+        work = [(p, physics, relift) for p in paths]
+        rows: list[tuple[str, int, bool, float, bool | None, str]] = []
+        with concurrent.futures.ProcessPoolExecutor(max_workers=jobs) as pool:
+            for i, row in enumerate(pool.map(_stop_job, work, chunksize=4), start=1):
+                rows.append(row)
+                if i % 50 == 0 or i == len(work):
+                    print(f"  {folder}: {i}/{len(work)} stops", file=sys.stderr, flush=True)
+        over = np.array([r[3] for r in rows])
+        lifted = np.array([r[2] for r in rows])
+        print(f"\n{folder}: {len(rows)} verified stops of {planner}")
+        for label, sel in (("lifted", lifted), ("not lifted", ~lifted)):
+            if sel.any():
+                v = over[sel]
+                over_n, over_pct = np.sum(v > OVER_MM), 100 * np.mean(v > OVER_MM)
+                print(
+                    f"  {label:<11} {sel.sum():>4}: overhang at the contacts median"
+                    f" {np.median(v):.1f} mm, p75 {np.percentile(v, 75):.1f}, over {OVER_MM:g} mm"
+                    f" {over_n} ({over_pct:.0f} %)"
+                )
+        edges = (*BINS_MM, np.inf)
+        for low, high in itertools.pairwise(edges):
+            sel = (over >= low) & (over < high)
+            if low == 0.0:
+                sel |= over < 0.0
+            if sel.any():
+                span = f"{low:g}-{high:g} mm" if np.isfinite(high) else f">= {low:g} mm"
+                print(
+                    f"  overhang {span:<10} {sel.sum():>4} stops, lifted {lifted[sel].sum():>4}"
+                    f" ({100 * lifted[sel].mean():.0f} %)"
+                )
+        if relift:
+            after = np.array([bool(r[4]) for r in rows])
+            print(
+                f"  lifted again with this shape: {after.sum()} of {len(rows)} (recorded"
+                f" {lifted.sum()}); {np.sum(after & ~lifted)} now lift, {np.sum(lifted & ~after)}"
+                " no longer"
+            )
+            changes = collections.Counter(
+                (r[0], "now lifts" if r[4] else f"now {r[5]}") for r in rows if bool(r[4]) != r[2]
+            )
+            for (name, what), n in sorted(changes.items()):
+                print(f"    {name}: {what} x{n}")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--objects", default="ycb-other", help="objects of the fit (ycb-other)")
+    parser.add_argument("--samples", type=int, default=2000, help="surface points an object")
+    parser.add_argument("--no-fit", action="store_true", help="skip the fit table")
+    parser.add_argument("--stops", nargs="*", type=Path, default=[], help="benchmark folders")
+    parser.add_argument("--planner", default="fixed", help="the planner's stops (fixed)")
+    parser.add_argument("--relift", action="store_true", help="lift the stops again")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes for the stops")
+    parser.add_argument("--vhacd-resolution", type=int, default=100_000)
+    parser.add_argument("--vhacd-concavity", type=float, default=None)
+    parser.add_argument("--vhacd-max-vertices", type=int, default=None)
+    args = parser.parse_args()
+    if args.samples < 1 or args.jobs < 1:
+        parser.error("--samples and --jobs must be >= 1")
+
+    from viewgrasp._errors import ViewgraspError
+    from viewgrasp.bench.grid import parse_objects
+
+    try:
+        physics = _physics(args)
+        if not args.no_fit:
+            fit(parse_objects(args.objects), args.samples, physics)
+        stops(args.stops, args.planner, physics, args.relift, args.jobs)
+    except ViewgraspError as exc:
+        raise SystemExit(f"error: {exc}") from None
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
