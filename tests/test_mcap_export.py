@@ -78,6 +78,27 @@ def test_every_channel_decodes_one_message_per_view(episode: Path, tmp_path: Pat
     assert all(np.allclose([m.color.r, m.color.g, m.color.b], 0.6) for m in grasp)
 
 
+def test_every_channel_offers_its_qos_and_tf_static_is_latched(
+    episode: Path, tmp_path: Path
+) -> None:
+    from mcap.reader import make_reader
+
+    out = export_mcap(read_episode(episode), None, tmp_path / "ep.mcap")
+    with out.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    offered = {c.topic: c.metadata["offered_qos_profiles"] for c in summary.channels.values()}
+    assert set(offered) == set(TOPICS.values())
+    yaml = pytest.importorskip("yaml")
+    for topic, text in offered.items():
+        (profile,) = yaml.safe_load(text)  # one publisher's profile, as rosbag2 writes it
+        latched = topic == "/tf_static"
+        assert profile["durability"] == (1 if latched else 2), topic  # transient local, volatile
+        assert (profile["history"], profile["reliability"], profile["liveliness"]) == (1, 1, 1)
+        assert profile["depth"] == (1 if latched else 10)
+        assert profile["deadline"] == {"sec": 0, "nsec": 0}
+
+
 def test_the_images_are_the_depth_the_explorer_got(episode: Path, tmp_path: Path) -> None:
     result = read_episode(episode)
     views = replay(result)

@@ -18,7 +18,11 @@ from 1 s after the epoch, so two exports of one record are the same bytes):
   until deleted), and at the last view the grasp (the Panda hand's palm and fingers; green
   when it held on the true object, red when a check failed, grey when it was not checked).
 
-Topic names follow the RealSense ROS 2 driver's, so a lab's own recordings line up. The depth
+Each channel carries the QoS its publisher would offer (``offered_qos_profiles``, which the MCAP
+``ros2`` profile requires and ``ros2 bag play`` republishes with): reliable and volatile, but
+``/tf_static`` transient local, as tf2's static broadcaster offers it, so that a node started
+after the bag still gets the object's frame. Topic names follow the RealSense ROS 2 driver's,
+so a lab's own recordings line up. The depth
 images are those the explorer got (:func:`~viewgrasp.viz.replay.replay` runs the episode again;
 a record it cannot replay is refused with the reason). The message definitions are ROS 2
 Humble's, written into the file (MCAP's ``ros2msg`` schemas), so readers need no ROS install.
@@ -51,6 +55,24 @@ TOPICS = {
 }
 WORLD, CAMERA, OBJECT = "world", "camera_depth_optical_frame", "object"
 _START_NS = 1_000_000_000  # the episode's t = 0 at 1 s after the epoch
+
+#: rosbag2's YAML of one offered QoS profile (``rosbag2_storage/qos.cpp``; rmw's enums: history
+#: 1 keep last, reliability 1 reliable, durability 1 transient local / 2 volatile, liveliness 1
+#: automatic; durations 0 = the rmw default, none).
+_QOS_YAML = (
+    "- history: 1\n  depth: {depth}\n  reliability: 1\n  durability: {durability}\n"
+    "  deadline:\n    sec: 0\n    nsec: 0\n  lifespan:\n    sec: 0\n    nsec: 0\n"
+    "  liveliness: 1\n  liveliness_lease_duration:\n    sec: 0\n    nsec: 0\n"
+    "  avoid_ros_namespace_conventions: false"
+)
+#: Each topic's ``offered_qos_profiles``: /tf_static latched (depth 1, transient local), the
+#: others reliable and volatile with rclcpp's default depth of 10.
+QOS = {
+    topic: _QOS_YAML.format(depth=1, durability=1)
+    if name == "tf_static"
+    else _QOS_YAML.format(depth=10, durability=2)
+    for name, topic in TOPICS.items()
+}
 
 _SEP = "\n" + "=" * 80 + "\nMSG: "
 _TIME = "int32 sec\nuint32 nanosec"
@@ -159,7 +181,16 @@ def export_mcap(
         schemas = {name: writer.register_msgdef(name, text) for name, text in SCHEMAS.items()}
 
         def write(topic: str, schema: str, message: dict[str, Any], t_ns: int) -> None:
-            writer.write_message(TOPICS[topic], schemas[schema], message, t_ns, t_ns)
+            name = TOPICS[topic]
+            if name not in channels:  # the channel with its QoS, which write_message cannot add
+                metadata = {"offered_qos_profiles": QOS[name]}
+                channels[name] = writer._writer.register_channel(
+                    name, "cdr", schemas[schema].id, metadata
+                )
+                writer._channel_ids[name] = channels[name]
+            writer.write_message(name, schemas[schema], message, t_ns, t_ns)
+
+        channels: dict[str, int] = {}
 
         T_obj = np.eye(4)
         T_obj[:3, :3] = quat_wxyz_to_matrix(result.rest_quat_wxyz)
