@@ -153,8 +153,11 @@ def stops(folders: list[Path], planner: str, physics: Any, relift: bool, jobs: i
                 if i % 50 == 0 or i == len(work):
                     print(f"  {folder}: {i}/{len(work)} stops", file=sys.stderr, flush=True)
         over = np.array([r[3] for r in rows])
-        lifted = np.array([r[2] for r in rows])
-        print(f"\n{folder}: {len(rows)} verified stops of {planner}")
+        recorded = np.array([r[2] for r in rows])
+        # The outcome under the shape measured: the lift again (--relift), else the folder's.
+        lifted = np.array([bool(r[4]) for r in rows]) if relift else recorded
+        whose = "lifted again with this shape" if relift else "the folder's lift"
+        print(f"\n{folder}: {len(rows)} verified stops of {planner} (outcome: {whose})")
         for label, sel in (("lifted", lifted), ("not lifted", ~lifted)):
             if sel.any():
                 v = over[sel]
@@ -176,11 +179,10 @@ def stops(folders: list[Path], planner: str, physics: Any, relift: bool, jobs: i
                     f" ({100 * lifted[sel].mean():.0f} %)"
                 )
         if relift:
-            after = np.array([bool(r[4]) for r in rows])
             print(
-                f"  lifted again with this shape: {after.sum()} of {len(rows)} (recorded"
-                f" {lifted.sum()}); {np.sum(after & ~lifted)} now lift, {np.sum(lifted & ~after)}"
-                " no longer"
+                f"  lifted again with this shape: {lifted.sum()} of {len(rows)} (recorded"
+                f" {recorded.sum()}); {np.sum(lifted & ~recorded)} now lift,"
+                f" {np.sum(recorded & ~lifted)} no longer"
             )
             changes = collections.Counter(
                 (r[0], "now lifts" if r[4] else f"now {r[5]}") for r in rows if bool(r[4]) != r[2]
