@@ -79,7 +79,9 @@ def episode_snapshot_figure(scene: EpisodeScene) -> Figure:
             ax.plot(cp[:, 0], cp[:, 1], cp[:, 2], color="0.2", linewidth=1.0)
             ax.scatter(cp[:, 0], cp[:, 1], cp[:, 2], c=scene.colors[:K], s=18, depthshade=False)
             for k, q in enumerate(cp, start=1):
-                ax.text(q[0], q[1], q[2] + 0.02, str(k), fontsize=8)
+                # Over everything: mplot3d draws its depth-sorted collections (the arm, the
+                # frusta) above artists of the default zorder, so a label behind the arm was lost.
+                ax.text(q[0], q[1], q[2] + 0.02, str(k), fontsize=8, zorder=1000)
         if scene.gripper_boxes is not None and scene.contacts is not None:
             faces = [box[BOX_QUADS] for box in scene.gripper_boxes]
             ax.add_collection3d(
