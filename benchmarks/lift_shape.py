@@ -6,7 +6,7 @@ grip under its body, a bottle's neck) the simulated object is fatter than the tr
 pad meets it before the contact the geometric check judged on the mesh.
 
     .venv/bin/python benchmarks/lift_shape.py [--objects ycb-other] [--samples 2000]
-        [--stops DIR ...] [--relift] [--jobs 2] [--planner fixed]
+        [--stops DIR ...] [--relift] [--settle] [--jobs 2] [--planner fixed]
         [--vhacd-resolution N] [--vhacd-concavity C] [--vhacd-max-vertices V]
 
 Fit: for each object, ``--samples`` area-uniform points of its mesh (seeded), and how far
@@ -18,7 +18,10 @@ for every stop of ``--planner`` whose grasp the geometric check verified, the ov
 contacts (the larger of the two), by the lift's outcome, and
 the share lifted by overhang. ``--relift``: those stops lifted again with the shape of the
 ``--vhacd-*`` options (the episodes' rest poses kept: they were settled with the default
-shape), before and after. The ``--vhacd-*`` options give V-HACD's resolution, concavity and
+shape), before and after. ``--settle``: every object's ten poses settled (seed 0) with the
+default shape and with the ``--vhacd-*`` one: how far the rest poses move, and how high the true
+mesh's lowest point rests over the table (the simulated object stands on its hulls). The
+``--vhacd-*`` options give V-HACD's resolution, concavity and
 vertices a hull (``PhysicsConfig``); the defaults are the physics' own.
 """
 
@@ -191,11 +194,69 @@ def stops(folders: list[Path], planner: str, physics: Any, relift: bool, jobs: i
                 print(f"    {name}: {what} x{n}")
 
 
+SettleRow = tuple[str, int, str, str, float, float, float, float]
+
+
+def _settle_job(job: tuple[str, int, Any, Any]) -> SettleRow:
+    """(object, pose, status by default, status with the shape, position change [m], turn
+    [deg], the mesh's lowest point over the table at rest by default and with the shape [m])."""
+    from viewgrasp.sim.objects import place_object, resolve_object
+    from viewgrasp.sim.physics import on_grid
+    from viewgrasp.sim.settle import settle
+
+    name, pose, default, physics = job
+    placed = place_object(resolve_object(name), pose)
+    a = settle(placed, seed=0, config=on_grid(default))
+    b = settle(placed, seed=0, config=on_grid(physics))
+    Ta, Tb = a.T_world_obj_rest, b.T_world_obj_rest
+    moved = float(np.linalg.norm(Ta[:3, 3] - Tb[:3, 3]))
+    cos = (np.trace(Ta[:3, :3].T @ Tb[:3, :3]) - 1.0) / 2.0
+    turn = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+    return name, pose, a.status, b.status, moved, turn, a.clearance_m, b.clearance_m
+
+
+def settle_changes(objects: tuple[str, ...], physics: Any, jobs: int) -> None:
+    """Each object's ten poses settled (seed 0, on the episodes' grids) with the physics' default
+    shape and with ``physics``'s: how far the rest poses move, and how high the true mesh rests."""
+    from viewgrasp.sim.physics import PhysicsConfig
+
+    work = [(name, pose, PhysicsConfig(), physics) for name in objects for pose in range(10)]
+    rows = []
+    with concurrent.futures.ProcessPoolExecutor(max_workers=jobs) as pool:
+        for i, row in enumerate(pool.map(_settle_job, work, chunksize=5), start=1):
+            rows.append(row)
+            if i % 50 == 0 or i == len(work):
+                print(f"  settled {i}/{len(work)}", file=sys.stderr, flush=True)
+    moved = np.array([r[4] for r in rows])
+    turn = np.array([r[5] for r in rows])
+    status = sum(r[2] != r[3] for r in rows)
+    same = int(np.sum((moved == 0) & (turn == 0)))
+    far = int(np.sum((moved > 0.005) | (turn > 5.0)))
+    print(f"\nrest poses of {len(rows)} object poses (seed 0), this shape against the default's:")
+    print(
+        f"  the same {same}; moved a median {1e3 * np.median(moved):.2f} mm and"
+        f" {np.median(turn):.2f} deg; over 5 mm or 5 deg (another face or side) {far};"
+        f" status changed {status}"
+    )
+    for label, k in (("default", 6), ("this shape", 7)):
+        v = np.array([r[k] for r in rows]) * 1e3
+        print(
+            f"  the true mesh's lowest point over the table at rest, {label}: median"
+            f" {np.median(v):.2f} mm, p90 {np.percentile(v, 90):.2f}, max {v.max():.2f}"
+        )
+    for r in rows:
+        if r[4] > 0.005 or r[5] > 5.0:
+            print(f"    {r[0]} pose {r[1]}: moved {1e3 * r[4]:.1f} mm, turned {r[5]:.1f} deg")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objects", default="ycb-other", help="objects of the fit (ycb-other)")
     parser.add_argument("--samples", type=int, default=2000, help="surface points an object")
     parser.add_argument("--no-fit", action="store_true", help="skip the fit table")
+    parser.add_argument(
+        "--settle", action="store_true", help="settle the objects' poses with both shapes"
+    )
     parser.add_argument("--stops", nargs="*", type=Path, default=[], help="benchmark folders")
     parser.add_argument("--planner", default="fixed", help="the planner's stops (fixed)")
     parser.add_argument("--relift", action="store_true", help="lift the stops again")
@@ -214,6 +275,8 @@ def main() -> int:
         physics = _physics(args)
         if not args.no_fit:
             fit(parse_objects(args.objects), args.samples, physics)
+        if args.settle:
+            settle_changes(parse_objects(args.objects), physics, args.jobs)
         stops(args.stops, args.planner, physics, args.relift, args.jobs)
     except ViewgraspError as exc:
         raise SystemExit(f"error: {exc}") from None

@@ -162,23 +162,24 @@ def test_the_map_shows_the_unseen_space_and_the_camera_turns_smoothly() -> None:
     env.close()
 
 
-def test_the_free_camera_environment_copies_and_goes_on_as_the_original() -> None:
+@pytest.mark.parametrize("robot", ["free", "panda"])
+def test_the_environment_copies_and_goes_on_as_the_original(robot: str) -> None:
     import copy
     import pickle
 
-    env = NextBestViewEnv(objects="sugar_box", robot="free")
+    env = NextBestViewEnv(objects="sugar_box", robot=robot)
     env.reset(seed=1)
     env.step(2)
     for twin in (copy.deepcopy(env), pickle.loads(pickle.dumps(env))):
-        ours, theirs = env.step(3), twin.step(3)
-        for key in ours[0]:
-            np.testing.assert_array_equal(ours[0][key], theirs[0][key])
-        assert ours[1:4] == theirs[1:4]
+        for action in (3, 5):  # the arm's copy plans its moves in its own PyBullet world
+            ours, theirs = env.step(action), twin.step(action)
+            for key in ours[0]:
+                np.testing.assert_array_equal(ours[0][key], theirs[0][key])
+            assert ours[1:4] == theirs[1:4]
+            assert ours[4]["move"] == theirs[4]["move"]
+            if ours[2] or ours[3]:
+                break
+        twin.close()
         env.reset(seed=1)
         env.step(2)
-    arm = NextBestViewEnv(objects="sugar_box", robot="panda")
-    arm.reset(seed=1)
-    with pytest.raises(TypeError, match="robot='free' can"):
-        pickle.dumps(arm)
-    arm.close()
     env.close()

@@ -231,13 +231,9 @@ class NextBestViewEnv(gymnasium.Env[dict[str, np.ndarray], np.int64]):
         super().close()
 
     def __getstate__(self) -> dict[str, Any]:
-        """The free camera's environment pickles and deep-copies (tree search, checkpoints)
-        and goes on as the original; the arm's holds a PyBullet world and OMPL, which cannot."""
-        if self.robot != "free" and self._motion is not None:
-            raise TypeError(
-                f"a {type(self).__name__} with robot={self.robot!r} cannot be pickled or copied"
-                " (its PyBullet arm and OMPL planner); robot='free' can"
-            )
+        """The environment pickles and deep-copies (tree search, checkpoints) and goes on as
+        the original; with the arm, the copy builds its own PyBullet world and OMPL planner
+        (``PandaCamera.__getstate__``)."""
         return self.__dict__.copy()
 
     # -- the episode --------------------------------------------------------------------------

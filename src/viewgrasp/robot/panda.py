@@ -163,6 +163,18 @@ class PandaCamera:
     def close(self) -> None:
         self.model.close()
 
+    def __getstate__(self) -> dict[str, Any]:
+        """A pickle or copy without the OMPL planner, which cannot be pickled: it is built
+        again for the model's copy (its queries are seeded from themselves, so the copy plans
+        as this one would)."""
+        state = self.__dict__.copy()
+        del state["planner"]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.planner = JointPlanner(self.model, self.config.planning)
+
     def body_meshes_world(self) -> Sequence[trimesh.Trimesh]:
         return self.model.body_meshes_world(mounted=not self.config.fingers_in_camera_frame)
 

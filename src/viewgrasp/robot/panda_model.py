@@ -222,6 +222,8 @@ class PandaModel:
         if not (math.isfinite(clearance_m) and clearance_m >= 0):
             raise ConfigError(f"clearance_m must be a number >= 0 m, got {clearance_m!r}")
         self.clearance_m = float(clearance_m)
+        #: What builds this world again (``__setstate__``): PyBullet's bodies do not pickle.
+        self._scene = (table, tuple(obstacles_world), float(finger_opening_m))
         # The link meshes the camera's renders cast, read now rather than in the first view.
         _urdf_collision_meshes()
         self._cid = int(pybullet.connect(pybullet.DIRECT))
@@ -278,6 +280,22 @@ class PandaModel:
     def __del__(self) -> None:
         with contextlib.suppress(Exception):  # interpreter shutdown: pybullet may be gone
             self.close()
+
+    def __getstate__(self) -> dict[str, Any]:
+        """A pickle holds the scene and the joint angles; the copy builds its own PyBullet
+        world (a new client) and stands where this one stands."""
+        table, obstacles, opening = self._scene
+        return {"table": table, "obstacles": obstacles, "opening": opening,
+                "clearance_m": self.clearance_m, "q": self._q.copy()}  # fmt: skip
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(  # type: ignore[misc]
+            table=state["table"],
+            obstacles_world=state["obstacles"],
+            finger_opening_m=state["opening"],
+            clearance_m=state["clearance_m"],
+        )
+        self.set_q(state["q"])
 
     # -- kinematics ---------------------------------------------------------------------------
     @property
