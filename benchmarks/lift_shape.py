@@ -33,6 +33,7 @@ import concurrent.futures
 import dataclasses
 import itertools
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -99,6 +100,17 @@ def fit(objects: tuple[str, ...], samples: int, physics: Any) -> None:
     )
 
 
+def _pooled(job: Callable[[Any], Any], work: list[Any], jobs: int, what: str) -> list[Any]:
+    """``job`` over ``work`` in ``jobs`` processes, in order, with progress on stderr."""
+    rows = []
+    with concurrent.futures.ProcessPoolExecutor(max_workers=jobs) as pool:
+        for i, row in enumerate(pool.map(job, work, chunksize=4), start=1):
+            rows.append(row)
+            if i % 50 == 0 or i == len(work):
+                print(f"  {what}: {i}/{len(work)}", file=sys.stderr, flush=True)
+    return rows
+
+
 def _verified_stops(folder: Path, planner: str) -> list[Path]:
     import json
 
@@ -110,8 +122,10 @@ def _verified_stops(folder: Path, planner: str) -> list[Path]:
         record = json.loads(path.read_text())
         if record["planner"] != planner or record["grasp"] is None:
             continue
-        if record["grasp_verified"] is None or record["grasp_lifted"] is None:
+        if record["grasp_verified"] is None:
             raise SystemExit(f"{path}: not verified (run the benchmark with --verify)")
+        if record["grasp_lifted"] is None:
+            raise SystemExit(f"{path}: not lifted (run the benchmark without --no-lift)")
         if record["grasp_verified"]:
             out.append(path)
     return out
@@ -149,12 +163,7 @@ def stops(folders: list[Path], planner: str, physics: Any, relift: bool, jobs: i
     for folder in folders:
         paths = _verified_stops(folder, planner)
         work = [(p, physics, relift) for p in paths]
-        rows: list[tuple[str, int, bool, float, bool | None, str]] = []
-        with concurrent.futures.ProcessPoolExecutor(max_workers=jobs) as pool:
-            for i, row in enumerate(pool.map(_stop_job, work, chunksize=4), start=1):
-                rows.append(row)
-                if i % 50 == 0 or i == len(work):
-                    print(f"  {folder}: {i}/{len(work)} stops", file=sys.stderr, flush=True)
+        rows = _pooled(_stop_job, work, jobs, f"{folder}: stops")
         over = np.array([r[3] for r in rows])
         recorded = np.array([r[2] for r in rows])
         # The outcome under the shape measured: the lift again (--relift), else the folder's.
@@ -177,6 +186,7 @@ def stops(folders: list[Path], planner: str, physics: Any, relift: bool, jobs: i
                 sel |= over < 0.0
             if sel.any():
                 span = f"{low:g}-{high:g} mm" if np.isfinite(high) else f">= {low:g} mm"
+                span = f"< {high:g} mm" if low == 0.0 else span  # outside the shape too
                 print(
                     f"  overhang {span:<10} {sel.sum():>4} stops, lifted {lifted[sel].sum():>4}"
                     f" ({100 * lifted[sel].mean():.0f} %)"
@@ -221,12 +231,7 @@ def settle_changes(objects: tuple[str, ...], physics: Any, jobs: int) -> None:
     from viewgrasp.sim.physics import PhysicsConfig
 
     work = [(name, pose, PhysicsConfig(), physics) for name in objects for pose in range(10)]
-    rows = []
-    with concurrent.futures.ProcessPoolExecutor(max_workers=jobs) as pool:
-        for i, row in enumerate(pool.map(_settle_job, work, chunksize=5), start=1):
-            rows.append(row)
-            if i % 50 == 0 or i == len(work):
-                print(f"  settled {i}/{len(work)}", file=sys.stderr, flush=True)
+    rows = _pooled(_settle_job, work, jobs, "poses settled")
     moved = np.array([r[4] for r in rows])
     turn = np.array([r[5] for r in rows])
     status = sum(r[2] != r[3] for r in rows)
@@ -267,6 +272,12 @@ def main() -> int:
     args = parser.parse_args()
     if args.samples < 1 or args.jobs < 1:
         parser.error("--samples and --jobs must be >= 1")
+    other = (args.vhacd_resolution, args.vhacd_concavity, args.vhacd_max_vertices)
+    if args.stops and not args.relift and other != (100_000, None, None):
+        parser.error(
+            "--stops with --vhacd-* options needs --relift: the folders' lifts were made with"
+            " the default shape, so its outcomes cannot be read against another one's overhang"
+        )
 
     from viewgrasp._errors import ViewgraspError
     from viewgrasp.bench.grid import parse_objects

@@ -4,6 +4,7 @@ recorded failures on bad input."""
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import re
@@ -16,7 +17,12 @@ import trimesh
 from clouds import hand_grasp
 from viewgrasp import ConfigError, MeshError
 from viewgrasp.geometry import make_pose, matrix_to_quat_wxyz, quantise_pose, quat_wxyz_to_matrix
-from viewgrasp.sim.collision_shape import collision_shape, collision_shape_path, overhang_m
+from viewgrasp.sim.collision_shape import (
+    _CACHE_VERSION,
+    collision_shape,
+    collision_shape_path,
+    overhang_m,
+)
 from viewgrasp.sim.objects import ObjectSpec, PlacedObject, placed_at, resolve_object
 from viewgrasp.sim.physics import PhysicsConfig, on_grid
 from viewgrasp.sim.settle import rested, settle
@@ -325,6 +331,14 @@ def test_vhacd_cache_second_call_is_a_hit(cache: Path) -> None:
 def test_vhacd_options_get_their_own_cache_file_and_are_checked(cache: Path) -> None:
     mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.03)
     plain = collision_shape(mesh, cache_dir=cache)
+    # The defaults' file is named as before the options existed (caches stay valid), and
+    # V-HACD's own default values given are the defaults.
+    key = hashlib.sha256(f"{_CACHE_VERSION} 100000".encode())
+    key.update(np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes())
+    key.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
+    assert plain.path.name == f"{key.hexdigest()[:32]}-vhacd.obj"
+    same = collision_shape(mesh, cache_dir=cache, concavity=0.0025, max_vertices_per_hull=64)
+    assert same.path == plain.path and same.cache_hit
     finer = collision_shape(mesh, cache_dir=cache, concavity=0.0002, max_vertices_per_hull=256)
     assert finer.path != plain.path and finer.kind == "vhacd"
     again = collision_shape(mesh, cache_dir=cache, concavity=0.0002, max_vertices_per_hull=256)
@@ -353,6 +367,12 @@ def test_overhang_is_the_depth_inside_the_hulls_and_negative_outside() -> None:
     one_hull = overhang_m([l_shape.vertices], corner)[0]
     two_hulls = overhang_m([m.vertices for m in l_shape.split(only_watertight=False)], corner)[0]
     assert one_hull == pytest.approx(0.02) and abs(two_hulls) < 1e-9
+    with pytest.raises(ValueError, match="at least one hull"):
+        overhang_m([], corner)
+    with pytest.raises(ValueError, match=r"\(N, 3\)"):
+        overhang_m([cube], np.zeros((2, 2)))
+    with pytest.raises(MeshError, match="spans no volume"):
+        overhang_m([cube[:3]], corner)
 
 
 def test_configs_check_their_ranges() -> None:

@@ -22,7 +22,7 @@ import trimesh
 
 from .._errors import ConfigError, MeshError
 from .._pybullet import pybullet
-from .._validate import is_integer, is_number, require, require_float_fields
+from .._validate import is_number, require, require_float_fields
 from ..geometry import (
     compose_poses,
     invert_pose,
@@ -32,7 +32,7 @@ from ..geometry import (
     symmetric_eig3,
     transform_points,
 )
-from .collision_shape import CollisionShape, collision_shape
+from .collision_shape import CollisionShape, collision_shape, vhacd_options
 from .objects import PlacedObject, load_mesh
 
 FloatArray = npt.NDArray[np.float64]
@@ -102,16 +102,8 @@ class PhysicsConfig:
             if not (is_number(value) and 0 <= value <= 1e-2):
                 raise ConfigError(f"PhysicsConfig.{name} is in [0, 0.01] (0: off), got {value!r}")
         require(self, integers=(("vhacd_resolution", 10_000),))
-        concavity, vertices = self.vhacd_concavity, self.vhacd_max_vertices_per_hull
-        if concavity is not None and not (is_number(concavity) and 0 < concavity <= 1):
-            raise ConfigError(
-                f"PhysicsConfig.vhacd_concavity is None or in (0, 1], got {concavity!r}"
-            )
-        if vertices is not None and not (is_integer(vertices) and 4 <= vertices <= 1024):
-            raise ConfigError(
-                "PhysicsConfig.vhacd_max_vertices_per_hull is None or an integer in [4, 1024],"
-                f" got {vertices!r}"
-            )
+        names = ("PhysicsConfig.vhacd_concavity", "PhysicsConfig.vhacd_max_vertices_per_hull")
+        vhacd_options(self.vhacd_concavity, self.vhacd_max_vertices_per_hull, names=names)
         if self.min_mass_kg > self.max_mass_kg:
             raise ConfigError("PhysicsConfig.min_mass_kg must not exceed max_mass_kg")
         (x0, x1), (y0, y1) = self.table_x_range_m, self.table_y_range_m

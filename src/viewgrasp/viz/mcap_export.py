@@ -21,8 +21,8 @@ from 1 s after the epoch, so two exports of one record are the same bytes):
 Each channel carries the QoS its publisher would offer (``offered_qos_profiles``, which the MCAP
 ``ros2`` profile requires and ``ros2 bag play`` republishes with): reliable and volatile, but
 ``/tf_static`` transient local, as tf2's static broadcaster offers it, so that a node started
-after the bag still gets the object's frame. Topic names follow the RealSense ROS 2 driver's,
-so a lab's own recordings line up. The depth
+later in the playback still gets the object's frame. Topic names follow the RealSense ROS 2
+driver's, so a lab's own recordings line up. The depth
 images are those the explorer got (:func:`~viewgrasp.viz.replay.replay` runs the episode again;
 a record it cannot replay is refused with the reason). The message definitions are ROS 2
 Humble's, written into the file (MCAP's ``ros2msg`` schemas), so readers need no ROS install.
@@ -180,6 +180,17 @@ def export_mcap(
         writer = Writer(stream)
         schemas = {name: writer.register_msgdef(name, text) for name, text in SCHEMAS.items()}
 
+        # mcap_ros2's Writer registers a topic's channel at its first message, without
+        # metadata; the export registers its own there first (pyproject.toml bounds the version).
+        found = getattr(writer, "_channel_ids", None)
+        if not isinstance(found, dict) or not hasattr(writer, "_writer"):
+            tmp.unlink()  # no half-written file left
+            raise ViewgraspError(
+                "this mcap-ros2-support has no Writer._channel_ids / _writer: install"
+                " 'mcap-ros2-support>=0.5,<0.7' (pip install 'viewgrasp[mcap]')"
+            )
+        channels: dict[str, int] = found
+
         def write(topic: str, schema: str, message: dict[str, Any], t_ns: int) -> None:
             name = TOPICS[topic]
             if name not in channels:  # the channel with its QoS, which write_message cannot add
@@ -187,10 +198,8 @@ def export_mcap(
                 channels[name] = writer._writer.register_channel(
                     name, "cdr", schemas[schema].id, metadata
                 )
-                writer._channel_ids[name] = channels[name]
             writer.write_message(name, schemas[schema], message, t_ns, t_ns)
 
-        channels: dict[str, int] = {}
 
         T_obj = np.eye(4)
         T_obj[:3, :3] = quat_wxyz_to_matrix(result.rest_quat_wxyz)
