@@ -12,8 +12,10 @@ pad meets it before the contact the geometric check judged on the mesh.
 Fit: for each object, ``--samples`` area-uniform points of its mesh (seeded), and how far
 the shape reaches beyond each (``overhang_m``: the point's depth inside the hulls; 0 where
 the shape's surface is the mesh's, > 0 where it is fatter, < 0 where no hull holds it); per object
-the hulls, the median, 90th and 99th percentiles [mm] and the shares over 3 mm and under
--1 mm, then over the catalogue. Stops (``--stops``, benchmark folders run with ``--verify``):
+the hulls, the median, 90th and 99th percentiles [mm], the shares over 3 mm and under -1 mm
+and, for a closed mesh, how far the simulated centre of mass (the hulls', over which the
+physics spreads the mass: overlapping hulls count twice) lies from the mesh's; then over the
+catalogue. Stops (``--stops``, benchmark folders run with ``--verify``):
 for every stop of ``--planner`` whose grasp the geometric check verified, the overhang at both
 contacts (the larger of the two), by the lift's outcome, and
 the share lifted by overhang. ``--relift``: those stops lifted again with the shape of the
@@ -71,10 +73,13 @@ def fit(objects: tuple[str, ...], samples: int, physics: Any) -> None:
     from viewgrasp.sim.objects import load_mesh, placed_at, resolve_object
 
     print(f"fit over {samples} surface points an object (how far the shape reaches beyond, mm)")
-    head = ("object", "hulls", "median", "p90", "p99", f">{OVER_MM:g}mm", f"<{UNDER_MM:g}mm")
-    print("{:<28}{:>6}{:>8}{:>8}{:>8}{:>8}{:>8}".format(*head))
+    print("com: the simulated centre of mass (the hulls', as sim/physics.py spreads the mass)")
+    print("from the mesh's, mm, for closed meshes")
+    head = ("object", "hulls", "median", "p90", "p99", f">{OVER_MM:g}mm", f"<{UNDER_MM:g}mm", "com")
+    print("{:<28}{:>6}{:>8}{:>8}{:>8}{:>8}{:>8}{:>7}".format(*head))
     every: list[np.ndarray] = []
     p90s: list[float] = []
+    offsets: list[float] = []
     for name in objects:
         spec = resolve_object(name)
         mesh = load_mesh(spec)
@@ -85,10 +90,17 @@ def fit(objects: tuple[str, ...], samples: int, physics: Any) -> None:
         p90s.append(float(np.percentile(over, 90)))
         row = (np.median(over), *np.percentile(over, (90, 99)))
         shares = (100 * np.mean(over > OVER_MM), 100 * np.mean(over < UNDER_MM))
+        com = "-"
+        if mesh.is_watertight and mesh.volume > 0:
+            parts = [trimesh.convex.convex_hull(h) for h in shape.hulls_obj]
+            whole = trimesh.util.concatenate(parts)
+            offsets.append(float(np.linalg.norm(whole.center_mass - mesh.center_mass)) * 1e3)
+            com = f"{offsets[-1]:.1f}"
         print(
             f"{spec.name:<28}{len(shape.hulls_obj):>6}"
             + "".join(f"{v:>8.2f}" for v in row)
             + "".join(f"{v:>7.1f}%" for v in shares)
+            + f"{com:>7}"
         )
     allv = np.concatenate(every)
     p90, p99 = np.percentile(allv, (90, 99))
@@ -98,6 +110,12 @@ def fit(objects: tuple[str, ...], samples: int, physics: Any) -> None:
         f" over {OVER_MM:g} mm, {100 * np.mean(allv < UNDER_MM):.1f} % under {UNDER_MM:g} mm;"
         f" objects whose p90 is over {OVER_MM:g} mm: {sum(p > OVER_MM for p in p90s)}"
     )
+    if offsets:
+        com = np.array(offsets)
+        print(
+            f"centre of mass, {len(com)} closed meshes: the hulls' a median {np.median(com):.1f} mm"
+            f" from the mesh's, p90 {np.percentile(com, 90):.1f}, max {com.max():.1f}"
+        )
 
 
 def _pooled(job: Callable[[Any], Any], work: list[Any], jobs: int, what: str) -> list[Any]:
