@@ -212,6 +212,14 @@ def test_settings_validate_and_hash_stably() -> None:
     for bad in ({"max_views": 0}, {"detector": "x"}, {"radius_m": -1.0}, {"settle": "yes"}):
         with pytest.raises(ConfigError):
             BenchmarkSettings(**bad)
+    # The physics shape: out of the settings at its default (folders before it resume), in
+    # them otherwise, and checked.
+    assert "physics_shape" not in BenchmarkSettings().to_dict()
+    fine = BenchmarkSettings(physics_shape="vhacd-fine")
+    assert fine.to_dict()["physics_shape"] == "vhacd-fine" and fine.hash != BenchmarkSettings().hash
+    assert fine.episode_config("mug", 0, "fixed", 0).physics_shape == "vhacd-fine"
+    with pytest.raises(ConfigError, match="physics shape 'fat'; valid: vhacd, vhacd-fine"):
+        BenchmarkSettings(physics_shape="fat")
 
 
 def test_wilson_interval_known_values() -> None:

@@ -24,7 +24,7 @@ from viewgrasp.sim.collision_shape import (
     overhang_m,
 )
 from viewgrasp.sim.objects import ObjectSpec, PlacedObject, placed_at, resolve_object
-from viewgrasp.sim.physics import PhysicsConfig, on_grid
+from viewgrasp.sim.physics import PhysicsConfig, on_grid, with_shape
 from viewgrasp.sim.settle import rested, settle
 from viewgrasp.truth.lift import LiftConfig, LiftResult, lift_test
 
@@ -350,6 +350,19 @@ def test_vhacd_options_get_their_own_cache_file_and_are_checked(cache: Path) -> 
         PhysicsConfig(vhacd_concavity=-1.0)
     with pytest.raises(ConfigError, match="vhacd_max_vertices_per_hull"):
         PhysicsConfig(vhacd_max_vertices_per_hull=True)  # type: ignore[arg-type]
+
+
+def test_the_physics_shapes_by_name() -> None:
+    base = on_grid()
+    assert with_shape(base, "vhacd") is base and with_shape(None, "vhacd") is None
+    fine = with_shape(base, "vhacd-fine")
+    assert (fine.vhacd_resolution, fine.vhacd_concavity, fine.vhacd_max_vertices_per_hull) == (
+        400_000, 0.0002, 256,
+    )  # fmt: skip
+    assert dataclasses.replace(fine, **{k: getattr(base, k) for k in (
+        "vhacd_resolution", "vhacd_concavity", "vhacd_max_vertices_per_hull")}) == base  # fmt: skip
+    with pytest.raises(ConfigError, match="unknown physics shape 'fat'"):
+        with_shape(base, "fat")
 
 
 def test_overhang_is_the_depth_inside_the_hulls_and_negative_outside() -> None:

@@ -18,6 +18,7 @@ from .episode import EpisodeConfig, EpisodeResult, ViewRecord
 from .grasp.registry import ANTIPODAL_OPTIONS, DEFAULT_DETECTOR, QUALITY_UNITS, base_detector
 from .planners import PLANNERS
 from .robot.registry import ROBOTS
+from .sim.collision_shape import SHAPES
 
 NO_QUANTISE_HELP = (
     "keep depth and poses as floats instead of the D435's 1 mm units and the arm's 0.1 mm / "
@@ -26,6 +27,11 @@ NO_QUANTISE_HELP = (
 STABLE_VIEWS_HELP = (
     "stop rule: 1 (the report's) stops at the first grasp; N stops on a grasp accepted in each"
     " of the last N views, as active_grasp does (1)"
+)
+PHYSICS_SHAPE_HELP = (
+    "the collision shape the settling and the lift simulate the object with: vhacd (V-HACD's"
+    " defaults) or vhacd-fine (hulls closer to the mesh; README, 'The simulated object is"
+    " fatter than the true one') (vhacd)"
 )
 DETECTOR_HELP = (
     f"grasp detector ({DEFAULT_DETECTOR}; report: the report's 300 deg rule; antipodal2: without"
@@ -96,6 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-quantise", action="store_true", help=NO_QUANTISE_HELP)
     run.add_argument("--stable-views", type=_positive_int, default=1, help=STABLE_VIEWS_HELP)
     run.add_argument(
+        "--physics-shape", choices=list(SHAPES), default="vhacd", help=PHYSICS_SHAPE_HELP
+    )
+    run.add_argument(
         "--verify",
         action="store_true",
         help="after the episode, check its grasp on the true mesh and lift it in physics",
@@ -133,6 +142,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--no-settle", action="store_true", help="static placement, no physics")
     bench.add_argument("--no-quantise", action="store_true", help=NO_QUANTISE_HELP)
     bench.add_argument("--stable-views", type=_positive_int, default=1, help=STABLE_VIEWS_HELP)
+    bench.add_argument(
+        "--physics-shape", choices=list(SHAPES), default="vhacd", help=PHYSICS_SHAPE_HELP
+    )
     bench.add_argument(
         "--verify", action="store_true", help="check each grasp on the true mesh and lift it"
     )
@@ -335,6 +347,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         settle=not args.no_settle,
         quantise=not args.no_quantise,
         stable_views=args.stable_views,
+        physics_shape=args.physics_shape,
         robot=args.robot,
     )
     # A broken mesh or a bad masses.json fails here too, before the header; parsed as the
@@ -427,6 +440,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         settle=not args.no_settle,
         quantise=not args.no_quantise,
         stable_views=args.stable_views,
+        physics_shape=args.physics_shape,
         noise=not args.no_noise,
         verify=args.verify,
         robot=args.robot,

@@ -20,6 +20,7 @@ from .grasp.registry import DEFAULT_DETECTOR, check_detector_name
 from .perception.fusion import FusedCloud
 from .planners import PLANNERS
 from .robot.registry import ROBOTS
+from .sim.collision_shape import SHAPES
 
 SCHEMA_VERSION: Final = 1
 StopReason = Literal[
@@ -61,6 +62,9 @@ class EpisodeConfig:
             False gives the float episode of before (#12), which differs between machines.
         stable_views: the stop rule (``Explorer``): 1, the report's, stops at the first grasp;
             N > 1 stops on a grasp accepted in each of the last N views (active_grasp's rule).
+        physics_shape: the collision shape the settling and the lift simulate the object with
+            (``sim.collision_shape.SHAPES``): ``vhacd``, V-HACD's defaults, or ``vhacd-fine``,
+            hulls that lie closer to the mesh.
     """
 
     object: str
@@ -77,9 +81,14 @@ class EpisodeConfig:
     settle: bool = True
     quantise: bool = True
     stable_views: int = 1
+    physics_shape: str = "vhacd"
 
     def __post_init__(self) -> None:
         require(self, positive=("scale", "radius_m", "step_deg"), integers=(("stable_views", 1),))
+        if self.physics_shape not in SHAPES:
+            raise ConfigError(
+                f"unknown physics shape {self.physics_shape!r}; valid: {', '.join(SHAPES)}"
+            )
         for name in ("noise", "settle", "quantise"):  # Python's: the record is JSON
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name} must be True or False, got {getattr(self, name)!r}")
@@ -209,8 +218,9 @@ class EpisodeResult:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict with the schema version and the field names of DESIGN.md."""
         cfg = asdict(self.config)
-        if cfg["stable_views"] == 1:  # the default: episodes read the same as before it existed
-            del cfg["stable_views"]
+        for name, default in (("stable_views", 1), ("physics_shape", "vhacd")):
+            if cfg[name] == default:  # the default: episodes read the same as before it existed
+                del cfg[name]
         return {
             "schema": SCHEMA_VERSION,
             "object": self.object_name,

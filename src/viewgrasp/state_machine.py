@@ -36,7 +36,7 @@ from .sensor import DepthFrame, DepthNoise
 from .sim.depth_camera import D435_DEPTH_UNIT_M, DepthCamera
 from .sim.objects import file_digest, place_object, resolve_object
 from .sim.occlusion import occlusion_stats
-from .sim.physics import on_grid
+from .sim.physics import on_grid, with_shape
 from .sim.raycast import RenderScene
 from .workspace import OBJECT_XY_WORLD, TableSpec
 
@@ -149,6 +149,7 @@ def _run_episode(
         from .sim.settle import rested, settle
 
         physics = on_grid() if config.quantise else None  # None: the float settling
+        physics = with_shape(physics, config.physics_shape)
         settled = settle(placed, seed=config.seed, config=physics)
         settle_info = settled.to_dict()
         settled_ok = settled.status in SETTLE_USABLE

@@ -225,6 +225,7 @@ class BenchmarkSettings:
             episodes and is refused (its settings lack it).
         stable_views: ``EpisodeConfig.stable_views``, the stop rule; left out of the settings'
             dict (and hash) at its default 1, so folders written before it existed resume.
+        physics_shape: ``EpisodeConfig.physics_shape``; left out at its default ``vhacd`` too.
     """
 
     max_views: int = 10
@@ -237,6 +238,7 @@ class BenchmarkSettings:
     robot: str = str(_EPISODE_DEFAULTS["robot"])
     quantise: bool = True
     stable_views: int = 1
+    physics_shape: str = "vhacd"
 
     def __post_init__(self) -> None:
         for flag in ("settle", "noise", "verify", "quantise"):
@@ -257,13 +259,15 @@ class BenchmarkSettings:
             noise=self.noise, detector=self.detector, settle=self.settle,
             radius_m=self.radius_m, step_deg=self.step_deg, robot=self.robot,
             quantise=self.quantise, stable_views=self.stable_views,
+            physics_shape=self.physics_shape,
         )  # fmt: skip
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict of every setting (``BenchmarkSettings(**d)`` reads it back)."""
         settings = dataclasses.asdict(self)
-        if settings["stable_views"] == 1:
-            del settings["stable_views"]
+        for name, default in (("stable_views", 1), ("physics_shape", "vhacd")):
+            if settings[name] == default:  # folders written before it existed resume
+                del settings[name]
         return settings
 
     @property

@@ -131,6 +131,16 @@ def _refit(hulls: list[FloatArray], mesh: trimesh.Trimesh, resolution: int) -> l
     return out
 
 
+#: The collision shapes an episode may simulate its object with (``EpisodeConfig.physics_shape``),
+#: as V-HACD's (resolution, concavity, vertices a hull): ``vhacd``, its defaults (the default);
+#: ``vhacd-fine``, a finer decomposition whose hulls lie closer to the mesh where a hull of the
+#: default bridges a hollow (``benchmarks/lift_shape.py``; README, "The simulated object is fatter
+#: than the true one").
+SHAPES: Final[dict[str, tuple[int, float | None, int | None]]] = {
+    "vhacd": (100_000, None, None),
+    "vhacd-fine": (400_000, 0.0002, 256),
+}
+
 #: V-HACD's own defaults of the options ``vhacd_options`` passes (``pybullet.vhacd``).
 VHACD_DEFAULTS: Final = {"concavity": 0.0025, "maxNumVerticesPerCH": 64}
 

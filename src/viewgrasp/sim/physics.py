@@ -14,7 +14,7 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -32,7 +32,7 @@ from ..geometry import (
     symmetric_eig3,
     transform_points,
 )
-from .collision_shape import CollisionShape, collision_shape, vhacd_options
+from .collision_shape import SHAPES, CollisionShape, collision_shape, vhacd_options
 from .objects import PlacedObject, load_mesh
 
 FloatArray = npt.NDArray[np.float64]
@@ -109,6 +109,26 @@ class PhysicsConfig:
         (x0, x1), (y0, y1) = self.table_x_range_m, self.table_y_range_m
         if not (math.isfinite(x0 + x1 + y0 + y1) and x0 < x1 and y0 < y1):
             raise ConfigError("PhysicsConfig.table_x/y_range_m must be (low, high), low < high")
+
+
+@overload
+def with_shape(config: PhysicsConfig, shape: str) -> PhysicsConfig: ...
+@overload
+def with_shape(config: None, shape: str) -> PhysicsConfig | None: ...
+def with_shape(config: PhysicsConfig | None, shape: str) -> PhysicsConfig | None:
+    """``config`` (None: the default settings) simulating objects with the collision shape
+    ``shape`` (``collision_shape.SHAPES``); the default shape returns ``config`` as given."""
+    if shape not in SHAPES:
+        raise ConfigError(f"unknown physics shape {shape!r}; valid: {', '.join(SHAPES)}")
+    if shape == "vhacd":
+        return config
+    resolution, concavity, vertices = SHAPES[shape]
+    return dataclasses.replace(
+        config or PhysicsConfig(),
+        vhacd_resolution=resolution,
+        vhacd_concavity=concavity,
+        vhacd_max_vertices_per_hull=vertices,
+    )
 
 
 def on_grid(config: PhysicsConfig | None = None) -> PhysicsConfig:

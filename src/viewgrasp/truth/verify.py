@@ -56,6 +56,17 @@ def grasp_holds(
     return bool(lift_test(placed, grasp, seed=seed).lifted)
 
 
+def _lift_config(result: EpisodeResult) -> Any:
+    """The lift's settings (a ``LiftConfig``) for the episode's collision shape; None for the
+    default shape (the lift's defaults)."""
+    from ..sim.physics import PhysicsConfig, with_shape
+    from .lift import LiftConfig
+
+    if result.config.physics_shape == "vhacd":
+        return None
+    return LiftConfig(physics=with_shape(PhysicsConfig(), result.config.physics_shape))
+
+
 def verify_episode(result: EpisodeResult, *, lift: bool = True) -> EpisodeResult:
     """A copy of ``result`` with ``grasp_verified``, ``grasp_lifted`` and their reasons.
 
@@ -88,7 +99,7 @@ def verify_episode(result: EpisodeResult, *, lift: bool = True) -> EpisodeResult
     lifted: bool | None = None
     if lift:
         t2 = time.perf_counter()
-        outcome = lift_test(placed, grasp, seed=result.config.seed)
+        outcome = lift_test(placed, grasp, seed=result.config.seed, config=_lift_config(result))
         lifted = outcome.lifted
         info.update(
             lifted_reason=outcome.reason,
