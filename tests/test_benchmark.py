@@ -717,3 +717,13 @@ def test_an_episode_that_held_is_a_witness_of_feasibility(tmp_path: Path, baseli
     where = (first["object"], first["pose"])
     others = [r for r in summarize(folder).rows if (r["object"], r["pose"]) != where]
     assert others and not any(r["feasible"] for r in others)
+
+
+def test_the_progress_line_rounds_the_time_left_to_whole_seconds() -> None:
+    def left(eta_s: float) -> str:
+        line = Progress(done=2, total=100, errors=0, rate_per_s=0.41, eta_s=eta_s, last="x").line()
+        return line.split(", ")[-1]
+
+    assert left(239.6) == "4 min 00 s left"  # not "3 min 60 s"
+    assert left(59.4) == "0 min 59 s left" and left(0.0) == "0 min 00 s left"
+    assert left(3725.0) == "62 min 05 s left"

@@ -275,6 +275,9 @@ def test_outputs_are_checked_before_any_work(tmp_path: Path) -> None:
         _require_writable(str(a_file / "x.mcap"))
     with pytest.raises(ViewgraspError, match="is a file, not a folder"):
         _require_writable(str(a_file / "runs"), directory=True)
+    if Path("/proc/self").is_dir():  # a folder that takes no file (its bits allow root to)
+        with pytest.raises(ViewgraspError, match="cannot write '/proc/nope'"):
+            _require_writable("/proc/nope", directory=True)
 
 
 def test_a_flat_mesh_placed_without_settling_is_a_clear_error(

@@ -140,6 +140,11 @@ def test_mesh_in_millimetres_asks_for_scale(tmp_path: Path) -> None:
         load_mesh(resolve_object(str(path)))
     mesh = load_mesh(resolve_object(str(path), scale=0.001))
     np.testing.assert_allclose(mesh.extents, [0.1, 0.1, 0.1], atol=1e-9)
+    # 12 units across is no object in millimetres (1.2 cm), one in centimetres (12 cm).
+    cm = tmp_path / "cm_box.stl"
+    trimesh.creation.box(extents=(5.0, 8.0, 12.0)).export(cm)
+    with pytest.raises(MeshError, match=r"in centimetres \(12 cm across so\): pass --scale 0\.01"):
+        load_mesh(resolve_object(str(cm)))
 
 
 @pytest.mark.parametrize("pose", range(10))

@@ -9,6 +9,7 @@ import argparse
 import dataclasses
 import os
 import sys
+import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -620,12 +621,13 @@ def _cmd_graspable(args: argparse.Namespace) -> int:
 
     from .bench.grid import parse_int_range
     from .grasp.base import Grasp
-    from .sim.objects import resolve_object
+    from .sim.objects import load_mesh, resolve_object
     from .truth.feasibility import settled_object
     from .truth.grasp_search import held_back_m, search_holding_grasp
 
     poses = parse_int_range(args.poses, name="--poses", minimum=0, maximum=9)
-    resolve_object(args.object, scale=args.scale)  # a wrong name or mesh fails before any work
+    # A wrong name or mesh (one in millimetres too) fails before any work or output.
+    load_mesh(resolve_object(args.object, scale=args.scale))
     if args.feasible_csv and args.scale != 1.0:
         raise ConfigError(
             "--feasible-csv takes a mesh in metres (--scale 1): benchmark takes meshes as they"
@@ -807,6 +809,13 @@ def _require_writable(path: str, *, directory: bool = False) -> None:
         raise ViewgraspError(f"cannot write '{path}': '{parent}' is a file, not a folder")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise ViewgraspError(f"cannot write '{path}': no permission to write into '{parent}'")
+    try:  # what the permission bits do not say (root, /proc, a read-only mount): try it
+        with tempfile.TemporaryFile(dir=parent):
+            pass
+    except OSError as exc:
+        raise ViewgraspError(
+            f"cannot write '{path}': '{parent}' takes no files ({exc.strerror})"
+        ) from None
 
 
 def _require_not_input(out: str, *inputs: str | Path) -> None:

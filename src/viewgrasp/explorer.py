@@ -142,7 +142,8 @@ def _float_depth(depth: npt.NDArray[Any], depth_scale: float | None) -> npt.NDAr
     """The (H, W) image as float32 metres (if its unit was given right: ``_plausible_metres``
     checks), or a ``FrameError`` saying how to convert it."""
     if depth.ndim != 2 or depth.shape[0] < 2 or depth.shape[1] < 2:
-        raise FrameError(f"depth image must be a 2-D (H, W) array, got shape {depth.shape}")
+        what = f"a {type(depth.item()).__name__}" if depth.ndim == 0 else f"shape {depth.shape}"
+        raise FrameError(f"depth image must be a 2-D (H, W) array, got {what}")
     kind = depth.dtype.kind
     if kind not in "fiu":
         raise FrameError(f"depth image must hold numbers, got dtype {depth.dtype}")
@@ -774,7 +775,9 @@ class Explorer:
                 f"the object left the map, or is larger than it: {outside} of"
                 f" {len(self.fused)} fused points lie outside its"
                 f" {self.volume_config.side_m:.2f} m cube (for objects larger than ~0.3 m raise"
-                " VolumeMapConfig.side_m)"
+                " VolumeMapConfig.side_m; if the object is smaller, the points outside may be the"
+                " table or noise the segmentation kept: a camera noisier than ``depth_noise``"
+                " models, or a T_world_cam given inverted)"
             )
             stage("FAILED", time.perf_counter(), reason)
         elif len(self.fused) == 0 or self._lost >= MAX_LOST_VIEWS:

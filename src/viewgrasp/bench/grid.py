@@ -573,7 +573,8 @@ class Progress:
 
     def line(self) -> str:
         """``[12/100] 024_bowl pose 3 pca seed 0: DONE after 1 view(s) | 0.85 episodes/s, ...``"""
-        eta = f"{self.eta_s // 60:.0f} min {self.eta_s % 60:02.0f} s"
+        minutes, seconds = divmod(round(self.eta_s), 60)  # never "3 min 60 s"
+        eta = f"{minutes} min {seconds:02d} s"
         errors = f", {self.errors} error(s)" if self.errors else ""
         rate = f"{self.rate_per_s:.2f} episodes/s, {eta} left{errors}"
         return f"[{self.done}/{self.total}] {self.last} | {rate}"

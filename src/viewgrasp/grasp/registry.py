@@ -168,7 +168,8 @@ def _antipodal_option(base: AntipodalDetectorConfig, option: str) -> dict[str, A
         pass
     raise ConfigError(
         f"unknown antipodal detector option '{option}'; valid:"
-        f" {', '.join(ANTIPODAL_OPTIONS)} (e.g. antipodal2-noseat-mu0.35)"
+        f" {', '.join(ANTIPODAL_OPTIONS)} (e.g. antipodal2-noseat-mu0.35; options are separated"
+        " by '-', so their values are numbers >= 0)"
     )
 
 

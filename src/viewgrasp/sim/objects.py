@@ -194,10 +194,15 @@ def _read_mesh(
     mesh = trimesh.Trimesh(vertices=vertices, faces=np.asarray(loaded.faces), process=False)
     extent = float(np.max(mesh.extents))
     if extent > MAX_EXTENT_M:
+        # The unit that makes it an object a hand can hold (2 cm to 1 m), millimetres first.
+        units = [(u, s) for u, s in (("millimetres", 0.001), ("centimetres", 0.01))
+                 if 0.02 <= extent * s <= MAX_EXTENT_M] or [("millimetres", 0.001)]  # fmt: skip
+        unit, scale = units[0]
         raise MeshError(
             f"mesh '{spec.name}' is {extent:.3g} units across, over {MAX_EXTENT_M} m; it is likely"
-            f" in millimetres: pass --scale 0.001 to run or graspable, or save it in metres for"
-            f" benchmark (scale={spec.scale} now)"
+            f" in {unit} ({extent * scale * 100:.3g} cm across so): pass --scale {scale:g} to run"
+            f" or graspable (scale={scale:g} in Python), or save it in metres for benchmark"
+            f" (scale={spec.scale} now)"
         )
     if extent < 1e-3:
         raise MeshError(

@@ -25,6 +25,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import textwrap
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -383,11 +384,8 @@ def views_per_pose_figure(rows: Sequence[EpisodeRow], *, max_views: int | None =
     several = len({r.seed for r in rows}) > 1
     held = "held" if truth else "found a grasp"
     notes = f"\nwhiskers: min-max over seeds; k/n: seeds that {held}" if several else ""
-    fig.suptitle(
-        f"Views to {_what(truth)} per spawn pose ({_seeds_note(rows)}; {_truth_note(rows)})"
-        f"{notes}",
-        fontsize=11,
-    )
+    title = f"Views to {_what(truth)} per spawn pose ({_seeds_note(rows)}; {_truth_note(rows)})"
+    fig.suptitle(_fit(title + notes, fig.get_figwidth(), 11), fontsize=11)
     return fig
 
 
@@ -506,7 +504,7 @@ def heatmap_figure(rows: Sequence[EpisodeRow], *, max_views: int | None = None) 
                 )
         image = ax.imshow(values, cmap=cmap, vmin=1, vmax=max(limit, 2), aspect="auto")
         counts = _counts([r for r in rows if r.planner == planner], truth)
-        ax.set_title(f"{planner} ({counts})", fontsize=10)
+        ax.set_title(_fit(f"{planner} ({counts})", panel_w, 10), fontsize=10)
         ax.set_xticks(range(len(poses)), [str(p) for p in poses])
         ax.set_yticks(range(len(objects)), [labels[o] for o in objects])
         ax.set_xlabel("spawn pose")
@@ -518,12 +516,19 @@ def heatmap_figure(rows: Sequence[EpisodeRow], *, max_views: int | None = None) 
         bar = fig.colorbar(image, ax=list(axes), shrink=0.9, pad=0.01)
         bar.set_label(f"views to {_what(truth)}")
     wrong = "W (rose): stopped on grasps that fail, " if truth else ""
-    fig.suptitle(
+    title = (
         f"Views to {_what(truth)} per object and pose ({_seeds_note(rows)}; {wrong}F: none"
-        f" found, view limit {limit})\n{_truth_note(rows)}",
-        fontsize=10,
+        f" found, view limit {limit})\n{_truth_note(rows)}"
     )
+    fig.suptitle(_fit(title, fig.get_figwidth(), 10), fontsize=10)
     return fig
+
+
+def _fit(text: str, width_in: float, fontsize: float) -> str:
+    """``text`` with each line wrapped to ``width_in`` inches of ``fontsize``-point type (a
+    character ~0.55 em wide): a small grid's figure is narrower than its title."""
+    chars = max(12, int(width_in * 72.0 / (0.55 * fontsize)))
+    return "\n".join(textwrap.fill(line, chars) for line in text.split("\n"))
 
 
 def _grey_cell(x: float, y: float, color: str = FAILED_GREY) -> Rectangle:
