@@ -257,7 +257,9 @@ def test_checked_tables_count_holding_grasps_in_every_plot(checked: list) -> Non
     assert sorted(p.get_height() for p in gave_up) == [3, MAX_VIEWS, MAX_VIEWS, MAX_VIEWS]
     marks = [t.get_text() for t in panel.texts]
     assert marks.count("W") == 1 and "1/2" in marks
-    assert "holds: found, verified on the true mesh and lifted" in fig.get_suptitle()
+    # Titles wrap to the figure's width: read them as one line.
+    title = " ".join(fig.get_suptitle().split())
+    assert "holds: found, verified on the true mesh and lifted" in title
 
     (ax,) = _panels(cumulative_success_figure(checked, max_views=MAX_VIEWS))
     solid = {ln.get_label().split(":")[0]: ln for ln in ax.lines if ln.get_linestyle() == "-"}
@@ -274,7 +276,7 @@ def test_checked_tables_count_holding_grasps_in_every_plot(checked: list) -> Non
     assert ax.get_title().startswith("Holding grasp by view k")
 
     pca_panel = _panels(heatmap_figure(checked, max_views=MAX_VIEWS))[0]
-    assert pca_panel.get_title() == (
+    assert " ".join(pca_panel.get_title().split()) == (
         f"pca ({sum(r.holds for r in pca)}/{len(pca)} hold, {sum(r.found for r in pca)} found)"
     )
     assert [t.get_text() for t in pca_panel.texts].count("W") == 1
