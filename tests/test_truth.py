@@ -74,6 +74,33 @@ def test_verify_episode_adds_both_checks_and_round_trips(mug_episode: Any, tmp_p
     assert again.verification["lifted_reason"] == v["lifted_reason"]
 
 
+def test_the_physics_shape_settles_and_lifts_and_is_recorded(
+    mug_episode: Any, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    import viewgrasp.sim.physics as physics
+
+    seen: list[tuple[Any, ...]] = []
+    real = physics.collision_shape
+
+    def spy(mesh: trimesh.Trimesh, **kw: Any) -> Any:
+        seen.append((kw["resolution"], kw["concavity"], kw["max_vertices_per_hull"]))
+        return real(mesh, **kw)
+
+    monkeypatch.setattr(physics, "collision_shape", spy)
+    config = dataclasses.replace(mug_episode.config, physics_shape="vhacd-fine")
+    result = run_episode(config)
+    assert seen and set(seen) == {(400_000, 0.0002, 256)}  # the settling's shape
+    path = result.write_json(tmp_path)
+    assert json.loads(path.read_text())["config"]["physics_shape"] == "vhacd-fine"
+    assert "physics_shape" not in mug_episode.to_dict()["config"]  # the default: left out
+    seen.clear()
+    checked = verify_episode(read_episode(path))
+    assert checked.config.physics_shape == "vhacd-fine" and checked.grasp is not None
+    assert set(seen) == {(400_000, 0.0002, 256)}  # the lift's
+    with pytest.raises(ConfigError, match="unknown physics shape 'exact'"):
+        dataclasses.replace(mug_episode.config, physics_shape="exact")
+
+
 def test_verify_without_a_grasp_says_so() -> None:
     result = run_episode(EpisodeConfig(object="knife", pose=0, max_views=1))
     assert not result.success
