@@ -29,6 +29,10 @@ STABLE_VIEWS_HELP = (
     "stop rule: 1 (the report's) stops at the first grasp; N stops on a grasp accepted in each"
     " of the last N views, as active_grasp does (1)"
 )
+PLANNER_HELP = (
+    "next-view planner: pca, the report's method (the default); fixed, the report's four-view"
+    " path; README, 'Next-best-view planners', compares them all (pca)"
+)
 PHYSICS_SHAPE_HELP = (
     "the collision shape the settling and the lift simulate the object with: vhacd (V-HACD's"
     " defaults) or vhacd-fine (hulls closer to the mesh; README, 'The simulated object is"
@@ -84,11 +88,17 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--object", required=True, help="catalogue name, alias or mesh file path")
     run.add_argument("--pose", type=_pose_index, default=0, help="spawn pose 0-9 (default 0)")
     run.add_argument(
-        "--planner", choices=sorted(PLANNERS), default="pca", help="next-view planner (pca)"
+        "--planner", choices=sorted(PLANNERS), default="pca", help=PLANNER_HELP
     )
     run.add_argument("--max-views", type=_positive_int, default=10, help="view limit (10)")
     run.add_argument("--seed", type=_seed, default=0, help="seed for noise and RANSAC (0)")
-    run.add_argument("--scale", type=_positive_float, default=1.0, help="mesh scale to metres")
+    run.add_argument(
+        "--scale",
+        type=_positive_float,
+        default=1.0,
+        help="factor from the mesh's units to metres (0.001 for a file in millimetres; it scales"
+        " a catalogue object too: --object mug --scale 0.5 is a half-size mug) (1)",
+    )
     run.add_argument("--no-noise", action="store_true", help="switch the depth noise off")
     run.add_argument(
         "--detector",
@@ -204,7 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
     ros = sub.add_parser(
         "ros", help="run the explorer as a ROS 1 node (depth + CameraInfo + TF in, views out)"
     )
-    ros.add_argument("--planner", default="pca", help="next-view planner (pca)")
+    ros.add_argument("--planner", default="pca", help=PLANNER_HELP)
     ros.add_argument("--detector", default=None, help=f"grasp detector ({DEFAULT_DETECTOR})")
     ros.add_argument("--world-frame", default="world", help="TF frame of the world (world)")
     ros.add_argument(
