@@ -69,7 +69,7 @@ def fit(objects: tuple[str, ...], samples: int, physics: Any) -> None:
     """One row per object: the overhang of its shape over its surface."""
     import trimesh
 
-    from viewgrasp.sim.collision_shape import overhang_m
+    from viewgrasp.sim.collision_shape import hulls_mesh, overhang_m
     from viewgrasp.sim.objects import load_mesh, placed_at, resolve_object
 
     print(f"fit over {samples} surface points an object (how far the shape reaches beyond, mm)")
@@ -92,8 +92,7 @@ def fit(objects: tuple[str, ...], samples: int, physics: Any) -> None:
         shares = (100 * np.mean(over > OVER_MM), 100 * np.mean(over < UNDER_MM))
         com = "-"
         if mesh.is_watertight and mesh.volume > 0:
-            parts = [trimesh.convex.convex_hull(h) for h in shape.hulls_obj]
-            whole = trimesh.util.concatenate(parts)
+            whole = hulls_mesh(shape.hulls_obj)  # the body the physics builds
             offsets.append(float(np.linalg.norm(whole.center_mass - mesh.center_mass)) * 1e3)
             com = f"{offsets[-1]:.1f}"
         print(
@@ -129,8 +128,15 @@ def _pooled(job: Callable[[Any], Any], work: list[Any], jobs: int, what: str) ->
     return rows
 
 
-def _verified_stops(folder: Path, planner: str) -> list[Path]:
+def _verified_stops(
+    folder: Path, planner: str, measured: tuple[int, float | None, int | None] | None
+) -> list[Path]:
+    """The verified stops of ``planner`` in ``folder``; with ``measured`` (the shape whose
+    overhang is read against the folder's own lifts, as V-HACD's (resolution, concavity,
+    vertices)), each stop must have been lifted with that shape."""
     import json
+
+    from viewgrasp.sim.collision_shape import DEFAULT_SHAPE, SHAPES
 
     files = sorted((folder / "episodes").glob("*.json"))
     if not files:
@@ -144,6 +150,12 @@ def _verified_stops(folder: Path, planner: str) -> list[Path]:
             raise SystemExit(f"{path}: not verified (run the benchmark with --verify)")
         if record["grasp_lifted"] is None:
             raise SystemExit(f"{path}: not lifted (run the benchmark without --no-lift)")
+        shape = record["config"].get("physics_shape", DEFAULT_SHAPE)
+        if measured is not None and SHAPES.get(shape) != measured:
+            raise SystemExit(
+                f"{path}: lifted with the physics shape {shape!r} {SHAPES.get(shape)}, not the"
+                f" one measured {measured}: give its --vhacd-* options, or --relift"
+            )
         if record["grasp_verified"]:
             out.append(path)
     return out
@@ -178,8 +190,9 @@ def _stop_job(job: tuple[Path, Any, bool]) -> tuple[str, int, bool, float, bool 
 
 def stops(folders: list[Path], planner: str, physics: Any, relift: bool, jobs: int) -> None:
     """The overhang at the verified stops' contacts by the lift's outcome (and the lift again)."""
+    shape = (physics.vhacd_resolution, physics.vhacd_concavity, physics.vhacd_max_vertices_per_hull)
     for folder in folders:
-        paths = _verified_stops(folder, planner)
+        paths = _verified_stops(folder, planner, None if relift else shape)
         work = [(p, physics, relift) for p in paths]
         rows = _pooled(_stop_job, work, jobs, f"{folder}: stops")
         over = np.array([r[3] for r in rows])
@@ -290,12 +303,6 @@ def main() -> int:
     args = parser.parse_args()
     if args.samples < 1 or args.jobs < 1:
         parser.error("--samples and --jobs must be >= 1")
-    other = (args.vhacd_resolution, args.vhacd_concavity, args.vhacd_max_vertices)
-    if args.stops and not args.relift and other != (100_000, None, None):
-        parser.error(
-            "--stops with --vhacd-* options needs --relift: the folders' lifts were made with"
-            " the default shape, so its outcomes cannot be read against another one's overhang"
-        )
 
     from viewgrasp._errors import ViewgraspError
     from viewgrasp.bench.grid import parse_objects

@@ -220,6 +220,8 @@ def test_settings_validate_and_hash_stably() -> None:
     assert fine.episode_config("mug", 0, "fixed", 0).physics_shape == "vhacd-fine"
     with pytest.raises(ConfigError, match="physics shape 'fat'; valid: vhacd, vhacd-fine"):
         BenchmarkSettings(physics_shape="fat")
+    with pytest.raises(ConfigError, match=r"physics shape \['vhacd'\]"):  # not a crash
+        BenchmarkSettings(physics_shape=["vhacd"])  # type: ignore[arg-type]
 
 
 def test_wilson_interval_known_values() -> None:
@@ -727,3 +729,5 @@ def test_the_progress_line_rounds_the_time_left_to_whole_seconds() -> None:
     assert left(239.6) == "4 min 00 s left"  # not "3 min 60 s"
     assert left(59.4) == "0 min 59 s left" and left(0.0) == "0 min 00 s left"
     assert left(3725.0) == "62 min 05 s left"
+    assert left(-3.0) == "0 min 00 s left"
+    assert left(float("nan")) == left(float("inf")) == "an unknown time left"

@@ -280,6 +280,22 @@ def test_outputs_are_checked_before_any_work(tmp_path: Path) -> None:
             _require_writable("/proc/nope", directory=True)
 
 
+def test_a_folder_whose_bits_allow_but_that_takes_no_file_is_refused(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    import errno
+
+    import viewgrasp.cli as cli
+    from viewgrasp import ViewgraspError
+
+    def read_only(*args: object, **kwargs: object) -> None:
+        raise OSError(errno.EROFS, "Read-only file system")
+
+    monkeypatch.setattr(cli.tempfile, "TemporaryFile", read_only)
+    with pytest.raises(ViewgraspError, match=r"takes no files \(Read-only file system\)"):
+        cli._require_writable(str(tmp_path / "runs"), directory=True)
+
+
 def test_a_flat_mesh_placed_without_settling_is_a_clear_error(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:

@@ -51,6 +51,13 @@ def test_benchmark_then_summary_then_show(
     assert main(["summary", str(out), "--feasibility", str(bound)]) == 0
     assert "holds / feasible" in capsys.readouterr().out
     assert (out / "feasible.csv").read_text() == bound.read_text()
+    # The tables settle with the default physics shape: not for a folder of another one,
+    # refused before any episode runs.
+    fine = tmp_path / "bench_fine"
+    fine_args = [*args[:-5], "--out", str(fine), "--physics-shape", "vhacd-fine"]
+    assert main([*fine_args, "--feasibility", str(bound), "--quiet"]) == 2
+    assert "--feasibility with --physics-shape vhacd-fine" in capsys.readouterr().err
+    assert not (fine / "results.sqlite").exists()
     bound.write_text("object,pose\n")
     assert main(["summary", str(out), "--feasibility", str(bound)]) == 2
     assert "not a feasibility file" in capsys.readouterr().err

@@ -145,6 +145,12 @@ def test_mesh_in_millimetres_asks_for_scale(tmp_path: Path) -> None:
     trimesh.creation.box(extents=(5.0, 8.0, 12.0)).export(cm)
     with pytest.raises(MeshError, match=r"in centimetres \(12 cm across so\): pass --scale 0\.01"):
         load_mesh(resolve_object(str(cm)))
+    scene = tmp_path / "scene.stl"  # 5 m in millimetres, 50 m in centimetres: neither
+    trimesh.creation.box(extents=(5000.0, 100.0, 100.0)).export(scene)
+    with pytest.raises(MeshError, match=r"no unit .* makes it an object of 2 cm to 1 m"):
+        load_mesh(resolve_object(str(scene)))
+    with pytest.raises(MeshError, match=r"2\.34 m with --scale 20.*in metres as it is"):
+        load_mesh(resolve_object("mug", scale=20.0))
 
 
 @pytest.mark.parametrize("pose", range(10))

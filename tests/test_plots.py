@@ -308,3 +308,14 @@ def test_a_grasp_is_green_when_it_held_red_when_a_check_failed_grey_when_unknown
         (False, None): red, (True, None): grey, (None, None): grey,
     }.items():  # fmt: skip
         assert grasp_rgb(verified, lifted) == colour, (verified, lifted)
+
+
+def test_titles_wrap_to_the_figure_between_whole_words() -> None:
+    from viewgrasp.viz.plots import _fit
+
+    wide = "Views to a holding grasp per spawn pose (seed 0; holds: found, verified and lifted)"
+    assert _fit(wide, 20.0, 11) == wide  # fits: as it was
+    narrow = _fit("antipodal2-tips6-smooth10 (3/6 hold, 3 found)", 0.72, 10)
+    assert narrow.split("\n")[0] == "antipodal2-tips6-smooth10"  # a name is not cut
+    assert " ".join(narrow.split()) == "antipodal2-tips6-smooth10 (3/6 hold, 3 found)"
+    assert _fit("a\nb", 1.0, 10) == "a\nb"  # its own lines kept

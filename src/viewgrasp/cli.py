@@ -19,7 +19,7 @@ from .episode import EpisodeConfig, EpisodeResult, ViewRecord
 from .grasp.registry import ANTIPODAL_OPTIONS, DEFAULT_DETECTOR, QUALITY_UNITS, base_detector
 from .planners import PLANNERS
 from .robot.registry import ROBOTS
-from .sim.collision_shape import SHAPES
+from .sim.collision_shape import DEFAULT_SHAPE, SHAPES
 
 NO_QUANTISE_HELP = (
     "keep depth and poses as floats instead of the D435's 1 mm units and the arm's 0.1 mm / "
@@ -113,7 +113,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-quantise", action="store_true", help=NO_QUANTISE_HELP)
     run.add_argument("--stable-views", type=_positive_int, default=1, help=STABLE_VIEWS_HELP)
     run.add_argument(
-        "--physics-shape", choices=list(SHAPES), default="vhacd", help=PHYSICS_SHAPE_HELP
+        "--physics-shape", choices=list(SHAPES), default=DEFAULT_SHAPE, help=PHYSICS_SHAPE_HELP
     )
     run.add_argument(
         "--verify",
@@ -154,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--no-quantise", action="store_true", help=NO_QUANTISE_HELP)
     bench.add_argument("--stable-views", type=_positive_int, default=1, help=STABLE_VIEWS_HELP)
     bench.add_argument(
-        "--physics-shape", choices=list(SHAPES), default="vhacd", help=PHYSICS_SHAPE_HELP
+        "--physics-shape", choices=list(SHAPES), default=DEFAULT_SHAPE, help=PHYSICS_SHAPE_HELP
     )
     bench.add_argument(
         "--verify", action="store_true", help="check each grasp on the true mesh and lift it"
@@ -460,7 +460,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     objects = bm.parse_objects(args.objects)
     _check_mesh_files(objects)
     if args.feasibility:
-        _attach_feasibility(args.out, args.feasibility)
+        _attach_feasibility(args.out, args.feasibility, settings.physics_shape)
     summary = bm.run_benchmark(
         args.out,
         objects=objects,
@@ -490,10 +490,17 @@ def _plots(folder: str) -> None:
             print(f"plot written to {path}")
 
 
-def _attach_feasibility(folder: str, path: str) -> None:
+def _attach_feasibility(folder: str, path: str, physics_shape: str = DEFAULT_SHAPE) -> None:
     """Copy a checked feasibility CSV into the benchmark folder (its summary reads it there)."""
     from .bench.results import FEASIBILITY_FILE, read_feasibility, write_text_atomic
 
+    if physics_shape != DEFAULT_SHAPE:
+        raise ConfigError(
+            f"--feasibility with --physics-shape {physics_shape}: the feasibility tables (the"
+            " search on the true mesh, the detectors' bound, `graspable --feasible-csv`) settle"
+            f" the objects with the default shape ({DEFAULT_SHAPE}), whose rest poses differ;"
+            " run without --feasibility"
+        )
     read_feasibility(path)  # a clear error before anything is written
     Path(folder).mkdir(parents=True, exist_ok=True)
     write_text_atomic(Path(folder) / FEASIBILITY_FILE, Path(path).read_text())
@@ -527,7 +534,10 @@ def _cmd_summary(args: argparse.Namespace) -> int:
         print(format_table(summarize_pooled(args.folder)))
         return 0
     if args.feasibility:
-        _attach_feasibility(folder, args.feasibility)
+        from .bench.results import read_meta
+
+        shape = read_meta(Path(folder)).get("settings", {}).get("physics_shape", DEFAULT_SHAPE)
+        _attach_feasibility(folder, args.feasibility, shape)
     summary = summarize(folder)
     try:  # the files again, from results.sqlite: a run killed part-way wrote none yet
         write_summary(folder, summary)

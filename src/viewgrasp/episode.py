@@ -20,7 +20,7 @@ from .grasp.registry import DEFAULT_DETECTOR, check_detector_name
 from .perception.fusion import FusedCloud
 from .planners import PLANNERS
 from .robot.registry import ROBOTS
-from .sim.collision_shape import SHAPES
+from .sim.collision_shape import DEFAULT_SHAPE, check_shape
 
 SCHEMA_VERSION: Final = 1
 StopReason = Literal[
@@ -81,14 +81,11 @@ class EpisodeConfig:
     settle: bool = True
     quantise: bool = True
     stable_views: int = 1
-    physics_shape: str = "vhacd"
+    physics_shape: str = DEFAULT_SHAPE
 
     def __post_init__(self) -> None:
         require(self, positive=("scale", "radius_m", "step_deg"), integers=(("stable_views", 1),))
-        if self.physics_shape not in SHAPES:
-            raise ConfigError(
-                f"unknown physics shape {self.physics_shape!r}; valid: {', '.join(SHAPES)}"
-            )
+        check_shape(self.physics_shape)
         for name in ("noise", "settle", "quantise"):  # Python's: the record is JSON
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name} must be True or False, got {getattr(self, name)!r}")
@@ -218,7 +215,7 @@ class EpisodeResult:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict with the schema version and the field names of DESIGN.md."""
         cfg = asdict(self.config)
-        for name, default in (("stable_views", 1), ("physics_shape", "vhacd")):
+        for name, default in (("stable_views", 1), ("physics_shape", DEFAULT_SHAPE)):
             if cfg[name] == default:  # the default: episodes read the same as before it existed
                 del cfg[name]
         return {

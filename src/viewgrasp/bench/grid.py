@@ -40,6 +40,7 @@ from .._errors import ConfigError, MeshError, UnknownObjectError
 from .._version import source_digest
 from ..episode import EpisodeConfig, EpisodeResult, cloud_path, write_bytes_atomic
 from ..planners.registry import PLANNERS
+from ..sim.collision_shape import DEFAULT_SHAPE
 from ..sim.objects import MESH_SUFFIXES, REPORT_OBJECTS, catalogue, resolve_object
 from ..state_machine import run_episode
 from ..truth.verify import verify_episode
@@ -238,7 +239,7 @@ class BenchmarkSettings:
     robot: str = str(_EPISODE_DEFAULTS["robot"])
     quantise: bool = True
     stable_views: int = 1
-    physics_shape: str = "vhacd"
+    physics_shape: str = DEFAULT_SHAPE
 
     def __post_init__(self) -> None:
         for flag in ("settle", "noise", "verify", "quantise"):
@@ -265,7 +266,7 @@ class BenchmarkSettings:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict of every setting (``BenchmarkSettings(**d)`` reads it back)."""
         settings = dataclasses.asdict(self)
-        for name, default in (("stable_views", 1), ("physics_shape", "vhacd")):
+        for name, default in (("stable_views", 1), ("physics_shape", DEFAULT_SHAPE)):
             if settings[name] == default:  # folders written before it existed resume
                 del settings[name]
         return settings
@@ -573,8 +574,11 @@ class Progress:
 
     def line(self) -> str:
         """``[12/100] 024_bowl pose 3 pca seed 0: DONE after 1 view(s) | 0.85 episodes/s, ...``"""
-        minutes, seconds = divmod(round(self.eta_s), 60)  # never "3 min 60 s"
-        eta = f"{minutes} min {seconds:02d} s"
+        if math.isfinite(self.eta_s):
+            minutes, seconds = divmod(max(0, round(self.eta_s)), 60)  # never "3 min 60 s"
+            eta = f"{minutes} min {seconds:02d} s"
+        else:
+            eta = "an unknown time"
         errors = f", {self.errors} error(s)" if self.errors else ""
         rate = f"{self.rate_per_s:.2f} episodes/s, {eta} left{errors}"
         return f"[{self.done}/{self.total}] {self.last} | {rate}"

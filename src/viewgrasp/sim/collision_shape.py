@@ -140,6 +140,23 @@ SHAPES: Final[dict[str, tuple[int, float | None, int | None]]] = {
     "vhacd": (100_000, None, None),
     "vhacd-fine": (400_000, 0.0002, 256),
 }
+#: The physics' shape unless one is named: the one every number of the README was made with.
+DEFAULT_SHAPE: Final = "vhacd"
+
+
+def check_shape(name: object) -> str:
+    """``name`` if it names one of ``SHAPES``; ``ConfigError`` saying which are valid."""
+    if not (isinstance(name, str) and name in SHAPES):
+        raise ConfigError(f"unknown physics shape {name!r}; valid: {', '.join(SHAPES)}")
+    return name
+
+
+def hulls_mesh(hulls: tuple[FloatArray, ...] | list[FloatArray]) -> trimesh.Trimesh:
+    """The hulls as one mesh, as the physics builds its body: overlapping hulls count twice in
+    its volume and centre of mass."""
+    parts = [trimesh.convex.convex_hull(h) for h in hulls]
+    whole: trimesh.Trimesh = trimesh.util.concatenate(parts)  # type: ignore[assignment]
+    return whole
 
 #: V-HACD's own defaults of the options ``vhacd_options`` passes (``pybullet.vhacd``).
 VHACD_DEFAULTS: Final = {"concavity": 0.0025, "maxNumVerticesPerCH": 64}

@@ -153,6 +153,32 @@ def file_digest(path: str | os.PathLike[str]) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def _too_large(spec: ObjectSpec, extent_m: float) -> str:
+    """Why a mesh ``extent_m`` across (its scale applied) is refused, and the scale that would
+    make it an object a hand can hold (2 cm to ``MAX_EXTENT_M``): its file in millimetres or
+    centimetres (millimetres first), or neither."""
+    units = extent_m / spec.scale  # the file's own units
+    head = f"mesh '{spec.name}' is {units:.4g} units across"
+    if spec.scale != 1.0:
+        head += f", {extent_m:.3g} m with --scale {spec.scale:g}"
+    if spec.scale != 1.0 and units <= MAX_EXTENT_M:  # in metres already: the scale is the fault
+        return f"{head}, over {MAX_EXTENT_M} m; it is in metres as it is: drop --scale (scale=)"
+    fits = [(unit, s) for unit, s in (("millimetres", 0.001), ("centimetres", 0.01))
+            if 0.02 <= units * s <= MAX_EXTENT_M]  # fmt: skip
+    if not fits:
+        return (
+            f"{head}, over {MAX_EXTENT_M} m, and no unit (millimetres, centimetres) makes it an"
+            " object of 2 cm to 1 m: is it a scene, or in another unit? Give --scale (scale= in"
+            " Python) that takes it to metres"
+        )
+    unit, scale = fits[0]
+    return (
+        f"{head}, over {MAX_EXTENT_M} m; it is likely in {unit} ({units * scale * 100:.3g} cm"
+        f" across so): pass --scale {scale:g} to run or graspable (scale={scale:g} in Python),"
+        " or save it in metres for benchmark"
+    )
+
+
 def load_mesh(spec: ObjectSpec) -> trimesh.Trimesh:
     """The spec's mesh in metres, in its own frame, as one ``trimesh.Trimesh`` (a new one each
     call: callers may move it).
@@ -194,16 +220,7 @@ def _read_mesh(
     mesh = trimesh.Trimesh(vertices=vertices, faces=np.asarray(loaded.faces), process=False)
     extent = float(np.max(mesh.extents))
     if extent > MAX_EXTENT_M:
-        # The unit that makes it an object a hand can hold (2 cm to 1 m), millimetres first.
-        units = [(u, s) for u, s in (("millimetres", 0.001), ("centimetres", 0.01))
-                 if 0.02 <= extent * s <= MAX_EXTENT_M] or [("millimetres", 0.001)]  # fmt: skip
-        unit, scale = units[0]
-        raise MeshError(
-            f"mesh '{spec.name}' is {extent:.3g} units across, over {MAX_EXTENT_M} m; it is likely"
-            f" in {unit} ({extent * scale * 100:.3g} cm across so): pass --scale {scale:g} to run"
-            f" or graspable (scale={scale:g} in Python), or save it in metres for benchmark"
-            f" (scale={spec.scale} now)"
-        )
+        raise MeshError(_too_large(spec, extent))
     if extent < 1e-3:
         raise MeshError(
             f"mesh '{spec.name}' is {extent:.3g} m across (scale {spec.scale} applied), under"

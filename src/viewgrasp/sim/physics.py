@@ -32,7 +32,15 @@ from ..geometry import (
     symmetric_eig3,
     transform_points,
 )
-from .collision_shape import SHAPES, CollisionShape, collision_shape, vhacd_options
+from .collision_shape import (
+    DEFAULT_SHAPE,
+    SHAPES,
+    CollisionShape,
+    check_shape,
+    collision_shape,
+    hulls_mesh,
+    vhacd_options,
+)
 from .objects import PlacedObject, load_mesh
 
 FloatArray = npt.NDArray[np.float64]
@@ -118,9 +126,7 @@ def with_shape(config: None, shape: str) -> PhysicsConfig | None: ...
 def with_shape(config: PhysicsConfig | None, shape: str) -> PhysicsConfig | None:
     """``config`` (None: the default settings) simulating objects with the collision shape
     ``shape`` (``collision_shape.SHAPES``); the default shape returns ``config`` as given."""
-    if shape not in SHAPES:
-        raise ConfigError(f"unknown physics shape {shape!r}; valid: {', '.join(SHAPES)}")
-    if shape == "vhacd":
+    if check_shape(shape) == DEFAULT_SHAPE:
         return config
     resolution, concavity, vertices = SHAPES[shape]
     return dataclasses.replace(
@@ -169,8 +175,7 @@ class PhysicsWorld:
         """The object's body and ``T_obj_body`` (PyBullet's body frame: principal, at the COM).
         Mass ``mass_kg`` (spread uniformly over the hulls), or the config's hull estimate."""
         cfg = self.cfg
-        parts = [trimesh.convex.convex_hull(h) for h in shape.hulls_obj]
-        whole: trimesh.Trimesh = trimesh.util.concatenate(parts)  # type: ignore[assignment]
+        whole = hulls_mesh(shape.hulls_obj)
         mass = hull_mass_kg(whole, cfg) if mass_kg is None else float(mass_kg)
         if not mass > 0:
             raise ConfigError(f"an object's mass must be > 0 kg, got {mass_kg!r}")

@@ -59,10 +59,11 @@ def grasp_holds(
 def _lift_config(result: EpisodeResult) -> Any:
     """The lift's settings (a ``LiftConfig``) for the episode's collision shape; None for the
     default shape (the lift's defaults)."""
+    from ..sim.collision_shape import DEFAULT_SHAPE
     from ..sim.physics import PhysicsConfig, with_shape
     from .lift import LiftConfig
 
-    if result.config.physics_shape == "vhacd":
+    if result.config.physics_shape == DEFAULT_SHAPE:
         return None
     return LiftConfig(physics=with_shape(PhysicsConfig(), result.config.physics_shape))
 

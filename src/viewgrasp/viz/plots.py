@@ -527,8 +527,12 @@ def heatmap_figure(rows: Sequence[EpisodeRow], *, max_views: int | None = None) 
 def _fit(text: str, width_in: float, fontsize: float) -> str:
     """``text`` with each line wrapped to ``width_in`` inches of ``fontsize``-point type (a
     character ~0.55 em wide): a small grid's figure is narrower than its title."""
-    chars = max(12, int(width_in * 72.0 / (0.55 * fontsize)))
-    return "\n".join(textwrap.fill(line, chars) for line in text.split("\n"))
+    chars = max(8, int(width_in * 72.0 / (0.55 * fontsize)))
+    # Whole words: an object's or a detector's name stays one, hyphens and all.
+    return "\n".join(
+        textwrap.fill(line, chars, break_long_words=False, break_on_hyphens=False)
+        for line in text.split("\n")
+    )
 
 
 def _grey_cell(x: float, y: float, color: str = FAILED_GREY) -> Rectangle:

@@ -94,10 +94,11 @@ def episode_snapshot_figure(scene: EpisodeScene) -> Figure:
             )
             q = scene.contacts
             # Over the hand and the cloud, which mplot3d's depth sort drew over them.
-            ax.plot(q[:, 0], q[:, 1], q[:, 2], color="#d62728", linewidth=2.0, zorder=1000)
-            ax.scatter(
-                q[:, 0], q[:, 1], q[:, 2], color="#d62728", s=25, depthshade=False, zorder=1001
-            )
+            # (A line with markers: mplot3d sorts scatters with the collections, lines not.)
+            ax.plot(
+                q[:, 0], q[:, 1], q[:, 2], color="#d62728", linewidth=2.0, marker="o",
+                markersize=5, zorder=1000,
+            )  # fmt: skip
         bound = frames[frame_key]
         c, rad = np.asarray(bound["center"]), 0.75 * float(bound["radius"])
         for setter, j in ((ax.set_xlim, 0), (ax.set_ylim, 1), (ax.set_zlim, 2)):
