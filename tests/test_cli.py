@@ -511,3 +511,10 @@ def test_graspable_writes_the_feasibility_of_ones_own_meshes_for_the_summary(
     code, _, err = run_cli(["graspable", str(box), "--scale", "0.5", "--feasible-csv",
                             str(table)], capsys)  # fmt: skip
     assert code == 2 and "--feasible-csv takes a mesh in metres" in err
+    code, _, err = run_cli(["graspable", str(box), "--physics-shape", "vhacd-fine",
+                            "--feasible-csv", str(table)], capsys)  # fmt: skip
+    assert code == 2 and "are of the default shape (vhacd)" in err
+    # With another physics shape the search settles and lifts with it (its own cache files).
+    code, text, err = run_cli(["graspable", str(box), "--poses", "0", "--physics-shape",
+                               "vhacd-fine"], capsys)  # fmt: skip
+    assert code == 0 and "a holding grasp in 1 of 1 pose(s)" in text, err

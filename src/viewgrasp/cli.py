@@ -290,6 +290,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--scale", type=_positive_float, default=1.0, help="mesh scale, 0.001 for mm (1)"
     )
     graspable.add_argument("--seed", type=_seed, default=0, help="settling and lift seed (0)")
+    graspable.add_argument(
+        "--physics-shape", choices=list(SHAPES), default=DEFAULT_SHAPE, help=PHYSICS_SHAPE_HELP
+    )
     graspable.add_argument("--json", default="", help="also write the results to this file")
     graspable.add_argument(
         "--feasible-csv",
@@ -653,6 +656,17 @@ def _cmd_graspable(args: argparse.Namespace) -> int:
             "--feasible-csv takes a mesh in metres (--scale 1): benchmark takes meshes as they"
             " are, so a scaled mesh's rows would match no episode"
         )
+    if args.feasible_csv and args.physics_shape != DEFAULT_SHAPE:
+        raise ConfigError(
+            f"--feasible-csv with --physics-shape {args.physics_shape}: the feasibility tables"
+            f" are of the default shape ({DEFAULT_SHAPE}), which benchmark --feasibility takes"
+        )
+    lift_config = None
+    if args.physics_shape != DEFAULT_SHAPE:
+        from .sim.physics import PhysicsConfig, with_shape
+        from .truth.lift import LiftConfig
+
+        lift_config = LiftConfig(physics=with_shape(PhysicsConfig(), args.physics_shape))
     for out in (args.json, args.feasible_csv):
         if out:
             _require_writable(out)
@@ -664,14 +678,16 @@ def _cmd_graspable(args: argparse.Namespace) -> int:
     print(f"{'pose':>4}  {'holds':<5}  {'width':>7}  {'held back':>9}  {'checked':>7}"
           f"  {'lifted':>6}  {'time':>6}  settling")  # fmt: skip
     for pose in poses:
-        spec, placed, status = settled_object(args.object, pose, args.seed, scale=args.scale)
+        spec, placed, status = settled_object(
+            args.object, pose, args.seed, scale=args.scale, physics_shape=args.physics_shape
+        )
         row: dict[str, Any] = {"object": spec.name, "pose": pose, "settle_status": status}
         if placed is None:
             print(f"{pose:>4}  {'-':<5}" + "".join(f"  {'-':>{w}}" for w in (7, 9, 7, 6, 6))
                   + f"  {status}")  # fmt: skip
             rows.append({**row, "holds": None})
             continue
-        found = search_holding_grasp(placed, seed=args.seed).to_dict()
+        found = search_holding_grasp(placed, seed=args.seed, lift_config=lift_config).to_dict()
         row.update(found)
         rows.append(row)
         grasp = found["grasp"]

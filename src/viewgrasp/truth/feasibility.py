@@ -34,9 +34,10 @@ from ..grasp.base import GraspDetector
 from ..grasp.registry import DEFAULT_DETECTOR, antipodal_config
 from ..planners.base import ExplorationState, PlannerDecision
 from ..robot.base import POSE_STEP_M, POSE_STEP_RAD
+from ..sim.collision_shape import DEFAULT_SHAPE
 from ..sim.depth_camera import D435_DEPTH_UNIT_M, DepthCamera
 from ..sim.objects import ObjectSpec, PlacedObject, place_object, resolve_object
-from ..sim.physics import on_grid
+from ..sim.physics import on_grid, with_shape
 from ..sim.raycast import RenderScene
 from ..sim.settle import rested, settle
 from .geometric import GeometricCheckConfig, TrueObject, check_grasp
@@ -103,14 +104,21 @@ class FeasibilityResult:
 
 
 def settled_object(
-    object_name: str, pose: int, seed: int, *, quantise: bool = True, scale: float = 1.0
+    object_name: str,
+    pose: int,
+    seed: int,
+    *,
+    quantise: bool = True,
+    scale: float = 1.0,
+    physics_shape: str = DEFAULT_SHAPE,
 ) -> tuple[ObjectSpec, PlacedObject | None, str]:
     """The catalogue object (or mesh file, times ``scale``) at a spawn pose, settled on the
-    table as an episode settles it (``quantise``: as ``EpisodeConfig.quantise``): (its spec, the
-    placement at rest or None when settling gave nothing usable, the status)."""
+    table as an episode settles it (``quantise`` and ``physics_shape``: as ``EpisodeConfig``'s):
+    (its spec, the placement at rest or None when settling gave nothing usable, the status)."""
     spec = resolve_object(object_name, scale=scale)
     placed = place_object(spec, pose)
-    settled = settle(placed, seed=seed, config=on_grid() if quantise else None)
+    physics = with_shape(on_grid() if quantise else None, physics_shape)
+    settled = settle(placed, seed=seed, config=physics)
     if settled.status not in ("rest", "not_at_rest"):
         return spec, None, settled.status
     return spec, rested(placed, settled), settled.status

@@ -48,7 +48,7 @@ from ..grasp.base import Grasp
 from ..grasp.gripper import GripperSpec, box_corners
 from ..sim.objects import PlacedObject
 from .geometric import GeometricCheckConfig, TrueObject, check_grasp
-from .lift import lift_test
+from .lift import LiftConfig, lift_test
 from .verify import default_geometric_config
 
 FloatArray = npt.NDArray[np.float64]
@@ -280,6 +280,7 @@ def search_holding_grasp(
     seed: int,
     config: GraspSearchConfig | None = None,
     truth: TrueObject | None = None,
+    lift_config: LiftConfig | None = None,
 ) -> GraspSearchResult:
     """Search the true mesh of ``placed_rest`` for a grasp that holds (see the module doc).
 
@@ -288,6 +289,7 @@ def search_holding_grasp(
         seed: the lift test's seed (and the truth's surface sample's).
         config: the search's budget; default :class:`GraspSearchConfig()`.
         truth: the object's ``TrueObject`` when the caller already built it.
+        lift_config: the lift test's settings (None: its defaults; another physics shape).
     """
     start = time.perf_counter()
     cfg = config or GraspSearchConfig()
@@ -323,7 +325,7 @@ def search_holding_grasp(
                 continue
             verified += 1
             lifted += 1
-            lift = lift_test(placed_rest, grasp, seed=seed)
+            lift = lift_test(placed_rest, grasp, seed=seed, config=lift_config)
             if lift.lifted:
                 held = grasp
                 break
