@@ -647,6 +647,7 @@ def _cmd_graspable(args: argparse.Namespace) -> int:
     from .sim.objects import load_mesh, resolve_object
     from .truth.feasibility import settled_object
     from .truth.grasp_search import held_back_m, search_holding_grasp
+    from .truth.lift import lift_config_for
 
     poses = parse_int_range(args.poses, name="--poses", minimum=0, maximum=9)
     # A wrong name or mesh (one in millimetres too) fails before any work or output.
@@ -661,12 +662,7 @@ def _cmd_graspable(args: argparse.Namespace) -> int:
             f"--feasible-csv with --physics-shape {args.physics_shape}: the feasibility tables"
             f" are of the default shape ({DEFAULT_SHAPE}), which benchmark --feasibility takes"
         )
-    lift_config = None
-    if args.physics_shape != DEFAULT_SHAPE:
-        from .sim.physics import PhysicsConfig, with_shape
-        from .truth.lift import LiftConfig
-
-        lift_config = LiftConfig(physics=with_shape(PhysicsConfig(), args.physics_shape))
+    lift_config = lift_config_for(args.physics_shape)
     for out in (args.json, args.feasible_csv):
         if out:
             _require_writable(out)

@@ -158,6 +158,7 @@ def hulls_mesh(hulls: tuple[FloatArray, ...] | list[FloatArray]) -> trimesh.Trim
     whole: trimesh.Trimesh = trimesh.util.concatenate(parts)  # type: ignore[assignment]
     return whole
 
+
 #: V-HACD's own defaults of the options ``vhacd_options`` passes (``pybullet.vhacd``).
 VHACD_DEFAULTS: Final = {"concavity": 0.0025, "maxNumVerticesPerCH": 64}
 

@@ -19,6 +19,7 @@ from .._validate import is_number, require_float_fields
 from ..geometry import invert_pose, make_pose, quantise_pose, transform_points
 from ..grasp.base import Grasp
 from ..grasp.gripper import GripperSpec
+from ..sim.collision_shape import DEFAULT_SHAPE, check_shape
 from ..sim.masses import known_mass_kg
 from ..sim.objects import PlacedObject
 from ..sim.physics import (
@@ -27,6 +28,7 @@ from ..sim.physics import (
     object_collision_shape,
     pb_quat,
     physics_world,
+    with_shape,
 )
 
 FloatArray = npt.NDArray[np.float64]
@@ -221,6 +223,14 @@ class _Gripper:
             at = pybullet.getLinkState(self.uid, link, **self.sim.c)[0]
             pybullet.applyExternalForce(self.uid, link, force, at, frame, **self.sim.c)
         pybullet.stepSimulation(**self.sim.c)
+
+
+def lift_config_for(physics_shape: str) -> LiftConfig | None:
+    """The lift's settings with the collision shape ``physics_shape`` (``EpisodeConfig``'s);
+    None for the default shape: the lift's defaults."""
+    if check_shape(physics_shape) == DEFAULT_SHAPE:
+        return None
+    return LiftConfig(physics=with_shape(PhysicsConfig(), physics_shape))
 
 
 def lift_test(

@@ -56,18 +56,6 @@ def grasp_holds(
     return bool(lift_test(placed, grasp, seed=seed).lifted)
 
 
-def _lift_config(result: EpisodeResult) -> Any:
-    """The lift's settings (a ``LiftConfig``) for the episode's collision shape; None for the
-    default shape (the lift's defaults)."""
-    from ..sim.collision_shape import DEFAULT_SHAPE
-    from ..sim.physics import PhysicsConfig, with_shape
-    from .lift import LiftConfig
-
-    if result.config.physics_shape == DEFAULT_SHAPE:
-        return None
-    return LiftConfig(physics=with_shape(PhysicsConfig(), result.config.physics_shape))
-
-
 def verify_episode(result: EpisodeResult, *, lift: bool = True) -> EpisodeResult:
     """A copy of ``result`` with ``grasp_verified``, ``grasp_lifted`` and their reasons.
 
@@ -77,7 +65,7 @@ def verify_episode(result: EpisodeResult, *, lift: bool = True) -> EpisodeResult
         result: a finished episode (fresh, or read back with ``read_episode``).
         lift: also run the physics lift test (about a second of wall time).
     """
-    from .lift import lift_test
+    from .lift import lift_config_for, lift_test
 
     result.check_object_file()
     if result.grasp is None:
@@ -100,7 +88,8 @@ def verify_episode(result: EpisodeResult, *, lift: bool = True) -> EpisodeResult
     lifted: bool | None = None
     if lift:
         t2 = time.perf_counter()
-        outcome = lift_test(placed, grasp, seed=result.config.seed, config=_lift_config(result))
+        config = lift_config_for(result.config.physics_shape)
+        outcome = lift_test(placed, grasp, seed=result.config.seed, config=config)
         lifted = outcome.lifted
         info.update(
             lifted_reason=outcome.reason,
