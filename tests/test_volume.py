@@ -97,6 +97,7 @@ def test_the_map_is_what_open3d_makes_of_the_frame_as_an_rgbd_image() -> None:
     depth[120:125, :] = at
     depth[125:130, :] = np.nextafter(at, np.float32(0))
     depth[130:135, :] = np.nextafter(at, np.float32(1))
+    depth[135:138, :], depth[138:141, :], depth[141:144, :] = np.inf, -np.inf, -0.3
     assert (depth[np.isfinite(depth)] > config.max_depth_m).any()
     ours = VolumeMap.from_points(np.vstack([BOX_LO, BOX_HI]), config)
     ours.integrate(depth, INTR, HOME)
@@ -134,6 +135,30 @@ def test_the_map_is_what_open3d_makes_of_the_frame_as_an_rgbd_image() -> None:
         )
         assert other.frames == ours.frames == 3
     np.testing.assert_array_equal(ours.grid().sdf_m, pickled.grid().sdf_m)
+
+
+def test_the_snapshot_reads_the_tsdf_as_the_plain_formula_does_bit_for_bit() -> None:
+    # grid() and the padded grids are computed in place for speed: the same bits as the plain
+    # numpy formulas (np.where over the channels, np.pad), unseen voxels and the border NaN.
+    volume = box_map(HOME)
+    volume.integrate(metres(SIDE_A), INTR, SIDE_A)
+    raw = volume._tsdf_weight()
+    plain = np.where(raw[..., 1] > 0, raw[..., 0] * volume.config.sdf_trunc_m, np.nan)
+    grid = volume.grid()
+    assert grid.sdf_m.dtype == np.float32 and np.isnan(grid.sdf_m).any()
+    assert (grid.sdf_m < 0).any() and (grid.sdf_m > 0).any()
+    bits = np.uint32
+    np.testing.assert_array_equal(grid.sdf_m.view(bits), plain.astype(np.float32).view(bits))
+    padded_sdf = np.pad(grid.sdf_m, 1, constant_values=np.nan).reshape(-1)
+    padded_states = np.pad(grid.states, 1, constant_values=OUTSIDE).reshape(-1)
+    np.testing.assert_array_equal(grid._padded_flat("sdf_m").view(bits), padded_sdf.view(bits))
+    np.testing.assert_array_equal(grid.padded_states(), padded_states)
+    plain_states = np.full(grid.sdf_m.shape, UNKNOWN, dtype=np.int8)
+    plain_states[grid.sdf_m > grid.free_margin_m] = FREE
+    plain_states[grid.sdf_m <= grid.free_margin_m] = OCCUPIED
+    np.testing.assert_array_equal(grid.states, plain_states)
+    assert set(np.unique(grid.states)) == {UNKNOWN, FREE, OCCUPIED}
+    assert not grid.padded_states().flags.writeable
 
 
 def test_the_snapshot_is_immutable_and_checks_its_input() -> None:
@@ -288,6 +313,45 @@ def test_sdf_between_voxel_centres_is_trilinear_and_unknown_stays_unknown() -> N
     assert np.isnan(got[2])  # its own voxel is unseen
     assert grid.sdf_at([[0.5, 0.0, 0.0]])[0] == np.inf  # outside the cube
     assert grid.query([[0.0537, 0.05, 0.03], [0.15, 0.05, 0.03]]).tolist() == [FREE, OCCUPIED]
+
+
+def _sdf_at_corner_by_corner(grid: VoxelGrid, pts: np.ndarray) -> np.ndarray:
+    """The plain form of ``sdf_at``: a gather per corner, seen corners summed in order."""
+    idx, inside = grid.voxel_index(pts)
+    out = np.full(len(pts), np.inf)
+    sdf, (nx, ny, nz) = grid.sdf_m.reshape(-1), grid.sdf_m.shape
+    p, own = pts[inside], idx[inside]
+    seen = ~np.isnan(sdf[(own[:, 0] * ny + own[:, 1]) * nz + own[:, 2]])
+    g = (p - grid.origin_world) / grid.voxel_m - 0.5
+    lo = np.floor(g).astype(np.int64)
+    f = g - lo
+    corner = [[np.clip(lo[:, a] + d, 0, n - 1) for d in (0, 1)] for a, n in enumerate((nx, ny, nz))]
+    share = [[1 - f[:, a], f[:, a]] for a in range(3)]
+    total, weight = np.zeros(len(p)), np.zeros(len(p))
+    for dx in (0, 1):
+        for dy in (0, 1):
+            for dz in (0, 1):
+                w = share[0][dx] * share[1][dy] * share[2][dz]
+                v = sdf[(corner[0][dx] * ny + corner[1][dy]) * nz + corner[2][dz]].astype(float)
+                total += w * np.where(np.isnan(v), 0.0, v)
+                weight += np.where(np.isnan(v), 0.0, w)
+    out[inside] = np.where(seen & (weight > 0), total / np.maximum(weight, 1e-12), np.nan)
+    return out
+
+
+def test_sdf_at_is_the_corner_by_corner_sum_bit_for_bit() -> None:
+    # sdf_at gathers all eight corners at once; the values must be those of the plain sum, on
+    # a real map (seen, unseen and mixed corners, the cube's faces) and with points outside.
+    grid = box_map(HOME).grid()
+    rng = np.random.default_rng(3)
+    lo, hi = grid.origin_world, grid.origin_world + grid.voxel_m * grid.resolution
+    pts = rng.uniform(lo - 0.02, hi + 0.02, (20_000, 3))
+    near = rng.uniform(np.array(BOX_LO) - 0.02, np.array(BOX_HI) + 0.02, (20_000, 3))
+    for sample in (pts, near, near[(near >= lo).all(axis=1) & (near < hi).all(axis=1)]):
+        got, want = grid.sdf_at(sample), _sdf_at_corner_by_corner(grid, sample)
+        assert np.isfinite(got).any() and np.isnan(got).any()
+        np.testing.assert_array_equal(got.view(np.uint64), want.view(np.uint64))
+    assert np.isinf(grid.sdf_at(pts)).any()
 
 
 def test_an_object_that_leaves_the_map_stops_the_explorer_with_the_reason() -> None:

@@ -200,8 +200,9 @@ class VolumeMap:
     ) -> None:
         """Fuse one (H, W) depth image [m] (0 or non-finite = no return: carves nothing) taken
         from ``T_world_cam`` (optical frame) into the map."""
-        depth = np.where(np.isfinite(depth_m) & (depth_m > 0), depth_m, 0.0)
-        depth = depth.astype(np.float32, copy=False)
+        # No return (0, negative, NaN, -inf) is 0; +inf is caught by the truncation below.
+        depth = np.array(depth_m, dtype=np.float32)
+        depth[~(depth > 0)] = 0.0
         intr = intrinsics
         if depth.shape != (intr.height_px, intr.width_px):
             raise PerceptionError(
@@ -239,12 +240,19 @@ class VolumeMap:
     def grid(self) -> VoxelGrid:
         """The map now, as an immutable snapshot (read back once per frame)."""
         if self._snapshot is None:
-            grid = self._tsdf_weight()
-            sdf_m = np.where(grid[..., 1] > 0, grid[..., 0] * self.config.sdf_trunc_m, np.nan)
+            # _tsdf_weight's values, channel by channel from Open3D's float64 array: the tsdf
+            # in float32 times the truncation (in float32), NaN where the weight is 0. The
+            # plain np.where over the (R, R, R, 2) float32 copy and a float32 copy of its result
+            # took 2.0 ms a frame here, this 1.1 (the same bits: tests/test_volume.py).
+            R = self.config.resolution
+            flat = np.asarray(self._volume.extract_volume_tsdf())
+            sdf_m = flat[:, 0].astype(np.float32)
+            sdf_m *= self.config.sdf_trunc_m
+            sdf_m[~(flat[:, 1].astype(np.float32) > 0)] = np.nan
             self._snapshot = VoxelGrid(
                 self.origin_world,
                 self.voxel_m,
-                sdf_m.astype(np.float32),
+                sdf_m.reshape(R, R, R),
                 free_margin_m=self.config.free_margin_voxels * self.voxel_m,
                 frames=self.frames,
             )
@@ -279,10 +287,13 @@ class VoxelGrid:
                 "VoxelGrid needs a (3,) origin, a voxel size > 0 and an (R, R, R) distance array,"
                 f" got {origin.shape}, {self.voxel_m}, {sdf.shape}"
             )
-        states = np.full(sdf.shape, UNKNOWN, dtype=np.int8)
-        with np.errstate(invalid="ignore"):
-            states[sdf > self.free_margin_m] = FREE
-            states[sdf <= self.free_margin_m] = OCCUPIED
+        # UNKNOWN 0 (NaN: neither comparison holds), FREE 1, OCCUPIED 2, from the two masks'
+        # bytes (masked assignments into a full array took 0.4 ms of the map's ~6 ms, 0.06 so;
+        # tests/test_volume.py checks the values against those constants).
+        occupied = (sdf <= self.free_margin_m).view(np.int8)
+        states = (sdf > self.free_margin_m).view(np.int8)
+        states += occupied
+        states += occupied
         for array in (origin, sdf, states):
             array.setflags(write=False)
         object.__setattr__(self, "origin_world", origin)
@@ -305,13 +316,14 @@ class VoxelGrid:
 
     def _padded_flat(self, name: str) -> npt.NDArray[Any]:
         if name not in self._padded:
-            if name == "sdf_m":
-                grid = np.pad(self.sdf_m, 1, constant_values=np.nan)
-            else:
-                grid = np.pad(self.states, 1, constant_values=OUTSIDE)
-            grid = grid.reshape(-1)
-            grid.setflags(write=False)
-            self._padded[name] = grid
+            # np.full and a slice, not np.pad (1.1 ms against 0.2 for the float32 grid).
+            inner = self.sdf_m if name == "sdf_m" else self.states
+            border = np.nan if name == "sdf_m" else OUTSIDE
+            padded = np.full(self.padded_shape, border, dtype=inner.dtype)
+            padded[1:-1, 1:-1, 1:-1] = inner
+            flat = padded.reshape(-1)
+            flat.setflags(write=False)
+            self._padded[name] = flat
         return self._padded[name]
 
     def padded_keys(self, points_world: npt.ArrayLike) -> npt.NDArray[np.int64]:
@@ -413,39 +425,53 @@ class VoxelGrid:
         between the seen voxel centres around each point; NaN where the point's own voxel is
         unseen (unknown space), ``+inf`` outside the cube (the cube holds the object)."""
         pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
-        idx, inside = self.voxel_index(pts)
+        nx, ny, nz = self.sdf_m.shape
         out = np.full(len(pts), np.inf)
+        g = (pts - self.origin_world) / self.voxel_m
+        own = np.floor(g)
+        inside = np.ones(len(pts), dtype=bool)
+        for axis, size in enumerate((nx, ny, nz)):
+            inside &= (own[:, axis] >= 0) & (own[:, axis] < size)
         if not np.any(inside):
             return out
-        sdf = self.sdf_m.reshape(-1)  # flat, row-major: one gather per corner, not three
-        nx, ny, nz = self.sdf_m.shape
-        p = pts[inside]
-        own = idx[inside]
+        sdf = self.sdf_m.reshape(-1)
+        every = bool(inside.all())  # the usual case: no masked copies
+        g = (g if every else g[inside]) - 0.5
+        own = (own if every else own[inside]).astype(np.int64)
         seen = ~np.isnan(sdf[(own[:, 0] * ny + own[:, 1]) * nz + own[:, 2]])
-        # Corners: the 8 voxel centres around p; f: p's fraction between them.
-        g = (p - self.origin_world) / self.voxel_m - 0.5
-        lo = np.floor(g).astype(np.int64)
+        lo = np.floor(g)
         f = g - lo
-        # Per axis, the clipped corner index and the weight, for offsets 0 and 1.
+        lo = lo.astype(np.int64)
         corner = [
-            [np.clip(lo[:, a] + d, 0, n - 1) for d in (0, 1)] for a, n in enumerate((nx, ny, nz))
+            [np.minimum(np.maximum(lo[:, a] + d, 0), n - 1) for d in (0, 1)]
+            for a, n in enumerate((nx, ny, nz))
         ]
         share = [[1 - f[:, a], f[:, a]] for a in range(3)]
-        total = np.zeros(len(p))
-        weight = np.zeros(len(p))
+        flat = np.empty((8, len(g)), dtype=np.int64)
+        w = np.empty((8, len(g)))
+        k = 0
         for dx in (0, 1):
             for dy in (0, 1):
                 row = (corner[0][dx] * ny + corner[1][dy]) * nz
                 wxy = share[0][dx] * share[1][dy]
                 for dz in (0, 1):
-                    w = wxy * share[2][dz]
-                    v = sdf[row + corner[2][dz]].astype(np.float64)
-                    ok = ~np.isnan(v)
-                    # Unseen corners add +0.0 (w >= 0), which leaves every sum as it was: a sum
-                    # that starts at +0.0 never becomes -0.0. The same bits as adding only the
-                    # seen corners, without the masked gathers.
-                    total += w * np.where(ok, v, 0.0)
-                    weight += np.where(ok, w, 0.0)
+                    np.add(row, corner[2][dz], out=flat[k])
+                    np.multiply(wxy, share[2][dz], out=w[k])
+                    k += 1
+        v = sdf[flat].astype(np.float64)
+        ok = ~np.isnan(v)
+        v[~ok] = 0.0
+        w_seen = np.where(ok, w, 0.0)
+        v *= w
+        # Unseen corners add +0.0 (w >= 0), which leaves every sum as it was: a sum that starts
+        # at +0.0 never becomes -0.0. The same bits as adding only the seen corners, corner by
+        # corner in the same order (one gather of all 8 corners: 1.5-2x faster than a gather
+        # and its temporaries per corner, measured on the swept volumes of 40 episode views).
+        total = np.zeros(len(g))
+        weight = np.zeros(len(g))
+        for k in range(8):
+            total += v[k]
+            weight += w_seen[k]
         value = np.where(seen & (weight > 0), total / np.maximum(weight, 1e-12), np.nan)
         out[inside] = value
         return out
