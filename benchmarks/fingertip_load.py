@@ -39,6 +39,7 @@ def main() -> int:
     from viewgrasp.grasp.antipodal import AntipodalDetectorConfig
     from viewgrasp.grasp.base import Grasp
     from viewgrasp.grasp.gripper import GripperSpec
+    from viewgrasp.grasp.load import LoadConfig
     from viewgrasp.sim.objects import placed_at, resolve_object
     from viewgrasp.sim.physics import PhysicsConfig
     from viewgrasp.truth.lift import LiftConfig, lift_test
@@ -47,7 +48,8 @@ def main() -> int:
     masses = [float(m) for m in args.masses.split(",")]
     tmp = Path(tempfile.mkdtemp(prefix="fingertip_load_"))
     width = 0.02
-    print(f"{'mm':>4}  " + "".join(f"{m:>7.2f}" for m in masses) + "   kg")
+    cell = 18  # the lift's reasons whole ("dropped_in_shake"), not cut
+    print(f"{'mm':>4}  " + "".join(f"{m:>{cell}.2f}" for m in masses) + "   kg")
     held_max: dict[float, float] = {}
     dropped_min: dict[float, float] = {}
     for t_mm in (float(v) for v in args.thickness_mm.split(",")):
@@ -77,13 +79,18 @@ def main() -> int:
                 held_max[t_mm] = max(held_max.get(t_mm, 0.0), mass)
             else:
                 dropped_min[t_mm] = min(dropped_min.get(t_mm, math.inf), mass)
-            cells.append(f"{'held' if result.lifted else result.reason[:6]:>7}")
+            cells.append(f"{'held' if result.lifted else result.reason:>{cell}}")
         print(f"{t_mm:>4g}  " + "".join(cells), flush=True)
+    if args.offset_mm:
+        # The gravity torque about the closing axis at the shake's peak (the load check's
+        # model: grasp/load.py), which the pads' torsional friction must carry.
+        g = 9.81 + LoadConfig().carry_acceleration_m_s2
+        torques = "".join(f"{m * g * args.offset_mm / 1000:>{cell}.2f}" for m in masses)
+        print(f"{'N m':>4}  {torques}   (m (g + shake) x offset)")
     for t_mm in sorted(set(held_max) | set(dropped_min)):
-        print(
-            f"{t_mm:g} mm: heaviest held {held_max.get(t_mm, math.nan):.2f} kg,"
-            f" lightest dropped {dropped_min.get(t_mm, math.nan):.2f} kg"
-        )
+        held = f"{held_max[t_mm]:.2f} kg" if t_mm in held_max else "none"
+        dropped = f"{dropped_min[t_mm]:.2f} kg" if t_mm in dropped_min else "none (all held)"
+        print(f"{t_mm:g} mm: heaviest held {held}, lightest dropped {dropped}")
     return 0
 
 

@@ -4,14 +4,15 @@ Does the simulated grip throw light objects out, and what does the lift's mass f
 (``LiftConfig.min_mass_kg``, 50 g by default since 2026-12-24) change?
 
     .venv/bin/python benchmarks/light_lift.py [--cases OBJECT:POSE,...]
-        [--masses 0.0052,0.01,0.015,0.02,0.03,0.05]
+        [--masses 0.0052,0.01,0.015,0.02,0.03,0.05] [--detector NAME]
     .venv/bin/python benchmarks/light_lift.py --relift DIR [DIR ...] [--min-mass-kg 0.05]
         [--planner fixed]
 
-Without ``--relift``: for each case one fixed-path episode runs (the arm, seed 0, the default
-detector), and its grasp is lifted as if the object weighed each of ``--masses`` (at least its
-published mass: the floor of ``LiftConfig.min_mass_kg``), one row per case. A grasp that slips
-at a few grams and holds at 50 g was thrown out by PyBullet's contact solver, not by the load.
+Without ``--relift``: for each case one fixed-path episode runs (the arm, seed 0,
+``--detector``, default the default detector; the README's table is ``antipodal2-tips6``'s),
+and its grasp is lifted as if the object weighed each of ``--masses`` (at least its published
+mass: the floor of ``LiftConfig.min_mass_kg``), one row per case. A grasp that slips at a few
+grams and holds at 50 g was thrown out by PyBullet's contact solver, not by the load.
 
 With ``--relift``: the stops of a benchmark folder (``viewgrasp benchmark ... --verify``) whose
 grasp was verified on the true mesh and whose object's published mass is under
@@ -33,18 +34,21 @@ CASES = "062_dice:0,062_dice:3,062_dice:6,026_sponge:0,026_sponge:4,040_large_ma
 MASSES = "0.0052,0.01,0.015,0.02,0.03,0.05"
 
 
-def sweep(cases: str, masses: list[float]) -> None:
-    """One row per case: the lift's outcome at each mass floor."""
+def sweep(cases: str, masses: list[float], detector: str | None) -> None:
+    """One row per case: the lift's outcome at each mass floor, on ``detector``'s grasp
+    (None: the default detector's)."""
     from viewgrasp import EpisodeConfig
     from viewgrasp.grasp.base import Grasp
     from viewgrasp.state_machine import run_episode
     from viewgrasp.truth.lift import LiftConfig, lift_test
     from viewgrasp.truth.verify import rest_placement
 
+    chosen = {} if detector is None else {"detector": detector}
     print(f"{'case':<22}" + "".join(f"{m * 1000:>18.1f} g" for m in masses))
     for case in cases.split(","):
         name, pose = case.split(":")
-        result = run_episode(EpisodeConfig(object=name, pose=int(pose), planner="fixed"))
+        config = EpisodeConfig(object=name, pose=int(pose), planner="fixed", **chosen)
+        result = run_episode(config)
         if result.grasp is None:
             print(f"{case}: no grasp on the fixed path")
             continue
@@ -121,12 +125,15 @@ def main() -> int:
     parser.add_argument("--relift", nargs="+", type=Path, help="benchmark folders to re-lift")
     parser.add_argument("--min-mass-kg", type=float, default=0.05, help="the floor (0.05)")
     parser.add_argument("--planner", default="fixed", help="the stops of this planner (fixed)")
+    parser.add_argument(
+        "--detector", help="the sweep's detector (default: the default detector's grasps)"
+    )
     args = parser.parse_args()
     if args.relift:
         for folder in args.relift:
             relift(folder, args.min_mass_kg, args.planner)
     else:
-        sweep(args.cases, [float(m) for m in args.masses.split(",")])
+        sweep(args.cases, [float(m) for m in args.masses.split(",")], args.detector)
     return 0
 
 

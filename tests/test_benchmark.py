@@ -476,6 +476,11 @@ def test_unwritable_folder_and_full_disk_are_clear_errors(
 def test_summary_of_a_folder_without_results_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(BenchmarkError, match=r"no benchmark results in .*viewgrasp benchmark"):
         summarize(tmp_path)
+    # A copy of the summary files (the README's docs/benchmark): not "run the benchmark into
+    # it", which would overwrite them, but where its summary is and how to compute one again.
+    copied = Path(__file__).parents[1] / "docs" / "benchmark"
+    with pytest.raises(BenchmarkError, match=r"summary files .*summary\.md.*into a new folder"):
+        summarize(copied)
 
 
 def test_folders_of_two_seeds_pool_into_one_summary(tmp_path: Path, baseline: Path) -> None:

@@ -518,3 +518,10 @@ def test_graspable_writes_the_feasibility_of_ones_own_meshes_for_the_summary(
     code, text, err = run_cli(["graspable", str(box), "--poses", "0", "--physics-shape",
                                "vhacd-fine"], capsys)  # fmt: skip
     assert code == 0 and "a holding grasp in 1 of 1 pose(s)" in text, err
+
+
+def test_widths_under_a_centimetre_print_in_millimetres() -> None:
+    from viewgrasp.cli import _width_text
+
+    assert _width_text(0.0621) == "6.2 cm" and _width_text(0.01) == "1.0 cm"
+    assert _width_text(0.00145) == "1.4 mm" and _width_text(0.0099) == "9.9 mm"

@@ -274,15 +274,16 @@ def build_parser() -> argparse.ArgumentParser:
         "graspable",
         help="does any grasp of the Panda gripper hold on this object, pose by pose? (a search"
         " on its true mesh, checked by the referee: truth/grasp_search.py)",
-        description="Searches the true mesh of the settled object for a grasp the referee"
-        " passes (verified on the mesh, lifted in physics), pose by pose. Columns: holds (yes,"
-        " or no when no grasp held); width, the first holding grasp's width between the"
-        " contacts [cm]; held back, how far the hand was held back along its approach from the"
-        " contacts on the grasp target so that the fingertips clear the table (a flat object"
-        " held by the tips of the pads) [mm]; checked / lifted, how many candidates the search"
-        " checked on the mesh and lift-tested; time [s]; settling, how the object came to rest"
-        " (a pose that cannot settle is a row of '-'). This is what the gripper can do with"
-        " the whole object known, not what the explorer sees: the bound of every episode.",
+        description="Searches the true mesh of the settled object for a grasp the referee passes "
+        "(verified on the mesh, lifted in physics), pose by pose. Columns: holds (yes, or no "
+        "when no grasp held); width, the first holding grasp's width between the contacts "
+        "(cm; mm under 1 cm); held back, how far the hand was held back along its approach "
+        "from the contacts on the grasp target so that the fingertips clear the table (a flat"
+        " object held by the tips of the pads) [mm]; checked / lifted, how many candidates "
+        "the search checked on the mesh and lift-tested; time [s]; settling, how the object "
+        "came to rest (a pose that cannot settle is a row of '-'). This is what the gripper "
+        "can do with the whole object known, not what the explorer sees: the bound of every "
+        "episode.",
     )
     graspable.add_argument("object", help="catalogue name, alias or mesh file")
     graspable.add_argument("--poses", default="0-9", help="spawn poses, e.g. 0-9 or 0,4 (0-9)")
@@ -343,6 +344,12 @@ def _print_view(record: ViewRecord) -> None:
     )
 
 
+def _width_text(width_m: float) -> str:
+    """A grasp's width for a person: centimetres, millimetres under 1 cm (a 1.45 mm pinch
+    is not "0.1 cm")."""
+    return f"{width_m * 100:.1f} cm" if width_m >= 0.00995 else f"{width_m * 1000:.1f} mm"
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from .sim.objects import resolve_object
     from .state_machine import run_episode
@@ -385,7 +392,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if result.success and grasp is not None:
         print(
             f"outcome DONE after {result.views} view(s): grasp width"
-            f" {grasp['width_m'] * 100:.1f} cm, quality {grasp['quality_deg']:.2f}"
+            f" {_width_text(grasp['width_m'])}, quality {grasp['quality_deg']:.2f}"
             f" {QUALITY_UNITS.get(base_detector(config.detector), '')}"
         )
     else:
@@ -687,7 +694,7 @@ def _cmd_graspable(args: argparse.Namespace) -> int:
         row.update(found)
         rows.append(row)
         grasp = found["grasp"]
-        width = f"{grasp['width_m'] * 100:.1f} cm" if grasp else "-"
+        width = _width_text(grasp["width_m"]) if grasp else "-"
         back = f"{held_back_m(Grasp.from_dict(grasp)) * 1000:.0f} mm" if grasp else "-"
         print(
             f"{pose:>4}  {'yes' if found['holds'] else 'no':<5}  {width:>7}  {back:>9}"

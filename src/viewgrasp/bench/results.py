@@ -283,6 +283,16 @@ def summarize(out_dir: str | os.PathLike[str]) -> Summary:
 def results_file(folder: Path) -> Path:
     """``folder``'s ``results.sqlite``, or a ``BenchmarkError`` saying it has none."""
     path = folder / "results.sqlite"
+    if not path.is_file() and (folder / "summary.md").is_file():
+        # A copy of a benchmark's summary files (the README's docs/ folders): running the
+        # benchmark into it would overwrite what was copied there.
+        raise BenchmarkError(
+            f"'{folder}' holds a benchmark's summary files (summary.md, episodes.csv) but not its"
+            f" results (results.sqlite): its summary is {folder / 'summary.md'}; to compute it"
+            " again, run the benchmark into a new folder (`viewgrasp benchmark ... --out"
+            " runs/NAME`, the README names each folder's command), then `viewgrasp summary"
+            " runs/NAME`"
+        )
     if not path.is_file():
         raise BenchmarkError(
             f"no benchmark results in '{folder}' (results.sqlite is missing); run"
