@@ -465,7 +465,7 @@ class VoxelGrid:
         v *= w
         # Unseen corners add +0.0 (w >= 0), which leaves every sum as it was: a sum that starts
         # at +0.0 never becomes -0.0. The same bits as adding only the seen corners, corner by
-        # corner in the same order (one gather of all 8 corners: 1.5-2x faster than a gather
+        # corner in the same order (one gather of all 8 corners: 1.5x faster than a gather
         # and its temporaries per corner, measured on the swept volumes of 40 episode views).
         total = np.zeros(len(g))
         weight = np.zeros(len(g))
