@@ -65,6 +65,14 @@ def _progress(row: dict[str, Any]) -> str:
     )
 
 
+def _referee_seat_line() -> str:
+    """The seat line the referee judges by default (``GeometricCheckConfig``'s), so that the
+    bound follows the referee when its rule changes."""
+    from viewgrasp.truth.geometric import GeometricCheckConfig
+
+    return GeometricCheckConfig().seat_line
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objects", default="ycb-other")
@@ -76,11 +84,12 @@ def main() -> int:
     parser.add_argument(
         "--detector", default="", help="the antipodal detector of the bound (the default's)"
     )
+    referee_line = _referee_seat_line()
     parser.add_argument(
         "--seat-line",
-        default="centres",
+        default=referee_line,
         choices=("centres", "best"),
-        help="the referee's seat line (GeometricCheckConfig.seat_line; centres)",
+        help=f"the seat line judged (GeometricCheckConfig.seat_line; default {referee_line})",
     )
     parser.add_argument(
         "--reuse", action="store_true", help="read the bound from --out instead of computing it"
@@ -113,7 +122,7 @@ def main() -> int:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         path = Path(args.out).with_suffix(".partial.jsonl")
         settings = {"detector": detector, "seed": args.seed}
-        if args.seat_line != "centres":  # journals of the referee's rule stay valid
+        if args.seat_line != referee_line:  # journals of the referee's rule stay valid
             settings["seat_line"] = args.seat_line
         got = journal.run_pool(
             path, settings, jobs, _job, key=lambda r: (r["object"], r["pose"], r["seed"]),

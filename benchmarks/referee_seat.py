@@ -4,12 +4,13 @@ stops of benchmark folders: which verdicts change, and what the lift said of the
 Usage: python benchmarks/referee_seat.py DIR [DIR ...] [--planner fixed]
 
 ``pads_not_seated`` (``truth/geometric.py``) asks whether the line between the two patches the
-pads first meet lies inside both friction cones. ``seat_line="centres"`` (the referee's rule)
+pads first meet lies inside both friction cones. ``seat_line="centres"`` (the referee's rule today)
 takes the line between the patches' centres; ``"best"`` the line between a hit of one patch and a
 hit of the other nearest inside both cones, which is where two patch contacts can squeeze.
 For every stop of ``--planner`` in each folder (``viewgrasp benchmark ... --verify``), the grasp
-is checked again on the true mesh both ways (the first must give the verdict the folder
-recorded); the lift does not depend on the geometric check, so the folder's lift outcome stands.
+is checked again on the true mesh both ways (the referee's own line must give the verdict the
+folder recorded); the lift does not depend on the geometric check, so the folder's lift outcome
+stands.
 Prints per folder the stops, the holds (verified and lifted) and precision under each rule,
 how many verdicts change, how many of the changed lifted, and the changes by object with the
 recorded seated width.
@@ -36,7 +37,9 @@ def main() -> int:
     from viewgrasp.truth.geometric import GeometricCheckConfig, TrueObject, check_grasp
     from viewgrasp.truth.verify import rest_placement
 
-    centres = GeometricCheckConfig()
+    # Both lines named, whichever the referee's default is (its verdicts are the folder's).
+    referee_line = GeometricCheckConfig().seat_line
+    centres = dataclasses.replace(GeometricCheckConfig(), seat_line="centres")
     best = dataclasses.replace(centres, seat_line="best")
     for folder in args.folders:
         files = sorted((folder / "episodes").glob("*.json"))
@@ -56,7 +59,11 @@ def main() -> int:
             truth = TrueObject(placed.mesh_world, seed=episode.config.seed)
             before = check_grasp(grasp, truth, config=centres)
             after = check_grasp(grasp, truth, config=best)
-            mismatched += before.ok != episode.grasp_verified
+            # The folder's verdicts were the referee's rule when it ran: its line's check
+            # must give them again (another version of the check would be judged here).
+            mismatched += (before if referee_line == "centres" else after).ok != (
+                episode.grasp_verified
+            )
             lifted = bool(episode.grasp_lifted)
             holds_centres += before.ok and lifted
             holds_best += after.ok and lifted
@@ -76,7 +83,8 @@ def main() -> int:
             f"{folder} ({args.planner}): {stops} stops; holds {holds_centres} with the centres'"
             f" line ({holds_centres / max(stops, 1):.1%} precision), {holds_best} with the best"
             f" line ({holds_best / max(stops, 1):.1%}); {len(changed)} verdicts change, of which"
-            f" {lifted_changed} lifted; {mismatched} centres' verdicts differ from the folder's"
+            f" {lifted_changed} lifted; {mismatched} verdicts of the referee's line"
+            f" ({referee_line}) differ from the folder's"
         )
         print("  by object: " + ", ".join(f"{o} {n}" for o, n in by_object.most_common()))
         print("\n".join(changed), flush=True)
