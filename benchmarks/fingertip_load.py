@@ -48,7 +48,7 @@ def main() -> int:
     masses = [float(m) for m in args.masses.split(",")]
     tmp = Path(tempfile.mkdtemp(prefix="fingertip_load_"))
     width = 0.02
-    cell = 18  # the lift's reasons whole ("dropped_in_shake"), not cut
+    cell = 29  # the lift's reasons whole (the longest, "gripper_starts_in_collision"), not cut
     print(f"{'mm':>4}  " + "".join(f"{m:>{cell}.2f}" for m in masses) + "   kg")
     held_max: dict[float, float] = {}
     dropped_min: dict[float, float] = {}

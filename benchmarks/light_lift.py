@@ -129,6 +129,8 @@ def main() -> int:
         "--detector", help="the sweep's detector (default: the default detector's grasps)"
     )
     args = parser.parse_args()
+    if args.relift and args.detector:
+        parser.error("--detector chooses the sweep's grasps; --relift lifts the folders' own stops")
     if args.relift:
         for folder in args.relift:
             relift(folder, args.min_mass_kg, args.planner)

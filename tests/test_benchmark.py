@@ -479,7 +479,7 @@ def test_summary_of_a_folder_without_results_is_a_clear_error(tmp_path: Path) ->
     # A copy of the summary files (the README's docs/benchmark): not "run the benchmark into
     # it", which would overwrite them, but where its summary is and how to compute one again.
     copied = Path(__file__).parents[1] / "docs" / "benchmark"
-    with pytest.raises(BenchmarkError, match=r"summary files .*summary\.md.*into a new folder"):
+    with pytest.raises(BenchmarkError, match=r"a benchmark's summary .*summary\.md.*into a new"):
         summarize(copied)
 
 

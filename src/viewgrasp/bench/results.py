@@ -287,8 +287,8 @@ def results_file(folder: Path) -> Path:
         # A copy of a benchmark's summary files (the README's docs/ folders): running the
         # benchmark into it would overwrite what was copied there.
         raise BenchmarkError(
-            f"'{folder}' holds a benchmark's summary files (summary.md, episodes.csv) but not its"
-            f" results (results.sqlite): its summary is {folder / 'summary.md'}; to compute it"
+            f"'{folder}' holds a benchmark's summary (summary.md) but not its results"
+            f" (results.sqlite): its summary is {folder / 'summary.md'}; to compute it"
             " again, run the benchmark into a new folder (`viewgrasp benchmark ... --out"
             " runs/NAME`, the README names each folder's command), then `viewgrasp summary"
             " runs/NAME`"
