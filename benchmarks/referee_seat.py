@@ -48,7 +48,10 @@ def main() -> int:
             continue
         keys = sorted(set(base) & set(held))
         if not keys:
-            raise SystemExit(f"{folder} and {args.against}: no episode in common")
+            raise SystemExit(
+                f"{folder} and {args.against}: no episode of planner {args.planner} in common"
+                f" ({len(held)} here, {len(base)} there; both are judged on --planner's episodes)"
+            )
         for k, line in enumerate(("the centres' line", "the best line")):
             only_base = sum(base[e][k] and not held[e][k] for e in keys)
             only_here = sum(held[e][k] and not base[e][k] for e in keys)
