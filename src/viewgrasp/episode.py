@@ -23,6 +23,10 @@ from .robot.registry import ROBOTS
 from .sim.collision_shape import DEFAULT_SHAPE, check_shape
 
 SCHEMA_VERSION: Final = 1
+#: ``EpisodeConfig`` fields added after records were first written, and their defaults: left
+#: out of an episode's record and of a benchmark's settings at the default
+#: (``without_later_defaults``), so that earlier episodes read and earlier folders resume.
+LATER_FIELD_DEFAULTS: Final[dict[str, Any]] = {"stable_views": 1, "physics_shape": DEFAULT_SHAPE}
 StopReason = Literal[
     "grasp_found",
     "view_limit",
@@ -214,10 +218,7 @@ class EpisodeResult:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict with the schema version and the field names of DESIGN.md."""
-        cfg = asdict(self.config)
-        for name, default in (("stable_views", 1), ("physics_shape", DEFAULT_SHAPE)):
-            if cfg[name] == default:  # the default: episodes read the same as before it existed
-                del cfg[name]
+        cfg = without_later_defaults(asdict(self.config))
         return {
             "schema": SCHEMA_VERSION,
             "object": self.object_name,
@@ -374,6 +375,13 @@ def write_bytes_atomic(path: Path, data: bytes) -> None:
 def cloud_path(episode_json: str | os.PathLike[str]) -> Path:
     """The fused-cloud file written beside an episode JSON (it may not exist)."""
     return Path(episode_json).with_suffix(".cloud.npz")
+
+
+def without_later_defaults(fields: dict[str, Any]) -> dict[str, Any]:
+    """``fields`` (a config's or settings' dict) without the ``LATER_FIELD_DEFAULTS`` at their
+    default."""
+    return {k: v for k, v in fields.items() if k not in LATER_FIELD_DEFAULTS
+            or v != LATER_FIELD_DEFAULTS[k]}  # fmt: skip
 
 
 def episode_file_name(object_name: str, config: EpisodeConfig) -> str:

@@ -38,7 +38,13 @@ from typing import Any, Final, Literal, NamedTuple
 
 from .._errors import ConfigError, MeshError, UnknownObjectError
 from .._version import source_digest
-from ..episode import EpisodeConfig, EpisodeResult, cloud_path, write_bytes_atomic
+from ..episode import (
+    EpisodeConfig,
+    EpisodeResult,
+    cloud_path,
+    without_later_defaults,
+    write_bytes_atomic,
+)
 from ..planners.registry import PLANNERS
 from ..sim.collision_shape import DEFAULT_SHAPE
 from ..sim.objects import MESH_SUFFIXES, REPORT_OBJECTS, catalogue, resolve_object
@@ -265,11 +271,7 @@ class BenchmarkSettings:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict of every setting (``BenchmarkSettings(**d)`` reads it back)."""
-        settings = dataclasses.asdict(self)
-        for name, default in (("stable_views", 1), ("physics_shape", DEFAULT_SHAPE)):
-            if settings[name] == default:  # folders written before it existed resume
-                del settings[name]
-        return settings
+        return without_later_defaults(dataclasses.asdict(self))
 
     @property
     def hash(self) -> str:

@@ -200,7 +200,6 @@ def export_mcap(
                 )
             writer.write_message(name, schemas[schema], message, t_ns, t_ns)
 
-
         T_obj = np.eye(4)
         T_obj[:3, :3] = quat_wxyz_to_matrix(result.rest_quat_wxyz)
         T_obj[:3, 3] = result.rest_position_world
