@@ -142,7 +142,8 @@ def test_the_snapshot_reads_the_tsdf_as_the_plain_formula_does_bit_for_bit() -> 
     # numpy formulas (np.where over the channels, np.pad), unseen voxels and the border NaN.
     volume = box_map(HOME)
     volume.integrate(metres(SIDE_A), INTR, SIDE_A)
-    raw = volume._tsdf_weight()
+    R = volume.config.resolution
+    raw = np.asarray(volume._volume.extract_volume_tsdf(), dtype=np.float32).reshape(R, R, R, 2)
     plain = np.where(raw[..., 1] > 0, raw[..., 0] * volume.config.sdf_trunc_m, np.nan)
     grid = volume.grid()
     assert grid.sdf_m.dtype == np.float32 and np.isnan(grid.sdf_m).any()

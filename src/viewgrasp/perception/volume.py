@@ -230,20 +230,15 @@ class VolumeMap:
         self._snapshot = None
         self.frames += 1
 
-    def _tsdf_weight(self) -> npt.NDArray[np.float32]:
-        """(R, R, R, 2) tsdf in [-1, 1] and weight, indexed [ix, iy, iz]."""
-        R = self.config.resolution
-        flat = np.asarray(self._volume.extract_volume_tsdf(), dtype=np.float32)
-        # Open3D 0.20 orders voxels z fastest (index z + y R + x R^2; checked on a box).
-        return flat.reshape(R, R, R, 2)
-
     def grid(self) -> VoxelGrid:
         """The map now, as an immutable snapshot (read back once per frame)."""
         if self._snapshot is None:
-            # _tsdf_weight's values, channel by channel from Open3D's float64 array: the tsdf
-            # in float32 times the truncation (in float32), NaN where the weight is 0. The
-            # plain np.where over the (R, R, R, 2) float32 copy and a float32 copy of its result
-            # took 2.0 ms a frame here, this 1.1 (the same bits: tests/test_volume.py).
+            # Open3D's (R^3, 2) float64 tsdf in [-1, 1] and weight, channel by channel: the
+            # tsdf in float32 times the truncation (in float32), NaN where the weight is 0. The
+            # plain np.where over an (R, R, R, 2) float32 copy and a float32 copy of its result
+            # took 2.0 ms a frame here, this 1.1 (the same bits: tests/test_volume.py). Open3D
+            # 0.20 orders voxels z fastest (index z + y R + x R^2; checked on a box), so the
+            # reshape is indexed [ix, iy, iz].
             R = self.config.resolution
             flat = np.asarray(self._volume.extract_volume_tsdf())
             sdf_m = flat[:, 0].astype(np.float32)
