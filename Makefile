@@ -58,7 +58,7 @@ bench: $(STAMP)
 # baefc35; with antipodal, before antipodal2, at commit 8563070, with that commit's
 # docs/detectors/feasible_ycb_other.csv).
 PLANNERS ?= fixed,random,info_gain,heuristic3d,grasp_driven,pca_across,info_gain_nocost,pca_across_driven,info_gain_oa
-PLANNER_DETECTOR ?= antipodal2-tips6-smooth10
+PLANNER_DETECTOR ?= antipodal2-tips6-smooth10-flatlast8-edge20-thinlast
 PLANNER_FEASIBILITY ?= docs/detectors/feasible_ycb_other_search.csv
 planners: $(STAMP)
 	$(BIN)/viewgrasp benchmark --objects ycb-other --planners $(PLANNERS) --seeds 0 --verify \

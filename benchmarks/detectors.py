@@ -11,16 +11,19 @@ grasp", and that grasp is checked on the true mesh (geometric) and lifted in phy
 *holds* when it verifies and lifts; precision is the share of found grasps that hold. The
 explorer's path does not depend on the detector here, so all see exactly the same views.
 Detectors: ``report`` (the report's rule), ``antipodal2`` (friction cone, pads, the map, the seat
-against the seen normals, the width and load checks; the default is ``antipodal2-tips6-smooth10``,
-the same with fingertip grasps and normals smoothed over 10 mm), ``antipodal`` (the default before
-``antipodal2``) and their variants ``antipodal2-OPT[-OPT...]`` (``viewgrasp.grasp.registry``):
+against the seen normals, the width and load checks; the default is
+``antipodal2-tips6-smooth10-flatlast8-edge20-thinlast``, the same with fingertip grasps, normals
+smoothed over 10 mm, thin walls pinched last and flat pairs as a last resort), ``antipodal`` (the
+default before ``antipodal2``) and their variants ``antipodal2-OPT[-OPT...]`` (``viewgrasp.grasp.registry``):
 ``nomap`` (collisions against the points seen only), ``noseat`` (no check on the seen points that
 the pads seat), ``seataxis`` / ``seatnormals`` / ``seatreferee`` (what the seat's line is judged
 against), ``noload`` (no load check), ``loadRHO`` (density prior RHO kg/m^3), ``muX`` (friction
 coefficient X assumed by the detector, the referee keeping its 0.5), ``minwMM`` (no grasp narrower
 than MM mm; ``minw0``: no limit), ``inconeX`` (a patch's share of normals in the cone), ``tipsMM``
 (the hand held back up to MM mm where every approach reaches the table) and ``flat`` (pairs across
-the footprint of an object lying flat, ``grasp/flat.py``).
+the footprint of an object lying flat, ``grasp/flat.py``). A detector that keeps grasps for the
+end (``flatlast``) is asked for them after the path's last view when no view gave a grasp, as the
+explorer asks (its row's ``last_resort``).
 
 With ``--rows``, each finished episode is also appended to ``ROWS.partial.jsonl`` at once: a
 killed run started again with the same arguments goes on where it stopped (the file is removed
@@ -89,10 +92,15 @@ def _episode(job: tuple[str, int, str, int, str, tuple[str, ...]]) -> list[dict[
             "lifted": None,
             "verified_reason": "",
             "lifted_reason": "",
+            "last_resort": False,
         }
         t = time.perf_counter()
         for view, (cloud, volume) in enumerate(clouds, 1):
             grasps = detector.detect(cloud, volume)
+            if not grasps and view == len(clouds) and _keeps_last_resort(detector):
+                # As the explorer does when the path ends without a grasp.
+                grasps = detector.last_resort(cloud, volume)
+                row["last_resort"] = bool(grasps)
             if grasps:
                 found = dataclasses.replace(result, grasp=grasps[0].to_dict(), views=view)
                 checked = verify_episode(found)
@@ -112,6 +120,13 @@ def _episode(job: tuple[str, int, str, int, str, tuple[str, ...]]) -> list[dict[
         row["detect_ms_per_view"] = (time.perf_counter() - t) * 1e3 / max(len(clouds), 1)
         rows.append(row)
     return rows
+
+
+def _keeps_last_resort(detector: Any) -> bool:
+    """Whether the detector keeps grasps for the end of the path (``grasp.base.LastResort``)."""
+    from viewgrasp.grasp.base import LastResort
+
+    return isinstance(detector, LastResort) and detector.keeps_last_resort
 
 
 def _holds(row: dict[str, Any]) -> bool:
@@ -264,6 +279,7 @@ def main() -> int:
         keys = ["object", "pose", "planner", "detector", "views", "verified", "lifted"]
         keys += ["verified_reason", "lifted_reason", "quality", "width_m", "cone_angle_a_deg"]
         keys += ["cone_angle_b_deg", "pad_angle_a_deg", "pad_angle_b_deg", "seated_width_m"]
+        keys += ["last_resort"]
         with open(args.rows, "w", newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow(keys)

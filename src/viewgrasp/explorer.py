@@ -4,7 +4,7 @@
 only what a real robot gives it: a depth image in metres, the camera's intrinsics, the camera's
 pose and, optionally, the mask of the robot's own pixels (its self filter)::
 
-    explorer = viewgrasp.Explorer(planner="fixed", detector="antipodal2-tips6-smooth10")
+    explorer = viewgrasp.Explorer(planner="fixed")           # the default detector
     step = explorer.observe(depth_m, K, T_world_cam)        # one call per frame
     if step.stop_reason is None:
         move_the_camera_to(step.next_T_world_cam)           # the lab's controller does this

@@ -9,7 +9,8 @@ needs to lift the object:
    within ``smooth_max_angle_deg`` of the point's own (so the two faces of a thin wall, and the
    faces meeting at a box edge, are not blended), and kept facing the camera that saw the point.
    With ``fine_smooth_radius_m``, pairs narrower than twice that radius are also sought with
-   normals smoothed over the smaller radius (an option; README, "Two scales of normals").
+   normals smoothed over the smaller radius (an option; docs/experiments.md, "Two scales of
+   normals").
 2. **Friction cone.** Both contact normals lie within ``atan(mu)`` of the closing line, facing
    away from each other along it (Coulomb friction, ``mu = 0.5``: 26.6 deg).
 3. **Contact-patch support.** Each finger pad is a disc of radius ``pad_radius_m`` perpendicular
@@ -119,8 +120,8 @@ class AntipodalDetectorConfig:
             object narrower than twice the radius, a contact's neighbourhood reaches around
             its edges: the sides of a marker or a spoon's handle lying on the table blend into
             their tops, and their smoothed normals tilt out of the cone of a pair across them
-            (README, "Two scales of normals"). ``uncertain_space`` (the ``grasp_driven``
-            planner's) still looks at the pairs of ``smooth_radius_m`` only.
+            (docs/experiments.md, "Two scales of normals"). ``uncertain_space`` (the
+            ``grasp_driven`` planner's) still looks at the pairs of ``smooth_radius_m`` only.
         smooth_max_angle_deg: neighbours whose fused normal is further than this from the
             point's own are left out of its neighbourhood (other faces, the far side of a wall).
         pad_radius_m: radius of the disc standing for a finger pad (~2 cm x 2 cm pad).
@@ -188,10 +189,10 @@ class AntipodalDetectorConfig:
             the pad's face (off the outer ring of the referee's 7 x 7 pad grid), the patch's
             mean seen normal where it touches the rim only.
         seat_line: the line between the pads' two patches the seat judges: between their
-            centres (``"centres"``, as the referee's default ``GeometricCheckConfig.seat_line``)
-            or between a seen point of each nearest inside both cones (``"best"``, as the
-            referee's ``"best"``: across a thin wall the centres' line tilts with any offset of
-            the patches along the pads).
+            centres (``"centres"``, the default, which the default detector keeps) or between a
+            seen point of each nearest inside both cones (``"best"``, as the referee's default
+            ``GeometricCheckConfig.seat_line``: across a thin wall the centres' line tilts with
+            any offset of the patches along the pads).
         thin_last: pairs narrower than ``min_width_m`` are not left out but tried after every
             wider pair of the view (a thin wall pinched only where nothing wider clears).
         check_load: also ask whether the pads can carry the object (``grasp/load.py``): its

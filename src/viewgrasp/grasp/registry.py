@@ -1,10 +1,15 @@
 """The grasp detectors by name, and variants of the antipodal detectors by options in the name.
 
 - ``report``: the report's 300 deg rule, as written;
-- ``antipodal2-tips6-smooth10`` (the default): ``antipodal2-tips6`` with the normals smoothed
-  over 10 mm, not 15 (``smoothMM`` below; README, "Two scales of normals": on the 73 unnamed
-  objects, two seeds, 915 holds of 1,460 against 891, 0.32 views fewer to a holding grasp, at the
-  same cost per view);
+- ``antipodal2-tips6-smooth10-flatlast8-edge20-thinlast`` (the default since 2026-12-25):
+  ``antipodal2-tips6-smooth10`` with walls under its 1 cm width floor pinched after every wider
+  pair (``thinlast``) and, as a last resort, pairs across the footprint of a flat object whose
+  walls are seen and whose top by them is level (``flatlast8``, ``edge20``; README, "The
+  detector": on the 73 unnamed objects, three seeds, 1,527 holds of 2,190 against 1,386 at
+  91.6 % precision);
+- ``antipodal2-tips6-smooth10``: ``antipodal2-tips6`` with the normals smoothed over 10 mm, not
+  15 (``smoothMM`` below: on the 73 unnamed objects, two seeds, 915 holds of 1,460 against 891,
+  0.32 views fewer to a holding grasp, at the same cost per view); the default of 2026-12-24;
 - ``antipodal2-tips6``: ``antipodal2`` with fingertip grasps, the hand held back up to 6 mm
   where every approach of a pair reaches the table (``tipsMM`` below; README, "Fingertip grasps
   in the detector"); the default before 10 mm normals;
@@ -77,8 +82,8 @@ DETECTORS: Final[dict[str, Callable[[], GraspDetector]]] = {
 }
 
 #: The detector of ``run``, ``benchmark`` and ``Explorer`` when none is named: the one whose
-#: grasps hold (README, "Two scales of normals"); ``report`` is the report's rule as written.
-DEFAULT_DETECTOR: Final = "antipodal2-tips6-smooth10"
+#: grasps hold (README, "The detector"); ``report`` is the report's rule as written.
+DEFAULT_DETECTOR: Final = "antipodal2-tips6-smooth10-flatlast8-edge20-thinlast"
 #: What ``Grasp.quality_deg`` holds for each detector, for printing.
 QUALITY_UNITS: Final[dict[str, str]] = {
     "report": "deg",

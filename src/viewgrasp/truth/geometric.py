@@ -29,9 +29,11 @@ the first that fails:
    normal is the pad's own when the patch reaches inside the pad (the surface is tangent to the
    pad there, or an edge of the object such as a thin rim presses into it), else, when only the
    pad's rim touches, the mean true normal of the slope it rests on. The line between the two
-   patches' centres must lie inside both friction cones about those normals (two contacts
-   hold only along that line; ``GeometricCheckConfig.seat_line = "best"`` takes instead the
-   line between a point of each patch nearest inside both cones). A bulge beside the centre
+   patches must lie inside both friction cones about those normals: by default
+   (``GeometricCheckConfig.seat_line = "best"``) the line between a point of each patch
+   nearest inside both cones (two patch contacts squeeze along any line through a point of
+   each); ``seat_line = "centres"``, the rule before 2026-12-25, the line between the patches'
+   centres. A bulge beside the centre
    line that a pad's edge meets first, on its flank, fails here; so do flat pads closing
    20 deg off a box's faces, and a pad that meets nothing.
 6. ``approach_collides``: the palm and finger boxes, open at ``opening_m``, swept from the
@@ -114,15 +116,16 @@ class GeometricCheckConfig:
         pregrasp_distance_m: how far back along the approach the swept volume starts (the lift
             test's pre-grasp distance, and the detector's).
         seat_line: which line between the two pads' patches ``pads_not_seated`` judges:
-            ``"centres"`` (the default), the line between the patches' centres;
-            ``"best"``, the line between a hit of one patch and a hit of the other that lies
-            nearest inside both cones. Two contacts squeeze along any line through a point of
-            each (the pressure over a patch puts its resultant anywhere inside it), so
-            ``"best"`` is the statics; across a wall a few millimetres thick the centres'
-            line tilts by tens of degrees when the patches lie a few millimetres apart along
-            the pads (a 2 mm cup wall: 2.6 mm tilts it 52 deg), where a line straight across
-            from one patch to the other exists (``benchmarks/referee_seat.py`` counts the
-            verdicts the two give on a benchmark's stops).
+            ``"best"`` (the default since 2026-12-25), the line between a hit of one patch
+            and a hit of the other that lies nearest inside both cones; ``"centres"`` (the
+            default before), the line between the patches' centres. Two contacts squeeze
+            along any line through a point of each (the pressure over a patch puts its
+            resultant anywhere inside it), so ``"best"`` is the statics; across a wall a few
+            millimetres thick the centres' line tilts by tens of degrees when the patches lie
+            a few millimetres apart along the pads (a 2 mm cup wall: 2.6 mm tilts it 52 deg),
+            where a line straight across from one patch to the other exists
+            (``benchmarks/referee_seat.py`` counts the verdicts the two give on a benchmark's
+            stops).
     """
 
     surface_tolerance_m: float = 0.006
@@ -133,7 +136,7 @@ class GeometricCheckConfig:
     pad_seat_tolerance_m: float = 0.001
     pad_grid: int = 7
     pregrasp_distance_m: float = 0.10
-    seat_line: Literal["centres", "best"] = "centres"
+    seat_line: Literal["centres", "best"] = "best"
 
     def __post_init__(self) -> None:
         if self.seat_line not in ("centres", "best"):
