@@ -1,7 +1,7 @@
 """The grasp detectors by name, and variants of the antipodal detectors by options in the name.
 
 - ``report``: the report's 300 deg rule, as written;
-- ``antipodal2-tips6-smooth10-flatlast8-edge20-thinlast`` (the default since 2026-12-25):
+- ``antipodal2-tips6-smooth10-flatlast8-edge20-thinlast`` (the default, since late 2026-12-24):
   ``antipodal2-tips6-smooth10`` with walls under its 1 cm width floor pinched after every wider
   pair (``thinlast``) and, as a last resort, pairs across the footprint of a flat object whose
   walls are seen and whose top by them is level (``flatlast8``, ``edge20``; README, "The

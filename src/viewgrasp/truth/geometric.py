@@ -32,7 +32,7 @@ the first that fails:
    patches must lie inside both friction cones about those normals: by default
    (``GeometricCheckConfig.seat_line = "best"``) the line between a point of each patch
    nearest inside both cones (two patch contacts squeeze along any line through a point of
-   each); ``seat_line = "centres"``, the rule before 2026-12-25, the line between the patches'
+   each); ``seat_line = "centres"``, the rule until late 2026-12-24, the line between the patches'
    centres. A bulge beside the centre
    line that a pad's edge meets first, on its flank, fails here; so do flat pads closing
    20 deg off a box's faces, and a pad that meets nothing.
@@ -116,7 +116,7 @@ class GeometricCheckConfig:
         pregrasp_distance_m: how far back along the approach the swept volume starts (the lift
             test's pre-grasp distance, and the detector's).
         seat_line: which line between the two pads' patches ``pads_not_seated`` judges:
-            ``"best"`` (the default since 2026-12-25), the line between a hit of one patch
+            ``"best"`` (the default since late 2026-12-24), the line between a hit of one patch
             and a hit of the other that lies nearest inside both cones; ``"centres"`` (the
             default before), the line between the patches' centres. Two contacts squeeze
             along any line through a point of each (the pressure over a patch puts its
