@@ -4,9 +4,10 @@ stops of benchmark folders: which verdicts change, and what the lift said of the
 Usage: python benchmarks/referee_seat.py DIR [DIR ...] [--planner fixed] [--against BASE]
 
 ``pads_not_seated`` (``truth/geometric.py``) asks whether the line between the two patches the
-pads first meet lies inside both friction cones. ``seat_line="centres"`` (the referee's rule today)
-takes the line between the patches' centres; ``"best"`` the line between a hit of one patch and a
-hit of the other nearest inside both cones, which is where two patch contacts can squeeze.
+pads first meet lies inside both friction cones. ``seat_line="centres"`` (the referee's rule until
+late 2026-12-24) takes the line between the patches' centres; ``"best"`` (the referee's rule since)
+the line between a hit of one patch and a hit of the other nearest inside both cones, which is
+where two patch contacts can squeeze.
 For every stop of ``--planner`` in each folder (``viewgrasp benchmark ... --verify``), the grasp
 is checked again on the true mesh both ways (the referee's own line must give the verdict the
 folder recorded); the lift does not depend on the geometric check, so the folder's lift outcome

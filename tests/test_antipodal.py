@@ -514,12 +514,20 @@ def test_the_two_antipodal_presets_and_their_options() -> None:
     # antipodal2 differs from ``antipodal`` in exactly its in-cone share and seat reference.
     assert second == dataclasses.replace(first, min_patch_in_cone=0.5, seat_reference="normals")
     assert QUALITY_UNITS["antipodal2"] == "score 0-1"
-    # The default is antipodal2 with the hand held back up to 6 mm for fingertip grasps and
-    # the normals smoothed over 10 mm.
-    assert DEFAULT_DETECTOR == "antipodal2-tips6-smooth10"
+    # The default is antipodal2 with the hand held back up to 6 mm for fingertip grasps, the
+    # normals smoothed over 10 mm, thin walls pinched after every wider pair, and as a last
+    # resort pairs across a flat footprint whose walls are seen (8 points) and level (20 deg).
+    assert DEFAULT_DETECTOR == "antipodal2-tips6-smooth10-flatlast8-edge20-thinlast"
     assert antipodal_config(DEFAULT_DETECTOR) == dataclasses.replace(
-        second, tip_offsets_m=(0.001, 0.002, 0.003, 0.004, 0.005, 0.006), smooth_radius_m=0.01
+        second,
+        tip_offsets_m=(0.001, 0.002, 0.003, 0.004, 0.005, 0.006),
+        smooth_radius_m=0.01,
+        thin_last=True,
+        flat=FlatPairsConfig(min_wall_points=8),
+        flat_last_resort=True,
+        flat_max_edge_tilt_deg=20.0,
     )
+    assert make_detector(DEFAULT_DETECTOR).keeps_last_resort
     # An option of antipodal2 names its other settings: antipodal2-seataxis is
     # antipodal2 with the old seat check, antipodal-incone0.5-seatnormals is antipodal2.
     assert antipodal_config("antipodal2-seataxis") == dataclasses.replace(

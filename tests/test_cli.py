@@ -15,6 +15,7 @@ import pytest
 import trimesh
 
 from viewgrasp.cli import main
+from viewgrasp.grasp.registry import DEFAULT_DETECTOR
 
 
 def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
@@ -157,7 +158,7 @@ def test_run_with_the_free_camera(capsys: pytest.CaptureFixture[str], tmp_path: 
     again += ["--out", str(tmp_path)]
     code, out, err = run_cli([*again, "--detector", "report"], capsys)
     assert code == 0, err
-    assert "replaced an episode of other settings, detector 'antipodal2-tips6-smooth10'" in out
+    assert f"replaced an episode of other settings, detector '{DEFAULT_DETECTOR}'" in out
     code, out, _ = run_cli([*again, "--detector", "report"], capsys)
     assert "replaced" not in out  # the same settings again
     again[again.index("bowl")] = "024_bowl"  # the same object by its catalogue name

@@ -358,11 +358,12 @@ def test_the_seat_line_between_patches_centres_or_the_best_across_a_thin_wall() 
     strip.apply_translation((0.3, 0.0015 + 0.00075, 0.038 + 0.011))
     truth = TrueObject(trimesh.util.concatenate([wall, strip]))
     grasp = hand_grasp((0.3, 0.00075, 0.04), (0.0, 1.0, 0.0), width=0.0045, opening=0.0245)
-    centres = check_grasp(grasp, truth)
+    centres = check_grasp(grasp, truth, config=GeometricCheckConfig(seat_line="centres"))
     assert (centres.ok, centres.reason) == (False, "pads_not_seated"), centres
     assert centres.pad_angle_a_deg is not None and centres.pad_angle_b_deg is not None
     assert min(centres.pad_angle_a_deg, centres.pad_angle_b_deg) > 30.0
-    best = check_grasp(grasp, truth, config=GeometricCheckConfig(seat_line="best"))
+    best = check_grasp(grasp, truth)  # the referee's default: the best line
+    assert GeometricCheckConfig().seat_line == "best"
     assert (best.ok, best.reason) == (True, "ok"), best
     assert best.pad_angle_a_deg is not None and best.pad_angle_b_deg is not None
     assert max(best.pad_angle_a_deg, best.pad_angle_b_deg) < 1.0

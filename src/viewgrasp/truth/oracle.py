@@ -19,6 +19,9 @@ mesh and lifted (the referee, :mod:`~viewgrasp.truth.geometric` and :mod:`~viewg
   home, and replayed into a fresh explorer per sequence. An episode reaches a view along its
   own path, so its arm pose (and so its occlusion) can differ slightly: the bound is exact for
   this candidate set and these frames, not for every path.
+- **Last resort**: the replayed explorer has no view limit and its planner never runs out, so a
+  detector's last resort (``grasp.base.LastResort``, asked only when an exploration would end
+  without a grasp) is never asked; an episode that held on it lowers the bound as a witness.
 
 ``views`` is None when no sequence held (the home view stopped on a grasp that failed, or no
 sequence within ``max_views`` held). Benchmarks add the planners' own paths as witnesses (an
