@@ -4,9 +4,9 @@
 - ``antipodal2-tips6-smooth10-flatlast8-edge20-thinlast`` (the default, since late 2026-12-24):
   ``antipodal2-tips6-smooth10`` with walls under its 1 cm width floor pinched after every wider
   pair (``thinlast``) and, as a last resort, pairs across the footprint of a flat object whose
-  walls are seen and whose top by them is level (``flatlast8``, ``edge20``; README, "The
-  detector": on the 73 unnamed objects, three seeds, 1,527 holds of 2,190 against 1,386 at
-  91.6 % precision);
+  walls are seen and whose top by them is level (``flatlast8``, ``edge20``; docs/experiments.md,
+  "The thin pinches and the flat last resort together": on the 73 unnamed objects, three seeds,
+  1,527 holds of 2,190 against 1,386 at 91.6 % precision, judged with the best seat line);
 - ``antipodal2-tips6-smooth10``: ``antipodal2-tips6`` with the normals smoothed over 10 mm, not
   15 (``smoothMM`` below: on the 73 unnamed objects, two seeds, 915 holds of 1,460 against 891,
   0.32 views fewer to a holding grasp, at the same cost per view); the default of 2026-12-24;
@@ -82,7 +82,8 @@ DETECTORS: Final[dict[str, Callable[[], GraspDetector]]] = {
 }
 
 #: The detector of ``run``, ``benchmark`` and ``Explorer`` when none is named: the one whose
-#: grasps hold (README, "The detector"); ``report`` is the report's rule as written.
+#: grasps hold (README, "The map of what has not been seen, and the detector"); ``report`` is
+#: the report's rule as written.
 DEFAULT_DETECTOR: Final = "antipodal2-tips6-smooth10-flatlast8-edge20-thinlast"
 #: What ``Grasp.quality_deg`` holds for each detector, for printing.
 QUALITY_UNITS: Final[dict[str, str]] = {
