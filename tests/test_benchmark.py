@@ -51,6 +51,7 @@ from viewgrasp.bench.results import (
     wilson_interval,
 )
 from viewgrasp.episode import cloud_path
+from viewgrasp.grasp.registry import DEFAULT_DETECTOR
 from viewgrasp.planners import PLANNERS
 
 SETTINGS = BenchmarkSettings(max_views=3)
@@ -328,7 +329,7 @@ def test_other_settings_are_refused_naming_them(tmp_path: Path) -> None:
         message = str(info.value)
         assert "other settings" in message and str(out) in message
         assert "max_views: 3 there, 2 asked" in message
-        assert "detector: 'antipodal2-tips6-smooth10' there, 'report' asked" in message
+        assert f"detector: '{DEFAULT_DETECTOR}' there, 'report' asked" in message
         assert "settle" not in message
     assert len(_rows(out)) == 1
 
