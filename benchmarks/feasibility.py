@@ -11,7 +11,9 @@ another antipodal detector whose grasps make the bound, and ``--seat-line`` the 
 referee's seat test judges (``GeometricCheckConfig.seat_line``). Prints feasible poses per
 object and in all, and writes one CSV row per object and pose. Each finished pose is also
 appended to ``OUT.partial.jsonl`` at once: a killed run started again with the same arguments
-goes on where it stopped (the file is removed when the bound is complete). With
+goes on where it stopped (the file is removed when the bound is complete). The CSV records the
+seat line each pose was judged with; ``--reuse`` reads it without writing it and refuses a bound
+of another line (a CSV without the column was judged with ``centres``, the rule before). With
 ``--detectors-rows`` (the ``--rows`` file of ``benchmarks/detectors.py`` on the same objects
 and poses), it also reports
 each detector's holding success over all episodes and over the feasible ones: feasible by the
@@ -34,7 +36,7 @@ import journal
 
 #: The columns of the bound's CSV.
 KEYS = ("object", "pose", "seed", "feasible", "views", "fused_points", "checked", "holding",
-        "settle_status", "wall_time_s")  # fmt: skip
+        "settle_status", "wall_time_s", "seat_line")  # fmt: skip
 
 
 def _job(job: tuple[str, int, int, str, str]) -> dict[str, Any]:
@@ -43,9 +45,8 @@ def _job(job: tuple[str, int, int, str, str]) -> dict[str, Any]:
 
     name, pose, seed, detector, seat_line = job
     geometric = GeometricCheckConfig(seat_line=seat_line)  # type: ignore[arg-type]
-    return check_feasible(
-        name, pose, seed=seed, detector_name=detector, geometric=geometric
-    ).to_dict()
+    found = check_feasible(name, pose, seed=seed, detector_name=detector, geometric=geometric)
+    return {**found.to_dict(), "seat_line": seat_line}
 
 
 def detector_episodes(rows_csv: str, keys: Container[tuple[str, int]]) -> list[dict[str, Any]]:
@@ -118,12 +119,21 @@ def main() -> int:
         if len(rows) != len(jobs):
             print(f"{args.out} holds {len(rows)} of the {len(jobs)} poses asked", file=sys.stderr)
             return 2
+        # A bound made before its CSV recorded the line was judged with the centres' line.
+        lines = sorted({r.get("seat_line") or "centres" for r in rows})
+        if lines != [args.seat_line]:
+            print(
+                f"{args.out} was judged with the seat line {', '.join(map(repr, lines))}, not"
+                f" {args.seat_line!r} (--seat-line): run it again without --reuse, or pass"
+                " that line",
+                file=sys.stderr,
+            )
+            return 2
     else:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         path = Path(args.out).with_suffix(".partial.jsonl")
         settings = {"detector": detector, "seed": args.seed}
-        if args.seat_line != referee_line:  # journals of the referee's rule stay valid
-            settings["seat_line"] = args.seat_line
+        settings["seat_line"] = args.seat_line
         got = journal.run_pool(
             path, settings, jobs, _job, key=lambda r: (r["object"], r["pose"], r["seed"]),
             job_key=lambda j: j[:3], workers=args.workers, describe=_progress,
@@ -132,11 +142,10 @@ def main() -> int:
             print(got, file=sys.stderr)
             return 2
         rows = got
-    with open(args.out, "w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(KEYS)
-        writer.writerows([[r[k] for k in KEYS] for r in rows])
-    if not args.reuse:
+        with open(args.out, "w", newline="") as fh:  # --reuse leaves the file as it is
+            writer = csv.writer(fh)
+            writer.writerow(KEYS)
+            writer.writerows([[r[k] for k in KEYS] for r in rows])
         path.unlink()
     by_object: dict[str, list[bool]] = defaultdict(list)
     for r in rows:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -38,3 +40,32 @@ def test_the_complete_observation_covers_the_upper_sphere() -> None:
         assert abs(np.linalg.norm(eye - centre) - 0.5) < 2e-6 and eye[2] >= 0.05
         # Each camera looks at the centre.
         assert np.linalg.norm(np.cross(T[:3, 2], centre - eye)) < 1e-9
+
+
+def test_the_bound_script_reuses_only_a_bound_of_the_same_seat_line(tmp_path: Path) -> None:
+    # --reuse reads the CSV and leaves it as it is; a bound of another seat line (or of the
+    # rule before the CSV recorded it, the centres' line) is refused, saying which.
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "feasibility.py"
+    header = "object,pose,seed,feasible,views,fused_points,checked,holding,settle_status"
+    header += ",wall_time_s"
+    old = tmp_path / "old.csv"
+    rows = ("030_fork,0,0,True,25,900,20,1,ok,3.0", "030_fork,1,0,False,25,900,20,0,ok,3.0")
+    old.write_text("\n".join((header, *rows)) + "\n")
+    new = tmp_path / "new.csv"
+    new.write_text(f"{header},seat_line\n030_fork,0,0,True,25,900,20,1,ok,3.0,best\n")
+
+    def reuse(out: Path, line: str) -> subprocess.CompletedProcess[str]:
+        command = [sys.executable, str(script), "--objects", "030_fork", "--poses", "0"]
+        command += ["--reuse", "--out", str(out), "--seat-line", line]
+        return subprocess.run(command, capture_output=True, text=True, timeout=120)
+
+    before = old.read_text()
+    refused = reuse(old, "best")
+    assert refused.returncode == 2
+    assert "judged with the seat line 'centres', not 'best'" in refused.stderr
+    taken = reuse(old, "centres")
+    assert taken.returncode == 0, taken.stderr
+    assert "feasible poses: 1/1" in taken.stdout
+    assert old.read_text() == before  # both rows kept, though one pose was asked
+    assert reuse(new, "best").returncode == 0
+    assert "'best', not 'centres'" in reuse(new, "centres").stderr
