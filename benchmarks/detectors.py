@@ -97,8 +97,14 @@ def _episode(job: tuple[str, int, str, int, str, tuple[str, ...]]) -> list[dict[
         t = time.perf_counter()
         for view, (cloud, volume) in enumerate(clouds, 1):
             grasps = detector.detect(cloud, volume)
-            if not grasps and view == len(clouds) and _keeps_last_resort(detector):
-                # As the explorer does when the path ends without a grasp.
+            if (
+                not grasps
+                and view == len(clouds)
+                and result.stop_reason in ("view_limit", "planner_gave_up")
+                and _keeps_last_resort(detector)
+            ):
+                # As the explorer does when the path ends without a grasp (not when the object
+                # was lost or a move failed).
                 grasps = detector.last_resort(cloud, volume)
                 row["last_resort"] = bool(grasps)
             if grasps:

@@ -9,9 +9,9 @@ late 2026-12-24) takes the line between the patches' centres; ``"best"`` (the re
 the line between a hit of one patch and a hit of the other nearest inside both cones, which is
 where two patch contacts can squeeze.
 For every stop of ``--planner`` in each folder (``viewgrasp benchmark ... --verify``), the grasp
-is checked again on the true mesh both ways (the referee's own line must give the verdict the
-folder recorded); the lift does not depend on the geometric check, so the folder's lift outcome
-stands.
+is checked again on the true mesh both ways (the line of the referee's rule when the folder ran
+must give every verdict the folder recorded: it prints how many differ under each line); the
+lift does not depend on the geometric check, so the folder's lift outcome stands.
 Prints per folder the stops, the holds (verified and lifted) and precision under each rule,
 how many verdicts change, how many of the changed lifted, and the changes by object with the
 recorded seated width. With ``--against BASE`` (a folder of the same grid, for example the
@@ -76,14 +76,14 @@ def judged(folder: Path, planner: str) -> dict[Key, tuple[bool, bool]]:
     from viewgrasp.truth.geometric import GeometricCheckConfig, TrueObject, check_grasp
     from viewgrasp.truth.verify import rest_placement
 
-    # Both lines named, whichever the referee's default is (its verdicts are the folder's).
-    referee_line = GeometricCheckConfig().seat_line
+    # Both lines named, whichever the referee's default is.
     centres = dataclasses.replace(GeometricCheckConfig(), seat_line="centres")
     best = dataclasses.replace(centres, seat_line="best")
     files = sorted((folder / "episodes").glob("*.json"))
     if not files:
         raise SystemExit(f"{folder}: no episodes/*.json (a `viewgrasp benchmark` folder?)")
-    stops = holds_centres = holds_best = lifted_changed = mismatched = 0
+    stops = holds_centres = holds_best = lifted_changed = 0
+    mismatched = collections.Counter[str]()
     changed: list[str] = []
     by_object: collections.Counter[str] = collections.Counter()
     held: dict[Key, tuple[bool, bool]] = {}
@@ -102,11 +102,11 @@ def judged(folder: Path, planner: str) -> dict[Key, tuple[bool, bool]]:
         truth = TrueObject(placed.mesh_world, seed=episode.config.seed)
         before = check_grasp(grasp, truth, config=centres)
         after = check_grasp(grasp, truth, config=best)
-        # The folder's verdicts were the referee's rule when it ran: its line's check
-        # must give them again (another version of the check would be judged here).
-        mismatched += (before if referee_line == "centres" else after).ok != (
-            episode.grasp_verified
-        )
+        # The folder's verdicts were the referee's rule when it ran (the centres' line before
+        # late 2026-12-24, the best line since): one line's check must give them all again
+        # (otherwise another version of the check would be judged here).
+        mismatched["centres"] += before.ok != episode.grasp_verified
+        mismatched["best"] += after.ok != episode.grasp_verified
         lifted = bool(episode.grasp_lifted)
         held[key] = (before.ok and lifted, after.ok and lifted)
         holds_centres += before.ok and lifted
@@ -127,9 +127,11 @@ def judged(folder: Path, planner: str) -> dict[Key, tuple[bool, bool]]:
         f"{folder} ({planner}): {stops} stops; holds {holds_centres} with the centres'"
         f" line ({holds_centres / max(stops, 1):.1%} precision), {holds_best} with the best"
         f" line ({holds_best / max(stops, 1):.1%}); {len(changed)} verdicts change, of which"
-        f" {lifted_changed} lifted; {mismatched} verdicts of the referee's line"
-        f" ({referee_line}) differ from the folder's"
+        f" {lifted_changed} lifted; the folder's verdicts differ from the centres' line's in"
+        f" {mismatched['centres']}, from the best line's in {mismatched['best']}"
     )
+    if min(mismatched.values(), default=0) > 0:
+        print(f"  warning: neither line gives all of {folder}'s verdicts (other code?)")
     print("  by object: " + ", ".join(f"{o} {n}" for o, n in by_object.most_common()))
     print("\n".join(changed), flush=True)
     return held

@@ -300,9 +300,11 @@ def test_bad_grasps_fail_with_their_reason(
         assert check.cone_angle_a_deg == pytest.approx(20.0, abs=1e-3)
         assert check.pad_angle_a_deg == pytest.approx(36.3, abs=0.1)  # 20 + atan(17.4 / 59.5)
         assert check.pad_angle_b_deg == pytest.approx(36.3, abs=0.1)
-        # Each pad meets its face along one edge: no line between them is straighter.
-        best = check_grasp(grasp, box_truth, config=GeometricCheckConfig(seat_line="best"))
-        assert (best.ok, best.reason) == (False, "pads_not_seated"), best
+        # Each pad meets its face along one edge: no line between them is straighter (the
+        # referee's best line, the default), and the centres' line fails it as well.
+        assert GeometricCheckConfig().seat_line == "best"
+        centres = check_grasp(grasp, box_truth, config=GeometricCheckConfig(seat_line="centres"))
+        assert (centres.ok, centres.reason) == (False, "pads_not_seated"), centres
     elif name == "palm_in_the_top_face":
         assert check.lowest_box_z_m is not None and check.lowest_box_z_m > 0.0
         assert check.colliding_points is not None and check.colliding_points > 100
@@ -336,14 +338,15 @@ def test_pads_seat_across_a_cylinder_but_not_on_a_bulge_beside_the_centre_line(
     bump = trimesh.creation.icosphere(subdivisions=3, radius=0.006)
     bump.apply_translation((0.3 + 0.012, 0.03, 0.09))
     bulged = TrueObject(trimesh.util.concatenate([cylinder, bump]))
-    check = check_grasp(grasp, bulged)
+    check = check_grasp(grasp, bulged, config=GeometricCheckConfig(seat_line="centres"))
     assert (check.ok, check.reason) == (False, "pads_not_seated"), check
     assert max(check.cone_angle_a_deg or 90.0, check.cone_angle_b_deg or 90.0) < 5.0  # centres
     assert check.pad_angle_a_deg is not None and check.pad_angle_a_deg < 10.0
     assert check.pad_angle_b_deg is not None and check.pad_angle_b_deg > 35.0
     assert check.seated_width_m is not None and check.seated_width_m > 0.064  # on the bump
-    # The best line between the patches fails it too: the pad's edge rests on the bump's slope.
-    best = check_grasp(grasp, bulged, config=GeometricCheckConfig(seat_line="best"))
+    # The best line between the patches (the default) fails it too: the pad's edge rests on
+    # the bump's slope.
+    best = check_grasp(grasp, bulged)
     assert (best.ok, best.reason) == (False, "pads_not_seated"), best
 
 
