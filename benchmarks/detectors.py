@@ -14,16 +14,16 @@ Detectors: ``report`` (the report's rule), ``antipodal2`` (friction cone, pads, 
 against the seen normals, the width and load checks; the default is
 ``antipodal2-tips6-smooth10-flatlast8-edge20-thinlast``, the same with fingertip grasps, normals
 smoothed over 10 mm, thin walls pinched last and flat pairs as a last resort), ``antipodal`` (the
-default before ``antipodal2``) and their variants ``antipodal2-OPT[-OPT...]`` (``viewgrasp.grasp.registry``):
-``nomap`` (collisions against the points seen only), ``noseat`` (no check on the seen points that
-the pads seat), ``seataxis`` / ``seatnormals`` / ``seatreferee`` (what the seat's line is judged
-against), ``noload`` (no load check), ``loadRHO`` (density prior RHO kg/m^3), ``muX`` (friction
-coefficient X assumed by the detector, the referee keeping its 0.5), ``minwMM`` (no grasp narrower
-than MM mm; ``minw0``: no limit), ``inconeX`` (a patch's share of normals in the cone), ``tipsMM``
-(the hand held back up to MM mm where every approach reaches the table) and ``flat`` (pairs across
-the footprint of an object lying flat, ``grasp/flat.py``). A detector that keeps grasps for the
-end (``flatlast``) is asked for them after the path's last view when no view gave a grasp, as the
-explorer asks (its row's ``last_resort``).
+default before ``antipodal2``) and their variants ``antipodal2-OPT[-OPT...]``
+(``viewgrasp.grasp.registry``): ``nomap`` (collisions against the points seen only), ``noseat`` (no
+check on the seen points that the pads seat), ``seataxis`` / ``seatnormals`` / ``seatreferee`` (what
+the seat's line is judged against), ``noload`` (no load check), ``loadRHO`` (density prior RHO
+kg/m^3), ``muX`` (friction coefficient X assumed by the detector, the referee keeping its 0.5),
+``minwMM`` (no grasp narrower than MM mm; ``minw0``: no limit), ``inconeX`` (a patch's share of
+normals in the cone), ``tipsMM`` (the hand held back up to MM mm where every approach reaches the
+table) and ``flat`` (pairs across the footprint of an object lying flat, ``grasp/flat.py``). A
+detector that keeps grasps for the end (``flatlast``) is asked for them after the path's last view
+when no view gave a grasp, as the explorer asks (its row's ``last_resort``).
 
 With ``--rows``, each finished episode is also appended to ``ROWS.partial.jsonl`` at once: a
 killed run started again with the same arguments goes on where it stopped (the file is removed

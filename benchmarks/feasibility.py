@@ -49,6 +49,16 @@ def _job(job: tuple[str, int, int, str, str]) -> dict[str, Any]:
     return {**found.to_dict(), "seat_line": seat_line}
 
 
+def other_seat_line(path: str, rows: list[dict[str, Any]], line: str) -> str:
+    """A sentence when the rows of a CSV (of this script or ``grasp_search.py``) were judged
+    with another seat line than ``line``, else ``""``. A CSV made before the column was
+    recorded was judged with the centres' line, the referee's rule until late 2026-12-24."""
+    lines = sorted({r.get("seat_line") or "centres" for r in rows})
+    if lines == [line]:
+        return ""
+    return f"{path} was judged with the seat line {', '.join(map(repr, lines))}, not {line!r}"
+
+
 def detector_episodes(rows_csv: str, keys: Container[tuple[str, int]]) -> list[dict[str, Any]]:
     """The rows of ``benchmarks/detectors.py --rows`` whose (object, pose) is in ``keys``, each
     with ``held``: its grasp verified and lifted."""
@@ -119,15 +129,9 @@ def main() -> int:
         if len(rows) != len(jobs):
             print(f"{args.out} holds {len(rows)} of the {len(jobs)} poses asked", file=sys.stderr)
             return 2
-        # A bound made before its CSV recorded the line was judged with the centres' line.
-        lines = sorted({r.get("seat_line") or "centres" for r in rows})
-        if lines != [args.seat_line]:
-            print(
-                f"{args.out} was judged with the seat line {', '.join(map(repr, lines))}, not"
-                f" {args.seat_line!r} (--seat-line): run it again without --reuse, or pass"
-                " that line",
-                file=sys.stderr,
-            )
+        if other := other_seat_line(args.out, rows, args.seat_line):
+            print(f"{other} (--seat-line): run it again without --reuse, or pass that line",
+                  file=sys.stderr)  # fmt: skip
             return 2
     else:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)

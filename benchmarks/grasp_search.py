@@ -11,7 +11,10 @@ until one holds. Prints the poses with a holding grasp per object and in all, an
 row per object and pose (with the holding grasp's pose, for pictures, and how far its hand is
 held back from the contacts). Each finished pose is
 also appended to ``OUT.partial.jsonl`` at once: a killed run started again with the same
-arguments goes on where it stopped. ``--reuse`` reads ``--out`` instead of searching.
+arguments goes on where it stopped. ``--reuse`` reads ``--out`` instead of searching. The CSV
+records the seat line the referee judged with (``GeometricCheckConfig.seat_line``); ``--reuse``
+and ``--bound`` refuse a CSV of another line (one without the column: ``centres``, the rule
+until late 2026-12-24), and ``--feasible-out`` carries it.
 
 With ``--bound`` (the CSV of ``benchmarks/feasibility.py``: a detector's bound on a complete
 observation) it counts the poses each finds and both; with ``--detectors-rows`` (the
@@ -35,12 +38,20 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import journal
-from feasibility import detector_episodes
+from feasibility import detector_episodes, other_seat_line
 
 #: The columns of the search's CSV.
 KEYS = ("object", "pose", "seed", "holds", "pairs", "screened", "checked", "verified", "lifted",
         "reasons", "settle_status", "grasp_position_world", "grasp_quat_wxyz", "grasp_width_m",
-        "grasp_opening_m", "grasp_back_m", "wall_time_s")  # fmt: skip
+        "grasp_opening_m", "grasp_back_m", "wall_time_s", "seat_line")  # fmt: skip
+
+
+def _referee_seat_line() -> str:
+    """The seat line the referee judges (``GeometricCheckConfig``'s default), which the search
+    checks its grasps with and its CSV records."""
+    from viewgrasp.truth.geometric import GeometricCheckConfig
+
+    return GeometricCheckConfig().seat_line
 
 
 def _job(job: tuple[str, int, int]) -> dict[str, Any]:
@@ -51,6 +62,7 @@ def _job(job: tuple[str, int, int]) -> dict[str, Any]:
     start = time.perf_counter()
     spec, placed, status = settled_object(name, pose, seed)
     row: dict[str, Any] = {"object": spec.name, "pose": pose, "seed": seed, "settle_status": status}
+    row["seat_line"] = _referee_seat_line()
     if placed is None:
         row.update(holds=False, pairs=0, screened=0, checked=0, verified=0, lifted=0, reasons={})
         row.update(grasp=None, wall_time_s=time.perf_counter() - start)
@@ -108,22 +120,27 @@ def main() -> int:
     jobs = [(o, p, args.seed) for o in parse_objects(args.objects) for p in poses]
     t0 = time.perf_counter()
     holds: dict[tuple[str, int], bool] = {}
+    line = _referee_seat_line()
     if args.reuse:
         with open(args.out, newline="") as fh:
-            for r in csv.DictReader(fh):
-                if int(r["seed"]) == args.seed:
-                    holds[(r["object"], int(r["pose"]))] = r["holds"] == "True"
+            reused = [r for r in csv.DictReader(fh) if int(r["seed"]) == args.seed]
+        holds = {(r["object"], int(r["pose"])): r["holds"] == "True" for r in reused}
         missing = [(o, p) for o, p, _ in jobs if (o, p) not in holds]
         if missing:
             print(
                 f"{args.out} lacks {len(missing)} of the {len(jobs)} poses asked", file=sys.stderr
             )
             return 2
+        asked = {(o, p) for o, p, _ in jobs}
+        asked_rows = [r for r in reused if (r["object"], int(r["pose"])) in asked]
+        if other := other_seat_line(args.out, asked_rows, line):
+            print(f"{other}, the referee's: search again without --reuse", file=sys.stderr)
+            return 2
         holds = {(o, p): holds[(o, p)] for o, p, _ in jobs}
     else:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         path = Path(args.out).with_suffix(".partial.jsonl")
-        settings = {"search": "mesh", "seed": args.seed}
+        settings = {"search": "mesh", "seed": args.seed, "seat_line": line}
         rows = journal.run_pool(
             path, settings, jobs, _job, key=lambda r: (r["object"], r["pose"], r["seed"]),
             job_key=lambda j: j, workers=args.workers, describe=_progress,
@@ -143,9 +160,15 @@ def main() -> int:
     if args.bound:
         from viewgrasp.bench.results import read_feasibility
 
+        with open(args.bound, newline="") as fh:
+            if other := other_seat_line(args.bound, list(csv.DictReader(fh)), line):
+                print(f"{other}, the search's: make the bound again", file=sys.stderr)
+                return 2
         found_by = read_feasibility(args.bound)
         bound = {(o, p): ok for (o, p, seed), ok in found_by.items() if seed == args.seed}
-        _compare(holds, bound, args.detectors_rows, args.markdown, args.feasible_out, args.seed)
+        _compare(
+            holds, bound, args.detectors_rows, args.markdown, args.feasible_out, args.seed, line
+        )
         if args.figure:
             _figure(args.out, bound, args.figure, args.seed)
     return 0
@@ -158,6 +181,7 @@ def _compare(
     markdown: str,
     feasible_out: str,
     seed: int,
+    seat_line: str,
 ) -> None:
     """The search against the detector's bound and the witnesses (see the module doc)."""
     keys = [k for k in mesh if k in bound]
@@ -174,9 +198,11 @@ def _compare(
     if feasible_out:  # what `viewgrasp benchmark/summary --feasibility` reads
         with open(feasible_out, "w", newline="") as fh:
             writer = csv.writer(fh)
-            writer.writerow(("object", "pose", "seed", "feasible", "mesh_search", "bound"))
+            writer.writerow(
+                ("object", "pose", "seed", "feasible", "mesh_search", "bound", "seat_line")
+            )
             writer.writerows((o, p, seed, mesh[(o, p)] or bound[(o, p)], mesh[(o, p)],
-                              bound[(o, p)]) for o, p in keys)  # fmt: skip
+                              bound[(o, p)], seat_line) for o, p in keys)  # fmt: skip
         print(f"the search or the bound, per pose, written to {feasible_out}")
     print(
         f"a holding grasp shown by the search, the bound or a witness: {sum(any_of.values())}"

@@ -131,7 +131,7 @@ def test_the_script_counts_the_union_and_writes_it_as_a_feasibility_file(
     )
     union, table = tmp_path / "union.csv", tmp_path / "by_object.md"
     by_bound = {(o, p): ok for (o, p, _), ok in read_feasibility(bound).items()}
-    grasp_search._compare(mesh, by_bound, str(rows), str(table), str(union), 0)
+    grasp_search._compare(mesh, by_bound, str(rows), str(table), str(union), 0, "best")
     out = capsys.readouterr().out
     assert "the mesh search 1, the detector's bound 1, both 0" in out
     # b pose 0 has a witness only: 3 of the 4 poses show a holding grasp.
@@ -142,6 +142,36 @@ def test_the_script_counts_the_union_and_writes_it_as_a_feasibility_file(
     }  # fmt: skip
     assert "| a | 2 | 1 | 1 | 1 | 2 |" in table.read_text()
     assert "| all | 4 | 1 | 1 | 2 | 3 |" in table.read_text()
+    assert union.read_text().splitlines()[1] == "a,0,0,True,True,False,best"  # the line carried
+
+
+def test_the_script_refuses_a_search_or_a_bound_judged_with_another_seat_line(
+    tmp_path: Path,
+) -> None:
+    # --reuse and --bound read CSVs judged with the referee's seat line only; one made before
+    # the line was recorded was judged with the centres' line (the rule until late 2026-12-24).
+    import subprocess
+    import sys
+
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "grasp_search.py"
+    search = tmp_path / "search.csv"
+    search.write_text("object,pose,seed,holds\n030_fork,0,0,True\n")
+    command = [sys.executable, str(script), "--objects", "030_fork", "--poses", "0", "--reuse"]
+    old = subprocess.run([*command, "--out", str(search)], capture_output=True, text=True)
+    assert old.returncode == 2
+    assert "judged with the seat line 'centres', not 'best'" in old.stderr
+    search.write_text("object,pose,seed,holds,seat_line\n030_fork,0,0,True,best\n")
+    bound = tmp_path / "bound.csv"
+    bound.write_text("object,pose,seed,feasible\n030_fork,0,0,False\n")
+    command += ["--out", str(search), "--bound", str(bound)]
+    refused = subprocess.run(command, capture_output=True, text=True)
+    assert refused.returncode == 2 and f"{bound} was judged with the seat line 'centres'" in (
+        refused.stderr
+    )
+    bound.write_text("object,pose,seed,feasible,seat_line\n030_fork,0,0,False,best\n")
+    taken = subprocess.run(command, capture_output=True, text=True)
+    assert taken.returncode == 0, taken.stderr
+    assert "poses with a holding grasp on the mesh: 1/1" in taken.stdout
 
 
 def test_a_mesh_whose_winding_does_not_say_outward_still_gives_its_pairs() -> None:
