@@ -11,16 +11,17 @@
   15 (``smoothMM`` below: on the 73 unnamed objects, two seeds, 915 holds of 1,460 against 891,
   0.32 views fewer to a holding grasp, at the same cost per view); the default of 2026-12-24;
 - ``antipodal2-tips6``: ``antipodal2`` with fingertip grasps, the hand held back up to 6 mm
-  where every approach of a pair reaches the table (``tipsMM`` below; README, "Fingertip grasps
-  in the detector"); the default before 10 mm normals;
+  where every approach of a pair reaches the table (``tipsMM`` below; docs/experiments.md,
+  "Fingertip grasps in the detector"); the default before 10 mm normals;
 - ``antipodal2``: the friction-cone detector with smoothed normals, finger-pad
   patches, the map, the seat, width and load checks; a patch needs half its normals in the cone
   (``min_patch_in_cone`` 0.5) and the seat check judges the line between the pads' first touches
   against the patches' seen normals, as the referee does (``seat_reference="normals"``); the
-  default before fingertip grasps, and the base of the README's ablations;
+  default before fingertip grasps, and the base of the default (README, "The map of what has not
+  been seen, and the detector");
 - ``antipodal``: the same detector as it was before those two changes (in-cone share 0.8, the
-  seat judged against the closing axis), kept because an earlier planner comparison of the
-  README was measured with it.
+  seat judged against the closing axis), kept because an earlier planner comparison was
+  measured with it (docs/experiments.md).
 
 ``antipodal-OPT[-OPT...]`` and ``antipodal2-OPT[-OPT...]`` are those detectors with options
 changed, for ablations and to reproduce results measured with an earlier default
