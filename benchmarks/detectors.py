@@ -61,6 +61,7 @@ def _progress(got: list[dict[str, Any]]) -> str:
 
 def _episode(job: tuple[str, int, str, int, str, tuple[str, ...]]) -> list[dict[str, Any]]:
     from viewgrasp import EpisodeConfig
+    from viewgrasp.grasp.base import keeps_last_resort
     from viewgrasp.grasp.registry import make_detector
     from viewgrasp.state_machine import run_episode
     from viewgrasp.truth.verify import verify_episode
@@ -101,7 +102,7 @@ def _episode(job: tuple[str, int, str, int, str, tuple[str, ...]]) -> list[dict[
                 not grasps
                 and view == len(clouds)
                 and result.stop_reason in ("view_limit", "planner_gave_up")
-                and _keeps_last_resort(detector)
+                and keeps_last_resort(detector)
             ):
                 # As the explorer does when the path ends without a grasp (not when the object
                 # was lost or a move failed).
@@ -126,13 +127,6 @@ def _episode(job: tuple[str, int, str, int, str, tuple[str, ...]]) -> list[dict[
         row["detect_ms_per_view"] = (time.perf_counter() - t) * 1e3 / max(len(clouds), 1)
         rows.append(row)
     return rows
-
-
-def _keeps_last_resort(detector: Any) -> bool:
-    """Whether the detector keeps grasps for the end of the path (``grasp.base.LastResort``)."""
-    from viewgrasp.grasp.base import LastResort
-
-    return isinstance(detector, LastResort) and detector.keeps_last_resort
 
 
 def _holds(row: dict[str, Any]) -> bool:

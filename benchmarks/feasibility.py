@@ -76,9 +76,9 @@ def _progress(row: dict[str, Any]) -> str:
     )
 
 
-def _referee_seat_line() -> str:
+def referee_seat_line() -> str:
     """The seat line the referee judges by default (``GeometricCheckConfig``'s), so that the
-    bound follows the referee when its rule changes."""
+    bound (and ``grasp_search.py``'s search) follows the referee when its rule changes."""
     from viewgrasp.truth.geometric import GeometricCheckConfig
 
     return GeometricCheckConfig().seat_line
@@ -95,7 +95,7 @@ def main() -> int:
     parser.add_argument(
         "--detector", default="", help="the antipodal detector of the bound (the default's)"
     )
-    referee_line = _referee_seat_line()
+    referee_line = referee_seat_line()
     parser.add_argument(
         "--seat-line",
         default=referee_line,
@@ -136,8 +136,7 @@ def main() -> int:
     else:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         path = Path(args.out).with_suffix(".partial.jsonl")
-        settings = {"detector": detector, "seed": args.seed}
-        settings["seat_line"] = args.seat_line
+        settings = {"detector": detector, "seed": args.seed, "seat_line": args.seat_line}
         got = journal.run_pool(
             path, settings, jobs, _job, key=lambda r: (r["object"], r["pose"], r["seed"]),
             job_key=lambda j: j[:3], workers=args.workers, describe=_progress,

@@ -38,20 +38,12 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import journal
-from feasibility import detector_episodes, other_seat_line
+from feasibility import detector_episodes, other_seat_line, referee_seat_line
 
 #: The columns of the search's CSV.
 KEYS = ("object", "pose", "seed", "holds", "pairs", "screened", "checked", "verified", "lifted",
         "reasons", "settle_status", "grasp_position_world", "grasp_quat_wxyz", "grasp_width_m",
         "grasp_opening_m", "grasp_back_m", "wall_time_s", "seat_line")  # fmt: skip
-
-
-def _referee_seat_line() -> str:
-    """The seat line the referee judges (``GeometricCheckConfig``'s default), which the search
-    checks its grasps with and its CSV records."""
-    from viewgrasp.truth.geometric import GeometricCheckConfig
-
-    return GeometricCheckConfig().seat_line
 
 
 def _job(job: tuple[str, int, int]) -> dict[str, Any]:
@@ -62,7 +54,7 @@ def _job(job: tuple[str, int, int]) -> dict[str, Any]:
     start = time.perf_counter()
     spec, placed, status = settled_object(name, pose, seed)
     row: dict[str, Any] = {"object": spec.name, "pose": pose, "seed": seed, "settle_status": status}
-    row["seat_line"] = _referee_seat_line()
+    row["seat_line"] = referee_seat_line()
     if placed is None:
         row.update(holds=False, pairs=0, screened=0, checked=0, verified=0, lifted=0, reasons={})
         row.update(grasp=None, wall_time_s=time.perf_counter() - start)
@@ -120,7 +112,7 @@ def main() -> int:
     jobs = [(o, p, args.seed) for o in parse_objects(args.objects) for p in poses]
     t0 = time.perf_counter()
     holds: dict[tuple[str, int], bool] = {}
-    line = _referee_seat_line()
+    line = referee_seat_line()
     if args.reuse:
         with open(args.out, newline="") as fh:
             reused = [r for r in csv.DictReader(fh) if int(r["seed"]) == args.seed]

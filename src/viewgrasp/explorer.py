@@ -40,7 +40,7 @@ import numpy.typing as npt
 
 from ._errors import ConfigError, DepthUnitError, FrameError, ViewgraspError
 from ._validate import is_integer, is_number, require
-from .grasp.base import Grasp, GraspDetector, LastResort, UncertainSpace
+from .grasp.base import Grasp, GraspDetector, UncertainSpace, keeps_last_resort
 from .grasp.registry import DEFAULT_DETECTOR, make_detector
 from .perception.fusion import FusedCloud
 from .perception.segmentation import SegmentationConfig, SegmentationResult, segment
@@ -621,7 +621,7 @@ class Explorer:
         """The detector's last-resort grasps (``LastResort``), asked when the exploration
         would end without a grasp; their time goes to the frame's grasp stage."""
         detector = self.detector
-        if not isinstance(detector, LastResort) or not detector.keeps_last_resort:
+        if not keeps_last_resort(detector):
             return ()
         if not len(self.fused):
             return ()

@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol, TypeGuard, runtime_checkable
 
 import numpy as np
 import numpy.typing as npt
@@ -153,6 +153,11 @@ class LastResort(Protocol):
     def last_resort(self, cloud: FusedCloud, volume: VoxelGrid | None) -> list[Grasp]:
         """Grasps to take rather than none, best first; ``[]`` when there is none."""
         ...
+
+
+def keeps_last_resort(detector: object) -> TypeGuard[LastResort]:
+    """Whether ``detector`` keeps last-resort grasps to be asked for (``LastResort``)."""
+    return isinstance(detector, LastResort) and detector.keeps_last_resort
 
 
 #: Pairs whose every approach hits the table are cheap to reject and do not count towards

@@ -32,10 +32,10 @@ the first that fails:
    patches must lie inside both friction cones about those normals: by default
    (``GeometricCheckConfig.seat_line = "best"``) the line between a point of each patch
    nearest inside both cones (two patch contacts squeeze along any line through a point of
-   each); ``seat_line = "centres"``, the rule until late 2026-12-24, the line between the patches'
-   centres. A bulge beside the centre
-   line that a pad's edge meets first, on its flank, fails here; so do flat pads closing
-   20 deg off a box's faces, and a pad that meets nothing.
+   each); ``seat_line = "centres"``, the rule until late 2026-12-24, the line between the
+   patches' centres. A bulge beside the centre line that a pad's edge meets first, on its
+   flank, fails here; so do flat pads closing 20 deg off a box's faces, and a pad that meets
+   nothing.
 6. ``approach_collides``: the palm and finger boxes, open at ``opening_m``, swept from the
    pre-grasp pose (``pregrasp_distance_m`` back along the approach, hand -z) to the grasp pose
    hold true surface points or reach below the table.
