@@ -660,6 +660,31 @@ def test_a_feasibility_file_joins_the_summary_and_bad_ones_are_clear_errors(
         read_feasibility(tmp_path / "missing.csv")
 
 
+def test_a_feasibility_table_says_which_seat_line_judged_it(tmp_path: Path) -> None:
+    from viewgrasp.bench.results import (
+        BenchmarkError,
+        feasibility_seat_lines,
+        read_feasibility,
+        write_feasibility,
+    )
+
+    table = tmp_path / "t.csv"
+    write_feasibility(table, {("025_mug", 1, 0): True, ("025_mug", 0, 0): False}, "best")
+    assert table.read_text().splitlines() == [
+        "object,pose,seed,feasible,seat_line", "025_mug,0,0,False,best", "025_mug,1,0,True,best",
+    ]  # fmt: skip
+    assert read_feasibility(table) == {("025_mug", 0, 0): False, ("025_mug", 1, 0): True}
+    assert feasibility_seat_lines(table) == {"best"}
+    # A table made before the column, or a row without a line: the centres' line of that time.
+    table.write_text("object,pose,seed,feasible\n025_mug,0,0,True\n")
+    assert feasibility_seat_lines(table) == {"centres"}
+    table.write_text("object,pose,seed,feasible,seat_line\nmug,0,0,True,best\nmug,1,0,True,\n")
+    assert feasibility_seat_lines(table) == {"best", "centres"}
+    table.write_text("object,pose,seed,feasible,seat_line\nmug,0,0,True,axis\n")
+    with pytest.raises(BenchmarkError, match="seat_line 'axis' is not a referee's line"):
+        feasibility_seat_lines(table)
+
+
 def test_all_planners_and_the_paired_comparison(tmp_path: Path) -> None:
     from viewgrasp.bench.results import GroupSummary, Summary, paired_comparisons
 

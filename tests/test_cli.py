@@ -501,7 +501,8 @@ def test_graspable_writes_the_feasibility_of_ones_own_meshes_for_the_summary(
                                 str(table)], capsys)  # fmt: skip
         assert code == 0, err
     lines = table.read_text().splitlines()
-    assert lines == ["object,pose,seed,feasible", f"{box},0,0,True", f"{cube},0,0,False"]
+    assert lines == ["object,pose,seed,feasible,seat_line", f"{box},0,0,True,best",
+                     f"{cube},0,0,False,best"]  # fmt: skip
     code, text, err = run_cli(["benchmark", "--objects", f"{box},{cube}", "--poses", "0",
                                "--planners", "fixed", "--robot", "free", "--verify",
                                "--feasibility", str(table), "--out", str(tmp_path / "b")],
@@ -509,6 +510,24 @@ def test_graspable_writes_the_feasibility_of_ones_own_meshes_for_the_summary(
     assert code == 0, err
     all_row = next(line for line in text.splitlines() if line.startswith("fixed    all"))
     assert "/1 (" in all_row  # holds over the 1 feasible episode
+    # The episodes record the referee's seat line; a table judged with another line is refused
+    # (before the run, by the summary, and by graspable adding to it), with what is wrong.
+    from viewgrasp.bench.results import episode_seat_lines
+
+    assert episode_seat_lines(tmp_path / "b") == {"best": 1}  # the box's grasp; none on the cube
+    centres = tmp_path / "centres.csv"
+    centres.write_text("".join(f"{line.rsplit(',', 1)[0]}\n" for line in lines))  # no column
+    code, _, err = run_cli(["summary", str(tmp_path / "b"), "--feasibility", str(centres)],
+                           capsys)  # fmt: skip
+    assert code == 2 and "judged with the referee's seat line 'centres'" in err
+    assert "episodes are judged 1 with 'best'" in err
+    code, _, err = run_cli(["benchmark", "--objects", str(box), "--poses", "0", "--planners",
+                            "fixed", "--robot", "free", "--verify", "--feasibility",
+                            str(centres), "--out", str(tmp_path / "c")], capsys)  # fmt: skip
+    assert code == 2 and "seat line 'centres'" in err and not (tmp_path / "c").exists()
+    code, _, err = run_cli(["graspable", str(box), "--poses", "0", "--feasible-csv",
+                            str(centres)], capsys)  # fmt: skip
+    assert code == 2 and "one table, one line" in err
     code, _, err = run_cli(["graspable", str(box), "--scale", "0.5", "--feasible-csv",
                             str(table)], capsys)  # fmt: skip
     assert code == 2 and "--feasible-csv takes a mesh in metres" in err
@@ -526,3 +545,20 @@ def test_widths_under_a_centimetre_print_in_millimetres() -> None:
 
     assert _width_text(0.0621) == "6.2 cm" and _width_text(0.01) == "1.0 cm"
     assert _width_text(0.00145) == "1.4 mm" and _width_text(0.0099) == "9.9 mm"
+
+
+def test_a_feasibility_table_is_attached_with_a_note_where_episodes_do_not_say_their_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from viewgrasp._errors import ConfigError
+    from viewgrasp.bench.results import FEASIBILITY_FILE
+    from viewgrasp.cli import _attach_feasibility
+
+    table = tmp_path / "t.csv"
+    table.write_text("object,pose,seed,feasible,seat_line\n025_mug,0,0,True,best\n")
+    _attach_feasibility(str(tmp_path / "b"), str(table), "vhacd", {None: 3})
+    assert "3 episode(s)" in capsys.readouterr().err  # old records: said, not refused
+    assert (tmp_path / "b" / FEASIBILITY_FILE).read_text() == table.read_text()
+    _attach_feasibility(str(tmp_path / "b"), str(table), "vhacd", {"best": 2, None: 1})
+    with pytest.raises(ConfigError, match="episodes are judged 2 with 'centres'"):
+        _attach_feasibility(str(tmp_path / "b"), str(table), "vhacd", {"centres": 2})

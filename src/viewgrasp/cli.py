@@ -10,7 +10,7 @@ import dataclasses
 import os
 import sys
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -112,9 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--no-quantise", action="store_true", help=NO_QUANTISE_HELP)
     run.add_argument("--stable-views", type=_positive_int, default=1, help=STABLE_VIEWS_HELP)
-    run.add_argument(
-        "--physics-shape", choices=list(SHAPES), default=DEFAULT_SHAPE, help=PHYSICS_SHAPE_HELP
-    )
+    _physics_shape_argument(run)
     run.add_argument(
         "--verify",
         action="store_true",
@@ -153,9 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--no-settle", action="store_true", help="static placement, no physics")
     bench.add_argument("--no-quantise", action="store_true", help=NO_QUANTISE_HELP)
     bench.add_argument("--stable-views", type=_positive_int, default=1, help=STABLE_VIEWS_HELP)
-    bench.add_argument(
-        "--physics-shape", choices=list(SHAPES), default=DEFAULT_SHAPE, help=PHYSICS_SHAPE_HELP
-    )
+    _physics_shape_argument(bench)
     bench.add_argument(
         "--verify", action="store_true", help="check each grasp on the true mesh and lift it"
     )
@@ -291,9 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--scale", type=_positive_float, default=1.0, help="mesh scale, 0.001 for mm (1)"
     )
     graspable.add_argument("--seed", type=_seed, default=0, help="settling and lift seed (0)")
-    graspable.add_argument(
-        "--physics-shape", choices=list(SHAPES), default=DEFAULT_SHAPE, help=PHYSICS_SHAPE_HELP
-    )
+    _physics_shape_argument(graspable)
     graspable.add_argument("--json", default="", help="also write the results to this file")
     graspable.add_argument(
         "--feasible-csv",
@@ -470,7 +464,10 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     objects = bm.parse_objects(args.objects)
     _check_mesh_files(objects)
     if args.feasibility:
-        _attach_feasibility(args.out, args.feasibility, settings.physics_shape)
+        from .truth.verify import default_geometric_config
+
+        line = default_geometric_config().seat_line  # the one the episodes will be judged with
+        _attach_feasibility(args.out, args.feasibility, settings.physics_shape, {line: 1})
     summary = bm.run_benchmark(
         args.out,
         objects=objects,
@@ -492,6 +489,12 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     return 0
 
 
+def _physics_shape_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--physics-shape", choices=list(SHAPES), default=DEFAULT_SHAPE, help=PHYSICS_SHAPE_HELP
+    )
+
+
 def _plots(folder: str) -> None:
     from .viz.plot_all import plot_all
 
@@ -500,9 +503,18 @@ def _plots(folder: str) -> None:
             print(f"plot written to {path}")
 
 
-def _attach_feasibility(folder: str, path: str, physics_shape: str = DEFAULT_SHAPE) -> None:
-    """Copy a checked feasibility CSV into the benchmark folder (its summary reads it there)."""
-    from .bench.results import FEASIBILITY_FILE, read_feasibility, write_text_atomic
+def _attach_feasibility(
+    folder: str, path: str, physics_shape: str, judged: Mapping[str | None, int]
+) -> None:
+    """Copy a checked feasibility CSV into the benchmark folder (its summary reads it there).
+    ``judged``: how many of the folder's episodes the referee judges (or judged) with each
+    seat line (None: not recorded); the table's rows must have been judged with the same."""
+    from .bench.results import (
+        FEASIBILITY_FILE,
+        feasibility_seat_lines,
+        read_feasibility,
+        write_text_atomic,
+    )
 
     if physics_shape != DEFAULT_SHAPE:
         raise ConfigError(
@@ -512,6 +524,23 @@ def _attach_feasibility(folder: str, path: str, physics_shape: str = DEFAULT_SHA
             " run without --feasibility"
         )
     read_feasibility(path)  # a clear error before anything is written
+    table_lines, known = feasibility_seat_lines(path), {k for k in judged if k is not None}
+    if len(table_lines) > 1 or (known and known != table_lines):
+        episodes = ", ".join(f"{n} with {k!r}" for k, n in judged.items() if k is not None)
+        raise ConfigError(
+            f"--feasibility {path} was judged with the referee's seat line"
+            f" {' and '.join(map(repr, sorted(table_lines)))} (its seat_line column; none:"
+            f" 'centres'), the episodes are judged {episodes}: a grasp one line verifies the"
+            " other may not. Use a table of the episodes' line (benchmarks/feasibility.py and"
+            " benchmarks/grasp_search.py take --seat-line)"
+        )
+    if judged.get(None):
+        print(
+            f"viewgrasp: note: {judged[None]} episode(s) in '{folder}' do not record the"
+            f" referee's seat line (run before it was recorded); {path} was judged with"
+            f" {next(iter(table_lines))!r}, which is not checked against them",
+            file=sys.stderr,
+        )
     Path(folder).mkdir(parents=True, exist_ok=True)
     write_text_atomic(Path(folder) / FEASIBILITY_FILE, Path(path).read_text())
 
@@ -544,10 +573,10 @@ def _cmd_summary(args: argparse.Namespace) -> int:
         print(format_table(summarize_pooled(args.folder)))
         return 0
     if args.feasibility:
-        from .bench.results import read_meta
+        from .bench.results import episode_seat_lines, read_meta
 
         shape = read_meta(Path(folder)).get("settings", {}).get("physics_shape", DEFAULT_SHAPE)
-        _attach_feasibility(folder, args.feasibility, shape)
+        _attach_feasibility(folder, args.feasibility, shape, episode_seat_lines(folder))
     summary = summarize(folder)
     try:  # the files again, from results.sqlite: a run killed part-way wrote none yet
         write_summary(folder, summary)
@@ -676,7 +705,8 @@ def _cmd_graspable(args: argparse.Namespace) -> int:
     if args.feasible_csv and Path(args.feasible_csv).is_file():
         from .bench.results import read_feasibility
 
-        read_feasibility(args.feasible_csv)  # a table it would add to, checked first
+        if read_feasibility(args.feasible_csv):  # a table it would add to, checked first
+            _search_line_fits(args.feasible_csv)
     rows = []
     print(f"{'pose':>4}  {'holds':<5}  {'width':>7}  {'held back':>9}  {'checked':>7}"
           f"  {'lifted':>6}  {'time':>6}  settling")  # fmt: skip
@@ -725,13 +755,32 @@ def _add_feasibility(path: str, name: str, seed: int, rows: list[dict[str, Any]]
     left out (its episodes end settle_failed, and no bound covers them)."""
     from .bench.grid import canonical_object
     from .bench.results import read_feasibility, write_feasibility
+    from .truth.verify import default_geometric_config
 
     table = read_feasibility(path) if Path(path).is_file() else {}
+    line = _search_line_fits(path) if table else default_geometric_config().seat_line
     key_object = canonical_object(name)
     for row in rows:
         if row.get("holds") is not None:
             table[(key_object, int(row["pose"]), seed)] = bool(row["holds"])
-    write_feasibility(path, table)
+    write_feasibility(path, table, line)
+
+
+def _search_line_fits(path: str) -> str:
+    """The referee's seat line, which the search judges with, after checking that the
+    feasibility table ``path`` holds rows of that line only (``ConfigError`` otherwise)."""
+    from .bench.results import feasibility_seat_lines
+    from .truth.verify import default_geometric_config
+
+    line = default_geometric_config().seat_line
+    if other := feasibility_seat_lines(path) - {line}:
+        raise ConfigError(
+            f"--feasible-csv {path} holds rows judged with the referee's seat line"
+            f" {' and '.join(map(repr, sorted(other)))} (its seat_line column; none:"
+            f" 'centres'), this search judges with {line!r}: one table, one line; write to a"
+            " new file"
+        )
+    return line
 
 
 def _cmd_objects(args: argparse.Namespace) -> int:

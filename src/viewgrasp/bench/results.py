@@ -51,6 +51,11 @@ MOTION_COLUMNS: Final = (
 #: exists for this gripper on the complete observation.
 FEASIBILITY_FILE: Final = "feasible.csv"
 
+#: The referee's seat lines (``GeometricCheckConfig.seat_line``) a feasibility table or an
+#: episode can be judged with; a table or record made before the line was recorded was judged
+#: with ``"centres"``, the referee's rule until late 2026-12-24 (tables) or is unknown (records).
+SEAT_LINES: Final = ("centres", "best")
+
 
 def read_feasibility(path: str | os.PathLike[str]) -> dict[tuple[str, int, int], bool]:
     """(object, pose, seed) -> feasible, from a feasibility CSV (columns ``object``, ``pose``,
@@ -334,13 +339,51 @@ RECORD_SHA256_SQL: Final = (
 
 
 def write_feasibility(
-    path: str | os.PathLike[str], table: dict[tuple[str, int, int], bool]
+    path: str | os.PathLike[str], table: dict[tuple[str, int, int], bool], seat_line: str
 ) -> None:
-    """Write a feasibility CSV as ``read_feasibility`` reads it, its rows sorted by key."""
-    rows = [[o, p, s, f] for (o, p, s), f in sorted(table.items())]
+    """Write a feasibility CSV as ``read_feasibility`` reads it, its rows sorted by key, each
+    judged with the referee's ``seat_line`` (its column, as the bound scripts write it)."""
+    rows = [[o, p, s, f, seat_line] for (o, p, s), f in sorted(table.items())]
     file = Path(path)
     file.parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(file, _csv(["object", "pose", "seed", "feasible"], rows))
+    write_text_atomic(file, _csv(["object", "pose", "seed", "feasible", "seat_line"], rows))
+
+
+def feasibility_seat_lines(path: str | os.PathLike[str]) -> set[str]:
+    """The referee's seat lines a feasibility CSV's rows were judged with (column
+    ``seat_line``; ``"centres"`` for a row or table without it, made before it was recorded).
+    ``BenchmarkError`` when the file cannot be read or names another line."""
+    file = Path(path)
+    try:
+        with open(file, newline="") as fh:
+            lines = {row.get("seat_line") or "centres" for row in csv.DictReader(fh)}
+    except OSError as exc:
+        raise BenchmarkError(f"cannot read the feasibility file '{file}': {exc}") from None
+    if unknown := lines - set(SEAT_LINES):
+        raise BenchmarkError(
+            f"'{file}': seat_line {', '.join(sorted(map(repr, unknown)))} is not a referee's"
+            f" line; valid: {', '.join(SEAT_LINES)}"
+        )
+    return lines or {"centres"}
+
+
+def episode_seat_lines(out_dir: str | os.PathLike[str]) -> Counter[str | None]:
+    """How many of a benchmark folder's judged episodes (a grasp checked on the true mesh)
+    the referee judged with each seat line (their records' ``verification.referee_seat_line``;
+    None: a record made before the line was recorded). Read from the record's text as
+    ``json.dumps`` writes it (as ``RECORD_SHA256_SQL``), not with SQLite's JSON functions."""
+    path = results_file(Path(out_dir))
+    has = "instr(episode_json, '\"referee_seat_line\": \"{}\"') > 0"
+    cases = " ".join(f"WHEN {has.format(line)} THEN '{line}'" for line in SEAT_LINES)
+    sql = (
+        f"SELECT CASE {cases} END AS line, count(*) FROM episodes WHERE status = 'ok'"
+        " AND grasp_verified IS NOT NULL AND episode_json IS NOT NULL GROUP BY line"
+    )
+    try:
+        with contextlib.closing(sqlite3.connect(path)) as con:
+            return Counter({line: n for line, n in con.execute(sql)})
+    except sqlite3.Error as exc:
+        raise BenchmarkError(f"cannot read '{path}': {exc}") from None
 
 
 def _mesh_files_by_content(folders: Sequence[Path]) -> dict[Path, dict[str, str]]:

@@ -78,9 +78,11 @@ def verify_episode(result: EpisodeResult, *, lift: bool = True) -> EpisodeResult
     t0 = time.perf_counter()
     truth = TrueObject(placed.mesh_world, seed=result.config.seed)
     t1 = time.perf_counter()
-    check = check_grasp(grasp, truth, config=default_geometric_config())
+    referee = default_geometric_config()
+    check = check_grasp(grasp, truth, config=referee)
     info = {
         "verified_reason": check.reason,
+        "referee_seat_line": referee.seat_line,  # feasibility tables of another line differ
         "geometric": check.to_dict(),
         "true_object_build_ms": (t1 - t0) * 1e3,
         "geometric_ms": (time.perf_counter() - t1) * 1e3,
