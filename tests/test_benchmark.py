@@ -680,6 +680,10 @@ def test_a_feasibility_table_says_which_seat_line_judged_it(tmp_path: Path) -> N
     assert feasibility_seat_lines(table) == {"centres"}
     table.write_text("object,pose,seed,feasible,seat_line\nmug,0,0,True,best\nmug,1,0,True,\n")
     assert feasibility_seat_lines(table) == {"best", "centres"}
+    table.write_text("object,pose,seed,feasible,seat_line\n")
+    assert feasibility_seat_lines(table) == set()  # no rows: any line fits
+    with pytest.raises(ConfigError, match="seat_line must be one of centres, best"):
+        write_feasibility(table, {}, "axis")
     table.write_text("object,pose,seed,feasible,seat_line\nmug,0,0,True,axis\n")
     with pytest.raises(BenchmarkError, match="seat_line 'axis' is not a referee's line"):
         feasibility_seat_lines(table)

@@ -520,7 +520,7 @@ def test_graspable_writes_the_feasibility_of_ones_own_meshes_for_the_summary(
     code, _, err = run_cli(["summary", str(tmp_path / "b"), "--feasibility", str(centres)],
                            capsys)  # fmt: skip
     assert code == 2 and "judged with the referee's seat line 'centres'" in err
-    assert "episodes are judged 1 with 'best'" in err
+    assert "the episodes are judged with 'best'" in err
     code, _, err = run_cli(["benchmark", "--objects", str(box), "--poses", "0", "--planners",
                             "fixed", "--robot", "free", "--verify", "--feasibility",
                             str(centres), "--out", str(tmp_path / "c")], capsys)  # fmt: skip
@@ -560,5 +560,17 @@ def test_a_feasibility_table_is_attached_with_a_note_where_episodes_do_not_say_t
     assert "3 episode(s)" in capsys.readouterr().err  # old records: said, not refused
     assert (tmp_path / "b" / FEASIBILITY_FILE).read_text() == table.read_text()
     _attach_feasibility(str(tmp_path / "b"), str(table), "vhacd", {"best": 2, None: 1})
-    with pytest.raises(ConfigError, match="episodes are judged 2 with 'centres'"):
+    assert "1 episode(s)" in capsys.readouterr().err
+    with pytest.raises(ConfigError, match="the episodes are judged with 'centres'"):
         _attach_feasibility(str(tmp_path / "b"), str(table), "vhacd", {"centres": 2})
+    with pytest.raises(ConfigError, match="the episodes will be judged with 'centres'"):
+        _attach_feasibility(str(tmp_path / "b"), str(table), "vhacd", {}, "centres")
+    with pytest.raises(ConfigError, match=r"2 with 'centres', those to run with 'best'.*one"):
+        _attach_feasibility(str(tmp_path / "b"), str(table), "vhacd", {"centres": 2}, "best")
+    mixed = tmp_path / "mixed.csv"
+    mixed.write_text("object,pose,seed,feasible,seat_line\nmug,0,0,True,best\nmug,1,0,True,\n")
+    with pytest.raises(ConfigError, match="mixes rows judged with the referee's seat lines"):
+        _attach_feasibility(str(tmp_path / "b"), str(mixed), "vhacd", {}, "best")
+    empty = tmp_path / "empty.csv"  # no pose settled: any line fits
+    empty.write_text("object,pose,seed,feasible,seat_line\n")
+    _attach_feasibility(str(tmp_path / "b"), str(empty), "vhacd", {"centres": 1}, "centres")

@@ -464,10 +464,13 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     objects = bm.parse_objects(args.objects)
     _check_mesh_files(objects)
     if args.feasibility:
+        from .bench.results import episode_seat_lines
         from .truth.verify import default_geometric_config
 
         line = default_geometric_config().seat_line  # the one the episodes will be judged with
-        _attach_feasibility(args.out, args.feasibility, settings.physics_shape, {line: 1})
+        stored = (Path(args.out) / "results.sqlite").is_file()
+        judged = episode_seat_lines(args.out) if stored else {}  # a folder resumed
+        _attach_feasibility(args.out, args.feasibility, settings.physics_shape, judged, line)
     summary = bm.run_benchmark(
         args.out,
         objects=objects,
@@ -504,11 +507,16 @@ def _plots(folder: str) -> None:
 
 
 def _attach_feasibility(
-    folder: str, path: str, physics_shape: str, judged: Mapping[str | None, int]
+    folder: str,
+    path: str,
+    physics_shape: str,
+    judged: Mapping[str | None, int],
+    upcoming: str | None = None,
 ) -> None:
     """Copy a checked feasibility CSV into the benchmark folder (its summary reads it there).
-    ``judged``: how many of the folder's episodes the referee judges (or judged) with each
-    seat line (None: not recorded); the table's rows must have been judged with the same."""
+    ``judged``: how many of the folder's stored episodes the referee judged with each seat line
+    (None: not recorded); ``upcoming``: the line the episodes about to run will be judged with.
+    The table's rows must have been judged with that same one line."""
     from .bench.results import (
         FEASIBILITY_FILE,
         feasibility_seat_lines,
@@ -524,21 +532,41 @@ def _attach_feasibility(
             " run without --feasibility"
         )
     read_feasibility(path)  # a clear error before anything is written
-    table_lines, known = feasibility_seat_lines(path), {k for k in judged if k is not None}
-    if len(table_lines) > 1 or (known and known != table_lines):
-        episodes = ", ".join(f"{n} with {k!r}" for k, n in judged.items() if k is not None)
+    table = feasibility_seat_lines(path)
+    episodes = {k for k in judged if k is not None} | ({upcoming} if upcoming else set())
+    said = " and ".join(map(repr, sorted(table)))
+    why = " (a grasp one line verifies, the other may not)"
+    fix = (
+        " benchmarks/feasibility.py and benchmarks/grasp_search.py take --seat-line; a table"
+        " without the column counts as 'centres', the referee's rule until late 2026-12-24 (one"
+        " `graspable --feasible-csv` wrote before 2026-12-25 was judged with 'best': add a"
+        " seat_line column)"
+    )
+    if len(table) > 1:
         raise ConfigError(
-            f"--feasibility {path} was judged with the referee's seat line"
-            f" {' and '.join(map(repr, sorted(table_lines)))} (its seat_line column; none:"
-            f" 'centres'), the episodes are judged {episodes}: a grasp one line verifies the"
-            " other may not. Use a table of the episodes' line (benchmarks/feasibility.py and"
-            " benchmarks/grasp_search.py take --seat-line)"
+            f"--feasibility {path} mixes rows judged with the referee's seat lines {said} (its"
+            f" seat_line column){why}: use a table of one line;{fix}"
         )
-    if judged.get(None):
+    if len(episodes) > 1:
+        counts = ", ".join(f"{n} with {k!r}" for k, n in judged.items() if k is not None)
+        upcoming_text = f", those to run with {upcoming!r}" if upcoming else ""
+        raise ConfigError(
+            f"the episodes of '{folder}' were judged with the referee's seat lines {counts}"
+            f"{upcoming_text}{why}: no one table fits them; run them into one folder per line"
+        )
+    if table and episodes and episodes != table:
+        line = next(iter(episodes))
+        tense = "will be" if upcoming and not any(judged.values()) else "are"
+        raise ConfigError(
+            f"--feasibility {path} was judged with the referee's seat line {said} (its"
+            f" seat_line column; none: 'centres'), the episodes {tense} judged with {line!r}"
+            f"{why}: use a table of {line!r};{fix}"
+        )
+    if judged.get(None) and table:
         print(
             f"viewgrasp: note: {judged[None]} episode(s) in '{folder}' do not record the"
             f" referee's seat line (run before it was recorded); {path} was judged with"
-            f" {next(iter(table_lines))!r}, which is not checked against them",
+            f" {said}, which is not checked against them",
             file=sys.stderr,
         )
     Path(folder).mkdir(parents=True, exist_ok=True)
@@ -777,7 +805,8 @@ def _search_line_fits(path: str) -> str:
         raise ConfigError(
             f"--feasible-csv {path} holds rows judged with the referee's seat line"
             f" {' and '.join(map(repr, sorted(other)))} (its seat_line column; none:"
-            f" 'centres'), this search judges with {line!r}: one table, one line; write to a"
+            f" 'centres'; one that graspable wrote before 2026-12-25 was judged with 'best': add"
+            f" the column), this search judges with {line!r}: one table, one line; write to a"
             " new file"
         )
     return line

@@ -342,7 +342,10 @@ def write_feasibility(
     path: str | os.PathLike[str], table: dict[tuple[str, int, int], bool], seat_line: str
 ) -> None:
     """Write a feasibility CSV as ``read_feasibility`` reads it, its rows sorted by key, each
-    judged with the referee's ``seat_line`` (its column, as the bound scripts write it)."""
+    judged with the referee's ``seat_line`` (its column, as the bound scripts write it); other
+    columns of those scripts' tables are not kept."""
+    if seat_line not in SEAT_LINES:
+        raise ConfigError(f"seat_line must be one of {', '.join(SEAT_LINES)}, got {seat_line!r}")
     rows = [[o, p, s, f, seat_line] for (o, p, s), f in sorted(table.items())]
     file = Path(path)
     file.parent.mkdir(parents=True, exist_ok=True)
@@ -352,7 +355,8 @@ def write_feasibility(
 def feasibility_seat_lines(path: str | os.PathLike[str]) -> set[str]:
     """The referee's seat lines a feasibility CSV's rows were judged with (column
     ``seat_line``; ``"centres"`` for a row or table without it, made before it was recorded).
-    ``BenchmarkError`` when the file cannot be read or names another line."""
+    Empty for a table of no rows. ``BenchmarkError`` when the file cannot be read or names
+    another line."""
     file = Path(path)
     try:
         with open(file, newline="") as fh:
@@ -364,7 +368,7 @@ def feasibility_seat_lines(path: str | os.PathLike[str]) -> set[str]:
             f"'{file}': seat_line {', '.join(sorted(map(repr, unknown)))} is not a referee's"
             f" line; valid: {', '.join(SEAT_LINES)}"
         )
-    return lines or {"centres"}
+    return lines  # empty for a table of no rows, which any line fits
 
 
 def episode_seat_lines(out_dir: str | os.PathLike[str]) -> Counter[str | None]:
@@ -372,16 +376,18 @@ def episode_seat_lines(out_dir: str | os.PathLike[str]) -> Counter[str | None]:
     the referee judged with each seat line (their records' ``verification.referee_seat_line``;
     None: a record made before the line was recorded). Read from the record's text as
     ``json.dumps`` writes it (as ``RECORD_SHA256_SQL``), not with SQLite's JSON functions."""
-    path = results_file(Path(out_dir))
+    folder = Path(out_dir)
+    path, settings_hash = results_file(folder), read_meta(folder).get("settings_hash", "%")
     has = "instr(episode_json, '\"referee_seat_line\": \"{}\"') > 0"
     cases = " ".join(f"WHEN {has.format(line)} THEN '{line}'" for line in SEAT_LINES)
     sql = (
         f"SELECT CASE {cases} END AS line, count(*) FROM episodes WHERE status = 'ok'"
-        " AND grasp_verified IS NOT NULL AND episode_json IS NOT NULL GROUP BY line"
+        " AND grasp_verified IS NOT NULL AND episode_json IS NOT NULL"
+        " AND settings_hash LIKE ? GROUP BY line"  # the rows the summary reads
     )
     try:
         with contextlib.closing(sqlite3.connect(path)) as con:
-            return Counter({line: n for line, n in con.execute(sql)})
+            return Counter({line: n for line, n in con.execute(sql, [settings_hash])})
     except sqlite3.Error as exc:
         raise BenchmarkError(f"cannot read '{path}': {exc}") from None
 
