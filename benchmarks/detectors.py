@@ -21,7 +21,9 @@ the seat's line is judged against), ``noload`` (no load check), ``loadRHO`` (den
 kg/m^3), ``muX`` (friction coefficient X assumed by the detector, the referee keeping its 0.5),
 ``minwMM`` (no grasp narrower than MM mm; ``minw0``: no limit), ``inconeX`` (a patch's share of
 normals in the cone), ``tipsMM`` (the hand held back up to MM mm where every approach reaches the
-table) and ``flat`` (pairs across the footprint of an object lying flat, ``grasp/flat.py``). A
+table), ``thincap`` (with ``thinlast``, the thin pairs after the wider ones also where the pairs
+to measure are chosen), ``patchesN`` / ``checksN`` (at most N pairs measured / checked for
+collisions) and ``flat`` (pairs across the footprint of an object lying flat, ``grasp/flat.py``). A
 detector that keeps grasps for the end (``flatlast``) is asked for them after the path's last view
 when no view gave a grasp, as the explorer asks (its row's ``last_resort``).
 

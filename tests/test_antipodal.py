@@ -697,3 +697,44 @@ def test_two_scales_merge_their_candidates_by_quality_and_seat_each_with_its_nor
 def test_the_fine_radius_is_below_the_coarse_one(fine: float) -> None:
     with pytest.raises(ConfigError, match="fine_smooth_radius_m"):
         AntipodalDetectorConfig(fine_smooth_radius_m=fine)
+
+
+def test_thin_pairs_after_the_wider_ones_also_where_the_pairs_to_measure_are_chosen() -> None:
+    from clouds import face_grid
+    from viewgrasp.grasp.registry import DEFAULT_DETECTOR, antipodal_config, make_detector
+
+    # A 3 x 5 x 12 cm box and beside it a fin 2 mm thick (two faces seen from either side).
+    views = []
+    for axis, sign in ((0, 1), (0, -1), (1, 1), (1, -1), (2, 1)):
+        pts, normal = face_grid((0.03, 0.05, 0.12), axis, sign, 0.003)
+        views.append((pts, np.tile(normal, (len(pts), 1)), pts.mean(axis=0) + 0.5 * normal))
+    for sign in (1, -1):
+        pts, normal = face_grid((0.002, 0.04, 0.06), 0, sign, 0.003)
+        pts = pts + np.array([0.06, 0.0, 0.0])
+        views.append((pts, np.tile(normal, (len(pts), 1)), pts.mean(axis=0) + 0.5 * normal))
+    cloud = fuse_views(views)
+    assert antipodal_config(f"{DEFAULT_DETECTOR}-thincap").thin_last_before_cap
+    assert antipodal_config(f"{DEFAULT_DETECTOR}-patches128").max_patch_candidates == 128
+    assert antipodal_config("antipodal2-checks100").max_candidates == 100
+    with pytest.raises(ConfigError, match="max_patch_candidates must be an integer >= 1"):
+        make_detector("antipodal2-patches0")
+
+    def pair_widths(name: str) -> FloatArray:
+        detector = make_detector(name)
+        assert isinstance(detector, AntipodalDetector)
+        prep = detector._prepare(cloud)
+        assert prep is not None
+        a, b, _ = detector._pairs(prep)
+        return np.linalg.norm(prep.down[b] - prep.down[a], axis=1)
+
+    everything = f"{DEFAULT_DETECTOR}-patches100000"
+    before, after = pair_widths(everything), pair_widths(f"{everything}-thincap")
+    thin = before < 0.01
+    assert thin.any() and (~thin).any()  # both kinds, and the thin ones not all last
+    assert not np.all(np.diff(thin.astype(int)) >= 0)
+    # The same pairs, the wider ones first, each kind in the order it had.
+    np.testing.assert_array_equal(after, np.concatenate([before[~thin], before[thin]]))
+    # With as many slots as wider pairs, only wider pairs are measured with thincap.
+    slots = int((~thin).sum())
+    capped = pair_widths(f"{DEFAULT_DETECTOR}-thincap-patches{slots}")
+    assert np.all(capped >= 0.01) and len(capped) == slots

@@ -195,6 +195,10 @@ class AntipodalDetectorConfig:
             any offset of the patches along the pads).
         thin_last: pairs narrower than ``min_width_m`` are not left out but tried after every
             wider pair of the view (a thin wall pinched only where nothing wider clears).
+        thin_last_before_cap: with ``thin_last``, the narrower pairs also come after every
+            wider one when the ``max_patch_candidates`` pairs to measure are chosen, not only
+            after measuring (the walls of a hollow brick or a clamp's frame, a few mm thick,
+            otherwise fill the slots before any wider pair across the object).
         check_load: also ask whether the pads can carry the object (``grasp/load.py``): its
             mass and centre of mass estimated from the seen points' hull down to the table, a
             pair is kept when the gravity torque about its closing axis, carried at the shake's
@@ -258,6 +262,7 @@ class AntipodalDetectorConfig:
     seat_reference: Literal["axis", "normals", "referee"] = "axis"
     seat_line: Literal["centres", "best"] = "centres"
     thin_last: bool = False
+    thin_last_before_cap: bool = False
     check_load: bool = True
     load: LoadConfig = field(default_factory=LoadConfig)
     tip_offsets_m: tuple[float, ...] = ()
@@ -813,7 +818,10 @@ class AntipodalDetector:
             width_m=width[keep],
             offset_m=_line_distance(prep.points.mean(axis=0), down[a], axis),
         )[1]
-        order = np.argsort(-upper, kind="stable")
+        if cfg.thin_last and cfg.thin_last_before_cap:
+            order = np.lexsort((-upper, width[keep] < cfg.min_width_m))
+        else:
+            order = np.argsort(-upper, kind="stable")
         a, b, axis = a[order], b[order], axis[order]
         spread = self._report.spread(down, a, b)[: cfg.max_patch_candidates]
         return a[spread], b[spread], axis[spread]

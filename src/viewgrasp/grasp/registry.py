@@ -33,8 +33,11 @@ changed, for ablations and to reproduce results measured with an earlier default
   axis / the seen normals / as the referee judges it (``seat_reference``); ``seatbest``: the
   line between a seen point of each pad's patch nearest inside both cones, not the centres'
   (``seat_line``); ``thinlast``: pairs under the width floor tried after every wider pair,
-  not left out (``thin_last``);
+  not left out (``thin_last``); ``thincap``: with ``thinlast``, those pairs also after every
+  wider one where the pairs whose pads are measured are chosen (``thin_last_before_cap``);
 - ``noload`` / ``load`` / ``loadRHO``: the load check off / on / on with density prior RHO kg/m^3;
+- ``patchesN`` / ``checksN``: at most N pairs get their pads measured (``max_patch_candidates``)
+  / are checked for collisions (``max_candidates``);
 - ``muX``: friction coefficient X assumed by the detector;
 - ``minwMM``: no grasp narrower than MM millimetres;
 - ``inconeX``: a patch needs a share X in [0, 1] of its normals inside the friction cone;
@@ -94,10 +97,11 @@ QUALITY_UNITS: Final[dict[str, str]] = {
 #: The options of ``antipodal-OPT`` and ``antipodal2-OPT`` names (module doc).
 ANTIPODAL_OPTIONS: Final = (
     *("nomap", "noseat", "seataxis", "seatnormals", "seatreferee", "seatbest", "thinlast"),
+    "thincap",
     *("noload", "load"),
     "loadRHO",
     *("muX", "minwMM", "inconeX", "smoothMM", "fineMM", "tipsMM", "flat", "flatlast"),
-    *("flatN", "flatlastN", "edgeDEG"),
+    *("flatN", "flatlastN", "edgeDEG", "patchesN", "checksN"),
 )
 
 
@@ -133,6 +137,8 @@ def _antipodal_option(base: AntipodalDetectorConfig, option: str) -> dict[str, A
             return {"seat_line": "best"}
         if option == "thinlast":
             return {"thin_last": True}
+        if option == "thincap":
+            return {"thin_last_before_cap": True}
         if option == "noload":
             return {"check_load": False}
         if option == "load":
@@ -163,6 +169,10 @@ def _antipodal_option(base: AntipodalDetectorConfig, option: str) -> dict[str, A
                 return {"flat": walls, "flat_last_resort": last}
         if option.startswith("edge"):
             return {"flat_max_edge_tilt_deg": float(option.removeprefix("edge"))}
+        caps = (("patches", "max_patch_candidates"), ("checks", "max_candidates"))
+        for prefix, field_name in caps:
+            if option.startswith(prefix) and option.removeprefix(prefix).isdigit():
+                return {field_name: int(option.removeprefix(prefix))}
         if option.startswith("incone"):
             return {"min_patch_in_cone": float(option.removeprefix("incone"))}
         if option.startswith("smooth"):
