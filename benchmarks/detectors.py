@@ -23,7 +23,9 @@ kg/m^3), ``muX`` (friction coefficient X assumed by the detector, the referee ke
 normals in the cone), ``tipsMM`` (the hand held back up to MM mm where every approach reaches the
 table), ``thincap`` (with ``thinlast``, the thin pairs after the wider ones also where the pairs
 to measure are chosen), ``patchesN`` / ``checksN`` (at most N pairs measured / checked for
-collisions) and ``flat`` (pairs across the footprint of an object lying flat, ``grasp/flat.py``). A
+collisions), ``approachesN`` (approach directions per pair), ``clearMM`` (the fingers' room on
+each side of the pair), ``mapclearMM`` / ``unknownX`` (the map's clearance of the swept volume /
+its share allowed in unseen space) and ``flat`` (pairs across the footprint of an object lying flat, ``grasp/flat.py``). A
 detector that keeps grasps for the end (``flatlast``) is asked for them after the path's last view
 when no view gave a grasp, as the explorer asks (its row's ``last_resort``).
 

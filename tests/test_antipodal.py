@@ -738,3 +738,23 @@ def test_thin_pairs_after_the_wider_ones_also_where_the_pairs_to_measure_are_cho
     slots = int((~thin).sum())
     capped = pair_widths(f"{DEFAULT_DETECTOR}-thincap-patches{slots}")
     assert np.all(capped >= 0.01) and len(capped) == slots
+
+
+def test_the_collision_search_and_the_map_by_options() -> None:
+    from viewgrasp.grasp.registry import antipodal_config
+
+    base = antipodal_config("antipodal2")
+    changed = antipodal_config("antipodal2-approaches32-clear5-mapclear0-unknown0.02")
+    assert changed == dataclasses.replace(
+        base,
+        num_approaches=32,
+        finger_clearance_m=0.005,
+        swept=dataclasses.replace(base.swept, clearance_m=0.0, max_unknown_fraction=0.02),
+    )
+    for bad, why in (
+        ("antipodal2-unknown2", r"max_unknown_fraction must be in \[0, 1\]"),
+        ("antipodal2-approaches0", "num_approaches must be an integer >= 1"),
+        ("antipodal2-mapclear0-mapclear1", "once"),
+    ):
+        with pytest.raises(ConfigError, match=why):
+            antipodal_config(bad)

@@ -38,6 +38,12 @@ changed, for ablations and to reproduce results measured with an earlier default
 - ``noload`` / ``load`` / ``loadRHO``: the load check off / on / on with density prior RHO kg/m^3;
 - ``patchesN`` / ``checksN``: at most N pairs get their pads measured (``max_patch_candidates``)
   / are checked for collisions (``max_candidates``);
+- ``approachesN``: N approach directions tried per pair, evenly about the closing axis
+  (``num_approaches``); ``clearMM``: the fingers open MM millimetres wider than the pair on each
+  side (``finger_clearance_m``); ``mapclearMM``: a swept sample nearer than MM millimetres to the
+  map's observed surface is blocked (``SweptVolumeConfig.clearance_m``; 1 by default);
+- ``unknownX``: a share X in [0, 1] of the samples of the swept volume may lie in space the map
+  has not seen (``SweptVolumeConfig.max_unknown_fraction``; 0 by default);
 - ``muX``: friction coefficient X assumed by the detector;
 - ``minwMM``: no grasp narrower than MM millimetres;
 - ``inconeX``: a patch needs a share X in [0, 1] of its normals inside the friction cone;
@@ -101,7 +107,8 @@ ANTIPODAL_OPTIONS: Final = (
     *("noload", "load"),
     "loadRHO",
     *("muX", "minwMM", "inconeX", "smoothMM", "fineMM", "tipsMM", "flat", "flatlast"),
-    *("flatN", "flatlastN", "edgeDEG", "patchesN", "checksN"),
+    *("flatN", "flatlastN", "edgeDEG", "patchesN", "checksN", "unknownX"),
+    *("approachesN", "clearMM", "mapclearMM"),
 )
 
 
@@ -121,6 +128,10 @@ def _antipodal_changes(base: AntipodalDetectorConfig, options: str) -> dict[str,
                 f" set; give each option once (valid: {', '.join(ANTIPODAL_OPTIONS)})"
             )
         changes |= change
+    # The swept volume's settings (``swept.NAME``), each set by its own option, in one config.
+    swept = {k.removeprefix("swept."): changes.pop(k) for k in list(changes) if "." in k}
+    if swept:
+        changes["swept"] = dataclasses.replace(base.swept, **swept)
     return changes
 
 
@@ -169,10 +180,19 @@ def _antipodal_option(base: AntipodalDetectorConfig, option: str) -> dict[str, A
                 return {"flat": walls, "flat_last_resort": last}
         if option.startswith("edge"):
             return {"flat_max_edge_tilt_deg": float(option.removeprefix("edge"))}
-        caps = (("patches", "max_patch_candidates"), ("checks", "max_candidates"))
-        for prefix, field_name in caps:
+        for prefix, field_name in (
+            ("patches", "max_patch_candidates"),
+            ("checks", "max_candidates"),
+            ("approaches", "num_approaches"),
+        ):
             if option.startswith(prefix) and option.removeprefix(prefix).isdigit():
                 return {field_name: int(option.removeprefix(prefix))}
+        if option.startswith("clear"):
+            return {"finger_clearance_m": float(option.removeprefix("clear")) / 1000.0}
+        if option.startswith("mapclear"):
+            return {"swept.clearance_m": float(option.removeprefix("mapclear")) / 1000.0}
+        if option.startswith("unknown"):
+            return {"swept.max_unknown_fraction": float(option.removeprefix("unknown"))}
         if option.startswith("incone"):
             return {"min_patch_in_cone": float(option.removeprefix("incone"))}
         if option.startswith("smooth"):
