@@ -25,9 +25,10 @@ table), ``thincap`` (with ``thinlast``, the thin pairs after the wider ones also
 to measure are chosen), ``patchesN`` / ``checksN`` (at most N pairs measured / checked for
 collisions), ``approachesN`` (approach directions per pair), ``clearMM`` (the fingers' room on
 each side of the pair), ``mapclearMM`` / ``unknownX`` (the map's clearance of the swept volume /
-its share allowed in unseen space) and ``flat`` (pairs across the footprint of an object lying flat, ``grasp/flat.py``). A
-detector that keeps grasps for the end (``flatlast``) is asked for them after the path's last view
-when no view gave a grasp, as the explorer asks (its row's ``last_resort``).
+its share allowed in unseen space) and ``flat`` (pairs across the footprint of an object lying
+flat, ``grasp/flat.py``). A detector that keeps grasps for the end (``flatlast``) is asked for
+them after the path's last view when no view gave a grasp, as the explorer asks (its row's
+``last_resort``).
 
 With ``--rows``, each finished episode is also appended to ``ROWS.partial.jsonl`` at once: a
 killed run started again with the same arguments goes on where it stopped (the file is removed
