@@ -9,12 +9,12 @@ from __future__ import annotations
 import json
 import sys
 from collections.abc import Callable, Hashable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import Any, TextIO
 
 from viewgrasp._version import source_digest
+from viewgrasp.bench.grid import worker_pool
 
 
 def _keyed(settings: dict[str, Any]) -> dict[str, Any]:
@@ -66,8 +66,10 @@ def run_pool(
 ) -> list[Any] | str:
     """Every job's record, in the order of ``jobs``: those of a killed run with these settings
     read back from the journal at ``path``, the rest computed by ``work`` in a pool of
-    ``workers`` processes, each appended at once and printed (``[i/n] describe(record)``) to
-    stderr. ``path`` None: no journal. The caller removes the journal once it has written what it
+    ``workers`` spawned single-threaded processes (``viewgrasp.bench.grid.worker_pool``, as the
+    benchmark's: the records do not depend on the worker count or the machine's load), each
+    appended at once and printed (``[i/n] describe(record)``) to stderr. ``path`` None: no
+    journal. The caller removes the journal once it has written what it
     makes of the records. A sentence instead when the journal holds another run
     (``finished``)."""
     records = finished(path, settings) if path is not None else []
@@ -79,7 +81,7 @@ def run_pool(
         print(f"resuming: {len(jobs) - len(todo)} of {len(jobs)} jobs read from {path}",
               file=sys.stderr)  # fmt: skip
     log = appending(path, settings) if path is not None else nullcontext()
-    with ProcessPoolExecutor(workers) as pool, log as fh:
+    with worker_pool(workers) as pool, log as fh:
         for i, record in enumerate(pool.map(work, todo), len(jobs) - len(todo) + 1):
             if fh is not None:
                 append(fh, record)

@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any
+
+from viewgrasp.bench.grid import worker_pool
 
 CASES = "012_strawberry:6,013_apple:7,014_lemon:1,014_lemon:3,014_lemon:6,014_lemon:9,015_peach:9"
 CASES += ",016_pear:0,016_pear:8,021_bleach_cleanser:7,021_bleach_cleanser:8,048_hammer:0"
@@ -51,7 +52,7 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=1)
     args = parser.parse_args()
     jobs = [(c.split(":")[0], int(c.split(":")[1])) for c in args.cases.split(",")]
-    with ProcessPoolExecutor(args.workers) as pool:
+    with worker_pool(args.workers) as pool:
         for line in pool.map(_case, jobs):
             print(line, flush=True)
     return 0

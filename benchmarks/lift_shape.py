@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import concurrent.futures
 import dataclasses
 import itertools
 import sys
@@ -40,6 +39,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from viewgrasp.bench.grid import worker_pool
 
 OVER_MM = 3.0
 UNDER_MM = -1.0
@@ -120,7 +121,7 @@ def fit(objects: tuple[str, ...], samples: int, physics: Any) -> None:
 def _pooled(job: Callable[[Any], Any], work: list[Any], jobs: int, what: str) -> list[Any]:
     """``job`` over ``work`` in ``jobs`` processes, in order, with progress on stderr."""
     rows = []
-    with concurrent.futures.ProcessPoolExecutor(max_workers=jobs) as pool:
+    with worker_pool(jobs) as pool:
         for i, row in enumerate(pool.map(job, work, chunksize=4), start=1):
             rows.append(row)
             if i % 50 == 0 or i == len(work):

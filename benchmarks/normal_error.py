@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
+
+from viewgrasp.bench.grid import worker_pool
 
 
 def _angles(job: tuple[str, int]) -> list[float]:
@@ -62,7 +63,7 @@ def main() -> int:
     grid = [(o, p) for o in parse_objects(args.objects) for p in poses]
     jobs = grid[:: max(1, args.every)]
     angles: list[float] = []
-    with ProcessPoolExecutor(args.workers) as pool:
+    with worker_pool(args.workers) as pool:
         for i, got in enumerate(pool.map(_angles, jobs), 1):
             angles += got
             print(f"[{i}/{len(jobs)}] {jobs[i - 1][0]} pose {jobs[i - 1][1]}: {len(got)}",

@@ -23,11 +23,12 @@ import argparse
 import csv
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from pathlib import Path
 from typing import Any
 
 from viewgrasp._version import source_digest
+from viewgrasp.bench.grid import worker_pool
 from viewgrasp.grasp.registry import DEFAULT_DETECTOR
 
 COLUMNS = (
@@ -136,7 +137,7 @@ def main() -> int:
     if new_file:
         side.write_text(source_digest() + "\n")
     t0 = time.perf_counter()
-    with out.open("a", newline="") as fh, ProcessPoolExecutor(args.workers) as pool:
+    with out.open("a", newline="") as fh, worker_pool(args.workers) as pool:
         writer = csv.DictWriter(fh, fieldnames=COLUMNS)
         if new_file:
             writer.writeheader()

@@ -20,8 +20,9 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any
+
+from viewgrasp.bench.grid import worker_pool
 
 #: label -> avoid_blocked_views
 VARIANTS = {"first solution": False, "clear view": True}
@@ -73,7 +74,7 @@ def main() -> None:
         for pl in ("pca", "fixed")
     ]
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(args.workers) as pool:
+    with worker_pool(args.workers) as pool:
         rows = list(pool.map(_episode, jobs))
     print(f"{len(jobs)} episodes in {time.perf_counter() - t0:.0f} s")
     header = (

@@ -766,3 +766,23 @@ def test_the_progress_line_rounds_the_time_left_to_whole_seconds() -> None:
     assert left(3725.0) == "62 min 05 s left"
     assert left(-3.0) == "0 min 00 s left"
     assert left(float("nan")) == left(float("inf")) == "an unknown time left"
+
+
+def _thread_settings(_: int) -> tuple[int, str | None, str | None]:
+    """What a pool worker runs with: its process id and thread settings."""
+    return os.getpid(), os.environ.get("OMP_NUM_THREADS"), os.environ.get("OPENBLAS_NUM_THREADS")
+
+
+def test_the_benchmark_scripts_pool_is_spawned_and_single_threaded(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from viewgrasp.bench.grid import worker_pool
+
+    monkeypatch.setenv("OMP_NUM_THREADS", "8")
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    with worker_pool(2) as pool:
+        got = list(pool.map(_thread_settings, range(4)))
+    assert {(omp, blas) for _, omp, blas in got} == {("1", "1")}
+    assert os.getpid() not in {pid for pid, _, _ in got}
+    # The main process's environment is as it was.
+    assert os.environ["OMP_NUM_THREADS"] == "8" and "OPENBLAS_NUM_THREADS" not in os.environ

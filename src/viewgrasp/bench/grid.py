@@ -358,6 +358,21 @@ def _environ(values: dict[str, str]) -> Iterator[None]:
             os.environ.pop(k) if v is None else os.environ.update({k: v})
 
 
+@contextlib.contextmanager
+def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
+    """A pool of ``workers`` spawned single-threaded processes (``WORKER_ENV``), each exiting
+    as soon as the main process is gone: what the benchmark scripts run their jobs in, so that
+    their numbers do not depend on the worker count or the machine's load (a forked worker would
+    inherit the main process's threads; with several, OpenBLAS is not run-to-run deterministic).
+    Submit the jobs inside the block: a worker starts when a job is submitted, with the block's
+    environment."""
+    ctx = multiprocessing.get_context("spawn")
+    with _environ(WORKER_ENV), ProcessPoolExecutor(
+        workers, ctx, _watch_parent, (os.getpid(),)
+    ) as pool:
+        yield pool
+
+
 def _check_mesh_digests(store: _Store, objects: Collection[str]) -> None:
     """Refuse to add episodes of a mesh file whose content changed since the folder's stored
     episodes of it ran (a re-scan saved under the same name): the two would be pooled as one
