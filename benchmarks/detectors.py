@@ -12,8 +12,9 @@ grasp", and that grasp is checked on the true mesh (geometric) and lifted in phy
 explorer's path does not depend on the detector here, so all see exactly the same views.
 Detectors: ``report`` (the report's rule), ``antipodal2`` (friction cone, pads, the map, the seat
 against the seen normals, the width and load checks; the default is
-``antipodal2-tips6-smooth10-flatlast8-edge20-thinlast``, the same with fingertip grasps, normals
-smoothed over 10 mm, thin walls pinched last and flat pairs as a last resort), ``antipodal`` (the
+``antipodal2-tips6-smooth10-flatlast8-edge20-thinlast-patches256``, the same with fingertip
+grasps, normals smoothed over 10 mm, thin walls pinched last, flat pairs as a last resort and the
+pads of 256 pairs measured), ``antipodal`` (the
 default before ``antipodal2``) and their variants ``antipodal2-OPT[-OPT...]``
 (``viewgrasp.grasp.registry``): ``nomap`` (collisions against the points seen only), ``noseat`` (no
 check on the seen points that the pads seat), ``seataxis`` / ``seatnormals`` / ``seatreferee`` (what

@@ -516,8 +516,9 @@ def test_the_two_antipodal_presets_and_their_options() -> None:
     assert QUALITY_UNITS["antipodal2"] == "score 0-1"
     # The default is antipodal2 with the hand held back up to 6 mm for fingertip grasps, the
     # normals smoothed over 10 mm, thin walls pinched after every wider pair, and as a last
-    # resort pairs across a flat footprint whose walls are seen (8 points) and level (20 deg).
-    assert DEFAULT_DETECTOR == "antipodal2-tips6-smooth10-flatlast8-edge20-thinlast"
+    # resort pairs across a flat footprint whose walls are seen (8 points) and level (20 deg),
+    # the pads of 256 pairs measured, not 64.
+    assert DEFAULT_DETECTOR == "antipodal2-tips6-smooth10-flatlast8-edge20-thinlast-patches256"
     assert antipodal_config(DEFAULT_DETECTOR) == dataclasses.replace(
         second,
         tip_offsets_m=(0.001, 0.002, 0.003, 0.004, 0.005, 0.006),
@@ -526,6 +527,7 @@ def test_the_two_antipodal_presets_and_their_options() -> None:
         flat=FlatPairsConfig(min_wall_points=8),
         flat_last_resort=True,
         flat_max_edge_tilt_deg=20.0,
+        max_patch_candidates=256,
     )
     assert make_detector(DEFAULT_DETECTOR).keeps_last_resort
     # An option of antipodal2 names its other settings: antipodal2-seataxis is
@@ -701,8 +703,9 @@ def test_the_fine_radius_is_below_the_coarse_one(fine: float) -> None:
 
 def test_thin_pairs_after_the_wider_ones_also_where_the_pairs_to_measure_are_chosen() -> None:
     from clouds import face_grid
-    from viewgrasp.grasp.registry import DEFAULT_DETECTOR, antipodal_config, make_detector
+    from viewgrasp.grasp.registry import antipodal_config, make_detector
 
+    thinlast = "antipodal2-tips6-smooth10-flatlast8-edge20-thinlast"  # without a patches option
     # A 3 x 5 x 12 cm box and beside it a fin 2 mm thick (two faces seen from either side).
     views = []
     for axis, sign in ((0, 1), (0, -1), (1, 1), (1, -1), (2, 1)):
@@ -713,8 +716,8 @@ def test_thin_pairs_after_the_wider_ones_also_where_the_pairs_to_measure_are_cho
         pts = pts + np.array([0.06, 0.0, 0.0])
         views.append((pts, np.tile(normal, (len(pts), 1)), pts.mean(axis=0) + 0.5 * normal))
     cloud = fuse_views(views)
-    assert antipodal_config(f"{DEFAULT_DETECTOR}-thincap").thin_last_before_cap
-    assert antipodal_config(f"{DEFAULT_DETECTOR}-patches128").max_patch_candidates == 128
+    assert antipodal_config(f"{thinlast}-thincap").thin_last_before_cap
+    assert antipodal_config(f"{thinlast}-patches128").max_patch_candidates == 128
     assert antipodal_config("antipodal2-checks100").max_candidates == 100
     with pytest.raises(ConfigError, match="max_patch_candidates must be an integer >= 1"):
         make_detector("antipodal2-patches0")
@@ -727,7 +730,7 @@ def test_thin_pairs_after_the_wider_ones_also_where_the_pairs_to_measure_are_cho
         a, b, _ = detector._pairs(prep)
         return np.linalg.norm(prep.down[b] - prep.down[a], axis=1)
 
-    everything = f"{DEFAULT_DETECTOR}-patches100000"
+    everything = f"{thinlast}-patches100000"
     before, after = pair_widths(everything), pair_widths(f"{everything}-thincap")
     thin = before < 0.01
     assert thin.any() and (~thin).any()  # both kinds, and the thin ones not all last
@@ -736,7 +739,7 @@ def test_thin_pairs_after_the_wider_ones_also_where_the_pairs_to_measure_are_cho
     np.testing.assert_array_equal(after, np.concatenate([before[~thin], before[thin]]))
     # With as many slots as wider pairs, only wider pairs are measured with thincap.
     slots = int((~thin).sum())
-    capped = pair_widths(f"{DEFAULT_DETECTOR}-thincap-patches{slots}")
+    capped = pair_widths(f"{thinlast}-thincap-patches{slots}")
     assert np.all(capped >= 0.01) and len(capped) == slots
 
 

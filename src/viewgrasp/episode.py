@@ -51,9 +51,10 @@ class EpisodeConfig:
         noise: add the D400 depth noise.
         scale: mesh scale factor to metres (0.001 for a mesh in millimetres).
         detector: grasp detector name (default
-            ``antipodal2-tips6-smooth10-flatlast8-edge20-thinlast``, the antipodal detector
-            with the map, fingertip grasps, normals smoothed over 10 mm, thin walls pinched
-            last and flat objects' footprint pairs as a last resort, whose grasps hold;
+            ``antipodal2-tips6-smooth10-flatlast8-edge20-thinlast-patches256``, the
+            antipodal detector with the map, fingertip grasps, normals smoothed over 10 mm,
+            thin walls pinched last, flat objects' footprint pairs as a last resort and the
+            pads of 256 pairs measured, whose grasps hold;
             ``report`` for the report's rule).
         robot: camera motion: ``panda`` (the arm: IK, planning, self-occlusion) or ``free``
             (a free-flying camera that reaches every view).

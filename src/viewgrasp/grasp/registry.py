@@ -1,7 +1,11 @@
 """The grasp detectors by name, and variants of the antipodal detectors by options in the name.
 
 - ``report``: the report's 300 deg rule, as written;
-- ``antipodal2-tips6-smooth10-flatlast8-edge20-thinlast`` (the default, since late 2026-12-24):
+- ``antipodal2-tips6-smooth10-flatlast8-edge20-thinlast-patches256`` (the default, since
+  2026-12-25): the default before with the pads of 256 pairs measured, not 64 (``patchesN``
+  below; README, "How many pairs get their pads measured": on the 73 unnamed objects, two
+  seeds, 14 episodes more hold and none fewer, at the same precision and cost per view);
+- ``antipodal2-tips6-smooth10-flatlast8-edge20-thinlast`` (the default of late 2026-12-24):
   ``antipodal2-tips6-smooth10`` with walls under its 1 cm width floor pinched after every wider
   pair (``thinlast``) and, as a last resort, pairs across the footprint of a flat object whose
   walls are seen and whose top by them is level (``flatlast8``, ``edge20``; docs/experiments.md,
@@ -94,7 +98,7 @@ DETECTORS: Final[dict[str, Callable[[], GraspDetector]]] = {
 #: The detector of ``run``, ``benchmark`` and ``Explorer`` when none is named: the one whose
 #: grasps hold (README, "The map of what has not been seen, and the detector"); ``report`` is
 #: the report's rule as written.
-DEFAULT_DETECTOR: Final = "antipodal2-tips6-smooth10-flatlast8-edge20-thinlast"
+DEFAULT_DETECTOR: Final = "antipodal2-tips6-smooth10-flatlast8-edge20-thinlast-patches256"
 #: What ``Grasp.quality_deg`` holds for each detector, for printing.
 QUALITY_UNITS: Final[dict[str, str]] = {
     "report": "deg",
