@@ -3,8 +3,9 @@
 - ``report``: the report's 300 deg rule, as written;
 - ``antipodal2-tips6-smooth10-flatlast8-edge20-thinlast-patches256`` (the default, since
   2026-12-25): the default before with the pads of 256 pairs measured, not 64 (``patchesN``
-  below; README, "How many pairs get their pads measured": on the 73 unnamed objects, two
-  seeds, 14 episodes more hold and none fewer, at the same precision and cost per view);
+  below; README, "How many pairs get their pads measured" and "Three seeds": on the 73
+  unnamed objects, three seeds, 1,549 holds of 2,190 against 1,527, 23 episodes holding only
+  with it and 1 only without, at 91.3 % precision against 91.6 % and the same cost per view);
 - ``antipodal2-tips6-smooth10-flatlast8-edge20-thinlast`` (the default of late 2026-12-24):
   ``antipodal2-tips6-smooth10`` with walls under its 1 cm width floor pinched after every wider
   pair (``thinlast``) and, as a last resort, pairs across the footprint of a flat object whose
