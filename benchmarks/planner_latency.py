@@ -3,9 +3,9 @@
     .venv/bin/python benchmarks/planner_latency.py [--objects 011_banana,...] [--poses 0,4]
         [--views 6] [--planners all]
 
-Runs fixed-path episodes (the arm, the default detector that never stops, so every view is
+Runs fixed-path episodes (the arm, a detector that never reports a grasp, so every view is
 planned from) and keeps each view's exploration state: fused cloud, map, views so far. Every
-planner then decides from every state, timed; ``grasp_driven``'s time includes the detector's
+planner then decides from every state, timed; ``grasp_driven``'s time includes ``antipodal``'s
 ``uncertain_space`` that the explorer computes for it, after the view's detection (untimed, as
 in an episode, where it is the grasp stage's time) has prepared the same cloud. Prints the
 median and p90 [ms] per planner, and the ratio to ``fixed`` (timings are noisy here; compare
