@@ -366,11 +366,15 @@ def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
     inherit the main process's threads; with several, OpenBLAS is not run-to-run deterministic).
     Submit the jobs inside the block: a worker starts when a job is submitted, with the block's
     environment."""
-    ctx = multiprocessing.get_context("spawn")
-    with _environ(WORKER_ENV), ProcessPoolExecutor(
-        workers, ctx, _watch_parent, (os.getpid(),)
-    ) as pool:
+    with _environ(WORKER_ENV), _spawned_pool(workers) as pool:
         yield pool
+
+
+def _spawned_pool(workers: int) -> ProcessPoolExecutor:
+    """A pool of ``workers`` spawned processes (no fork after Open3D/OpenMP threads exist), each
+    exiting as soon as the main process is gone; they take the environment of their ``submit``."""
+    ctx = multiprocessing.get_context("spawn")
+    return ProcessPoolExecutor(workers, ctx, _watch_parent, (os.getpid(),))
 
 
 def _check_mesh_digests(store: _Store, objects: Collection[str]) -> None:
@@ -408,9 +412,8 @@ def _pool_results(jobs: list[dict[str, Any]], workers: int) -> _Results:
     started by each ``submit`` until there are ``workers``)."""
     if not jobs:
         return
-    ctx = multiprocessing.get_context("spawn")  # no fork after Open3D/OpenMP threads exist
     with _environ(WORKER_ENV):
-        pool = ProcessPoolExecutor(min(workers, len(jobs)), ctx, _watch_parent, (os.getpid(),))
+        pool = _spawned_pool(min(workers, len(jobs)))
         futures = [pool.submit(run_job, job) for job in jobs]
     completed = False
     try:
