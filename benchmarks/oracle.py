@@ -83,11 +83,31 @@ def check_source(out: Path) -> Path:
     return side
 
 
-def witness_views(bench: str) -> dict[tuple[str, int, int], int]:
-    """The fewest views of an episode that held, per key of the benchmark folder ``bench``."""
-    from viewgrasp.bench.bound import bound_views
-    from viewgrasp.bench.results import summarize
+def witness_views(bench: str, detector: str) -> dict[tuple[str, int, int], int]:
+    """The fewest views of an episode that held, per key of the benchmark folder ``bench``.
 
+    Raises:
+        SystemExit: its episodes ran another detector than the one bounded, or the referee
+            judged them with another seat line than it judges the oracle's stops with: their
+            views would bound another stop.
+    """
+    from viewgrasp.bench.bound import bound_views
+    from viewgrasp.bench.results import episode_seat_lines, read_meta, summarize
+    from viewgrasp.truth.verify import default_geometric_config
+
+    theirs = read_meta(Path(bench)).get("settings", {}).get("detector")
+    if theirs != detector:
+        raise SystemExit(
+            f"--witnesses {bench}: its episodes ran the detector {theirs!r}, the oracle bounds"
+            f" {detector!r}; give --detector {theirs} or a folder of that detector"
+        )
+    line = default_geometric_config().seat_line
+    if other := set(episode_seat_lines(bench)) - {None, line}:
+        raise SystemExit(
+            f"--witnesses {bench}: the referee judged its episodes with the seat line"
+            f" {' and '.join(map(repr, sorted(map(str, other))))}, the oracle's stops are judged"
+            f" with {line!r}: run the folder again with this code"
+        )
     return {k: v for k, v in bound_views({}, summarize(bench).rows).items() if v is not None}
 
 
@@ -120,7 +140,7 @@ def main() -> int:
 
     # The longest sequence searched without a witness; a bad detector name fails here.
     limit = OracleConfig(detector=args.detector).max_views
-    witness = witness_views(args.witnesses) if args.witnesses else {}
+    witness = witness_views(args.witnesses, args.detector) if args.witnesses else {}
     keys = [(o, p, s) for o in names for p in poses for s in seeds if (o, p, s) not in done]
     # A witness that held in w views leaves sequences of at most w - 1 views to search (the
     # home view alone when w is 1 or 2: the oracle's home frame is the episodes' home frame).

@@ -6,7 +6,10 @@ what a user sees in a shell.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import shutil
+import sqlite3
 import subprocess
 import sys
 from pathlib import Path
@@ -528,6 +531,16 @@ def test_graspable_writes_the_feasibility_of_ones_own_meshes_for_the_summary(
     code, _, err = run_cli(["graspable", str(box), "--poses", "0", "--feasible-csv",
                             str(centres)], capsys)  # fmt: skip
     assert code == 2 and "one table, one line" in err
+    # Folders judged with two lines are not pooled (their holds would be of two referees).
+    shutil.copytree(tmp_path / "b", tmp_path / "b_centres")
+    with contextlib.closing(sqlite3.connect(tmp_path / "b_centres" / "results.sqlite")) as con:
+        con.execute("UPDATE episodes SET seed = 1, episode_json = replace(episode_json,"
+                    " '\"referee_seat_line\": \"best\"', '\"referee_seat_line\": \"centres\"')")
+        con.commit()
+    code, _, err = run_cli(["summary", str(tmp_path / "b"), str(tmp_path / "b_centres")],
+                           capsys)  # fmt: skip
+    assert code == 2 and "judged with different seat lines" in err, err
+    assert f"'{tmp_path / 'b'}': 'best'; '{tmp_path / 'b_centres'}': 'centres'" in err
     code, _, err = run_cli(["graspable", str(box), "--scale", "0.5", "--feasible-csv",
                             str(table)], capsys)  # fmt: skip
     assert code == 2 and "--feasible-csv takes a mesh in metres" in err

@@ -85,3 +85,29 @@ def test_a_run_killed_before_its_first_job_resumes_more_than_once(tmp_path: Path
         with journal.appending(path, settings) as fh:
             journal.append(fh, {"job": 1, "square": 1})
     assert journal.finished(path, settings) == [{"job": 1, "square": 1}] * 2
+
+
+def test_the_oracles_witnesses_are_of_the_bounded_detector_and_seat_line(tmp_path: Path) -> None:
+    import contextlib
+    import sqlite3
+
+    import trimesh
+
+    from viewgrasp.bench.grid import BenchmarkSettings, run_benchmark
+    from viewgrasp.grasp.registry import DEFAULT_DETECTOR
+
+    box = tmp_path / "box.stl"
+    trimesh.creation.box(extents=(0.05, 0.03, 0.12)).export(box)
+    bench = tmp_path / "bench"
+    settings = BenchmarkSettings(verify=True, robot="free")
+    run_benchmark(bench, objects=(str(box),), poses=(0,), planners=("fixed",), seeds=(0,),
+                  settings=settings, workers=1, quiet=True)  # fmt: skip
+    assert oracle.witness_views(str(bench), DEFAULT_DETECTOR) == {(str(box), 0, 0): 4}
+    with pytest.raises(SystemExit, match=r"ran the detector '.*', the oracle bounds 'report'"):
+        oracle.witness_views(str(bench), "report")
+    with contextlib.closing(sqlite3.connect(bench / "results.sqlite")) as con:
+        con.execute("UPDATE episodes SET episode_json = replace(episode_json,"
+                    " '\"referee_seat_line\": \"best\"', '\"referee_seat_line\": \"centres\"')")
+        con.commit()
+    with pytest.raises(SystemExit, match=r"seat line 'centres', the oracle's stops are judged"):
+        oracle.witness_views(str(bench), DEFAULT_DETECTOR)

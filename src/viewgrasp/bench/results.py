@@ -486,8 +486,9 @@ def summarize_pooled(folders: Sequence[str | os.PathLike[str]]) -> Summary:
 
     Raises:
         BenchmarkError: no folder, a folder without results, settings that differ, the same
-            episode in two folders, or two ``feasible.csv`` that disagree on a key (one of them
-            is stale: pooled, the last would silently win).
+            episode in two folders, episodes the referee judged with different seat lines, or
+            two ``feasible.csv`` that disagree on a key (one of them is stale: pooled, the last
+            would silently win).
     """
     if not folders:
         raise BenchmarkError("summarize_pooled: give at least one benchmark folder")
@@ -502,6 +503,7 @@ def summarize_pooled(folders: Sequence[str | os.PathLike[str]]) -> Summary:
                 f"cannot pool '{path}' with '{paths[0]}': their settings differ"
                 f" ({'; '.join(differ)}); pool folders run with the same settings"
             )
+    _refuse_mixed_seat_lines(paths)
     rows: list[dict[str, Any]] = []
     seen: dict[tuple[Any, ...], Path] = {}
     bound: dict[tuple[str, int, int], bool] = {}
@@ -532,6 +534,23 @@ def summarize_pooled(folders: Sequence[str | os.PathLike[str]]) -> Summary:
         _mark_feasible(rows, bound)
     summary = _grouped(paths[0], parts[0][0], rows)
     return dataclasses.replace(summary, pooled_from=tuple(paths))
+
+
+def _refuse_mixed_seat_lines(paths: Sequence[Path]) -> None:
+    """Refuse folders whose episodes the referee judged with different seat lines: pooled,
+    their holds would be of two referees. Records made before the line was recorded say none
+    and are not counted (nothing to compare them with)."""
+    lines = {path: {x for x in episode_seat_lines(path) if x is not None} for path in paths}
+    if len(set().union(*lines.values())) > 1:
+        said = "; ".join(
+            f"'{path}': {', '.join(map(repr, sorted(found)))}" for path, found in lines.items()
+            if found
+        )  # fmt: skip
+        raise BenchmarkError(
+            "cannot pool folders whose episodes the referee judged with different seat lines"
+            f" ({said}; GeometricCheckConfig.seat_line): pool folders of one line, or run the"
+            " others again with it"
+        )
 
 
 _HEADER: Final = (
