@@ -51,15 +51,16 @@ bench: $(STAMP)
 
 # The planner comparison of the README (73 unnamed YCB objects x 10 poses, seed 0, the arm):
 # the planners' episodes, the oracle's bound, then docs/planners/. Both runs resume after a kill.
-# With the default of late 2026-12-24 (the default since, with patches256, is not compared yet)
-# and the poses where a holding grasp exists (the search on the true mesh or antipodal2's bound;
-# PLANNER_DETECTOR and PLANNER_FEASIBILITY change them; the comparison with
+# With the default detector (DEFAULT_DETECTOR, since 2026-12-25) and the poses where a holding
+# grasp exists (the search on the true mesh or antipodal2's bound; PLANNER_DETECTOR and
+# PLANNER_FEASIBILITY change them; the comparison with the default of late 2026-12-24,
+# antipodal2-tips6-smooth10-flatlast8-edge20-thinlast, is at commit 335dba3; with
 # antipodal2-tips6-smooth10 and the referee's centres seat line, the defaults before late
-# 2026-12-24, is at commit b34c9a4; with antipodal2-tips6 at
+# 2026-12-24, at commit b34c9a4; with antipodal2-tips6 at
 # commit c6efaf0; with antipodal2 at commit baefc35; with antipodal at commit 8563070, with
 # that commit's docs/detectors/feasible_ycb_other.csv).
 PLANNERS ?= fixed,random,info_gain,heuristic3d,grasp_driven,pca_across,info_gain_nocost,pca_across_driven,info_gain_oa
-PLANNER_DETECTOR ?= antipodal2-tips6-smooth10-flatlast8-edge20-thinlast
+PLANNER_DETECTOR ?= antipodal2-tips6-smooth10-flatlast8-edge20-thinlast-patches256
 PLANNER_FEASIBILITY ?= docs/detectors/feasible_ycb_other_search.csv
 planners: $(STAMP)
 	$(BIN)/viewgrasp benchmark --objects ycb-other --planners $(PLANNERS) --seeds 0 --verify \
