@@ -102,10 +102,10 @@ def witness_views(bench: str, detector: str) -> dict[tuple[str, int, int], int]:
             f" {detector!r}; give --detector {theirs} or a folder of that detector"
         )
     line = default_geometric_config().seat_line
-    if other := set(episode_seat_lines(bench)) - {None, line}:
+    if other := {x for x in episode_seat_lines(bench) if x not in (None, line)}:
         raise SystemExit(
             f"--witnesses {bench}: the referee judged its episodes with the seat line"
-            f" {' and '.join(map(repr, sorted(map(str, other))))}, the oracle's stops are judged"
+            f" {' and '.join(map(repr, sorted(other)))}, the oracle's stops are judged"
             f" with {line!r}: run the folder again with this code"
         )
     return {k: v for k, v in bound_views({}, summarize(bench).rows).items() if v is not None}

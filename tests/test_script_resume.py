@@ -1,5 +1,7 @@
 """The benchmark scripts' resume files (benchmarks/journal.py, oracle.py's CSV): a killed
-script's finished jobs are reused by the same settings and the same code only."""
+script's finished jobs are reused by the same settings and the same code only; and what else
+oracle.py takes from earlier runs (its --witnesses folder) is of the detector and referee it
+bounds with."""
 
 from __future__ import annotations
 
