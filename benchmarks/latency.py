@@ -6,13 +6,13 @@ Usage: python benchmarks/latency.py [--poses 0,4] [--views 10] [--cores 1]
 Runs PCA episodes that never stop at a grasp (the detector runs and its answer is discarded), so
 every episode fuses the full number of views, and prints the median time per view of each stage
 (render, segment, fuse, map integration, grasp check, next view) and of the total, per object
-and overall, and the median first view (its total: what a user waits for after the arm reaches
-home). ``self_filter`` is the part of the render that is the robot's own model depth and pixel
-mask; ``on_robot`` is what a real robot computes per frame, its camera giving the image: the
-total less the simulated camera's render, its self filter kept (self_filter + segment + fuse
-+ map + grasp + next_view). ``--fingers-in-world-frame`` casts the arm's fingers with the other
-links at every view instead of once in the camera's frame (``PandaConfig.fingers_in_camera_frame``
-off).
+and overall (overall also the 90th percentile, the slow views, and the mean), and the median
+first view (its total: what a user waits for after the arm reaches home). ``self_filter`` is the
+part of the render that is the robot's own model depth and pixel mask; ``on_robot`` is what a
+real robot computes per frame, its camera giving the image: the total less the simulated camera's
+render, its self filter kept (self_filter + segment + fuse + map + grasp + next_view).
+``--fingers-in-world-frame`` casts the arm's fingers with the other links at every view instead
+of once in the camera's frame (``PandaConfig.fingers_in_camera_frame`` off).
 Pinning to one core uses ``os.sched_setaffinity`` and single-threaded Open3D ray casting.
 """
 
@@ -121,12 +121,27 @@ def main() -> int:
         f"{statistics.median(every[s]) if every[s] else float('nan'):12.1f}" for s in stages
     )
     print(f"{'all':<10}{row}")
+    row = "".join(
+        f"{_percentile(every[s], 90) if every[s] else float('nan'):12.1f}" for s in stages
+    )
+    print(f"{'all p90':<10}{row}")
+    row = "".join(
+        f"{statistics.mean(every[s]) if every[s] else float('nan'):12.1f}" for s in stages
+    )
+    print(f"{'all mean':<10}{row}")
     print(
         f"first view: median {statistics.median(first_views):.1f} ms over {len(first_views)}"
         f" (on_robot {statistics.median(first_on_robot):.1f} ms)"
     )
     compare_variants(camera)
     return 0
+
+
+def _percentile(values: list[float], q: float) -> float:
+    """The q-th percentile of the values (numpy's linear interpolation)."""
+    import numpy as np
+
+    return float(np.percentile(values, q))
 
 
 def _on_robot_ms(timings_ms: dict[str, float]) -> float:

@@ -633,7 +633,9 @@ class AntipodalDetector:
         if cfg.check_seat:
             normals = None if seat_on_axis else prep.smooth[prep.voxel_of]
             seat = functools.partial(_pads_seat, prep.points, normals, grip, cfg)
-            gate = seat if gate is None else functools.partial(_both, gate, seat)
+            # The seat first: it rejects most of the poses the map would pass and costs a
+            # fifth of the map's test (the same verdicts: both are pure, their order free).
+            gate = seat if gate is None else functools.partial(_both, seat, gate)
         return gate
 
     def _held_back_pose(

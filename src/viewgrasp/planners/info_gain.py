@@ -40,7 +40,6 @@ arm moves to the nearest reachable view of the same point and records the fallba
 from __future__ import annotations
 
 import functools
-import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -52,7 +51,7 @@ import numpy.typing as npt
 from .._errors import ConfigError
 from .._validate import require
 from ..geometry import look_at
-from ..perception.volume import VoxelGrid
+from ..perception.volume import FREE, OCCUPIED, OUTSIDE, UNKNOWN, VoxelGrid
 from ..sensor import CameraIntrinsics
 from .base import (
     ExplorationState,
@@ -103,7 +102,7 @@ def _march(
     between the camera and the box is sampled too) to its farthest; None when the box reaches
     behind the camera."""
     R, eye = T_world_cam[:3, :3], T_world_cam[:3, 3]
-    corners = np.array(list(itertools.product(*zip(box_min_world, box_max_world, strict=True))))
+    corners = np.where(_CORNER_IS_MAX, box_max_world, box_min_world)  # (8, 3) world frame
     in_cam = (corners - eye) @ R  # (8, 3) camera frame
     if np.any(in_cam[:, 2] <= 1e-6):
         return None  # no sensible image bounds
@@ -111,9 +110,13 @@ def _march(
     c = np.array([intrinsics.cx_px, intrinsics.cy_px]) / downsample
     uv = f * in_cam[:, :2] / in_cam[:, 2:3] + c
     (u0, v0), (u1, v1) = np.floor(uv.min(axis=0)), np.ceil(uv.max(axis=0))
-    u, v = np.meshgrid(np.arange(u0, u1 + 1), np.arange(v0, v1 + 1))
-    dirs = np.column_stack([(u.ravel() - c[0]) / f[0], (v.ravel() - c[1]) / f[1]])
-    dirs = np.column_stack([dirs, np.ones(len(dirs))])
+    # The pixels' rays row by row (v, then u within a row), (x', y', 1) from the column and
+    # row tables: the same numbers as from a meshgrid of the pixels, without its copies.
+    across = (np.arange(u0, u1 + 1) - c[0]) / f[0]
+    down = (np.arange(v0, v1 + 1) - c[1]) / f[1]
+    dirs = np.empty((len(down), len(across), 3))
+    dirs[:, :, 0], dirs[:, :, 1], dirs[:, :, 2] = across, down[:, None], 1.0
+    dirs = dirs.reshape(-1, 3)
     dirs = (dirs / np.linalg.norm(dirs, axis=1, keepdims=True)) @ R.T  # world frame, unit
     step = np.sqrt(3.0) * volume.voxel_m
     # Only the part of each ray inside the box can count; march from where it enters the
@@ -127,8 +130,13 @@ def _march(
         near = min(near, float(np.linalg.norm(gap)))
     far = float(corner_distances.max())
     t = np.arange(near, far + step, step)
-    # The samples' world coordinates axis by axis, (rays x steps,) each.
-    columns = [(eye[axis] + dirs[:, None, axis] * t[None, :]).reshape(-1) for axis in range(3)]
+    # The samples' world coordinates axis by axis, (rays x steps,) each: direction times
+    # distance, plus the eye, in place.
+    columns = []
+    for axis in range(3):
+        column = np.multiply.outer(dirs[:, axis], t)
+        column += eye[axis]
+        columns.append(column.reshape(-1))
     return _Rays(columns, volume.padded_keys_xyz(*columns), (len(dirs), len(t)))
 
 
@@ -187,27 +195,35 @@ def occlusion_aware_gain(
     )
     if rays is None:
         return 0.0
-    p, entropy = _occupancy_tables(p_free, p_occupied)
-    state = volume.padded_states()[rays.keys].astype(np.intp) + 1
-    transmit = (1.0 - p[state]).reshape(rays.shape)
+    transmit_of, entropy_of = _occupancy_tables(p_free, p_occupied)
+    state = volume.padded_states()[rays.keys]  # int8: OUTSIDE (-1) reads the tables' last
+    transmit = transmit_of[state].reshape(rays.shape)
     reach = np.ones(rays.shape)
     np.cumprod(transmit[:, :-1], axis=1, out=reach[:, 1:])  # reached: nothing before it hit
-    (counted,) = np.nonzero(entropy[state] > 0)
+    (counted,) = np.nonzero(state != OUTSIDE)  # every seen or unknown voxel has entropy > 0
     counted = counted[rays.in_box(counted, box_min_world, box_max_world)]
-    return float(np.dot(reach.reshape(-1)[counted], entropy[state[counted]]))
+    return float(np.dot(reach.reshape(-1)[counted], entropy_of[state[counted]]))
 
 
 @functools.lru_cache(maxsize=8)
 def _occupancy_tables(p_free: float, p_occupied: float) -> tuple[FloatArray, FloatArray]:
-    """Per state (OUTSIDE, UNKNOWN, FREE, OCCUPIED = -1, 0, 1, 2, shifted by one): occupancy
-    and its entropy [bits], read-only (built once, not per candidate view)."""
-    p = np.array([0.0, 0.5, p_free, p_occupied])
+    """Indexed by the state (UNKNOWN, FREE, OCCUPIED = 0, 1, 2, and OUTSIDE = -1 the last):
+    the share of a ray that passes the voxel, 1 - P(occupied), and the voxel's entropy [bits];
+    read-only (built once, not per candidate view)."""
+    p = np.array([0.5, p_free, p_occupied, 0.0])
+    assert (UNKNOWN, FREE, OCCUPIED, OUTSIDE) == (0, 1, 2, -1)
     with np.errstate(divide="ignore", invalid="ignore"):
         entropy = -(p * np.log2(p) + (1.0 - p) * np.log2(1.0 - p))
-    entropy[0] = 0.0
-    for table in (p, entropy):
+    entropy[OUTSIDE] = 0.0
+    transmit = 1.0 - p
+    for table in (transmit, entropy):
         table.setflags(write=False)
-    return p, entropy
+    return transmit, entropy
+
+
+#: Which of a box's 8 corners take each axis's maximum, in ``itertools.product`` order (the
+#: last axis alternating fastest).
+_CORNER_IS_MAX = np.array([[(k >> 2) & 1, (k >> 1) & 1, k & 1] for k in range(8)], dtype=bool)
 
 
 #: The gains ``InfoGainPlanner.gain`` names.
