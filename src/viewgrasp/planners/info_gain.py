@@ -114,10 +114,10 @@ def _march(
     # row tables: the same numbers as from a meshgrid of the pixels, without its copies.
     across = (np.arange(u0, u1 + 1) - c[0]) / f[0]
     down = (np.arange(v0, v1 + 1) - c[1]) / f[1]
-    dirs = np.empty((len(down), len(across), 3))
-    dirs[:, :, 0], dirs[:, :, 1], dirs[:, :, 2] = across, down[:, None], 1.0
-    dirs = dirs.reshape(-1, 3)
-    dirs = (dirs / np.linalg.norm(dirs, axis=1, keepdims=True)) @ R.T  # world frame, unit
+    grid = np.empty((len(down), len(across), 3))
+    grid[:, :, 0], grid[:, :, 1], grid[:, :, 2] = across, down[:, None], 1.0
+    rays_cam = grid.reshape(-1, 3)
+    dirs = (rays_cam / np.linalg.norm(rays_cam, axis=1, keepdims=True)) @ R.T  # world, unit
     step = np.sqrt(3.0) * volume.voxel_m
     # Only the part of each ray inside the box can count; march from where it enters the
     # map's cube region around the box to the box's far corner.
