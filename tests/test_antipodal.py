@@ -540,6 +540,9 @@ def test_the_two_antipodal_presets_and_their_options() -> None:
     assert isinstance(detector, AntipodalDetector) and detector.name == "antipodal2-noload"
     assert detector.config == dataclasses.replace(second, check_load=False)
     assert base_detector("antipodal2-noload") == "antipodal2"
+    shared = antipodal_config("antipodal2-share")
+    assert shared.check_load and shared.load.share_between_pads
+    assert not antipodal_config("antipodal2").load.share_between_pads
     # Each option once: two that set the same setting are refused, naming the option.
     twice_each = ("antipodal2-incone0.5-incone0.6", "antipodal2-noload-load600")
     for twice in (*twice_each, "antipodal-seataxis-seatnormals"):

@@ -79,6 +79,25 @@ def test_a_heavy_bar_is_gripped_near_its_centre_and_a_light_one_anywhere() -> No
     np.testing.assert_array_equal(offsets(0.05), free)  # 50 g: the same pairs as without
 
 
+def test_the_pad_on_the_side_of_the_centre_of_mass_carries_more() -> None:
+    # 1 kg held 3 cm wide, closing along y, the centre of mass d along y from the grasp's
+    # centre: the nearer pad carries W (1/2 + d / 0.03), at most mu F = 15 N (W = 13.0 N).
+    even, share = LoadConfig(), LoadConfig(share_between_pads=True)
+    load = LoadEstimate(1.0, np.array([0.3, 0.0, 0.03]))
+    weight = 1.0 * (GRAVITY_M_S2 + share.carry_acceleration_m_s2)
+    limit_m = (share.friction_coef * share.grip_force_n / weight - 0.5) * 0.03
+    along = np.array([0.0, 1.0, 0.0])
+    centres = np.array([[0.3, -d, 0.045] for d in (0.0, 0.9 * limit_m, 1.1 * limit_m, 0.08)])
+    closing, widths = np.tile(along, (4, 1)), np.full(4, 0.03)
+    np.testing.assert_array_equal(load_ok(load, centres, closing, share, widths), [1, 1, 0, 0])
+    assert load_ok(load, centres, closing, even).all()  # the even split holds them all
+    # Where the pads are one above the other, the lower one pushes: not checked.
+    vertical = np.tile([0.0, 0.0, 1.0], (4, 1))
+    assert load_ok(load, centres, vertical, share, widths).all()
+    with pytest.raises(ValueError, match="widths_m"):
+        load_ok(load, centres, closing, share)
+
+
 @pytest.mark.parametrize(
     "kwargs",
     [

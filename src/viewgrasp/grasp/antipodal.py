@@ -681,7 +681,7 @@ class AntipodalDetector:
         )
         if prep.load is not None and len(pairs):  # the load check of the cloud's own pairs
             centres = (pairs.contact_a_world + pairs.contact_b_world) / 2.0
-            carried = load_ok(prep.load, centres, pairs.closing_world, cfg.load)
+            carried = load_ok(prep.load, centres, pairs.closing_world, cfg.load, pairs.width_m)
         else:
             carried = np.ones(len(pairs), dtype=bool)
         gate = self._gate(prep, volume, seat_on_axis=True)  # the walls' normals are not seen
@@ -808,7 +808,7 @@ class AntipodalDetector:
         worst_deg = np.degrees(np.arccos(np.clip(np.minimum(cos_a, cos_b), -1.0, 1.0)))
         keep = (worst_deg <= cfg.cone_half_angle_deg) & (width > 0)
         if prep.load is not None:
-            keep &= load_ok(prep.load, (down[a] + down[b]) / 2.0, axis, cfg.load)
+            keep &= load_ok(prep.load, (down[a] + down[b]) / 2.0, axis, cfg.load, width)
         a, b, axis = a[keep], b[keep], axis[keep]
         if not len(a):
             return a, b, axis

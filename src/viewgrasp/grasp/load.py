@@ -23,7 +23,16 @@ A pair with contacts ``a``, ``b`` and closing axis ``y`` is held at their midpoi
 with vertical acceleration up to ``carry_acceleration_m_s2`` the load is ``m (g + a)`` at the
 centre of mass ``c``, and its torque about the closing axis is ``m (g + a) |y . ((c - p) x -z)|``.
 The pair is kept when that torque is at most ``grip_torque_nm`` and the load at most
-``2 mu F`` (``grip_force_n`` per pad, friction ``friction_coef``). The torque capacity is a
+``2 mu F`` (``grip_force_n`` per pad, friction ``friction_coef``). With ``share_between_pads``
+the load is split between the pads as the grasp's statics split it: with the centre of mass a
+horizontal distance ``d`` from ``p`` along the closing line and the pads ``s`` apart
+horizontally, the pads' vertical friction forces sum to the load ``W`` and balance its moment
+about the horizontal axis across the line, so the pad on the side of the centre of mass carries
+``W (1/2 + d / s)`` (the other ``W (1/2 - d / s)``, downward once the centre of mass lies
+beyond the pad), which must be at most ``mu F``. A grasp that pinches the end of an L-shaped
+object (a drill's battery or handle) with the rest of it beyond one finger fails this where
+the even split passes: the pads' own resistance to the turn (their pressure shifting to one
+edge) is left out, which errs towards caution. The torque capacity is a
 property of the gripper and its pads; the default is measured with the lift test's pads
 (``benchmarks/grip_torque.py``: a 24 x 4 x 6 cm bar and a 5 cm cylinder of 0.3-1 kg held off
 their centre, through the lift and the shake, torques 0.2-0.7 N m in steps of 0.05: the bar's flat
@@ -58,6 +67,9 @@ class LoadConfig:
         grip_torque_nm: largest torque about the closing axis the two pads resist, [N m].
         grip_force_n: squeeze of each pad, [N].
         friction_coef: pad-object friction for the load along the pads.
+        share_between_pads: the load split between the two pads as the statics of the grasp
+            split it (the pad on the side of the centre of mass carries more; module doc), not
+            evenly: each pad's share at most ``friction_coef * grip_force_n``.
     """
 
     density_prior_kg_m3: float = 800.0
@@ -65,6 +77,7 @@ class LoadConfig:
     grip_torque_nm: float = 0.45
     grip_force_n: float = 30.0
     friction_coef: float = 0.5
+    share_between_pads: bool = False
 
     def __post_init__(self) -> None:
         require(
@@ -141,12 +154,45 @@ def load_ok(
     centres_world: FloatArray,
     closing_world: FloatArray,
     config: LoadConfig,
+    widths_m: FloatArray | None = None,
 ) -> npt.NDArray[np.bool_]:
-    """(K,) whether grasps held at (K, 3) centres with (K, 3) unit closing axes carry the load."""
+    """(K,) whether grasps held at (K, 3) centres with (K, 3) unit closing axes carry the load;
+    ``widths_m`` (K,), the distance between the contacts, for ``share_between_pads``."""
     force = load.mass_kg * (GRAVITY_M_S2 + config.carry_acceleration_m_s2)
     arm = load.com_world - np.asarray(centres_world, dtype=np.float64).reshape(-1, 3)
     # y . (arm x -z) = -(y_x arm_y - y_y arm_x)
     y = np.asarray(closing_world, dtype=np.float64).reshape(-1, 3)
     lever = np.abs(y[:, 0] * arm[:, 1] - y[:, 1] * arm[:, 0])
     carried = force <= 2.0 * config.friction_coef * config.grip_force_n
-    return (force * lever <= config.grip_torque_nm) & carried
+    ok = (force * lever <= config.grip_torque_nm) & carried
+    if config.share_between_pads:
+        if widths_m is None:
+            raise ValueError("load_ok: share_between_pads needs the grasps' widths_m")
+        ok &= _each_pad_carries(force, arm, y, np.asarray(widths_m, dtype=np.float64), config)
+    return ok
+
+
+#: Closing axes whose horizontal part is shorter than this (within 60 deg of vertical) put one
+#: pad above the other: the lower one carries the load by its push, not by friction, and the
+#: share between the pads is not checked there.
+_LEVEL_CLOSING = 0.5
+
+
+def _each_pad_carries(
+    force_n: float,
+    arm_world: FloatArray,
+    y_world: FloatArray,
+    widths_m: FloatArray,
+    config: LoadConfig,
+) -> npt.NDArray[np.bool_]:
+    """Whether the pad on the side of the centre of mass carries its share of the load by
+    friction (``share_between_pads``, module doc)."""
+    horizontal = np.hypot(y_world[:, 0], y_world[:, 1])
+    level = horizontal >= _LEVEL_CLOSING
+    safe = np.where(level, horizontal, 1.0)
+    # The centre of mass's horizontal offset along the closing line, and the pads' horizontal
+    # distance apart: the vertical friction forces f_a + f_b = W and (f_b - f_a) s / 2 = W d.
+    offset = np.abs(arm_world[:, 0] * y_world[:, 0] + arm_world[:, 1] * y_world[:, 1]) / safe
+    apart = np.maximum(widths_m * safe, 1e-6)
+    share = force_n * (0.5 + offset / apart)
+    return ~level | (share <= config.friction_coef * config.grip_force_n)

@@ -41,6 +41,8 @@ changed, for ablations and to reproduce results measured with an earlier default
   not left out (``thin_last``); ``thincap``: with ``thinlast``, those pairs also after every
   wider one where the pairs whose pads are measured are chosen (``thin_last_before_cap``);
 - ``noload`` / ``load`` / ``loadRHO``: the load check off / on / on with density prior RHO kg/m^3;
+  ``share``: the load check on, the load split between the pads by the grasp's statics, not
+  evenly (``LoadConfig.share_between_pads``);
 - ``patchesN`` / ``checksN``: at most N pairs get their pads measured (``max_patch_candidates``)
   / are checked for collisions (``max_candidates``);
 - ``approachesN``: N approach directions tried per pair, evenly about the closing axis
@@ -109,7 +111,7 @@ QUALITY_UNITS: Final[dict[str, str]] = {
 ANTIPODAL_OPTIONS: Final = (
     *("nomap", "noseat", "seataxis", "seatnormals", "seatreferee", "seatbest", "thinlast"),
     "thincap",
-    *("noload", "load"),
+    *("noload", "load", "share"),
     "loadRHO",
     *("muX", "minwMM", "inconeX", "smoothMM", "fineMM", "tipsMM", "flat", "flatlast"),
     *("flatN", "flatlastN", "edgeDEG", "patchesN", "checksN", "unknownX"),
@@ -159,6 +161,9 @@ def _antipodal_option(base: AntipodalDetectorConfig, option: str) -> dict[str, A
             return {"check_load": False}
         if option == "load":
             return {"check_load": True}
+        if option == "share":
+            load = dataclasses.replace(base.load, share_between_pads=True)
+            return {"check_load": True, "load": load}
         if option.startswith("load"):
             rho = float(option.removeprefix("load"))
             load = dataclasses.replace(base.load, density_prior_kg_m3=rho)
