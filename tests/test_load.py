@@ -81,11 +81,14 @@ def test_a_heavy_bar_is_gripped_near_its_centre_and_a_light_one_anywhere() -> No
 
 def test_the_pad_on_the_side_of_the_centre_of_mass_carries_more() -> None:
     # 1 kg held 3 cm wide, closing along y, the centre of mass d along y from the grasp's
-    # centre: the nearer pad carries W (1/2 + d / 0.03), at most mu F = 15 N (W = 13.0 N).
+    # centre: its moment W d (W = 13.0 N) against the pads' friction, (2 mu F - W) 0.03 / 2,
+    # and their pushes, F e (0.53 N m): held up to 6.0 cm off.
     even, share = LoadConfig(), LoadConfig(share_between_pads=True)
     load = LoadEstimate(1.0, np.array([0.3, 0.0, 0.03]))
     weight = 1.0 * (GRAVITY_M_S2 + share.carry_acceleration_m_s2)
-    limit_m = (share.friction_coef * share.grip_force_n / weight - 0.5) * 0.03
+    mu_f, force = share.friction_coef * share.grip_force_n, share.grip_force_n
+    limit_m = ((2 * mu_f - weight) * 0.03 / 2 + force * share.pad_extent_m) / weight
+    assert limit_m == pytest.approx(0.0604, abs=5e-4)
     along = np.array([0.0, 1.0, 0.0])
     centres = np.array([[0.3, -d, 0.045] for d in (0.0, 0.9 * limit_m, 1.1 * limit_m, 0.08)])
     closing, widths = np.tile(along, (4, 1)), np.full(4, 0.03)
@@ -106,6 +109,7 @@ def test_the_pad_on_the_side_of_the_centre_of_mass_carries_more() -> None:
         {"grip_force_n": float("nan")},
         {"carry_acceleration_m_s2": -0.1},
         {"friction_coef": 0.0},
+        {"pad_extent_m": -0.01},
     ],
 )
 def test_load_config_validation(kwargs: dict[str, float]) -> None:

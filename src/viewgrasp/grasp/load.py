@@ -24,15 +24,14 @@ with vertical acceleration up to ``carry_acceleration_m_s2`` the load is ``m (g 
 centre of mass ``c``, and its torque about the closing axis is ``m (g + a) |y . ((c - p) x -z)|``.
 The pair is kept when that torque is at most ``grip_torque_nm`` and the load at most
 ``2 mu F`` (``grip_force_n`` per pad, friction ``friction_coef``). With ``share_between_pads``
-the load is split between the pads as the grasp's statics split it: with the centre of mass a
-horizontal distance ``d`` from ``p`` along the closing line and the pads ``s`` apart
-horizontally, the pads' vertical friction forces sum to the load ``W`` and balance its moment
-about the horizontal axis across the line, so the pad on the side of the centre of mass carries
-``W (1/2 + d / s)`` (the other ``W (1/2 - d / s)``, downward once the centre of mass lies
-beyond the pad), which must be at most ``mu F``. A grasp that pinches the end of an L-shaped
-object (a drill's battery or handle) with the rest of it beyond one finger fails this where
-the even split passes: the pads' own resistance to the turn (their pressure shifting to one
-edge) is left out, which errs towards caution. The torque capacity is a
+the turn about the other horizontal axis, the one across the closing line, is checked too: with
+the centre of mass a horizontal distance ``d`` from ``p`` along the closing line, the load's
+moment ``W d`` is resisted by the pads' vertical friction forces, ``s`` apart horizontally
+(their sum is ``W``, each at most ``mu F``: at most ``(2 mu F - W) s / 2``), and by each pad's
+push moving towards one edge of the pad (at most ``F e`` for the two, ``e`` the pad's extent,
+``pad_extent_m``). A grasp that pinches the end of an L-shaped object (a drill's battery or
+handle) with the rest of it beyond one finger fails this where the even split passes; a pinch
+across a thin rim leans on the pushes alone. The torque capacity is a
 property of the gripper and its pads; the default is measured with the lift test's pads
 (``benchmarks/grip_torque.py``: a 24 x 4 x 6 cm bar and a 5 cm cylinder of 0.3-1 kg held off
 their centre, through the lift and the shake, torques 0.2-0.7 N m in steps of 0.05: the bar's flat
@@ -67,9 +66,11 @@ class LoadConfig:
         grip_torque_nm: largest torque about the closing axis the two pads resist, [N m].
         grip_force_n: squeeze of each pad, [N].
         friction_coef: pad-object friction for the load along the pads.
-        share_between_pads: the load split between the two pads as the statics of the grasp
-            split it (the pad on the side of the centre of mass carries more; module doc), not
-            evenly: each pad's share at most ``friction_coef * grip_force_n``.
+        share_between_pads: also check the turn of the load about the horizontal axis across
+            the closing line (module doc): what holds a grasp whose centre of mass lies off
+            along the line, beyond a pad.
+        pad_extent_m: a pad's extent across that axis, [m] (``GripperSpec.pad_length_m``, the
+            Franka Hand's 17.7 mm; its width is 17.4): each pad's push can move half of it.
     """
 
     density_prior_kg_m3: float = 800.0
@@ -78,11 +79,15 @@ class LoadConfig:
     grip_force_n: float = 30.0
     friction_coef: float = 0.5
     share_between_pads: bool = False
+    pad_extent_m: float = 0.0177
 
     def __post_init__(self) -> None:
         require(
             self,
-            positive=("density_prior_kg_m3", "grip_torque_nm", "grip_force_n", "friction_coef"),
+            positive=(
+                *("density_prior_kg_m3", "grip_torque_nm", "grip_force_n", "friction_coef"),
+                "pad_extent_m",
+            ),
             nonnegative=("carry_acceleration_m_s2",),
         )
 
@@ -185,14 +190,16 @@ def _each_pad_carries(
     widths_m: FloatArray,
     config: LoadConfig,
 ) -> npt.NDArray[np.bool_]:
-    """Whether the pad on the side of the centre of mass carries its share of the load by
-    friction (``share_between_pads``, module doc)."""
+    """Whether the pads resist the turn of the load about the horizontal axis across the closing
+    line (``share_between_pads``, module doc)."""
     horizontal = np.hypot(y_world[:, 0], y_world[:, 1])
     level = horizontal >= _LEVEL_CLOSING
     safe = np.where(level, horizontal, 1.0)
-    # The centre of mass's horizontal offset along the closing line, and the pads' horizontal
-    # distance apart: the vertical friction forces f_a + f_b = W and (f_b - f_a) s / 2 = W d.
+    # The centre of mass's horizontal offset d along the closing line, the pads' horizontal
+    # distance s apart: the moment W d against the pads' vertical friction forces (f_b - f_a)
+    # s / 2, with f_a + f_b = W and each at most mu F, and their pushes' shift.
     offset = np.abs(arm_world[:, 0] * y_world[:, 0] + arm_world[:, 1] * y_world[:, 1]) / safe
-    apart = np.maximum(widths_m * safe, 1e-6)
-    share = force_n * (0.5 + offset / apart)
-    return ~level | (share <= config.friction_coef * config.grip_force_n)
+    mu_f = config.friction_coef * config.grip_force_n
+    friction_nm = (2.0 * mu_f - force_n) * widths_m * safe / 2.0
+    pushes_nm = config.grip_force_n * config.pad_extent_m
+    return ~level | (force_n * offset <= friction_nm + pushes_nm)
