@@ -117,18 +117,10 @@ def main() -> int:
             f"{statistics.median(per[s]) if per[s] else float('nan'):12.1f}" for s in stages
         )
         print(f"{name:<10}{row}{max(fused):>12}", flush=True)
-    row = "".join(
-        f"{statistics.median(every[s]) if every[s] else float('nan'):12.1f}" for s in stages
-    )
-    print(f"{'all':<10}{row}")
-    row = "".join(
-        f"{_percentile(every[s], 90) if every[s] else float('nan'):12.1f}" for s in stages
-    )
-    print(f"{'all p90':<10}{row}")
-    row = "".join(
-        f"{statistics.mean(every[s]) if every[s] else float('nan'):12.1f}" for s in stages
-    )
-    print(f"{'all mean':<10}{row}")
+    summaries = (("all", statistics.median), ("all p90", _p90), ("all mean", statistics.mean))
+    for label, stat in summaries:
+        row = "".join(f"{stat(every[s]) if every[s] else float('nan'):12.1f}" for s in stages)
+        print(f"{label:<10}{row}")
     print(
         f"first view: median {statistics.median(first_views):.1f} ms over {len(first_views)}"
         f" (on_robot {statistics.median(first_on_robot):.1f} ms)"
@@ -137,11 +129,11 @@ def main() -> int:
     return 0
 
 
-def _percentile(values: list[float], q: float) -> float:
-    """The q-th percentile of the values (numpy's linear interpolation)."""
+def _p90(values: list[float]) -> float:
+    """The 90th percentile of the values (numpy's linear interpolation)."""
     import numpy as np
 
-    return float(np.percentile(values, q))
+    return float(np.percentile(values, 90))
 
 
 def _on_robot_ms(timings_ms: dict[str, float]) -> float:

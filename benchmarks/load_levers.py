@@ -38,7 +38,7 @@ def main() -> int:
     wanted = set(filter(None, args.objects.split(",")))
     load_cfg = LoadConfig()
     accel = GRAVITY_M_S2 + load_cfg.carry_acceleration_m_s2
-    centres: dict[str, np.ndarray] = {}
+    truth: dict[str, tuple[np.ndarray, float]] = {}  # per object: its hull's centre, its mass
     print(
         f"{'object':<24}{'pose':>5}  {'lift':<18}{'width mm':>9}{'mass est/true kg':>18}"
         f"{'com error mm':>13}{'twist N m':>10}{'offset mm':>10}"
@@ -50,14 +50,15 @@ def main() -> int:
         name = doc["object"]
         if wanted and name not in wanted:
             continue
-        if name not in centres:
+        if name not in truth:
             spec = resolve_object(name)
             mesh = trimesh.load(spec.path, force="mesh")
             mesh.apply_scale(spec.scale)
-            centres[name] = np.asarray(mesh.convex_hull.center_mass)
+            mass = known_mass_kg(spec) or float("nan")
+            truth[name] = (np.asarray(mesh.convex_hull.center_mass), mass)
+        centre_obj, mass_true = truth[name]
         T = np.array(doc["settle"]["T_world_obj_rest"], dtype=np.float64)
-        com_true = T[:3, :3] @ centres[name] + T[:3, 3]
-        mass_true = known_mass_kg(resolve_object(name)) or float("nan")
+        com_true = T[:3, :3] @ centre_obj + T[:3, 3]
         points = np.load(path.with_suffix("").with_suffix(".cloud.npz"))["points_world"]
         load = estimate_load(points, 0.0, load_cfg)
         grasp = doc["grasp"]

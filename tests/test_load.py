@@ -79,7 +79,7 @@ def test_a_heavy_bar_is_gripped_near_its_centre_and_a_light_one_anywhere() -> No
     np.testing.assert_array_equal(offsets(0.05), free)  # 50 g: the same pairs as without
 
 
-def test_the_pad_on_the_side_of_the_centre_of_mass_carries_more() -> None:
+def test_the_pads_resist_the_turn_of_a_load_off_along_the_closing_line() -> None:
     # 1 kg held 3 cm wide, closing along y, the centre of mass d along y from the grasp's
     # centre: its moment W d (W = 13.0 N) against the pads' friction, (2 mu F - W) 0.03 / 2,
     # and their pushes, F e (0.53 N m): held up to 6.0 cm off.

@@ -49,6 +49,7 @@ import trimesh
 from scipy.spatial import ConvexHull, QhullError
 
 from .._validate import require
+from .gripper import GripperSpec
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -69,8 +70,9 @@ class LoadConfig:
         share_between_pads: also check the turn of the load about the horizontal axis across
             the closing line (module doc): what holds a grasp whose centre of mass lies off
             along the line, beyond a pad.
-        pad_extent_m: a pad's extent across that axis, [m] (``GripperSpec.pad_length_m``, the
-            Franka Hand's 17.7 mm; its width is 17.4): each pad's push can move half of it.
+        pad_extent_m: a pad's extent across that axis, [m] (by default the hand's
+            ``GripperSpec.pad_length_m``, 17.7 mm; its width is 17.4): each pad's push can move
+            half of it.
     """
 
     density_prior_kg_m3: float = 800.0
@@ -79,7 +81,7 @@ class LoadConfig:
     grip_force_n: float = 30.0
     friction_coef: float = 0.5
     share_between_pads: bool = False
-    pad_extent_m: float = 0.0177
+    pad_extent_m: float = GripperSpec.pad_length_m
 
     def __post_init__(self) -> None:
         require(
@@ -173,17 +175,18 @@ def load_ok(
     if config.share_between_pads:
         if widths_m is None:
             raise ValueError("load_ok: share_between_pads needs the grasps' widths_m")
-        ok &= _each_pad_carries(force, arm, y, np.asarray(widths_m, dtype=np.float64), config)
+        widths = np.asarray(widths_m, dtype=np.float64)
+        ok &= _turn_across_line_resisted(force, arm, y, widths, config)
     return ok
 
 
 #: Closing axes whose horizontal part is shorter than this (within 60 deg of vertical) put one
 #: pad above the other: the lower one carries the load by its push, not by friction, and the
-#: share between the pads is not checked there.
+#: turn across the closing line is not checked there.
 _LEVEL_CLOSING = 0.5
 
 
-def _each_pad_carries(
+def _turn_across_line_resisted(
     force_n: float,
     arm_world: FloatArray,
     y_world: FloatArray,

@@ -41,8 +41,8 @@ changed, for ablations and to reproduce results measured with an earlier default
   not left out (``thin_last``); ``thincap``: with ``thinlast``, those pairs also after every
   wider one where the pairs whose pads are measured are chosen (``thin_last_before_cap``);
 - ``noload`` / ``load`` / ``loadRHO``: the load check off / on / on with density prior RHO kg/m^3;
-  ``share``: the load check on, the load split between the pads by the grasp's statics, not
-  evenly (``LoadConfig.share_between_pads``);
+  ``share``: the load check on, and with it the turn of the load across the closing line
+  that the pads' friction and pushes must resist (``LoadConfig.share_between_pads``);
 - ``patchesN`` / ``checksN``: at most N pairs get their pads measured (``max_patch_candidates``)
   / are checked for collisions (``max_candidates``);
 - ``approachesN``: N approach directions tried per pair, evenly about the closing axis
