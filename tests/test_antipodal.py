@@ -543,6 +543,13 @@ def test_the_two_antipodal_presets_and_their_options() -> None:
     shared = antipodal_config("antipodal2-share")
     assert shared.check_load and shared.load.share_between_pads
     assert not antipodal_config("antipodal2").load.share_between_pads
+    # The load's options combine into one LoadConfig, and turn the load check on.
+    both = antipodal_config("antipodal2-share-carve-load600")
+    assert both.check_load and both.load == dataclasses.replace(
+        second.load, share_between_pads=True, carve_free=True, density_prior_kg_m3=600.0
+    )
+    with pytest.raises(ConfigError, match="'noload' turns off the load check"):
+        make_detector("antipodal2-noload-carve")
     # Each option once: two that set the same setting are refused, naming the option.
     twice_each = ("antipodal2-incone0.5-incone0.6", "antipodal2-noload-load600")
     for twice in (*twice_each, "antipodal-seataxis-seatnormals"):

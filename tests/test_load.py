@@ -10,6 +10,7 @@ from clouds import box_cloud
 from viewgrasp import AntipodalDetector, AntipodalDetectorConfig
 from viewgrasp._errors import ConfigError
 from viewgrasp.grasp.load import GRAVITY_M_S2, LoadConfig, LoadEstimate, estimate_load, load_ok
+from viewgrasp.perception.volume import VoxelGrid
 
 BAR = (0.24, 0.04, 0.06)  # 24 cm along x, gripped across its 4 cm
 
@@ -140,3 +141,58 @@ def test_the_hull_is_trimeshs_hull_of_the_points_and_their_footprint(
     assert load is not None
     assert load.mass_kg == pytest.approx(hull.volume, rel=1e-12)
     np.testing.assert_allclose(load.com_world, hull.center_mass, rtol=0, atol=1e-12)
+
+
+Boxes = list[tuple[np.ndarray, np.ndarray]]
+
+
+def _l_shape_points(spacing_m: float = 0.003) -> tuple[np.ndarray, Boxes]:
+    """Points on the top and sides of an L lying on the table: a 12 x 2 x 3 cm bar along x and
+    a 2 x 10 x 3 cm bar along y at its x = 0.20 end (their boxes as (low, high) corners)."""
+    boxes = [
+        (np.array([0.20, 0.00, 0.0]), np.array([0.32, 0.02, 0.03])),
+        (np.array([0.20, 0.02, 0.0]), np.array([0.22, 0.12, 0.03])),
+    ]
+    pts = []
+    for lo, hi in boxes:
+        axes = [np.arange(lo[i], hi[i] + 1e-9, spacing_m) for i in range(3)]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        on_face = np.isclose(grid, lo, atol=1e-9) | np.isclose(grid, hi, atol=1e-9)
+        on_face[:, 2] &= ~np.isclose(grid[:, 2], 0.0)  # not the face on the table
+        pts.append(grid[on_face.any(axis=1)])
+    return np.vstack(pts), boxes
+
+
+def _map_of(boxes: Boxes, seen_free: bool) -> VoxelGrid:
+    """A 4 mm map over the L: voxels inside a box occupied, the rest free (``seen_free``) or
+    unseen."""
+    voxel, n = 0.004, 48
+    origin = np.array([0.17, -0.03, -0.004])
+    centres = origin + (np.stack(np.indices((n, n, n)), axis=-1) + 0.5) * voxel
+    inside = np.zeros((n, n, n), dtype=bool)
+    for lo, hi in boxes:
+        inside |= np.all((centres >= lo) & (centres <= hi), axis=-1)
+    sdf = np.where(inside, -0.002, 0.02 if seen_free else np.nan).astype(np.float32)
+    return VoxelGrid(origin, voxel, sdf, free_margin_m=0.0)
+
+
+def test_the_free_space_the_map_has_seen_is_carved_out_of_the_hull() -> None:
+    pts, boxes = _l_shape_points()
+    volume = sum(float(np.prod(hi - lo)) for lo, hi in boxes)
+    com = sum(float(np.prod(hi - lo)) * (lo + hi) / 2 for lo, hi in boxes) / volume
+    cfg = LoadConfig(density_prior_kg_m3=1000.0, carve_free=True)
+    hull = estimate_load(pts, 0.0, LoadConfig(density_prior_kg_m3=1000.0))
+    carved = estimate_load(pts, 0.0, cfg, _map_of(boxes, seen_free=True))
+    assert hull is not None and carved is not None
+    # The hull fills the L's corner triangle: about twice the L's volume.
+    assert hull.mass_kg > 1.8 * 1000.0 * volume
+    assert carved.mass_kg == pytest.approx(1000.0 * volume, rel=0.1)
+    assert np.linalg.norm(carved.com_world - com) < 0.004 < np.linalg.norm(hull.com_world - com)
+    # Nothing seen free, or no map, or the option off: the hull, to the bit.
+    for load in (
+        estimate_load(pts, 0.0, cfg, _map_of(boxes, seen_free=False)),
+        estimate_load(pts, 0.0, cfg),
+        estimate_load(pts, 0.0, LoadConfig(density_prior_kg_m3=1000.0), _map_of(boxes, True)),
+    ):
+        assert load is not None and load.mass_kg == hull.mass_kg
+        np.testing.assert_array_equal(load.com_world, hull.com_world)

@@ -437,7 +437,7 @@ class AntipodalDetector:
     _report: ReportDetector = field(init=False, repr=False, compare=False)
     #: The last cloud ``_prepare`` saw and what it made of it: the explorer asks ``detect``
     #: and then ``uncertain_space`` about the same (frozen) cloud, which is prepared once.
-    _last: tuple[FusedCloud, _Prepared | None] | None = field(
+    _last: tuple[FusedCloud, VoxelGrid | None, _Prepared | None] | None = field(
         default=None, init=False, repr=False, compare=False
     )
 
@@ -468,18 +468,21 @@ class AntipodalDetector:
         state["_last"] = None  # a cache: copies and pickles do not carry the last cloud
         return state
 
-    def _prepare(self, cloud: FusedCloud) -> _Prepared | None:
+    def _prepare(self, cloud: FusedCloud, volume: VoxelGrid | None = None) -> _Prepared | None:
         """The cloud's points, downsampled cloud, smoothed normals and load estimate (None
         below ``MIN_POINTS``), computed once per cloud: the same (frozen) cloud object again
-        returns the stored result."""
+        returns the stored result (and the same map, when the load estimate asks the map:
+        ``LoadConfig.carve_free``)."""
+        if not (self.config.check_load and self.config.load.carve_free):
+            volume = None
         last = self._last
-        if last is not None and last[0] is cloud:
-            return last[1]
-        prep = self._prepare_new(cloud)
-        object.__setattr__(self, "_last", (cloud, prep))
+        if last is not None and last[0] is cloud and last[1] is volume:
+            return last[2]
+        prep = self._prepare_new(cloud, volume)
+        object.__setattr__(self, "_last", (cloud, volume, prep))
         return prep
 
-    def _prepare_new(self, cloud: FusedCloud) -> _Prepared | None:
+    def _prepare_new(self, cloud: FusedCloud, volume: VoxelGrid | None) -> _Prepared | None:
         pts = np.asarray(cloud.points_world, dtype=np.float64).reshape(-1, 3)
         vps = np.asarray(cloud.viewpoints_world, dtype=np.float64).reshape(-1, 3)
         nrm = np.asarray(cloud.normals_world, dtype=np.float64).reshape(-1, 3)
@@ -502,7 +505,7 @@ class AntipodalDetector:
         # A surface crossing a voxel of edge l holds ~(l / h)^2 points spaced h apart.
         spacing = self.config.leaf_m / math.sqrt(len(pts) / len(down))
         cfg = self.config
-        load = estimate_load(down, cfg.table_z_m, cfg.load) if cfg.check_load else None
+        load = estimate_load(down, cfg.table_z_m, cfg.load, volume) if cfg.check_load else None
         for array in (pts, vps, down, down_vps, smooth, voxel_of):
             array.setflags(write=False)  # shared by the calls on this cloud (``_prepare``)
         fine = None
@@ -552,7 +555,7 @@ class AntipodalDetector:
         approach and closing seen and free in the map. Non-finite points are dropped; fewer
         than ``MIN_POINTS`` points give ``[]``.
         """
-        prep = self._prepare(cloud)
+        prep = self._prepare(cloud, volume)
         if prep is None:
             return []
         cand, from_fine = self._all_candidates(prep)
@@ -615,7 +618,7 @@ class AntipodalDetector:
         it would stop without a grasp); ``[]`` otherwise."""
         if not self.keeps_last_resort:
             return []
-        prep = self._prepare(cloud)
+        prep = self._prepare(cloud, volume)
         return [] if prep is None else self._flat_grasps(prep, volume)
 
     def _gate(
@@ -730,7 +733,7 @@ class AntipodalDetector:
 
         Empty without a map.
         """
-        prep = None if volume is None else self._prepare(cloud)
+        prep = None if volume is None else self._prepare(cloud, volume)
         if prep is None or volume is None:
             return np.zeros((0, 3))
         cfg, grip = self.config, self.gripper

@@ -49,6 +49,7 @@ import trimesh
 from scipy.spatial import ConvexHull, QhullError
 
 from .._validate import require
+from ..perception.volume import FREE, VoxelGrid
 from .gripper import GripperSpec
 
 FloatArray = npt.NDArray[np.float64]
@@ -73,6 +74,10 @@ class LoadConfig:
         pad_extent_m: a pad's extent across that axis, [m] (by default the hand's
             ``GripperSpec.pad_length_m``, 17.7 mm; its width is 17.4): each pad's push can move
             half of it.
+        carve_free: with a map, the hull's voxels the map has seen free (air between a toy
+            airplane's wings, inside a cup seen from above, under a clamp's frame) are taken out
+            of its volume and centre of mass: only what may be solid, seen surface or unseen
+            space, is counted.
     """
 
     density_prior_kg_m3: float = 800.0
@@ -82,6 +87,7 @@ class LoadConfig:
     friction_coef: float = 0.5
     share_between_pads: bool = False
     pad_extent_m: float = GripperSpec.pad_length_m
+    carve_free: bool = False
 
     def __post_init__(self) -> None:
         require(
@@ -103,25 +109,32 @@ class LoadEstimate:
 
 
 def estimate_load(
-    points_world: FloatArray, table_z_m: float, config: LoadConfig
+    points_world: FloatArray,
+    table_z_m: float,
+    config: LoadConfig,
+    volume: VoxelGrid | None = None,
 ) -> LoadEstimate | None:
     """The mass and centre of mass of the hull of (N, 3) seen points and their footprint on the
-    table; None when the points span no volume (fewer than 4, or all in one plane)."""
+    table, less the map's free voxels inside it with ``config.carve_free`` and a map (``volume``);
+    None when the points span no volume (fewer than 4, or all in one plane)."""
     pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     if len(pts) < 4:
         return None
     try:
-        volume, com = _hull_volume_com(pts, table_z_m)
+        hull = _hull(pts, table_z_m)
+        solid, com = _hull_volume_com(hull)
+        if config.carve_free and volume is not None:
+            solid, com = _carve_free(hull, solid, com, volume)
     except QhullError:  # flat or degenerate: trimesh retries with a joggled hull, as before
         try:
             hull = trimesh.convex.convex_hull(np.vstack([pts, _on_table(pts, table_z_m)]))
         except Exception:
             return None
-        volume, com = float(hull.volume), np.asarray(hull.center_mass)
-    if not (np.isfinite(volume) and volume > 0):
+        solid, com = float(hull.volume), np.asarray(hull.center_mass)
+    if not (np.isfinite(solid) and solid > 0):
         return None
-    return LoadEstimate(volume * config.density_prior_kg_m3, com)
+    return LoadEstimate(solid * config.density_prior_kg_m3, com)
 
 
 def _on_table(points_world: FloatArray, table_z_m: float) -> FloatArray:
@@ -130,21 +143,30 @@ def _on_table(points_world: FloatArray, table_z_m: float) -> FloatArray:
     return foot
 
 
-def _hull_volume_com(points_world: FloatArray, table_z_m: float) -> tuple[float, FloatArray]:
-    """Volume [m^3] and centroid of the convex hull of the points and their footprint.
+def _hull(points_world: FloatArray, table_z_m: float) -> ConvexHull:
+    """The convex hull of the points and their footprint on the table. Only the corners of the
+    footprint can be corners of the hull, so the footprint enters as the points' 2D hull in x, y
+    put on the table.
 
-    Only the corners of the footprint can be corners of the hull, so the footprint enters as the
-    points' 2D hull in x, y put on the table. The solid is the fan of tetrahedra from the mean
+    Raises:
+        QhullError: the points span no area in x, y or no volume.
+    """
+    ring = _on_table(points_world[ConvexHull(points_world[:, :2]).vertices], table_z_m)
+    return ConvexHull(np.vstack([points_world, ring]))
+
+
+def _hull_volume_com(hull: ConvexHull) -> tuple[float, FloatArray]:
+    """Volume [m^3] and centroid of a convex hull (``_hull``).
+
+    The solid is the fan of tetrahedra from the mean
     hull corner (inside a convex hull) to each hull triangle, so no face needs orienting. Own
     code, not ``trimesh.convex.convex_hull(...).volume``, because that builds and repairs a mesh
     for these two numbers: 2-3x slower on the fused clouds of episodes (1.5k points median),
     the same volume within 5e-16 relative and centroid within 1e-16 m (measured on 100 of them).
 
     Raises:
-        QhullError: the points span no area in x, y or no volume.
+        QhullError: the hull has no volume.
     """
-    ring = _on_table(points_world[ConvexHull(points_world[:, :2]).vertices], table_z_m)
-    hull = ConvexHull(np.vstack([points_world, ring]))
     apex = hull.points[hull.vertices].mean(axis=0)
     tri = hull.points[hull.simplices] - apex
     six_volumes = np.abs(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])))
@@ -154,6 +176,31 @@ def _hull_volume_com(points_world: FloatArray, table_z_m: float) -> tuple[float,
     # Each tetrahedron's centroid is apex + (its triangle's corners, about the apex) / 4.
     com = apex + (six_volumes[:, None] * tri.sum(axis=1)).sum(axis=0) / (4.0 * total)
     return total / 6.0, com
+
+
+def _carve_free(
+    hull: ConvexHull, solid_m3: float, com_world: FloatArray, volume: VoxelGrid
+) -> tuple[float, FloatArray]:
+    """The hull's volume and centroid less the map's ``FREE`` voxels whose centres lie inside
+    it (``carve_free``); unchanged when nothing would be left (a map that does not hold the
+    object)."""
+    lo = np.floor((hull.min_bound - volume.origin_world) / volume.voxel_m).astype(np.int64)
+    hi = np.ceil((hull.max_bound - volume.origin_world) / volume.voxel_m).astype(np.int64)
+    shape = np.array(volume.states.shape)
+    lo, hi = np.clip(lo, 0, shape), np.clip(hi, 0, shape)
+    box = volume.states[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
+    free = np.argwhere(box == FREE)
+    if not len(free):
+        return solid_m3, com_world
+    centres = volume.origin_world + (free + lo + 0.5) * volume.voxel_m
+    # Qhull's facets: unit outward normal n and offset d, n . x + d <= 0 inside.
+    inside = np.all(centres @ hull.equations[:, :3].T + hull.equations[:, 3] <= 0.0, axis=1)
+    carved = float(inside.sum()) * volume.voxel_m**3
+    left = solid_m3 - carved
+    if not left > 0.0:
+        return solid_m3, com_world
+    com = (solid_m3 * com_world - volume.voxel_m**3 * centres[inside].sum(axis=0)) / left
+    return left, com
 
 
 def load_ok(

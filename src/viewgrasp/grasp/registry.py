@@ -43,6 +43,8 @@ changed, for ablations and to reproduce results measured with an earlier default
 - ``noload`` / ``load`` / ``loadRHO``: the load check off / on / on with density prior RHO kg/m^3;
   ``share``: the load check on, and with it the turn of the load across the closing line
   that the pads' friction and pushes must resist (``LoadConfig.share_between_pads``);
+  ``carve``: the load check on, the map's free voxels taken out of the hull it weighs
+  (``LoadConfig.carve_free``);
 - ``patchesN`` / ``checksN``: at most N pairs get their pads measured (``max_patch_candidates``)
   / are checked for collisions (``max_candidates``);
 - ``approachesN``: N approach directions tried per pair, evenly about the closing axis
@@ -111,7 +113,7 @@ QUALITY_UNITS: Final[dict[str, str]] = {
 ANTIPODAL_OPTIONS: Final = (
     *("nomap", "noseat", "seataxis", "seatnormals", "seatreferee", "seatbest", "thinlast"),
     "thincap",
-    *("noload", "load", "share"),
+    *("noload", "load", "share", "carve"),
     "loadRHO",
     *("muX", "minwMM", "inconeX", "smoothMM", "fineMM", "tipsMM", "flat", "flatlast"),
     *("flatN", "flatlastN", "edgeDEG", "patchesN", "checksN", "unknownX"),
@@ -135,10 +137,23 @@ def _antipodal_changes(base: AntipodalDetectorConfig, options: str) -> dict[str,
                 f" set; give each option once (valid: {', '.join(ANTIPODAL_OPTIONS)})"
             )
         changes |= change
-    # The swept volume's settings (``swept.NAME``), each set by its own option, in one config.
-    swept = {k.removeprefix("swept."): changes.pop(k) for k in list(changes) if "." in k}
-    if swept:
-        changes["swept"] = dataclasses.replace(base.swept, **swept)
+    # The swept volume's and the load's settings (``swept.NAME``, ``load.NAME``), each set by
+    # its own option, in one config each; a load setting turns the load check on.
+    for group in ("swept", "load"):
+        prefix = f"{group}."
+        keys = [k for k in changes if k.startswith(prefix)]
+        values = {k.removeprefix(prefix): changes.pop(k) for k in keys}
+        if not values:
+            continue
+        changes[group] = dataclasses.replace(getattr(base, group), **values)
+        if group == "load":
+            if changes.get("check_load") is False:
+                raise ConfigError(
+                    "antipodal detector option 'noload' turns off the load check that another"
+                    " option of the name sets; give each setting once (valid:"
+                    f" {', '.join(ANTIPODAL_OPTIONS)})"
+                )
+            changes["check_load"] = True
     return changes
 
 
@@ -162,12 +177,11 @@ def _antipodal_option(base: AntipodalDetectorConfig, option: str) -> dict[str, A
         if option == "load":
             return {"check_load": True}
         if option == "share":
-            load = dataclasses.replace(base.load, share_between_pads=True)
-            return {"check_load": True, "load": load}
+            return {"load.share_between_pads": True}
+        if option == "carve":
+            return {"load.carve_free": True}
         if option.startswith("load"):
-            rho = float(option.removeprefix("load"))
-            load = dataclasses.replace(base.load, density_prior_kg_m3=rho)
-            return {"check_load": True, "load": load}
+            return {"load.density_prior_kg_m3": float(option.removeprefix("load"))}
         if option.startswith("mu"):
             return {"friction_coef": float(option.removeprefix("mu"))}
         if option.startswith("minw"):
