@@ -2,7 +2,7 @@
 
 Usage: python benchmarks/detectors.py [--workers 2] [--seed 0] [--objects report|ycb-other|...]
     [--planners pca,fixed] [--poses 0-9] [--detectors report,antipodal,...] [--out FILE.md]
-    [--rows FILE.csv]
+    [--rows FILE.csv] [--every-grasp]
 
 For each object, spawn pose and planner, one episode is run that never stops at a grasp (PCA: 10
 views; fixed: home + 4), keeping the fused cloud and the map after every view. Each detector is
@@ -37,11 +37,17 @@ when the run is complete).
 
 The referee's two halves are also put side by side: of the found grasps, how many the geometric
 check and the lift test judge alike, and the reasons where they differ.
+
+With ``--every-grasp``, every other grasp of the list the stop was taken from (the detector's
+grasps at that view, best first, up to its ``max_grasps``; the explorer takes the first) is
+judged the same way: the stops whose list holds anywhere bound what any other order of the
+detector's own grasps could do.
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import dataclasses
 import statistics
 import sys
@@ -65,14 +71,14 @@ def _progress(got: list[dict[str, Any]]) -> str:
     )
 
 
-def _episode(job: tuple[str, int, str, int, str, tuple[str, ...]]) -> list[dict[str, Any]]:
+def _episode(job: tuple[str, int, str, int, str, tuple[str, ...], bool]) -> list[dict[str, Any]]:
     from viewgrasp import EpisodeConfig
     from viewgrasp.grasp.base import keeps_last_resort
     from viewgrasp.grasp.registry import make_detector
     from viewgrasp.state_machine import run_episode
-    from viewgrasp.truth.verify import verify_episode
+    from viewgrasp.truth.verify import grasp_holds, rest_placement, verify_episode
 
-    name, pose, planner, seed, robot, detector_names = job
+    name, pose, planner, seed, robot, detector_names, every_grasp = job
     clouds = []
 
     class Keep:
@@ -129,6 +135,10 @@ def _episode(job: tuple[str, int, str, int, str, tuple[str, ...]]) -> list[dict[
                     width_m=grasps[0].width_m,
                     **{k: checked.verification["geometric"].get(k) for k in _GEOMETRIC_KEYS},
                 )
+                if every_grasp:  # the rest of the list the explorer stopped on, judged alike
+                    placed = rest_placement(found)
+                    rest = [grasp_holds(placed, g, seed=seed) for g in grasps[1:]]
+                    row.update(list_size=len(grasps), list_holds=[_holds(row), *rest])
                 break
         row["detect_ms_per_view"] = (time.perf_counter() - t) * 1e3 / max(len(clouds), 1)
         rows.append(row)
@@ -194,9 +204,35 @@ def referee_agreement(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def stop_lists(rows: list[dict[str, Any]]) -> str:
+    """Per detector, of the stops with every grasp of the list judged (``--every-grasp``): how
+    many of the lists hold anywhere, and whether another order of the same list would stop on
+    a holding grasp more often (by the referee's own verdicts: the best any order can do)."""
+    lines = [
+        "| detector | stops | first holds | any of the list holds | another holds, the first"
+        " does not | list sizes (n:count) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for det in dict.fromkeys(r["detector"] for r in rows):
+        judged = [r for r in rows if r["detector"] == det and r.get("list_holds")]
+        if not judged:
+            continue
+        first = sum(r["list_holds"][0] for r in judged)
+        anywhere = sum(any(r["list_holds"]) for r in judged)
+        sizes = sorted({r["list_size"] for r in judged})
+        counts = " ".join(f"{n}:{sum(r['list_size'] == n for r in judged)}" for n in sizes)
+        lines.append(
+            f"| {det} | {len(judged)} | {first} | {anywhere} | {anywhere - first} | {counts} |"
+        )
+    return "\n".join(lines)
+
+
 def _tables(rows: list[dict[str, Any]]) -> str:
     text = summary(rows) + "\n\nThe referee's two halves on the found grasps:\n\n"
-    return text + referee_agreement(rows)
+    text += referee_agreement(rows)
+    if any(r.get("list_holds") for r in rows):
+        text += "\n\nEvery grasp of the list each stop was taken from:\n\n" + stop_lists(rows)
+    return text
 
 
 def _read_rows(path: str) -> list[dict[str, Any]]:
@@ -208,6 +244,10 @@ def _read_rows(path: str) -> list[dict[str, Any]]:
             return int(value) if value else None
         if key in ("verified", "lifted"):
             return {"True": True, "False": False}.get(value)
+        if key == "list_size":
+            return int(value) if value else None
+        if key == "list_holds":  # written as a Python list of booleans
+            return ast.literal_eval(value) if value else None
         return value
 
     with open(path, newline="") as fh:
@@ -230,6 +270,11 @@ def main() -> int:
         help="report, antipodal2, antipodal, antipodal2-OPT[-OPT...] (report,antipodal2,antipodal)",
     )
     parser.add_argument(
+        "--every-grasp",
+        action="store_true",
+        help="also judge every other grasp of the list each stop was taken from",
+    )
+    parser.add_argument(
         "--from-rows",
         default="",
         help="print the tables of earlier --rows files (comma separated), run nothing",
@@ -248,13 +293,15 @@ def main() -> int:
     from viewgrasp.bench.grid import parse_objects
 
     jobs = [
-        (o, p, pl, args.seed, args.robot, detector_names)
+        (o, p, pl, args.seed, args.robot, detector_names, args.every_grasp)
         for o in parse_objects(args.objects)
         for p in poses
         for pl in args.planners.split(",")
     ]
     t0 = time.perf_counter()
     settings = {"seed": args.seed, "robot": args.robot, "detectors": list(detector_names)}
+    if args.every_grasp:
+        settings["every_grasp"] = True
     path = Path(args.rows).with_suffix(".partial.jsonl") if args.rows else None
     found = journal.run_pool(
         path, settings, jobs, _episode,
@@ -286,6 +333,8 @@ def main() -> int:
         keys += ["verified_reason", "lifted_reason", "quality", "width_m", "cone_angle_a_deg"]
         keys += ["cone_angle_b_deg", "pad_angle_a_deg", "pad_angle_b_deg", "seated_width_m"]
         keys += ["last_resort"]
+        if args.every_grasp:
+            keys += ["list_size", "list_holds"]
         with open(args.rows, "w", newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow(keys)

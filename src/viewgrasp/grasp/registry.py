@@ -44,7 +44,8 @@ changed, for ablations and to reproduce results measured with an earlier default
   ``share``: the load check on, and with it the turn of the load across the closing line
   that the pads' friction and pushes must resist (``LoadConfig.share_between_pads``);
   ``carve``: the load check on, the map's free voxels taken out of the hull it weighs
-  (``LoadConfig.carve_free``);
+  (``LoadConfig.carve_free``); ``loadRHO``, ``share`` and ``carve`` combine (``-share-carve``),
+  none of them with ``noload``;
 - ``patchesN`` / ``checksN``: at most N pairs get their pads measured (``max_patch_candidates``)
   / are checked for collisions (``max_candidates``);
 - ``approachesN``: N approach directions tried per pair, evenly about the closing axis
