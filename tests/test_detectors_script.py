@@ -16,9 +16,10 @@ def test_the_last_resort_is_asked_after_the_paths_last_view_as_in_an_episode() -
     # The fork lying flat at pose 0: no pair of the cloud in the fixed path's five views, so
     # the default's grasp is its flat last resort at the last view; the detector without it
     # finds none. The row is what a benchmark episode with the default gives.
-    rows = detectors._episode(
-        ("030_fork", 0, "fixed", 0, "panda", (DEFAULT_DETECTOR, "antipodal2-tips6-smooth10"))
-    )
+    # With every grasp of the stop's list judged (``--every-grasp``), the first one's verdict
+    # is the row's.
+    names = (DEFAULT_DETECTOR, "antipodal2-tips6-smooth10")
+    rows = detectors._episode(("030_fork", 0, "fixed", 0, "panda", names, True))
     default, without = rows
     assert (default["detector"], without["detector"]) == (
         DEFAULT_DETECTOR,
@@ -26,8 +27,23 @@ def test_the_last_resort_is_asked_after_the_paths_last_view_as_in_an_episode() -
     )
     assert (without["views"], without["last_resort"]) == (None, False)
     assert (default["views"], default["last_resort"]) == (5, True)
+    assert "list_holds" not in without
+    assert len(default["list_holds"]) == default["list_size"] >= 1
+    assert default["list_holds"][0] == (default["verified"] and default["lifted"])
     episode = run_episode(object="030_fork", pose=0, planner="fixed", seed=0)
     assert episode.stop_reason == "grasp_found" and episode.views == default["views"]
     assert episode.grasp is not None
     assert episode.grasp["width_m"] == default["width_m"]
     assert "last resort" in episode.stop_detail
+
+
+def test_the_stop_lists_table_counts_the_lists_that_hold_anywhere() -> None:
+    def row(det: str, holds: list[bool] | None) -> dict[str, object]:
+        extra = {} if holds is None else {"list_size": len(holds), "list_holds": holds}
+        return {"detector": det, "planner": "fixed", **extra}
+
+    lists = ([True, False], [False, False, True], [False], None)
+    table = detectors.stop_lists([*(row("d", h) for h in lists), row("e", None)])
+    # Three judged stops: one first holds, two hold somewhere, one only further down its list.
+    assert table.splitlines()[2] == "| d | 3 | 1 | 2 | 1 | 1:1 2:1 3:1 |"
+    assert len(table.splitlines()) == 3  # e has no judged list
