@@ -128,10 +128,10 @@ def estimate_load(
             solid, com = _carve_free(hull, solid, com, volume)
     except QhullError:  # flat or degenerate: trimesh retries with a joggled hull, as before
         try:
-            hull = trimesh.convex.convex_hull(np.vstack([pts, _on_table(pts, table_z_m)]))
+            mesh = trimesh.convex.convex_hull(np.vstack([pts, _on_table(pts, table_z_m)]))
         except Exception:
             return None
-        solid, com = float(hull.volume), np.asarray(hull.center_mass)
+        solid, com = float(mesh.volume), np.asarray(mesh.center_mass)
     if not (np.isfinite(solid) and solid > 0):
         return None
     return LoadEstimate(solid * config.density_prior_kg_m3, com)
