@@ -398,8 +398,9 @@ def test_the_detector_prepares_a_cloud_once_for_detect_and_uncertain_space(
     import copy
     import pickle
 
-    from viewgrasp import AntipodalDetector
+    from viewgrasp import AntipodalDetector, AntipodalDetectorConfig
     from viewgrasp.grasp import antipodal
+    from viewgrasp.grasp.load import LoadConfig
 
     explorer = Explorer(planner="fixed", detector="antipodal")
     explorer.observe(metres(HOME), K, HOME)
@@ -408,9 +409,9 @@ def test_the_detector_prepares_a_cloud_once_for_detect_and_uncertain_space(
     calls: list[int] = []
     real = antipodal.AntipodalDetector._prepare_new
 
-    def counted(self: AntipodalDetector, c: Any) -> Any:
+    def counted(self: AntipodalDetector, c: Any, volume: Any) -> Any:
         calls.append(1)
-        return real(self, c)
+        return real(self, c, volume)
 
     monkeypatch.setattr(antipodal.AntipodalDetector, "_prepare_new", counted)
     detector = AntipodalDetector()
@@ -422,3 +423,15 @@ def test_the_detector_prepares_a_cloud_once_for_detect_and_uncertain_space(
     for twin in (copy.deepcopy(detector), pickle.loads(pickle.dumps(detector))):
         assert twin._last is None
         np.testing.assert_array_equal(twin.uncertain_space(cloud, grid), fresh)
+    # The load weighs the cloud alone, so another map of the same cloud is not prepared again;
+    # with ``carve_free`` the load asks the map, and another map is.
+    detector.detect(cloud, grid)
+    calls.clear()
+    detector.uncertain_space(cloud, box_map(HOME).grid())
+    assert calls == []
+    carving = AntipodalDetector(AntipodalDetectorConfig(load=LoadConfig(carve_free=True)))
+    carving.detect(cloud, grid)
+    carving.uncertain_space(cloud, grid)
+    assert len(calls) == 1
+    carving.uncertain_space(cloud, box_map(HOME).grid())
+    assert len(calls) == 2
