@@ -163,17 +163,18 @@ def _l_shape_points(spacing_m: float = 0.003) -> tuple[np.ndarray, Boxes]:
     return np.vstack(pts), boxes
 
 
-def _map_of(boxes: Boxes, seen_free: bool) -> VoxelGrid:
-    """A 4 mm map over the L: voxels inside a box occupied, the rest free (``seen_free``) or
-    unseen."""
+def _map_of(
+    boxes: Boxes, seen_free: bool, origin: tuple[float, float, float] = (0.17, -0.03, -0.004)
+) -> VoxelGrid:
+    """A 4 mm map of 48^3 voxels from ``origin`` (by default over the whole L): voxels inside a
+    box occupied, the rest free (``seen_free``) or unseen."""
     voxel, n = 0.004, 48
-    origin = np.array([0.17, -0.03, -0.004])
-    centres = origin + (np.stack(np.indices((n, n, n)), axis=-1) + 0.5) * voxel
+    centres = np.array(origin) + (np.stack(np.indices((n, n, n)), axis=-1) + 0.5) * voxel
     inside = np.zeros((n, n, n), dtype=bool)
     for lo, hi in boxes:
         inside |= np.all((centres >= lo) & (centres <= hi), axis=-1)
     sdf = np.where(inside, -0.002, 0.02 if seen_free else np.nan).astype(np.float32)
-    return VoxelGrid(origin, voxel, sdf, free_margin_m=0.0)
+    return VoxelGrid(np.array(origin), voxel, sdf, free_margin_m=0.0)
 
 
 def test_the_free_space_the_map_has_seen_is_carved_out_of_the_hull() -> None:
@@ -182,7 +183,7 @@ def test_the_free_space_the_map_has_seen_is_carved_out_of_the_hull() -> None:
     com = sum(float(np.prod(hi - lo)) * (lo + hi) / 2 for lo, hi in boxes) / volume
     cfg = LoadConfig(density_prior_kg_m3=1000.0, carve_free=True)
     hull = estimate_load(pts, 0.0, LoadConfig(density_prior_kg_m3=1000.0))
-    carved = estimate_load(pts, 0.0, cfg, _map_of(boxes, seen_free=True))
+    carved = estimate_load(pts, 0.0, cfg, grid=_map_of(boxes, seen_free=True))
     assert hull is not None and carved is not None
     # The hull fills the L's corner triangle: about twice the L's volume.
     assert hull.mass_kg > 1.8 * 1000.0 * volume
@@ -190,9 +191,23 @@ def test_the_free_space_the_map_has_seen_is_carved_out_of_the_hull() -> None:
     assert np.linalg.norm(carved.com_world - com) < 0.004 < np.linalg.norm(hull.com_world - com)
     # Nothing seen free, or no map, or the option off: the hull, to the bit.
     for load in (
-        estimate_load(pts, 0.0, cfg, _map_of(boxes, seen_free=False)),
+        estimate_load(pts, 0.0, cfg, grid=_map_of(boxes, seen_free=False)),
         estimate_load(pts, 0.0, cfg),
-        estimate_load(pts, 0.0, LoadConfig(density_prior_kg_m3=1000.0), _map_of(boxes, True)),
+        estimate_load(pts, 0.0, LoadConfig(density_prior_kg_m3=1000.0), grid=_map_of(boxes, True)),
     ):
         assert load is not None and load.mass_kg == hull.mass_kg
         np.testing.assert_array_equal(load.com_world, hull.com_world)
+
+
+def test_carving_takes_out_only_what_the_map_covers_and_keeps_the_hull_where_all_is_free() -> None:
+    pts, boxes = _l_shape_points()
+    cfg = LoadConfig(density_prior_kg_m3=1000.0, carve_free=True)
+    hull = estimate_load(pts, 0.0, LoadConfig(density_prior_kg_m3=1000.0))
+    whole = estimate_load(pts, 0.0, cfg, grid=_map_of(boxes, seen_free=True))
+    # A map whose cube starts at x = 0.26 covers the far half of the bar only: less is carved.
+    part = estimate_load(pts, 0.0, cfg, grid=_map_of(boxes, True, origin=(0.26, -0.03, -0.004)))
+    assert hull is not None and whole is not None and part is not None
+    assert whole.mass_kg < part.mass_kg < hull.mass_kg
+    # A map that has seen every voxel free does not hold the object: the hull, not nothing.
+    empty = estimate_load(pts, 0.0, cfg, grid=_map_of([], seen_free=True))
+    assert empty is not None and empty.mass_kg == hull.mass_kg

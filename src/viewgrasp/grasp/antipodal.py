@@ -505,7 +505,7 @@ class AntipodalDetector:
         # A surface crossing a voxel of edge l holds ~(l / h)^2 points spaced h apart.
         spacing = self.config.leaf_m / math.sqrt(len(pts) / len(down))
         cfg = self.config
-        load = estimate_load(down, cfg.table_z_m, cfg.load, volume) if cfg.check_load else None
+        load = estimate_load(down, cfg.table_z_m, cfg.load, grid=volume) if cfg.check_load else None
         for array in (pts, vps, down, down_vps, smooth, voxel_of):
             array.setflags(write=False)  # shared by the calls on this cloud (``_prepare``)
         fine = None

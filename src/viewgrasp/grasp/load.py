@@ -11,6 +11,7 @@ What the explorer may know is what it has seen, so the object is estimated from 
 - **volume and centre of mass**: the convex hull of the seen points and of their footprint on the
   table (the object rests on it), a solid of uniform density. Unseen sides are filled in by the
   hull; hollow objects are over-estimated (a cup is its hull of air), which errs towards caution.
+  With ``carve_free`` (an option) the share of the hull the map has seen free is taken out.
 - **mass**: that volume times ``density_prior_kg_m3``, a cautious prior over household objects:
   YCB's published masses over their meshes' hull volumes (61 objects with a published mass;
   ``sim/masses.py`` for the source) have median 361 kg/m^3, 75th percentile 780 and 90th 977;
@@ -112,10 +113,11 @@ def estimate_load(
     points_world: FloatArray,
     table_z_m: float,
     config: LoadConfig,
-    volume: VoxelGrid | None = None,
+    *,
+    grid: VoxelGrid | None = None,
 ) -> LoadEstimate | None:
     """The mass and centre of mass of the hull of (N, 3) seen points and their footprint on the
-    table, less the map's free voxels inside it with ``config.carve_free`` and a map (``volume``);
+    table, less what the map (``grid``) has seen free inside it with ``config.carve_free``;
     None when the points span no volume (fewer than 4, or all in one plane)."""
     pts = np.asarray(points_world, dtype=np.float64).reshape(-1, 3)
     pts = pts[np.all(np.isfinite(pts), axis=1)]
@@ -124,8 +126,8 @@ def estimate_load(
     try:
         hull = _hull(pts, table_z_m)
         solid, com = _hull_volume_com(hull)
-        if config.carve_free and volume is not None:
-            solid, com = _carve_free(hull, solid, com, volume)
+        if config.carve_free and grid is not None:
+            solid, com = _carve_free(hull, solid, com, grid)
     except QhullError:  # flat or degenerate: trimesh retries with a joggled hull, as before
         try:
             mesh = trimesh.convex.convex_hull(np.vstack([pts, _on_table(pts, table_z_m)]))
@@ -179,27 +181,28 @@ def _hull_volume_com(hull: ConvexHull) -> tuple[float, FloatArray]:
 
 
 def _carve_free(
-    hull: ConvexHull, solid_m3: float, com_world: FloatArray, volume: VoxelGrid
+    hull: ConvexHull, solid_m3: float, com_world: FloatArray, grid: VoxelGrid
 ) -> tuple[float, FloatArray]:
-    """The hull's volume and centroid less the map's ``FREE`` voxels whose centres lie inside
-    it (``carve_free``); unchanged when nothing would be left (a map that does not hold the
-    object)."""
-    lo = np.floor((hull.min_bound - volume.origin_world) / volume.voxel_m).astype(np.int64)
-    hi = np.ceil((hull.max_bound - volume.origin_world) / volume.voxel_m).astype(np.int64)
-    shape = np.array(volume.states.shape)
-    lo, hi = np.clip(lo, 0, shape), np.clip(hi, 0, shape)
-    box = volume.states[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
-    free = np.argwhere(box == FREE)
-    if not len(free):
-        return solid_m3, com_world
-    centres = volume.origin_world + (free + lo + 0.5) * volume.voxel_m
+    """The hull's volume and centroid less the share of it the map has seen free
+    (``carve_free``): each map voxel whose centre lies inside the hull stands for an equal part
+    of the hull's volume, and the ``FREE`` ones are taken out (a share, so the result does not
+    jump with the voxel size at the hull's faces; centres beyond the map's cube are not free).
+    Unchanged where no voxel centre lies inside, or every one is free (a map that does not hold
+    the object: the hull, the cautious answer)."""
+    # The map's lattice over the hull's bounding box, beyond the map's cube too (not free there).
+    lo = np.floor((hull.min_bound - grid.origin_world) / grid.voxel_m).astype(np.int64)
+    hi = np.ceil((hull.max_bound - grid.origin_world) / grid.voxel_m).astype(np.int64)
+    cells = np.argwhere(np.ones(tuple(hi - lo), dtype=bool))
+    centres = grid.origin_world + (cells + lo + 0.5) * grid.voxel_m
     # Qhull's facets: unit outward normal n and offset d, n . x + d <= 0 inside.
     inside = np.all(centres @ hull.equations[:, :3].T + hull.equations[:, 3] <= 0.0, axis=1)
-    carved = float(inside.sum()) * volume.voxel_m**3
-    left = solid_m3 - carved
-    if not left > 0.0:
+    free = inside & (grid.query(centres) == FREE)
+    n_inside, n_free = int(inside.sum()), int(free.sum())
+    if n_free == 0 or n_free == n_inside:
         return solid_m3, com_world
-    com = (solid_m3 * com_world - volume.voxel_m**3 * centres[inside].sum(axis=0)) / left
+    part_m3 = solid_m3 / n_inside
+    left = solid_m3 - n_free * part_m3
+    com = (solid_m3 * com_world - part_m3 * centres[free].sum(axis=0)) / left
     return left, com
 
 
