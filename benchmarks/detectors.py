@@ -76,7 +76,7 @@ def _episode(job: tuple[str, int, str, int, str, tuple[str, ...], bool]) -> list
     from viewgrasp.grasp.base import keeps_last_resort
     from viewgrasp.grasp.registry import make_detector
     from viewgrasp.state_machine import run_episode
-    from viewgrasp.truth.verify import grasp_holds, rest_placement, verify_episode
+    from viewgrasp.truth.verify import verify_episode
 
     name, pose, planner, seed, robot, detector_names, every_grasp = job
     clouds = []
@@ -108,6 +108,7 @@ def _episode(job: tuple[str, int, str, int, str, tuple[str, ...], bool]) -> list
             "last_resort": False,
         }
         t = time.perf_counter()
+        stop_list: list[Any] = []
         for view, (cloud, volume) in enumerate(clouds, 1):
             grasps = detector.detect(cloud, volume)
             if (
@@ -135,12 +136,16 @@ def _episode(job: tuple[str, int, str, int, str, tuple[str, ...], bool]) -> list
                     width_m=grasps[0].width_m,
                     **{k: checked.verification["geometric"].get(k) for k in _GEOMETRIC_KEYS},
                 )
-                if every_grasp:  # the rest of the list the explorer stopped on, judged alike
-                    placed = rest_placement(found)
-                    rest = [grasp_holds(placed, g, seed=seed) for g in grasps[1:]]
-                    row.update(list_size=len(grasps), list_holds=[_holds(row), *rest])
+                stop_list = grasps
                 break
         row["detect_ms_per_view"] = (time.perf_counter() - t) * 1e3 / max(len(clouds), 1)
+        if every_grasp and stop_list:  # the rest of the list the stop was taken from, alike
+            rest = [
+                verify_episode(dataclasses.replace(result, grasp=g.to_dict(), views=row["views"]))
+                for g in stop_list[1:]
+            ]
+            holds = [bool(c.grasp_verified) and bool(c.grasp_lifted) for c in rest]
+            row.update(list_size=len(stop_list), list_holds=[_holds(row), *holds])
         rows.append(row)
     return rows
 

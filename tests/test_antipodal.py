@@ -548,10 +548,11 @@ def test_the_two_antipodal_presets_and_their_options() -> None:
     assert both.check_load and both.load == dataclasses.replace(
         second.load, share_between_pads=True, carve_free=True, density_prior_kg_m3=600.0
     )
-    with pytest.raises(ConfigError, match="'noload' turns off the load check"):
-        make_detector("antipodal2-noload-carve")
+    for both_ways in ("antipodal2-noload-carve", "antipodal2-carve-noload"):
+        with pytest.raises(ConfigError, match="'noload' turns off the load check that 'carve'"):
+            make_detector(both_ways)
     # Each option once: two that set the same setting are refused, naming the option.
-    twice_each = ("antipodal2-incone0.5-incone0.6", "antipodal2-noload-load600")
+    twice_each = ("antipodal2-incone0.5-incone0.6", "antipodal2-load600-load700")
     for twice in (*twice_each, "antipodal-seataxis-seatnormals"):
         with pytest.raises(ConfigError, match="once"):
             make_detector(twice)

@@ -28,8 +28,13 @@ def test_the_last_resort_is_asked_after_the_paths_last_view_as_in_an_episode() -
     assert (without["views"], without["last_resort"]) == (None, False)
     assert (default["views"], default["last_resort"]) == (5, True)
     assert "list_holds" not in without
-    assert len(default["list_holds"]) == default["list_size"] >= 1
-    assert default["list_holds"][0] == (default["verified"] and default["lifted"])
+    # The fork's last resort lists five flat pairs, each of which holds (runs/stop_lists.csv).
+    assert (default["list_size"], default["list_holds"]) == (5, [True] * 5)
+    # Without --every-grasp, the row is the same but for the list.
+    alone = detectors._episode(("030_fork", 0, "fixed", 0, "panda", names[:1], False))[0]
+    assert "list_holds" not in alone
+    same = ("views", "verified", "lifted", "verified_reason", "lifted_reason", "width_m")
+    assert [alone[k] for k in same] == [default[k] for k in same]
     episode = run_episode(object="030_fork", pose=0, planner="fixed", seed=0)
     assert episode.stop_reason == "grasp_found" and episode.views == default["views"]
     assert episode.grasp is not None

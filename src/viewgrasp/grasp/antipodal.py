@@ -522,12 +522,15 @@ class AntipodalDetector:
             pts, vps, down, down_vps, smooth, voxel_of, spacing, load, fine=fine, normals=nrm
         )
 
-    def candidates(self, cloud: FusedCloud) -> AntipodalCandidates:
-        """Pairs passing the friction-cone and patch tests, by quality (no collision check).
+    def candidates(
+        self, cloud: FusedCloud, volume: VoxelGrid | None = None
+    ) -> AntipodalCandidates:
+        """Pairs passing the friction-cone and patch tests, by quality (no collision check; the
+        map, ``volume``, only weighs in the load check with ``LoadConfig.carve_free``).
 
         Non-finite points are dropped; fewer than ``MIN_POINTS`` points give no candidate.
         """
-        prep = self._prepare(cloud)
+        prep = self._prepare(cloud, volume)
         return _empty_candidates() if prep is None else self._all_candidates(prep)[0]
 
     def _all_candidates(self, prep: _Prepared) -> tuple[AntipodalCandidates, npt.NDArray[np.bool_]]:

@@ -130,6 +130,7 @@ def base_detector(name: str) -> str:
 def _antipodal_changes(base: AntipodalDetectorConfig, options: str) -> dict[str, Any]:
     """``AntipodalDetectorConfig`` fields set by the ``-`` separated options of a name."""
     changes: dict[str, Any] = {}
+    needs_load = ""  # an option that sets the load check's settings, which turns it on
     for option in options.split("-"):
         change = _antipodal_option(base, option)
         if change.keys() & changes.keys():
@@ -137,6 +138,8 @@ def _antipodal_changes(base: AntipodalDetectorConfig, options: str) -> dict[str,
                 f"antipodal detector option '{option}' sets what an earlier option of the name"
                 f" set; give each option once (valid: {', '.join(ANTIPODAL_OPTIONS)})"
             )
+        if any(k.startswith("load.") for k in change):
+            needs_load = needs_load or option
         changes |= change
     # The swept volume's and the load's settings (``swept.NAME``, ``load.NAME``), each set by
     # its own option, in one config each; a load setting turns the load check on.
@@ -150,9 +153,8 @@ def _antipodal_changes(base: AntipodalDetectorConfig, options: str) -> dict[str,
         if group == "load":
             if changes.get("check_load") is False:
                 raise ConfigError(
-                    "antipodal detector option 'noload' turns off the load check that another"
-                    " option of the name sets; give each setting once (valid:"
-                    f" {', '.join(ANTIPODAL_OPTIONS)})"
+                    f"antipodal detector option 'noload' turns off the load check that"
+                    f" '{needs_load}' sets; give one of the two"
                 )
             changes["check_load"] = True
     return changes
