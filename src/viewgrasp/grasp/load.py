@@ -75,10 +75,10 @@ class LoadConfig:
         pad_extent_m: a pad's extent across that axis, [m] (by default the hand's
             ``GripperSpec.pad_length_m``, 17.7 mm; its width is 17.4): each pad's push can move
             half of it.
-        carve_free: with a map, the hull's voxels the map has seen free (air between a toy
-            airplane's wings, inside a cup seen from above, under a clamp's frame) are taken out
-            of its volume and centre of mass: only what may be solid, seen surface or unseen
-            space, is counted.
+        carve_free: with a map, the share of the hull the map has seen free (air between a
+            toy airplane's wings, inside a cup seen from above, under a clamp's frame) is taken
+            out of its volume and centre of mass (``_carve_free``): only what may be solid, seen
+            surface or unseen space, is counted.
     """
 
     density_prior_kg_m3: float = 800.0
