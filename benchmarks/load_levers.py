@@ -31,7 +31,13 @@ def main() -> int:
 
     import trimesh
 
-    from viewgrasp.grasp.load import GRAVITY_M_S2, LoadConfig, estimate_load
+    from viewgrasp.grasp.load import (
+        GRAVITY_M_S2,
+        LoadConfig,
+        estimate_load,
+        lever_about_closing_m,
+        offset_along_closing_m,
+    )
     from viewgrasp.sim.masses import known_mass_kg
     from viewgrasp.sim.objects import resolve_object
 
@@ -63,11 +69,11 @@ def main() -> int:
         load = estimate_load(points, 0.0, load_cfg)
         grasp = doc["grasp"]
         a, b = np.array(grasp["contact_a_world"]), np.array(grasp["contact_b_world"])
-        y = (b - a) / np.linalg.norm(b - a)
-        arm = com_true - (a + b) / 2.0
-        twist = mass_true * accel * abs(y[0] * arm[1] - y[1] * arm[0])
-        level = float(np.hypot(y[0], y[1]))
-        offset = abs(arm[0] * y[0] + arm[1] * y[1]) / level if level > 1e-9 else float("nan")
+        y = ((b - a) / np.linalg.norm(b - a))[None, :]
+        arm = (com_true - (a + b) / 2.0)[None, :]
+        twist = mass_true * accel * float(lever_about_closing_m(arm, y)[0])
+        level = np.hypot(y[:, 0], y[:, 1])
+        offset = float(offset_along_closing_m(arm, y, level)[0]) if level[0] > 1e-9 else np.nan
         lift = (doc.get("verification") or {}).get("lifted_reason", "-")
         est_mass = load.mass_kg if load is not None else float("nan")
         error = np.linalg.norm(load.com_world - com_true) if load is not None else float("nan")

@@ -217,9 +217,8 @@ def load_ok(
     ``widths_m`` (K,), the distance between the contacts, for ``share_between_pads``."""
     force = load.mass_kg * (GRAVITY_M_S2 + config.carry_acceleration_m_s2)
     arm = load.com_world - np.asarray(centres_world, dtype=np.float64).reshape(-1, 3)
-    # y . (arm x -z) = -(y_x arm_y - y_y arm_x)
     y = np.asarray(closing_world, dtype=np.float64).reshape(-1, 3)
-    lever = np.abs(y[:, 0] * arm[:, 1] - y[:, 1] * arm[:, 0])
+    lever = lever_about_closing_m(arm, y)
     carried = force <= 2.0 * config.friction_coef * config.grip_force_n
     ok = (force * lever <= config.grip_torque_nm) & carried
     if config.share_between_pads:
@@ -228,6 +227,21 @@ def load_ok(
         widths = np.asarray(widths_m, dtype=np.float64)
         ok &= _turn_across_line_resisted(force, arm, y, widths, config)
     return ok
+
+
+def lever_about_closing_m(arm_world: FloatArray, y_world: FloatArray) -> FloatArray:
+    """(K,) the lever of the weight about the closing axis, [m]: ``|y . (arm x -z)|`` for (K, 3)
+    arms from the grasp centres to the centre of mass and (K, 3) unit closing axes."""
+    # y . (arm x -z) = -(y_x arm_y - y_y arm_x)
+    return np.abs(y_world[:, 0] * arm_world[:, 1] - y_world[:, 1] * arm_world[:, 0])
+
+
+def offset_along_closing_m(
+    arm_world: FloatArray, y_world: FloatArray, horizontal: FloatArray
+) -> FloatArray:
+    """(K,) the centre of mass's horizontal offset along the closing line, [m], for (K, 3) arms
+    and unit closing axes whose horizontal parts have length ``horizontal`` (> 0)."""
+    return np.abs(arm_world[:, 0] * y_world[:, 0] + arm_world[:, 1] * y_world[:, 1]) / horizontal
 
 
 #: Closing axes whose horizontal part is shorter than this (within 60 deg of vertical) put one
@@ -251,7 +265,7 @@ def _turn_across_line_resisted(
     # The centre of mass's horizontal offset d along the closing line, the pads' horizontal
     # distance s apart: the moment W d against the pads' vertical friction forces (f_b - f_a)
     # s / 2, with f_a + f_b = W and each at most mu F, and their pushes' shift.
-    offset = np.abs(arm_world[:, 0] * y_world[:, 0] + arm_world[:, 1] * y_world[:, 1]) / safe
+    offset = offset_along_closing_m(arm_world, y_world, safe)
     mu_f = config.friction_coef * config.grip_force_n
     friction_nm = (2.0 * mu_f - force_n) * widths_m * safe / 2.0
     pushes_nm = config.grip_force_n * config.pad_extent_m
