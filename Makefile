@@ -59,7 +59,7 @@ bench: $(STAMP)
 # 2026-12-24, at commit b34c9a4; with antipodal2-tips6 at
 # commit c6efaf0; with antipodal2 at commit baefc35; with antipodal at commit 8563070, with
 # that commit's docs/detectors/feasible_ycb_other.csv).
-PLANNERS ?= fixed,random,info_gain,heuristic3d,grasp_driven,pca_across,info_gain_nocost,pca_across_driven,info_gain_oa
+PLANNERS ?= fixed,random,info_gain,heuristic3d,grasp_driven,pca_across,info_gain_nocost,pca_across_driven,info_gain_oa,fixed_driven,fixed_random
 PLANNER_DETECTOR ?= antipodal2-tips6-smooth10-flatlast8-edge20-thinlast-patches256
 PLANNER_FEASIBILITY ?= docs/detectors/feasible_ycb_other_search.csv
 planners: $(STAMP)

@@ -816,13 +816,56 @@ def test_a_chain_takes_the_first_planners_views_then_the_seconds_for_good() -> N
     assert decided == [("a", None), ("a", None)] + [("b", 3)] * 4
     assert first.asked == 3 and then.asked == 4
     assert not chain.wants_uncertain_space
-    registered = make_planner("pca_across_driven")
-    assert registered.wants_uncertain_space  # type: ignore[attr-defined]  # grasp_driven's
+    from viewgrasp.planners import GraspDrivenPlanner, PcaAcrossPlanner, RandomPlanner
+
+    chains = (("pca_across_driven", PcaAcrossPlanner), ("fixed_driven", FixedPlanner))
+    for name, first_kind in chains:
+        registered = make_planner(name)
+        assert isinstance(registered, ChainedPlanner) and registered.name == name
+        assert isinstance(registered.first, first_kind)
+        assert isinstance(registered.then, GraspDrivenPlanner)
+        assert registered.wants_uncertain_space  # grasp_driven's
+    control = make_planner("fixed_random", seed=4)
+    assert isinstance(control, ChainedPlanner) and isinstance(control.then, RandomPlanner)
+    assert not control.wants_uncertain_space
+
+
+def test_fixed_driven_takes_fixeds_views_then_grasp_driven_s() -> None:
+    # On the box seen from +x: the chain's first decisions are fixed's, view for view, and
+    # once fixed has given up, grasp_driven's on the same state.
+    import dataclasses
+
+    from viewgrasp.planners import ChainedPlanner
+
+    points, _ = _box_seen_from_plus_x()
+    grid = _box_seen_from_plus_x_and_above()
+    chain, fixed = make_planner("fixed_driven"), make_planner("fixed")
+    assert isinstance(chain, ChainedPlanner)
+    eye, visited = np.array([0.8, 0.0, 0.3]), []
+    for view in range(1, 8):
+        state = dataclasses.replace(make_state(points, eye, visited, view), volume=grid)
+        decision = chain.next_view(state)
+        alone = fixed.next_view(state)
+        if alone.T_world_cam is not None:
+            assert decision.info["decided_by"] == "fixed"
+            np.testing.assert_array_equal(decision.T_world_cam, alone.T_world_cam)
+        else:
+            assert decision.info["decided_by"] == "grasp_driven"
+            expected = make_planner("grasp_driven").next_view(state)
+            if expected.T_world_cam is None:
+                assert decision.T_world_cam is None
+                break
+            np.testing.assert_array_equal(decision.T_world_cam, expected.T_world_cam)
+        assert decision.T_world_cam is not None
+        visited.append(eye)
+        eye = decision.T_world_cam[:3, 3]
+    assert chain._switched_at_view is not None  # fixed's four views ran out
 
 
 def test_make_planner_by_name() -> None:
     names = {"pca", "fixed", "random", "info_gain", "info_gain_nocost", "heuristic3d"}
-    names |= {"grasp_driven", "pca_across", "info_gain_oa"}
+    names |= {"grasp_driven", "pca_across", "info_gain_oa", "pca_across_driven", "fixed_driven"}
+    names |= {"fixed_random"}
     assert set(PLANNERS) >= names
     assert isinstance(make_planner("pca"), PcaPlanner)
     assert isinstance(make_planner("fixed"), FixedPlanner)

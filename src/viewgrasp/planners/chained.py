@@ -5,8 +5,9 @@
 detector, 278 of ``pca_across``'s 730 episodes on the unnamed YCB objects and 299 of ``fixed``'s
 ended so. A chain keeps the first planner's views, which find most holding grasps in the
 fewest views, and goes on with the second's where the first has nothing left: ``pca_across``
-then ``grasp_driven``, which looks at the unknown space the detector's leading candidates still
-need (``pca_across_driven`` in the registry).
+or ``fixed`` then ``grasp_driven``, which looks at the unknown space the detector's leading
+candidates still need (``pca_across_driven`` and ``fixed_driven`` in the registry; ``fixed``
+then ``random``, ``fixed_random``, is the control: more views, not chosen for the grasps).
 
 The first planner decides from every state until it gives up once; from then on the second
 decides. The second's uncertain space (``wants_uncertain_space``) is asked for at every view,

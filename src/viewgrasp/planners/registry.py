@@ -38,6 +38,15 @@ PLANNERS: Final[dict[str, Callable[[ViewSphere, int], Planner]]] = {
     "pca_across_driven": lambda sphere, seed: ChainedPlanner(
         PcaAcrossPlanner(sphere=sphere), GraspDrivenPlanner(sphere=sphere), "pca_across_driven"
     ),
+    # The report's four views, then grasp_driven's (planners/chained.py).
+    "fixed_driven": lambda sphere, seed: ChainedPlanner(
+        FixedPlanner(sphere=sphere), GraspDrivenPlanner(sphere=sphere), "fixed_driven"
+    ),
+    # The report's four views, then random's: the control for fixed_driven (is it the views
+    # grasp_driven chooses, or only that there are more?).
+    "fixed_random": lambda sphere, seed: ChainedPlanner(
+        FixedPlanner(sphere=sphere), RandomPlanner(sphere=sphere, seed=seed), "fixed_random"
+    ),
 }
 
 
