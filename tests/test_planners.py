@@ -826,7 +826,9 @@ def test_a_chain_takes_the_first_planners_views_then_the_seconds_for_good() -> N
         assert isinstance(registered.then, GraspDrivenPlanner)
         assert registered.wants_uncertain_space  # grasp_driven's
     control = make_planner("fixed_random", seed=4)
-    assert isinstance(control, ChainedPlanner) and isinstance(control.then, RandomPlanner)
+    assert isinstance(control, ChainedPlanner) and control.name == "fixed_random"
+    assert isinstance(control.first, FixedPlanner) and isinstance(control.then, RandomPlanner)
+    assert control.then.seed == 4  # the episode's seed reaches the random views
     assert not control.wants_uncertain_space
 
 

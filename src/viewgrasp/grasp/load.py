@@ -240,7 +240,9 @@ def offset_along_closing_m(
     arm_world: FloatArray, y_world: FloatArray, horizontal: FloatArray
 ) -> FloatArray:
     """(K,) the centre of mass's horizontal offset along the closing line, [m], for (K, 3) arms
-    and unit closing axes whose horizontal parts have length ``horizontal`` (> 0)."""
+    and unit closing axes: the arm's horizontal part along the axis's, divided by ``horizontal``
+    (> 0), the length of the axis's horizontal part (a caller may pass a placeholder where the
+    axis is near vertical and mask those rows)."""
     return np.abs(arm_world[:, 0] * y_world[:, 0] + arm_world[:, 1] * y_world[:, 1]) / horizontal
 
 

@@ -3,8 +3,8 @@
 ``pca_across`` and ``fixed`` have four views to offer and then give up, which ends the episode
 (``planner_gave_up``) while views are left under the view limit: with the previous default
 detector, 278 of ``pca_across``'s 730 episodes on the unnamed YCB objects and 299 of ``fixed``'s
-ended so. A chain keeps the first planner's views, which find most holding grasps in the
-fewest views, and goes on with the second's where the first has nothing left: ``pca_across``
+ended so. A chain keeps the first planner's views, which find most of the holding grasps
+early, and goes on with the second's where the first has nothing left: ``pca_across``
 or ``fixed`` then ``grasp_driven``, which looks at the unknown space the detector's leading
 candidates still need (``pca_across_driven`` and ``fixed_driven`` in the registry; ``fixed``
 then ``random``, ``fixed_random``, is the control: more views, not chosen for the grasps).
