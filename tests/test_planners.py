@@ -793,7 +793,13 @@ def test_pca_across_looks_from_both_ends_of_the_narrow_axis_then_gives_up() -> N
 def test_a_chain_takes_the_first_planners_views_then_the_seconds_for_good() -> None:
     # A first planner that gives up at its third decision (and would go on after, if asked):
     # the chain switches there, records where, and never asks the first planner again.
-    from viewgrasp.planners import ChainedPlanner, PlannerDecision
+    from viewgrasp.planners import (
+        ChainedPlanner,
+        GraspDrivenPlanner,
+        PcaAcrossPlanner,
+        PlannerDecision,
+        RandomPlanner,
+    )
 
     class Counting:
         def __init__(self, name: str, give_up_at: int | None) -> None:
@@ -816,8 +822,6 @@ def test_a_chain_takes_the_first_planners_views_then_the_seconds_for_good() -> N
     assert decided == [("a", None), ("a", None)] + [("b", 3)] * 4
     assert first.asked == 3 and then.asked == 4
     assert not chain.wants_uncertain_space
-    from viewgrasp.planners import GraspDrivenPlanner, PcaAcrossPlanner, RandomPlanner
-
     chains = (("pca_across_driven", PcaAcrossPlanner), ("fixed_driven", FixedPlanner))
     for name, first_kind in chains:
         registered = make_planner(name)
