@@ -6,8 +6,9 @@
 Runs fixed-path episodes (the arm, a detector that never reports a grasp, so every view is
 planned from) and keeps each view's exploration state: fused cloud, map, views so far. Every
 planner then decides from every state, timed; ``grasp_driven``'s time includes ``antipodal``'s
-``uncertain_space`` that the explorer computes for it, after the view's detection (untimed, as
-in an episode, where it is the grasp stage's time) has prepared the same cloud. Prints the
+``uncertain_space`` that the explorer computes for it when it reads it (a chain's first
+planner's views do not), after the view's detection (untimed, as in an episode, where it is the
+grasp stage's time) has prepared the same cloud. Prints the
 median and p90 [ms] per planner, and the ratio to ``fixed`` (timings are noisy here; compare
 within one run).
 """
@@ -74,10 +75,12 @@ def main() -> int:
             if wants_uncertain:
                 # As in an episode: the view's detection has prepared this cloud already.
                 detector.detect(state.fused, state.volume)
+            if wants_uncertain:  # as the explorer does: computed when the planner reads it
+                state = dataclasses.replace(
+                    state,
+                    uncertain_source=lambda s=state: detector.uncertain_space(s.fused, s.volume),  # type: ignore[attr-defined]
+                )
             t = time.perf_counter()
-            if wants_uncertain:
-                uncertain = detector.uncertain_space(state.fused, state.volume)  # type: ignore[attr-defined]
-                state = dataclasses.replace(state, uncertain_world=uncertain)
             planner.next_view(state)
             times.append((time.perf_counter() - t) * 1e3)
         medians[planner_name] = statistics.median(times)

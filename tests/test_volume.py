@@ -389,6 +389,48 @@ def test_the_uncertain_space_of_the_box_seen_from_above() -> None:
     assert step.planner_info["gain_kind"] == "grasp"
 
 
+def test_a_chain_asks_for_the_uncertain_space_only_from_its_second_planners_views() -> None:
+    """``fixed_driven``'s second planner wants the uncertain space, its first does not: the
+    explorer computes it (and records ``GRASP_UNCERTAINTY``) only on the views grasp_driven
+    decides, once each, and grasp_driven decides as it does with the space given outright."""
+    from viewgrasp import AntipodalDetector
+    from viewgrasp.planners import ChainedPlanner, GraspDrivenPlanner, make_planner
+    from viewgrasp.planners.base import ExplorationState
+
+    class NoGrasp(AntipodalDetector):
+        def detect(self, cloud: Any, volume: Any = None) -> list[Any]:
+            super().detect(cloud, volume)  # prepares the cloud, as in an episode
+            return []
+
+    seen: list[ExplorationState] = []
+
+    class Keeping(GraspDrivenPlanner):
+        def next_view(self, state: ExplorationState) -> Any:
+            seen.append(state)
+            return super().next_view(state)
+
+    chain = make_planner("fixed_driven")
+    assert isinstance(chain, ChainedPlanner)
+    chain = dataclasses.replace(chain, then=Keeping())
+    explorer = Explorer(planner=chain, detector=NoGrasp())
+    asked = []
+    for _ in range(7):  # the home view again and again: the space under the top stays unknown
+        step = explorer.observe(metres(HOME), K, HOME)
+        assert step.stop_reason is None, step.stop_detail
+        stages = [s.state for s in step.stages]
+        asked.append((step.planner_info["decided_by"], stages.count("GRASP_UNCERTAINTY")))
+    switch = [view for view, (by, _) in enumerate(asked, start=1) if by == "grasp_driven"][0]
+    assert switch > 1
+    assert asked == [("fixed", 0)] * (switch - 1) + [("grasp_driven", 1)] * (len(asked) - switch + 1)
+    # The last state's uncertain space, given outright, gives the same decision.
+    last = seen[-1]
+    given = dataclasses.replace(last, uncertain_world=last.uncertain_space_world())
+    assert given.uncertain_world is not None and len(given.uncertain_world) > 0
+    a, b = GraspDrivenPlanner().next_view(given), GraspDrivenPlanner().next_view(last)
+    assert a.T_world_cam is not None and b.T_world_cam is not None
+    np.testing.assert_array_equal(a.T_world_cam, b.T_world_cam)
+
+
 def test_the_detector_prepares_a_cloud_once_for_detect_and_uncertain_space(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:

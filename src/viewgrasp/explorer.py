@@ -32,6 +32,7 @@ import contextlib
 import inspect
 import time
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Final, Literal
 
@@ -615,6 +616,22 @@ class Explorer:
                 return i
         return None
 
+    def _uncertain_source(
+        self, detector: UncertainSpace, grid: VoxelGrid | None, stages: list[Stage]
+    ) -> Callable[[], FloatArray | None]:
+        """The detector's uncertain space of this frame, computed on the planner's first ask
+        (and kept for later asks), its time recorded in ``stages`` as ``GRASP_UNCERTAINTY``."""
+        fused, kept = self.fused, list[FloatArray | None]()
+
+        def uncertain_space() -> FloatArray | None:
+            if not kept:
+                t = time.perf_counter()
+                kept.append(detector.uncertain_space(fused, grid))
+                stages.append(Stage("GRASP_UNCERTAINTY", t, (time.perf_counter() - t) * 1e3))
+            return kept[0]
+
+        return uncertain_space
+
     def _last_resort(
         self, grid: VoxelGrid | None, stages: list[Stage], timings: dict[str, float]
     ) -> tuple[Grasp, ...]:
@@ -800,17 +817,18 @@ class Explorer:
             stage("FAILED", time.perf_counter(), reason)
         else:
             t = time.perf_counter()
-            uncertain = None
+            uncertain: list[Stage] = []
+            source = None
             if getattr(self.planner, "wants_uncertain_space", False) and isinstance(
                 self.detector, UncertainSpace
             ):
-                uncertain = self.detector.uncertain_space(self.fused, grid)
-                stages.append(Stage("GRASP_UNCERTAINTY", t, (time.perf_counter() - t) * 1e3))
+                source = self._uncertain_source(self.detector, grid, uncertain)
             state = ExplorationState(
-                self.fused, T, self.visited_world[:-1], view, grid, uncertain_world=uncertain
+                self.fused, T, self.visited_world[:-1], view, grid, uncertain_source=source
             )
             decision = self.planner.next_view(state)
             planned_ms = (time.perf_counter() - t) * 1e3
+            stages += uncertain
             for name, ms in decision.stages_ms.items():
                 stages.append(Stage(name, t, ms))
             stages.append(Stage("COMPUTE_NEXTACTION", t, planned_ms))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -72,8 +73,11 @@ class ExplorationState:
         volume: the map of observed surface, free and unknown space about the object (None
             before the object was first seen).
         uncertain_world: (K, 3) unknown-space points inside the swept volumes of the
-            detector's leading candidate grasps, [m], for planners that set
-            ``wants_uncertain_space`` (None otherwise, or when the detector cannot tell).
+            detector's leading candidate grasps, [m], when given outright (read them with
+            :meth:`uncertain_space_world`, which also asks ``uncertain_source``).
+        uncertain_source: computes those points when first asked (the explorer's, for planners
+            that set ``wants_uncertain_space``; None otherwise, or when the detector cannot
+            tell): a chain whose second planner wants them pays only from the view it decides.
     """
 
     fused: FusedCloud
@@ -82,6 +86,15 @@ class ExplorationState:
     view_index: int
     volume: VoxelGrid | None = None
     uncertain_world: FloatArray | None = None
+    uncertain_source: Callable[[], FloatArray | None] | None = field(
+        default=None, repr=False, compare=False
+    )
+
+    def uncertain_space_world(self) -> FloatArray | None:
+        """``uncertain_world`` if given, else ``uncertain_source``'s answer (None without one)."""
+        if self.uncertain_world is not None or self.uncertain_source is None:
+            return self.uncertain_world
+        return self.uncertain_source()
 
 
 @dataclass(frozen=True)

@@ -10,9 +10,9 @@ candidates still need (``pca_across_driven`` and ``fixed_driven`` in the registr
 then ``random``, ``fixed_random``, is the control: more views, not chosen for the grasps).
 
 The first planner decides from every state until it gives up once; from then on the second
-decides. The second's uncertain space (``wants_uncertain_space``) is asked for at every view,
-since the explorer asks before the decision that may switch: its time counts in every view's
-decision.
+decides. The second's uncertain space (``wants_uncertain_space``) is computed only when it is
+read (``ExplorationState.uncertain_space_world``), so the views the first planner decides do not
+pay for it.
 """
 
 from __future__ import annotations

@@ -21,9 +21,10 @@ takes the view that would show most of them:
   gain, so the planner is never worse informed than ``info_gain``. ``info["gain_kind"]`` says
   which gain decided (``grasp`` or ``rear_side``).
 
-The uncertain voxels come from the explorer (``ExplorationState.uncertain_world``), which asks
-the detector only for planners that set ``wants_uncertain_space``; the time it takes is recorded
-as the ``GRASP_UNCERTAINTY`` stage and counts in the planner's decision time.
+The uncertain voxels come from the explorer (``ExplorationState.uncertain_space_world``), which
+asks the detector only for planners that set ``wants_uncertain_space``, and only when the
+planner reads them; the time it takes is recorded as the ``GRASP_UNCERTAINTY`` stage and counts
+in the planner's decision time.
 """
 
 from __future__ import annotations
@@ -106,7 +107,7 @@ class GraspDrivenPlanner(InfoGainPlanner):
     stop_short_voxels: float = 1.5
     march_m: float = 0.3
     name: str = "grasp_driven"
-    #: The explorer asks the detector for ``ExplorationState.uncertain_world``.
+    #: The explorer asks the detector for ``ExplorationState.uncertain_space_world``.
     wants_uncertain_space: ClassVar[bool] = True
     stage_name: ClassVar[str] = "COMPUTE_GRASP_GAIN"
 
@@ -127,7 +128,7 @@ class GraspDrivenPlanner(InfoGainPlanner):
         box_max_world: FloatArray,
     ) -> tuple[FloatArray, dict[str, Any]]:
         assert state.volume is not None
-        targets = state.uncertain_world
+        targets = state.uncertain_space_world()
         if targets is not None and len(targets):
             targets = np.asarray(targets, dtype=np.float64).reshape(-1, 3)
             if len(targets) > self.max_points:
