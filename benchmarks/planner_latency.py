@@ -5,12 +5,13 @@
 
 Runs fixed-path episodes (the arm, a detector that never reports a grasp, so every view is
 planned from) and keeps each view's exploration state: fused cloud, map, views so far. Every
-planner then decides from every state, timed; ``grasp_driven``'s time includes ``antipodal``'s
-``uncertain_space`` that the explorer computes for it when it reads it (a chain's first
-planner's views do not), after the view's detection (untimed, as in an episode, where it is the
-grasp stage's time) has prepared the same cloud. Prints the
-median and p90 [ms] per planner, and the ratio to ``fixed`` (timings are noisy here; compare
-within one run).
+planner then decides from every state, timed, one planner per episode deciding from its states
+in order (so a chain such as ``fixed_driven`` hands over where it would: at the fifth state).
+``grasp_driven``'s time includes ``antipodal``'s ``uncertain_space`` that the explorer computes
+for it when it reads it (a chain's first planner's views do not), after the view's detection
+(untimed, as in an episode, where it is the grasp stage's time) has prepared the same cloud.
+Prints the median and p90 [ms] per planner, and the ratio to ``fixed`` (timings are noisy here;
+compare within one run).
 """
 
 from __future__ import annotations
@@ -69,8 +70,10 @@ def main() -> int:
     medians = {}
     for planner_name in names:
         times = []
+        planner = make_planner(planner_name)
         for state in states:
-            planner = make_planner(planner_name)
+            if state.view_index == 1:  # a new episode: a new planner, which then decides in
+                planner = make_planner(planner_name)  # order (a chain switches as it would)
             wants_uncertain = getattr(planner, "wants_uncertain_space", False)
             if wants_uncertain:
                 # As in an episode: the view's detection has prepared this cloud already.
@@ -86,7 +89,7 @@ def main() -> int:
         medians[planner_name] = statistics.median(times)
         ratio = medians[planner_name] / medians.get("fixed", medians[planner_name])
         p90 = float(np.percentile(times, 90))
-        print(f"{planner_name:<18}{medians[planner_name]:>9.1f}{p90:>9.1f}{ratio:>9.0f}")
+        print(f"{planner_name:<18}{medians[planner_name]:>9.2f}{p90:>9.2f}{ratio:>9.0f}")
     return 0
 
 

@@ -419,9 +419,10 @@ def test_a_chain_asks_for_the_uncertain_space_only_from_its_second_planners_view
         assert step.stop_reason is None, step.stop_detail
         stages = [s.state for s in step.stages]
         asked.append((step.planner_info["decided_by"], stages.count("GRASP_UNCERTAINTY")))
-    switch = [view for view, (by, _) in enumerate(asked, start=1) if by == "grasp_driven"][0]
+    switch = next(view for view, (by, _) in enumerate(asked, start=1) if by == "grasp_driven")
     assert switch > 1
-    assert asked == [("fixed", 0)] * (switch - 1) + [("grasp_driven", 1)] * (len(asked) - switch + 1)
+    after = len(asked) - switch + 1
+    assert asked == [("fixed", 0)] * (switch - 1) + [("grasp_driven", 1)] * after
     # The last state's uncertain space, given outright, gives the same decision.
     last = seen[-1]
     given = dataclasses.replace(last, uncertain_world=last.uncertain_space_world())
