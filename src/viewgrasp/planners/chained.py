@@ -50,5 +50,6 @@ class ChainedPlanner:
 
 
 def _tagged(decision: PlannerDecision, planner: str) -> PlannerDecision:
-    """The decision with the deciding planner's name in its info (for the episode record)."""
-    return dataclasses.replace(decision, info={**decision.info, "decided_by": planner})
+    """The decision with the deciding planner's name in its info (for the episode record); a
+    chain inside a chain has named the planner of its own part already, which is kept."""
+    return dataclasses.replace(decision, info={"decided_by": planner, **decision.info})

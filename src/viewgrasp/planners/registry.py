@@ -42,6 +42,15 @@ PLANNERS: Final[dict[str, Callable[[ViewSphere, int], Planner]]] = {
     "fixed_driven": lambda sphere, seed: ChainedPlanner(
         FixedPlanner(sphere=sphere), GraspDrivenPlanner(sphere=sphere), "fixed_driven"
     ),
+    # The report's four views, then pca_across's (both ends of the footprint's narrow axis,
+    # then of its long one, those not taken yet), then grasp_driven's.
+    "fixed_across_driven": lambda sphere, seed: ChainedPlanner(
+        ChainedPlanner(
+            FixedPlanner(sphere=sphere), PcaAcrossPlanner(sphere=sphere), "fixed_across"
+        ),
+        GraspDrivenPlanner(sphere=sphere),
+        "fixed_across_driven",
+    ),
     # The report's four views, then random's: the control for fixed_driven (is it the views
     # grasp_driven chooses, or only that there are more?).
     "fixed_random": lambda sphere, seed: ChainedPlanner(
