@@ -868,10 +868,46 @@ def test_fixed_driven_takes_fixeds_views_then_grasp_driven_s() -> None:
     assert chain._switched_at_view is not None  # fixed's four views ran out
 
 
+def test_fixed_across_driven_takes_fixeds_then_pca_acrosss_then_grasp_drivens_views() -> None:
+    # A chain inside a chain: fixed's views while it has any, then pca_across's (the ends of the
+    # footprint's axes not seen yet), then grasp_driven's; each decision names its own planner.
+    import dataclasses
+
+    from viewgrasp.planners import ChainedPlanner
+
+    points, _ = _box_seen_from_plus_x()
+    grid = _box_seen_from_plus_x_and_above()
+    chain, fixed = make_planner("fixed_across_driven"), make_planner("fixed")
+    assert isinstance(chain, ChainedPlanner) and chain.wants_uncertain_space
+    eye, visited, deciders = np.array([0.8, 0.0, 0.3]), [], []
+    for view in range(1, 13):
+        state = dataclasses.replace(make_state(points, eye, visited, view), volume=grid)
+        decision = chain.next_view(state)
+        by = decision.info["decided_by"]
+        if "fixed" not in deciders or deciders[-1] == "fixed":
+            alone = fixed.next_view(state)
+            if alone.T_world_cam is not None:
+                assert by == "fixed"
+                np.testing.assert_array_equal(decision.T_world_cam, alone.T_world_cam)
+        if by in ("pca_across", "grasp_driven"):
+            expected = make_planner(by).next_view(state)
+            np.testing.assert_array_equal(decision.T_world_cam, expected.T_world_cam)
+        if by == "grasp_driven":  # pca_across has nothing left
+            assert make_planner("pca_across").next_view(state).T_world_cam is None
+        deciders.append(by)
+        if decision.T_world_cam is None:
+            break
+        visited.append(eye)
+        eye = decision.T_world_cam[:3, 3]
+    order = [by for i, by in enumerate(deciders) if i == 0 or deciders[i - 1] != by]
+    assert order == ["fixed", "pca_across", "grasp_driven"], deciders
+    assert deciders.count("fixed") == 4 and 1 <= deciders.count("pca_across") <= 4
+
+
 def test_make_planner_by_name() -> None:
     names = {"pca", "fixed", "random", "info_gain", "info_gain_nocost", "heuristic3d"}
     names |= {"grasp_driven", "pca_across", "info_gain_oa", "pca_across_driven", "fixed_driven"}
-    names |= {"fixed_random"}
+    names |= {"fixed_random", "fixed_across_driven"}
     assert set(PLANNERS) >= names
     assert isinstance(make_planner("pca"), PcaPlanner)
     assert isinstance(make_planner("fixed"), FixedPlanner)

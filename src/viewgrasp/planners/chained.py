@@ -7,7 +7,9 @@ ended so. A chain keeps the first planner's views, which find most of the holdin
 early, and goes on with the second's where the first has nothing left: ``pca_across``
 or ``fixed`` then ``grasp_driven``, which looks at the unknown space the detector's leading
 candidates still need (``pca_across_driven`` and ``fixed_driven`` in the registry; ``fixed``
-then ``random``, ``fixed_random``, is the control: more views, not chosen for the grasps).
+then ``random``, ``fixed_random``, is the control: more views, not chosen for the grasps; a
+chain may be a chain's first part: ``fixed_across_driven`` is ``fixed``, then ``pca_across``,
+then ``grasp_driven``).
 
 The first planner decides from every state until it gives up once; from then on the second
 decides. The second's uncertain space (``wants_uncertain_space``) is computed only when it is
