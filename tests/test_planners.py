@@ -868,6 +868,35 @@ def test_fixed_driven_takes_fixeds_views_then_grasp_driven_s() -> None:
     assert chain._switched_at_view is not None  # fixed's four views ran out
 
 
+def test_the_uncertain_space_is_asked_of_its_source_once_a_state() -> None:
+    # grasp_driven reads it before its own stage and again in its gain: one computation.
+    import dataclasses
+
+    from viewgrasp.planners import GraspDrivenPlanner
+
+    points, _ = _box_seen_from_plus_x()
+    grid = _box_seen_from_plus_x_and_above()
+    eye = np.array([0.8, 0.0, 0.1])
+    far = np.array([[0.26, 0.0, 0.05], [0.26, 0.01, 0.06]])
+    asked: list[int] = []
+
+    def source() -> np.ndarray:
+        asked.append(1)
+        return far
+
+    base = dataclasses.replace(make_state(points, eye, [eye]), volume=grid)
+    lazy = dataclasses.replace(base, uncertain_source=source)
+    assert asked == [] and lazy.uncertain_world is None
+    decision = GraspDrivenPlanner().next_view(lazy)
+    assert asked == [1] and decision.info["uncertain_voxels"] == len(far)
+    given = GraspDrivenPlanner().next_view(dataclasses.replace(base, uncertain_world=far))
+    np.testing.assert_array_equal(decision.T_world_cam, given.T_world_cam)
+    assert lazy.uncertain_space_world() is far and asked == [1]
+    given_one = dataclasses.replace(lazy, uncertain_world=far[:1])
+    assert given_one.uncertain_space_world() is given_one.uncertain_world
+    assert base.uncertain_space_world() is None
+
+
 def test_fixed_across_driven_takes_fixeds_then_pca_acrosss_then_grasp_drivens_views() -> None:
     # A chain inside a chain: fixed's views while it has any, then pca_across's (the ends of the
     # footprint's axes not seen yet), then grasp_driven's; each decision names its own planner.

@@ -619,16 +619,16 @@ class Explorer:
     def _uncertain_source(
         self, detector: UncertainSpace, grid: VoxelGrid | None, stages: list[Stage]
     ) -> Callable[[], FloatArray | None]:
-        """The detector's uncertain space of this frame, computed on the planner's first ask
-        (and kept for later asks), its time recorded in ``stages`` as ``GRASP_UNCERTAINTY``."""
-        fused, kept = self.fused, list[FloatArray | None]()
+        """The detector's uncertain space of this frame, for ``ExplorationState.uncertain_source``
+        (which asks it once, when a planner first reads it), its time recorded in ``stages`` as
+        ``GRASP_UNCERTAINTY``."""
+        fused = self.fused
 
         def uncertain_space() -> FloatArray | None:
-            if not kept:
-                t = time.perf_counter()
-                kept.append(detector.uncertain_space(fused, grid))
-                stages.append(Stage("GRASP_UNCERTAINTY", t, (time.perf_counter() - t) * 1e3))
-            return kept[0]
+            t = time.perf_counter()
+            found = detector.uncertain_space(fused, grid)
+            stages.append(Stage("GRASP_UNCERTAINTY", t, (time.perf_counter() - t) * 1e3))
+            return found
 
         return uncertain_space
 

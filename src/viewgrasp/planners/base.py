@@ -89,12 +89,18 @@ class ExplorationState:
     uncertain_source: Callable[[], FloatArray | None] | None = field(
         default=None, repr=False, compare=False
     )
+    _uncertain_kept: list[FloatArray | None] = field(
+        default_factory=list, init=False, repr=False, compare=False
+    )
 
     def uncertain_space_world(self) -> FloatArray | None:
-        """``uncertain_world`` if given, else ``uncertain_source``'s answer (None without one)."""
+        """``uncertain_world`` if given, else ``uncertain_source``'s answer, asked once and kept
+        (None without a source)."""
         if self.uncertain_world is not None or self.uncertain_source is None:
             return self.uncertain_world
-        return self.uncertain_source()
+        if not self._uncertain_kept:
+            self._uncertain_kept.append(self.uncertain_source())
+        return self._uncertain_kept[0]
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,7 @@ import numpy.typing as npt
 from .._validate import require
 from ..perception.volume import VoxelGrid
 from ..sensor import CameraIntrinsics
-from .base import ExplorationState
+from .base import ExplorationState, PlannerDecision
 from .info_gain import InfoGainPlanner
 
 FloatArray = npt.NDArray[np.float64]
@@ -119,6 +119,12 @@ class GraspDrivenPlanner(InfoGainPlanner):
             nonnegative=("stop_short_voxels",),
             integers=(("max_points", 1),),
         )
+
+    def next_view(self, state: ExplorationState) -> PlannerDecision:
+        # The uncertain space first, so that its time (the explorer's GRASP_UNCERTAINTY stage)
+        # stays out of this planner's own COMPUTE_GRASP_GAIN; ``gains`` reads it again (kept).
+        state.uncertain_space_world()
+        return super().next_view(state)
 
     def gains(
         self,
