@@ -13,7 +13,7 @@ from matplotlib.figure import Figure
 from .._errors import ViewgraspError
 
 #: Matplotlib's tab10 without its grey (``FAILED_GREY`` marks failures), then indigo, olive,
-#: ochre and brick from tab20b: thirteen planners apart (``--planners all`` has twelve).
+#: ochre and brick from tab20b: thirteen planners apart, as many as ``--planners all`` has.
 _PALETTE = (
     "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf",
     "#bcbd22", "#393b79", "#637939", "#8c6d31", "#843c39",
