@@ -76,9 +76,9 @@ def main() -> int:
                 planner = make_planner(planner_name)  # order (a chain switches as it would)
             wants_uncertain = getattr(planner, "wants_uncertain_space", False)
             if wants_uncertain:
-                # As in an episode: the view's detection has prepared this cloud already.
+                # As in an episode: the view's detection has prepared this cloud already, and
+                # the uncertain space is computed when the planner reads it.
                 detector.detect(state.fused, state.volume)
-            if wants_uncertain:  # as the explorer does: computed when the planner reads it
                 state = dataclasses.replace(
                     state,
                     uncertain_source=lambda s=state: detector.uncertain_space(s.fused, s.volume),  # type: ignore[attr-defined]

@@ -817,18 +817,18 @@ class Explorer:
             stage("FAILED", time.perf_counter(), reason)
         else:
             t = time.perf_counter()
-            uncertain: list[Stage] = []
+            uncertain_stages: list[Stage] = []
             source = None
             if getattr(self.planner, "wants_uncertain_space", False) and isinstance(
                 self.detector, UncertainSpace
             ):
-                source = self._uncertain_source(self.detector, grid, uncertain)
+                source = self._uncertain_source(self.detector, grid, uncertain_stages)
             state = ExplorationState(
                 self.fused, T, self.visited_world[:-1], view, grid, uncertain_source=source
             )
             decision = self.planner.next_view(state)
             planned_ms = (time.perf_counter() - t) * 1e3
-            stages += uncertain
+            stages += uncertain_stages
             for name, ms in decision.stages_ms.items():
                 stages.append(Stage(name, t, ms))
             stages.append(Stage("COMPUTE_NEXTACTION", t, planned_ms))
